@@ -1,0 +1,165 @@
+"""The model's algebraic relations, eqs. (1)-(16) as implemented (docs/model.md).
+
+Plain functions of scalars; the reference solver and the paper's scheme both
+call them. `p` is a full parameter dict (see params.resolve).
+"""
+from __future__ import annotations
+
+import math
+
+from scipy.optimize import brentq
+
+_RTOL_ROOT = 4 * 2.220446049250313e-16  # brentq's smallest allowed rtol
+
+
+class ModelError(ValueError):
+    """A parameter or state outside what the model allows; names the culprit."""
+
+
+def sigmoid(z: float) -> float:
+    """1/(1+exp(-z)) without overflow for any finite z."""
+    if z >= 0.0:
+        return 1.0 / (1.0 + math.exp(-z))
+    e = math.exp(z)
+    return e / (1.0 + e)
+
+
+def k_rec(p) -> float:
+    """Calcium recovery rate of eq. (6): alpha is the per-second forgetting factor."""
+    return -math.log(p["alpha"])
+
+
+# --- electrical stage (eqs. 1-2): dq/dt = (v - q/C)/R_in, exact for constant v
+
+def tau_e(p) -> float:
+    return p["R_in"] * p["C"]
+
+
+def charge_after(q0: float, v: float, dt: float, p) -> float:
+    """Charge on C after dt at constant electrode voltage v."""
+    q_inf = p["C"] * v
+    return q_inf + (q0 - q_inf) * math.exp(-dt / tau_e(p))
+
+
+def current(q: float, v: float, p) -> float:
+    """Total electrode current: membrane branch plus extracellular path."""
+    return (v - q / p["C"]) / p["R_in"] + v / p["R_ex"]
+
+
+# --- physiological stage (eqs. 3-9)
+
+def release_rate(q_delayed: float, p) -> float:
+    """a_c1 (q' - q_th) zeta_q with q' = |q(t - t_0)|, eqs. (4)-(5)."""
+    dq = abs(q_delayed) - p["q_th"]
+    return p["a_c1"] * dq * sigmoid(p["s_q"] * dq)
+
+
+def dCa_dt(q_delayed: float, ca: float, p) -> float:
+    return release_rate(q_delayed, p) - k_rec(p) * ca
+
+
+def f_ce(ca: float, p) -> float:
+    """Eq. (8)-(9), written so that no exponential can overflow below Ca_th."""
+    d = ca - p["Ca_th"]
+    a, s = p["a_c2"], p["s_Ca"]
+    if d >= 0.0:
+        return p["f_max"] * (1.0 - math.exp(-a * d)) * sigmoid(s * d)
+    u = -d   # (1 - e^{a u}) / (1 + e^{s u}), numerator and denominator scaled by e^{-s u}
+    return p["f_max"] * (math.exp(-s * u) - math.exp((a - s) * u)) / (math.exp(-s * u) + 1.0)
+
+
+def df_ce_dCa(ca: float, p) -> float:
+    d = ca - p["Ca_th"]
+    a, s = p["a_c2"], p["s_Ca"]
+    sg = sigmoid(s * d)
+    return p["f_max"] * (a * math.exp(-a * d) * sg + (1.0 - math.exp(-a * d)) * s * sg * (1.0 - sg))
+
+
+# --- mechanical stage (eqs. 10-16)
+
+def k_s(fce: float, p) -> float:
+    ks = p["a_ms"] * fce + p["k_s0"]
+    if not ks > 0.0:
+        raise ModelError(f"series stiffness k_s = a_ms*f_ce + k_s0 = {ks:g} N/m; expected > 0")
+    return ks
+
+
+def k_p(x: float, p) -> float:
+    """Parallel spring, active when the muscle is stretched (x < 0)."""
+    return p["k_p0"] * sigmoid(-p["s_x"] * x)
+
+
+def tension(x_ce: float, ks: float, p, f_load: float) -> float:
+    """f = (k_l x_ce + f_load) / (1 + k_l/k_s): series spring against load spring + force."""
+    return (p["k_l"] * x_ce + f_load) / (1.0 + p["k_l"] / ks)
+
+
+def displacement(x_ce: float, f: float, ks: float) -> float:
+    return x_ce - f / ks
+
+
+def ce_velocity(net: float, fce: float, g: float, beta: float, p) -> float:
+    """Solve c(|dx/dt|) * v_ce = net for v_ce, with dx/dt = beta*v_ce + g.
+
+    c = a_mc1 f_ce exp(-a_mc2 |dx/dt|) + c_0 (eq. 13). The root is unique when
+    c(u)(u - g) is increasing in u = dx/dt; the conditions are checked first.
+    """
+    A, b, c0 = p["a_mc1"] * fce, p["a_mc2"], p["c_0"]
+    if b == 0.0:
+        if not A + c0 > 0.0:
+            raise ModelError(f"viscosity c = a_mc1*f_ce + c_0 = {A + c0:g} N.s/m; expected > 0")
+        return net / (A + c0)
+    check_viscosity(A, b * abs(g), c0)
+    return (_solve_u(A, b, c0, g, beta * net) - g) / beta
+
+
+def _solve_u(A, b, c0, g, rhs):
+    """Root of h(u) = (A e^{-b|u|} + c0)(u - g) - rhs, h increasing: Newton kept inside a bracket."""
+    lo, hi = sorted((g + rhs / (c0 + max(A, 0.0)), g + rhs / (c0 + min(A, 0.0))))
+    u = min(max(g + rhs / (A * math.exp(-b * abs(g + rhs / (A + c0))) + c0), lo), hi)
+    for _ in range(200):
+        e = math.exp(-b * abs(u))
+        h = (A * e + c0) * (u - g) - rhs
+        if h == 0.0:
+            return u
+        lo, hi = (u, hi) if h < 0.0 else (lo, u)
+        u_new = u - h / (c0 + A * e * (1.0 - b * math.copysign(1.0, u) * (u - g)))
+        if not lo <= u_new <= hi:
+            u_new = 0.5 * (lo + hi)
+        if abs(u_new - u) <= 2e-16 * abs(u) or hi - lo <= 4e-16 * max(abs(lo), abs(hi)):
+            return u_new
+        u = u_new
+    raise ModelError(f"viscosity equation did not converge (a_mc1*f_ce = {A:g}, a_mc2 = {b:g})")
+
+
+def check_viscosity(A: float, kappa: float, c0: float) -> None:
+    """Monotonicity of c(u)(u-g): A>0 needs c_0 > A e^{kappa-2}; A<0 needs c_0 > |A|(1+kappa)."""
+    if A > 0.0 and not c0 > A * math.exp(kappa - 2.0):
+        raise ModelError(
+            f"viscosity not monotonic: c_0 = {c0:g} N.s/m must exceed a_mc1*f_ce*e^-2 = "
+            f"{A * math.exp(kappa - 2.0):g} N.s/m")
+    if A < 0.0 and not c0 > -A * (1.0 + kappa):
+        raise ModelError(
+            f"viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive: c_0 = {c0:g} N.s/m must exceed "
+            f"|a_mc1*f_ce| = {-A:g} N.s/m")
+
+
+def net_force(x_ce: float, fce: float, f: float, x: float, p) -> float:
+    """Force on the damper: f_ce - k_p x_ce - f (eq. 14 with the parallel spring)."""
+    return fce - k_p(x, p) * x_ce - f
+
+
+def rest_x_ce(p, f_load: float) -> float:
+    """x_ce at the resting equilibrium (no charge, no calcium): net force zero."""
+    fce0 = f_ce(0.0, p)
+    ks = k_s(fce0, p)
+
+    def net(xc):
+        f = tension(xc, ks, p, f_load)
+        return net_force(xc, fce0, f, displacement(xc, f, ks), p)
+
+    guess = (fce0 * (1.0 + p["k_l"] / ks) - f_load) / p["k_l"]
+    if p["k_p0"] == 0.0:
+        return guess
+    span = abs(guess) + abs(fce0 - f_load) / p["k_l"] + 1e-12
+    return brentq(net, -10 * span, 10 * span, xtol=1e-300, rtol=_RTOL_ROOT, maxiter=500)

@@ -1,0 +1,44 @@
+"""Complete, checked parameter sets: table defaults + overrides, every range enforced."""
+from __future__ import annotations
+
+import math
+
+from . import equations as eq
+from .variables import BY_NAME, SETTABLE, defaults
+from .equations import ModelError
+
+__all__ = ["ModelError", "resolve", "check"]
+
+
+def resolve(overrides: dict | None = None) -> dict[str, float]:
+    """Defaults of the table with `overrides` applied; raises ModelError on bad input."""
+    p = defaults()
+    for name, value in (overrides or {}).items():
+        if name not in BY_NAME or name not in SETTABLE:
+            raise ModelError(f"unknown parameter '{name}'; settable names: {', '.join(SETTABLE)}")
+        try:
+            p[name] = float(value)
+        except (TypeError, ValueError):
+            raise ModelError(f"parameter '{name}' = {value!r} is not a number") from None
+    check(p)
+    return p
+
+
+def check(p: dict[str, float]) -> None:
+    for name in SETTABLE:
+        var, value = BY_NAME[name], p[name]
+        if not math.isfinite(value):
+            raise ModelError(f"{name} = {value} is not finite; expected a number in {var.range_text()} {var.unit}")
+        if not var.in_range(value):
+            raise ModelError(f"{name} = {value:g} {var.unit} is outside its range {var.range_text()}")
+    if p["frequency"] > 0.0 and not p["pulse_width"] < 1.0 / p["frequency"]:
+        raise ModelError(f"pulse_width = {p['pulse_width']:g} s must be shorter than the pulse "
+                         f"period 1/frequency = {1.0 / p['frequency']:g} s")
+    if (p["a_c2"] - p["s_Ca"]) * p["Ca_th"] > 700.0:
+        raise ModelError(f"(a_c2 - s_Ca)*Ca_th = {(p['a_c2'] - p['s_Ca']) * p['Ca_th']:g} overflows "
+                         "eq. (8) at rest; expected <= 700")
+    fce0 = eq.f_ce(0.0, p)
+    eq.k_s(fce0, p)
+    if p["a_mc2"] > 0.0:
+        eq.check_viscosity(p["a_mc1"] * p["f_max"], 0.0, p["c_0"])
+    eq.check_viscosity(p["a_mc1"] * fce0, 0.0, p["c_0"])

@@ -1,0 +1,54 @@
+"""Named protocols, read from validation/protocols.toml (the one place that defines them)."""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .equations import ModelError
+from .params import resolve
+
+
+def project_root() -> Path:
+    """The checkout: where validation/ and fmu_src/ live (editable install or cwd)."""
+    here = Path(__file__).resolve().parents[2]
+    for root in (here, Path.cwd()):
+        if (root / "validation" / "protocols.toml").is_file():
+            return root
+    raise ModelError("cannot find validation/protocols.toml; run from the muscle-fmu checkout")
+
+
+PROTOCOLS_FILE = "validation/protocols.toml"
+
+
+@dataclass
+class Protocol:
+    name: str
+    description: str
+    stop_time: float
+    settings: dict[str, float]
+    v_ext: list[tuple[float, float]] = field(default_factory=list)
+
+    def params(self, extra: dict | None = None) -> dict[str, float]:
+        """Full checked parameter set: defaults, then the protocol, then `extra`."""
+        return resolve({**self.settings, **(extra or {})})
+
+
+def load_all(path: Path | None = None) -> dict[str, Protocol]:
+    path = path or project_root() / PROTOCOLS_FILE
+    data = tomllib.loads(Path(path).read_text())
+    out = {}
+    for name, d in data.items():
+        proto = Protocol(name, d.get("description", ""), float(d["stop_time"]),
+                         {k: float(v) for k, v in d.get("set", {}).items()},
+                         [(float(t), float(v)) for t, v in d.get("v_ext", [])])
+        proto.params()   # every protocol must be a valid parameter set
+        out[name] = proto
+    return out
+
+
+def get(name: str) -> Protocol:
+    protos = load_all()
+    if name not in protos:
+        raise ModelError(f"unknown protocol '{name}'; known: {', '.join(protos)}")
+    return protos[name]

@@ -1,0 +1,134 @@
+"""Converged reference solution of the continuous-time model.
+
+The electrical stage is solved in closed form (stimulus.Charge). Calcium and
+the contractile-element shortening are integrated with scipy's solve_ivp on
+pieces whose ends are every delayed voltage edge and every threshold crossing
+of the delayed charge, so no discontinuity or kink lies inside a piece. The
+stretch switch of k_p (x = 0) is located as a solve_ivp event.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from . import equations as eq
+from .params import resolve
+from .stimulus import Charge, voltage_steps
+from .traces import Trace, output_times
+
+RTOL = 1e-10
+
+
+def rhs_factory(p, charge: Charge):
+    kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
+
+    def rhs(t, y):
+        ca, x_ce = y
+        dca = eq.release_rate(charge.q(t - t0), p) - kr * ca
+        return [dca, ce_speed(ca, x_ce, dca, p, f_load)]
+    return rhs
+
+
+def ce_speed(ca, x_ce, dca, p, f_load):
+    """dx_ce/dt from the force balance, eq. (14), with c from eq. (13)."""
+    fce = eq.f_ce(ca, p)
+    ks = eq.k_s(fce, p)
+    f = eq.tension(x_ce, ks, p, f_load)
+    x = eq.displacement(x_ce, f, ks)
+    net = eq.net_force(x_ce, fce, f, x, p)
+    dks = p["a_ms"] * eq.df_ce_dCa(ca, p) * dca
+    s = ks + p["k_l"]
+    g = (p["k_l"] * x_ce + f_load) * dks / (s * s)     # dx/dt = beta*v_ce + g
+    return eq.ce_velocity(net, fce, g, ks / s, p)
+
+
+def stiffness_rate(p) -> float:
+    """Largest mechanical rate (1/s): (stiffest spring path) / (smallest viscosity)."""
+    k = p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"]) + p["k_p0"]
+    return k / p["c_0"]
+
+
+def breakpoints(p, charge: Charge, t_stop: float) -> list[float]:
+    t0 = p["t_0"]
+    pts = {0.0, t_stop}
+    pts.update(t + t0 for t in charge.times)
+    pts.update(t + t0 for t in charge.threshold_crossings(p["q_th"], t_stop))
+    return sorted(t for t in pts if 0.0 <= t <= t_stop)
+
+
+def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float = 1e-4,
+             v_ext_steps=(), rtol: float = RTOL, method: str | None = None) -> Trace:
+    """Reference trace on the grid k*dt_out, k = 0..t_stop/dt_out."""
+    p = resolve(overrides)
+    charge = Charge.build(p, voltage_steps(p, v_ext_steps))
+    if method is None:
+        method = "Radau" if stiffness_rate(p) * t_stop > 1e4 else "DOP853"
+    t_out = output_times(t_stop, dt_out)
+    t_end = max(t_stop, t_out[-1])       # k*dt_out may round above t_stop
+    y_out = _integrate(p, charge, breakpoints(p, charge, t_end), t_out, rtol, method)
+    return _outputs(p, charge, t_out, y_out)
+
+
+def _integrate(p, charge, pts, t_out, rtol, method):
+    rhs = rhs_factory(p, charge)
+    atol = [1e-12 * rtol / RTOL, 1e-14 * rtol / RTOL]
+    y = np.array([0.0, eq.rest_x_ce(p, p["f_load"])])
+    y_out = np.empty((len(t_out), 2))
+    y_out[0] = y
+    events = _stretch_event(p)
+    for a, b in zip(pts[:-1], pts[1:]):
+        y = _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events)
+    return y_out
+
+
+def _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events):
+    """Integrate a..b (restarting at stretch events); fill y_out for a < t <= b."""
+    while True:
+        idx = np.nonzero((t_out > a) & (t_out <= b))[0]
+        t_eval = np.unique(np.append(t_out[idx], b))
+        sol = solve_ivp(rhs, (a, b), y, method=method, rtol=rtol, atol=atol,
+                        t_eval=t_eval, events=events)
+        if sol.status < 0:
+            raise eq.ModelError(f"reference solver failed at t = {sol.t[-1]:g} s: {sol.message}")
+        reached = min(sol.y.shape[1], len(idx))
+        y_out[idx[:reached]] = sol.y.T[:reached]
+        if sol.status == 0:
+            return sol.y[:, -1]
+        # x crossed 0: restart there, watching for the crossing back
+        te, ye = sol.t_events[0][-1], sol.y_events[0][-1]
+        events.direction = -(events.direction or _slope_sign(rhs, te, ye))
+        a, y = te, ye
+
+
+def _slope_sign(rhs, t, y):
+    return 1.0 if rhs(t, y)[1] > 0 else -1.0
+
+
+def _stretch_event(p):
+    if p["k_p0"] == 0.0:
+        return None
+
+    def x_event(t, y):
+        ca, x_ce = y
+        fce = eq.f_ce(ca, p)
+        ks = eq.k_s(fce, p)
+        return eq.displacement(x_ce, eq.tension(x_ce, ks, p, p["f_load"]), ks)
+    x_event.terminal = True
+    x_event.direction = 0.0
+    return x_event
+
+
+def _outputs(p, charge, t_out, y_out) -> Trace:
+    cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
+    for n, t in enumerate(t_out):
+        ca, x_ce = y_out[n]
+        fce = eq.f_ce(ca, p)
+        ks = eq.k_s(fce, p)
+        f = eq.tension(x_ce, ks, p, p["f_load"])
+        q, v = charge.q(t), charge.voltage(t)
+        cols["f"][n], cols["x"][n] = f, eq.displacement(x_ce, f, ks)
+        cols["v"][n], cols["i"][n], cols["q_c"][n] = v, eq.current(q, v, p), abs(q)
+        cols["Ca"][n], cols["f_ce"][n] = ca, fce
+    return Trace({"time": t_out, **cols})

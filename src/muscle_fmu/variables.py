@@ -1,0 +1,149 @@
+"""The one variable table: every name, unit, default and range of the model.
+
+Everything else reads this table: the reference model, the parameter checks,
+the generated C header (fmu_src/vr.h), modelDescription.xml and the docs.
+The order of VARIABLES is the order of value references (0, 1, 2, ...).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+INF = math.inf
+
+TABLE_I = "Table I"
+PROJECT = "project default"
+
+
+def reading(n: int) -> str:
+    return f"reading {n} (docs/model.md)"
+
+
+@dataclass(frozen=True)
+class Var:
+    name: str
+    causality: str          # parameter | input | output | local
+    unit: str
+    start: float | None     # None: calculated by the model
+    description: str
+    provenance: str = ""
+    variability: str = "continuous"   # fixed | tunable | continuous
+    low: float = -INF       # allowed range; low_open/high_open make it exclusive
+    high: float = INF
+    low_open: bool = False
+    high_open: bool = False
+    nominal: float | None = None
+    derivative_of: str | None = None  # for der(...) variables
+
+    def range_text(self) -> str:
+        lo = "(" if self.low_open else "["
+        hi = ")" if self.high_open else "]"
+        return f"{lo}{self.low:g}, {self.high:g}{hi}"
+
+    def in_range(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        if value < self.low or (self.low_open and value == self.low):
+            return False
+        return not (value > self.high or (self.high_open and value == self.high))
+
+
+def _p(name, unit, start, description, provenance, low=-INF, high=INF,
+       low_open=False, high_open=False, tunable=False):
+    return Var(name, "parameter", unit, start, description, provenance,
+               "tunable" if tunable else "fixed", low, high, low_open, high_open)
+
+
+def _in(name, unit, start, description):
+    return Var(name, "input", unit, start, description, PROJECT)
+
+
+def _out(name, unit, description, nominal=None):
+    return Var(name, "output", unit, None, description, PROJECT, nominal=nominal)
+
+
+POSITIVE = dict(low=0.0, low_open=True)
+NONNEG = dict(low=0.0)
+
+PARAMETERS = [
+    _p("R_in", "Ohm", 692.0, "intracellular resistance (membrane branch)", TABLE_I, **POSITIVE),
+    _p("C", "F", 1.23e-7, "membrane capacitance; its charge is the DHPR charge", TABLE_I, **POSITIVE),
+    _p("R_ex", "Ohm", 558.0, "extracellular resistance (parallel path)", TABLE_I, **POSITIVE),
+    _p("t_0", "s", 0.0215, "dead time between membrane charge and calcium release", TABLE_I,
+       low=0.0, high=10.0),
+    _p("q_th", "C", 4.12e-7, "DHPR charge threshold for calcium release", TABLE_I, **NONNEG),
+    _p("a_c1", "mol/(L.s.C)", 4.00e10, "calcium release rate per unit charge above q_th",
+       reading(1), **NONNEG),
+    _p("alpha", "1", 4.41e-32, "forgetting factor of eq. (7); recovery rate k_rec = -ln(alpha)",
+       TABLE_I + "; " + reading(2), low=0.0, high=1.0, low_open=True, high_open=True),
+    _p("Ca_th", "mol/L", 0.0303, "calcium threshold of the contractile force", TABLE_I, **NONNEG),
+    _p("a_c2", "L/mol", 13.6, "calcium coefficient of the contractile force, eq. (8)",
+       TABLE_I + "; " + reading(2), **NONNEG),
+    _p("f_max", "N", 0.704, "maximum contractile force", TABLE_I, **NONNEG),
+    _p("k_s0", "N/m", 6.15e6, "series elastic stiffness at zero force", TABLE_I, **POSITIVE),
+    _p("a_ms", "1/m", 3.00e-9, "increase of series stiffness with contractile force", TABLE_I, **NONNEG),
+    _p("k_p0", "N/m", 0.0, "parallel elastic stiffness when stretched (0: not considered)",
+       TABLE_I + "; " + reading(5), **NONNEG),
+    _p("a_mc1", "s/m", 3.49, "viscosity per unit contractile force", TABLE_I, **NONNEG),
+    _p("a_mc2", "s/m", 1.00e-10, "velocity decay of the force-dependent viscosity", TABLE_I, **NONNEG),
+    _p("c_0", "N.s/m", 2.37, "constant viscosity", TABLE_I, **POSITIVE),
+    _p("s_q", "1/C", 1e11, "slope of the charge-threshold sigmoid, eq. (5)", reading(7), **POSITIVE),
+    _p("s_Ca", "L/mol", 1e2, "slope of the calcium-threshold sigmoid, eq. (9)", reading(7), **POSITIVE),
+    _p("s_x", "1/m", 1e11, "slope of the stretch sigmoid of k_p, eq. (12)", reading(7), **POSITIVE),
+    _p("k_l", "N/m", 100.0, "stiffness of the external load spring", "paper, section III.A",
+       tunable=True, **POSITIVE),
+    _p("pulse_width", "s", 4e-4, "width of each generated pulse", "paper, section III.A",
+       tunable=True, **POSITIVE),
+    _p("train_start", "s", 0.0, "time of the first generated pulse", PROJECT, tunable=True, **NONNEG),
+    _p("train_duration", "s", 0.3, "length of the pulse train (onsets earlier than start + duration)",
+       "paper, section III.A", tunable=True, **NONNEG),
+]
+
+INPUTS = [
+    _in("amplitude", "V", 6.6, "pulse amplitude, read at each pulse onset"),
+    _in("frequency", "Hz", 35.0, "pulse frequency, read at each pulse onset (<= 0: no pulses)"),
+    _in("v_ext", "V", 0.0, "external voltage added to the generated pulses (delayed by t_0 like them)"),
+    _in("f_load", "N", 0.0, "external force on the free end of the muscle (positive stretches it)"),
+]
+
+OUTPUTS = [
+    _out("f", "N", "muscle force (tension in the series spring)", nominal=0.1),
+    _out("x", "m", "muscle displacement, contraction positive, 0 at natural length", nominal=1e-3),
+    _out("v", "V", "electrode voltage: generated pulses plus v_ext"),
+    _out("i", "A", "total electrode current: membrane branch plus v/R_ex", nominal=1e-3),
+    _out("q_c", "C", "DHPR charge |q|", nominal=1e-6),
+    _out("Ca", "mol/L", "calcium concentration [Ca2+]", nominal=0.1),
+    _out("f_ce", "N", "contractile-element force", nominal=0.1),
+]
+
+# Continuous states (Ca is the output above). Their nominals are their real
+# scale: importers set absolute tolerances to nominal x rtol.
+STATES = [
+    Var("q", "local", "C", None, "signed charge on the membrane capacitance", PROJECT, nominal=1e-6),
+    Var("q_d", "local", "C", None, "membrane charge delayed by t_0: q(t - t_0)", reading(3), nominal=1e-6),
+    Var("x_ce", "local", "m", None, "contractile-element shortening", reading(4), nominal=1e-3),
+]
+STATE_NAMES = ["q", "q_d", "Ca", "x_ce"]
+_DER_UNITS = {"q": "A", "q_d": "A", "Ca": "mol/(L.s)", "x_ce": "m/s"}
+
+DERIVATIVES = [
+    Var(f"der({s})", "local", _DER_UNITS[s], None, f"time derivative of {s}", PROJECT,
+        derivative_of=s)
+    for s in STATE_NAMES
+]
+
+VARIABLES: list[Var] = PARAMETERS + INPUTS + OUTPUTS + STATES + DERIVATIVES
+BY_NAME: dict[str, Var] = {v.name: v for v in VARIABLES}
+VALUE_REFERENCE: dict[str, int] = {v.name: k for k, v in enumerate(VARIABLES)}
+OUTPUT_NAMES = [v.name for v in OUTPUTS]
+SETTABLE = [v.name for v in PARAMETERS + INPUTS]
+
+
+def defaults() -> dict[str, float]:
+    """Default values of every parameter and input."""
+    return {v.name: v.start for v in PARAMETERS + INPUTS}
+
+
+def nominal(name: str) -> float:
+    v = BY_NAME[name]
+    return v.nominal if v.nominal is not None else 1.0
