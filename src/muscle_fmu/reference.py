@@ -88,8 +88,9 @@ def _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events):
     while True:
         idx = np.nonzero((t_out > a) & (t_out <= b))[0]
         t_eval = np.unique(np.append(t_out[idx], b))
-        sol = solve_ivp(rhs, (a, b), y, method=method, rtol=rtol, atol=atol,
-                        t_eval=t_eval, events=events)
+        with np.errstate(invalid="ignore"):   # scipy's first-step guess divides 0/0 at rest
+            sol = solve_ivp(rhs, (a, b), y, method=method, rtol=rtol, atol=atol,
+                            t_eval=t_eval, events=events)
         if sol.status < 0:
             raise eq.ModelError(f"reference solver failed at t = {sol.t[-1]:g} s: {sol.message}")
         reached = min(sol.y.shape[1], len(idx))

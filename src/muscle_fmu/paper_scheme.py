@@ -1,0 +1,56 @@
+"""The paper's own fixed-step scheme (dt = 1e-5 s), offered for comparison.
+
+Explicit Euler for the RC membrane and the mechanics, the dead time as an
+index shift of round(t_0/dt) steps, and eq. (7) for calcium:
+Ca_n = dCa/dt'|_n dt + alpha^dt Ca_{n-1}. The voltage is sampled at each
+step, so pulse edges are quantised to the grid: that is its main error.
+"""
+from __future__ import annotations
+
+
+import numpy as np
+
+from . import equations as eq
+from .params import resolve
+from .reference import ce_speed
+from .stimulus import Charge, voltage_steps
+from .traces import Trace, output_times
+
+DT = 1e-5
+
+
+def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float = 1e-4,
+             v_ext_steps=(), dt: float = DT) -> Trace:
+    p = resolve(overrides)
+    volts = Charge.build(p, voltage_steps(p, v_ext_steps)).voltage
+    n = int(round(t_stop / dt))
+    lag = int(round(p["t_0"] / dt))
+    decay = p["alpha"] ** dt
+    q = np.zeros(n + 1)
+    ca, x_ce = np.zeros(n + 1), np.zeros(n + 1)
+    x_ce[0] = eq.rest_x_ce(p, p["f_load"])
+    for k in range(1, n + 1):
+        v = volts((k - 1) * dt)
+        q[k] = q[k - 1] + dt * (v - q[k - 1] / p["C"]) / p["R_in"]
+        q_d = q[k - lag] if k >= lag else 0.0
+        rate = eq.release_rate(q_d, p)
+        ca[k] = rate * dt + decay * ca[k - 1]
+        dca = (ca[k] - ca[k - 1]) / dt
+        x_ce[k] = x_ce[k - 1] + dt * ce_speed(ca[k], x_ce[k - 1], dca, p, p["f_load"])
+    return _sampled(p, volts, q, ca, x_ce, output_times(t_stop, dt_out), dt)
+
+
+def _sampled(p, volts, q, ca, x_ce, t_out, dt) -> Trace:
+    idx = np.minimum(np.rint(t_out / dt).astype(int), len(q) - 1)
+    cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
+    for n, k in enumerate(idx):
+        fce = eq.f_ce(ca[k], p)
+        ks = eq.k_s(fce, p)
+        f = eq.tension(x_ce[k], ks, p, p["f_load"])
+        v = volts(t_out[n])
+        cols["f"][n], cols["x"][n] = f, eq.displacement(x_ce[k], f, ks)
+        cols["v"][n], cols["i"][n], cols["q_c"][n] = v, eq.current(q[k], v, p), abs(q[k])
+        cols["Ca"][n], cols["f_ce"][n] = ca[k], fce
+    if not all(np.isfinite(c).all() for c in cols.values()):
+        raise eq.ModelError("the paper's fixed-step scheme diverged; use the reference solver")
+    return Trace({"time": t_out, **cols})

@@ -1,0 +1,43 @@
+"""Figures: the three stages of one trace, and overlays of several traces."""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")   # files only; no screen needed
+import matplotlib.pyplot as plt  # noqa: E402
+
+from .traces import Trace  # noqa: E402
+
+STAGES = [  # (column, scale, axis label) per panel
+    [("v", 1.0, "v [V]"), ("i", 1e3, "i [mA]")],
+    [("q_c", 1e6, "q_c [uC]"), ("Ca", 1.0, "Ca [mol/L]")],
+    [("f", 1.0, "f [N]"), ("x", 1e3, "x [mm]")],
+]
+
+
+def plot_stages(trace: Trace, path, title: str = "") -> None:
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for ax, panel in zip(axes, STAGES):
+        twin = ax.twinx()
+        for a, (col, scale, label), color in zip((ax, twin), panel, ("C0", "C3")):
+            a.plot(trace.time, trace[col] * scale, color=color, lw=1)
+            a.set_ylabel(label, color=color)
+    axes[0].set_title(title or "electrical / physiological / mechanical stage")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_overlay(curves: dict[str, Trace], path, column: str = "f", title: str = "") -> None:
+    """Several traces of one column on one axis (e.g. FMU vs reference)."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for k, (label, tr) in enumerate(curves.items()):
+        ax.plot(tr.time, tr[column], lw=1.5 if k == 0 else 1, ls="-" if k == 0 else "--", label=label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(column)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

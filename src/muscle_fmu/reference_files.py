@@ -1,0 +1,38 @@
+"""validation/reference/<protocol>.csv: the converged traces the FMU is checked against."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import reference
+from .protocols import Protocol, load_all, project_root
+from .traces import Trace
+
+DT_OUT = 1e-4
+
+
+def path_for(name: str) -> Path:
+    return project_root() / "validation" / "reference" / f"{name}.csv"
+
+
+def compute(proto: Protocol) -> Trace:
+    return reference.simulate(proto.settings, proto.stop_time, DT_OUT, proto.v_ext)
+
+
+def comment(proto: Protocol) -> str:
+    sets = ", ".join(f"{k}={v:g}" for k, v in proto.settings.items()) or "defaults"
+    ext = f"; v_ext steps {proto.v_ext}" if proto.v_ext else ""
+    return (f"protocol {proto.name}: {proto.description}\n"
+            f"made by `muscle-fmu reference` (muscle_fmu.reference.simulate, rtol {reference.RTOL:g}); "
+            f"settings {sets}{ext}; output every {DT_OUT:g} s")
+
+
+def write_all() -> list[Path]:
+    out = []
+    for proto in load_all().values():
+        path = path_for(proto.name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        compute(proto).write_csv(tmp, comment(proto))
+        tmp.replace(path)    # never a half-written reference
+        out.append(path)
+    return out
