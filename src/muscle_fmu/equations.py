@@ -116,7 +116,7 @@ def ce_velocity(net: float, fce: float, g: float, beta: float, p) -> float:
 def _solve_u(A, b, c0, g, rhs):
     """Root of h(u) = (A e^{-b|u|} + c0)(u - g) - rhs, h increasing: Newton kept inside a bracket."""
     lo, hi = sorted((g + rhs / (c0 + max(A, 0.0)), g + rhs / (c0 + min(A, 0.0))))
-    tol = 4e-16 * max(abs(lo), abs(hi), abs(g))   # u's own scale; the root may be near 0
+    tol = 8e-16 * max(abs(lo), abs(hi), abs(g))   # a few ulps of u's scale; the root may be near 0
     u = min(max(g + rhs / (A * math.exp(-b * abs(g + rhs / (A + c0))) + c0), lo), hi)
     for _ in range(200):
         e = math.exp(-b * abs(u))
@@ -127,7 +127,7 @@ def _solve_u(A, b, c0, g, rhs):
         u_new = u - h / (c0 + A * e * (1.0 - b * math.copysign(1.0, u) * (u - g)))
         if not lo <= u_new <= hi:
             u_new = 0.5 * (lo + hi)
-        if abs(u_new - u) <= tol or hi - lo <= tol:
+        if u_new == u or abs(u_new - u) <= tol or hi - lo <= tol:
             return u_new
         u = u_new
     raise ModelError(f"viscosity equation did not converge (a_mc1*f_ce = {A:g}, a_mc2 = {b:g})")

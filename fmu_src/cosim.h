@@ -1,0 +1,17 @@
+/* Co-simulation stepping of the model core: exact electrical stage, embedded
+ * Runge-Kutta (Dormand-Prince 5(4)) for calcium and mechanics, with every pulse
+ * edge, delayed edge and threshold crossing as an exact sub-step boundary. */
+#ifndef MUSCLE_COSIM_H
+#define MUSCLE_COSIM_H
+
+#include "model.h"
+
+/* Relative tolerance and absolute tolerances (Ca in mol/L, x_ce in m). */
+#define COSIM_RTOL 1e-9
+#define COSIM_ATOL_CA 1e-10
+#define COSIM_ATOL_X 1e-12
+
+/* Advance m from m->time to t_end (> m->time); 0, or -1 with m->message. */
+MUSCLE_INTERNAL int cosim_step(Model *m, double t_end);
+
+#endif

@@ -1,0 +1,274 @@
+/* Equations (1)-(16) as implemented; see docs/model.md for every reading. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "model.h"
+
+#define P(name) (m->r[VR_##name])
+
+static int fail(Model *m, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(m->message, MODEL_MESSAGE_SIZE, fmt, ap);
+    va_end(ap);
+    return -1;
+}
+
+/* 1/(1+exp(-z)) without overflow for any z. */
+static double sigmoid(double z)
+{
+    if (z >= 0.0)
+        return 1.0 / (1.0 + exp(-z));
+    double e = exp(z);
+    return e / (1.0 + e);
+}
+
+static double k_rec(const Model *m)
+{
+    return -log(P(alpha));
+}
+
+/* --- physiological stage (eqs. 3-9) */
+
+static double release_rate(const Model *m, double q_d)
+{
+    double dq = fabs(q_d) - P(q_th);
+    return P(a_c1) * dq * sigmoid(P(s_q) * dq);
+}
+
+static double f_ce(const Model *m, double ca)
+{
+    double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca);
+    if (d >= 0.0)
+        return P(f_max) * (1.0 - exp(-a * d)) * sigmoid(s * d);
+    double u = -d;   /* numerator and denominator scaled by e^{-s u}: no overflow */
+    return P(f_max) * (exp(-s * u) - exp((a - s) * u)) / (exp(-s * u) + 1.0);
+}
+
+static double df_ce_dca(const Model *m, double ca)
+{
+    double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca), sg = sigmoid(s * d);
+    return P(f_max) * (a * exp(-a * d) * sg + (1.0 - exp(-a * d)) * s * sg * (1.0 - sg));
+}
+
+/* --- mechanical stage (eqs. 10-16) */
+
+static int k_s(Model *m, double fce, double *ks)
+{
+    *ks = P(a_ms) * fce + P(k_s0);
+    if (!(*ks > 0.0))
+        return fail(m, "series stiffness k_s = a_ms*f_ce + k_s0 = %g N/m; expected > 0", *ks);
+    return 0;
+}
+
+static double tension(const Model *m, double x_ce, double ks)
+{
+    return (P(k_l) * x_ce + P(f_load)) / (1.0 + P(k_l) / ks);
+}
+
+static double k_p(const Model *m, double x)
+{
+    return P(k_p0) * sigmoid(-P(s_x) * x);   /* acts when stretched, x < 0 */
+}
+
+/* c(u)(u - g) increasing in u = dx/dt, so the viscosity equation has one root. */
+static int check_viscosity(Model *m, double A, double kappa)
+{
+    double c0 = P(c_0);
+    if (A > 0.0 && !(c0 > A * exp(kappa - 2.0)))
+        return fail(m, "viscosity not monotonic: c_0 = %g N.s/m must exceed "
+                    "a_mc1*f_ce*e^-2 = %g N.s/m", c0, A * exp(kappa - 2.0));
+    if (A < 0.0 && !(c0 > -A * (1.0 + kappa)))
+        return fail(m, "viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive: c_0 = %g N.s/m "
+                    "must exceed |a_mc1*f_ce| = %g N.s/m", c0, -A);
+    return 0;
+}
+
+/* Root of (A e^{-b|u|} + c0)(u - g) = rhs: Newton kept inside a shrinking bracket. */
+static int solve_u(Model *m, double A, double b, double g, double rhs, double *root)
+{
+    double c0 = P(c_0);
+    double lo = g + rhs / (c0 + fmax(A, 0.0)), hi = g + rhs / (c0 + fmin(A, 0.0));
+    if (lo > hi) { double t = lo; lo = hi; hi = t; }
+    double tol = 8e-16 * fmax(fmax(fabs(lo), fabs(hi)), fabs(g));   /* a few ulps of u's scale */
+    double u = fmin(fmax(g + rhs / (A * exp(-b * fabs(g + rhs / (A + c0))) + c0), lo), hi);
+    for (int k = 0; k < 200; k++) {
+        double e = exp(-b * fabs(u)), h = (A * e + c0) * (u - g) - rhs;
+        if (h == 0.0) { *root = u; return 0; }
+        if (h < 0.0) lo = u; else hi = u;
+        double un = u - h / (c0 + A * e * (1.0 - b * copysign(1.0, u) * (u - g)));
+        if (!(un >= lo && un <= hi))
+            un = 0.5 * (lo + hi);
+        if (un == u || fabs(un - u) <= tol || hi - lo <= tol) { *root = un; return 0; }
+        u = un;
+    }
+    return fail(m, "viscosity equation did not converge (a_mc1*f_ce = %g, a_mc2 = %g)", A, b);
+}
+
+/* dx_ce/dt from c v_ce = net with dx/dt = beta v_ce + g (eqs. 13-14). */
+static int ce_velocity(Model *m, double net, double fce, double g, double beta, double *v)
+{
+    double A = P(a_mc1) * fce, b = P(a_mc2), c0 = P(c_0);
+    if (b == 0.0) {
+        if (!(A + c0 > 0.0))
+            return fail(m, "viscosity c = a_mc1*f_ce + c_0 = %g N.s/m; expected > 0", A + c0);
+        *v = net / (A + c0);
+        return 0;
+    }
+    double u = 0.0;
+    if (check_viscosity(m, A, b * fabs(g)) || solve_u(m, A, b, g, beta * net, &u))
+        return -1;
+    *v = (u - g) / beta;
+    return 0;
+}
+
+int model_rates(Model *m, double q_d, double ca, double x_ce, double *dca, double *dx_ce)
+{
+    double fce = f_ce(m, ca), ks;
+    if (k_s(m, fce, &ks))
+        return -1;
+    double f = tension(m, x_ce, ks), x = x_ce - f / ks;
+    double net = fce - k_p(m, x) * x_ce - f;
+    *dca = release_rate(m, q_d) - k_rec(m) * ca;
+    double s = ks + P(k_l);
+    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * df_ce_dca(m, ca) * *dca / (s * s);
+    return ce_velocity(m, net, fce, g, ks / s, dx_ce);
+}
+
+double model_x(const Model *m, double ca, double x_ce)
+{
+    double ks = P(a_ms) * f_ce(m, ca) + P(k_s0);
+    return x_ce - tension(m, x_ce, ks) / ks;
+}
+
+/* --- electrical stage (eqs. 1-2) */
+
+double model_charge_after(const Model *m, double q0, double v, double dt)
+{
+    double q_inf = P(C) * v;
+    return q_inf + (q0 - q_inf) * exp(-dt / (P(R_in) * P(C)));
+}
+
+double model_threshold_time(const Model *m, double q0, double v, double dt)
+{
+    double q_inf = P(C) * v, a = q0 - q_inf, best = INFINITY;
+    for (int k = 0; k < 2 && a != 0.0; k++) {
+        double level = k ? -P(q_th) : P(q_th), ratio = (level - q_inf) / a;
+        if (ratio > 0.0 && ratio < 1.0) {
+            double t = -P(R_in) * P(C) * log(ratio);
+            if (t > 1e-9 * P(R_in) * P(C) && t < dt && t < best)   /* not the crossing just left */
+                best = t;
+        }
+    }
+    return best;
+}
+
+/* --- life cycle */
+
+void model_defaults(Model *m)
+{
+    memset(m, 0, sizeof *m);
+    for (unsigned vr = 0; vr < NUM_VARS; vr++)
+        m->r[vr] = var_info(vr)->start;
+}
+
+static int in_range(const VarInfo *v, double x)
+{
+    if (x < v->low || (v->low_open && x == v->low))
+        return 0;
+    return !(x > v->high || (v->high_open && x == v->high));
+}
+
+static void range_text(const VarInfo *v, char *buf, size_t n)
+{
+    snprintf(buf, n, "%s%g, %g%s", v->low_open ? "(" : "[", v->low, v->high, v->high_open ? ")" : "]");
+}
+
+int model_check(Model *m)
+{
+    char range[64];
+    for (unsigned vr = 0; vr < FIRST_OUTPUT; vr++) {
+        const VarInfo *v = var_info(vr);
+        range_text(v, range, sizeof range);
+        if (!isfinite(m->r[vr]))
+            return fail(m, "%s = %g is not finite; expected a number in %s %s", v->name, m->r[vr], range, v->unit);
+        if (!in_range(v, m->r[vr]))
+            return fail(m, "%s = %g %s is outside its range %s", v->name, m->r[vr], v->unit, range);
+    }
+    if (P(frequency) > 0.0 && !(P(pulse_width) < 1.0 / P(frequency)))
+        return fail(m, "pulse_width = %g s must be shorter than the pulse period 1/frequency = %g s",
+                    P(pulse_width), 1.0 / P(frequency));
+    if ((P(a_c2) - P(s_Ca)) * P(Ca_th) > 700.0)
+        return fail(m, "(a_c2 - s_Ca)*Ca_th = %g overflows eq. (8) at rest; expected <= 700",
+                    (P(a_c2) - P(s_Ca)) * P(Ca_th));
+    double fce0 = f_ce(m, 0.0), ks;
+    if (k_s(m, fce0, &ks))
+        return -1;
+    if (P(a_mc2) > 0.0 && check_viscosity(m, P(a_mc1) * P(f_max), 0.0))
+        return -1;
+    return check_viscosity(m, P(a_mc1) * fce0, 0.0);
+}
+
+/* Net force on the damper at rest (Ca = 0) as a function of x_ce. */
+static double rest_net(Model *m, double x_ce, double fce0, double ks)
+{
+    double f = tension(m, x_ce, ks);
+    return fce0 - k_p(m, x_ce - f / ks) * x_ce - f;
+}
+
+int model_start(Model *m, double t)
+{
+    double fce0 = f_ce(m, 0.0), ks;
+    if (k_s(m, fce0, &ks))
+        return -1;
+    double x_ce = (fce0 * (1.0 + P(k_l) / ks) - P(f_load)) / P(k_l);
+    if (P(k_p0) > 0.0) {   /* bisection on a bracket wide enough for any k_p in [0, k_p0] */
+        double span = fabs(x_ce) + fabs(fce0 - P(f_load)) / P(k_l) + 1e-12;
+        double lo = -10.0 * span, hi = 10.0 * span;
+        double s_lo = rest_net(m, lo, fce0, ks);
+        for (int k = 0; k < 2000 && hi - lo > 4e-16 * fmax(fabs(lo), fabs(hi)); k++) {
+            double mid = 0.5 * (lo + hi), s = rest_net(m, mid, fce0, ks);
+            if (s == 0.0) { lo = hi = mid; break; }
+            if ((s < 0.0) == (s_lo < 0.0)) { lo = mid; s_lo = s; } else hi = mid;
+        }
+        x_ce = 0.5 * (lo + hi);
+    }
+    m->time = t;
+    m->h = 0.0;
+    P(q) = P(q_d) = P(Ca) = 0.0;
+    P(x_ce) = x_ce;
+    stim_start(&m->stim, m->r, t);
+    return 0;
+}
+
+int model_derivatives(Model *m)
+{
+    double tau = P(R_in) * P(C);
+    P(der_q) = (m->stim.v * P(C) - P(q)) / tau;
+    P(der_q_d) = (m->stim.v_d * P(C) - P(q_d)) / tau;
+    return model_rates(m, P(q_d), P(Ca), P(x_ce), &P(der_Ca), &P(der_x_ce));
+}
+
+int model_outputs(Model *m)
+{
+    double fce = f_ce(m, P(Ca)), ks;
+    if (k_s(m, fce, &ks))
+        return -1;
+    double v = m->stim.v;
+    P(f_ce) = fce;
+    P(f) = tension(m, P(x_ce), ks);
+    P(x) = P(x_ce) - P(f) / ks;
+    P(v) = v;
+    P(i) = (v - P(q) / P(C)) / P(R_in) + v / P(R_ex);
+    P(q_c) = fabs(P(q));
+    return 0;
+}
+
+void model_event_indicators(const Model *m, double z[2])
+{
+    z[0] = fabs(P(q_d)) - P(q_th);
+    z[1] = P(k_p0) > 0.0 ? model_x(m, P(Ca), P(x_ce)) : 1.0;
+}

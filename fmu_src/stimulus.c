@@ -1,0 +1,155 @@
+/* Pulse generator and delay history (see stimulus.h). */
+#include <math.h>
+
+#include "stimulus.h"
+#include "variables.h"
+
+/* Events closer than this (relative) to the current time count as due: a host
+ * may land one rounding step before a time event it was told about. */
+#define TIME_EPS 1e-13
+#define V_EXT_RESOLUTION 1e-12
+
+static int due(double t_event, double t)
+{
+    return t_event <= t + TIME_EPS * fmax(1.0, fabs(t));
+}
+
+static int push(Stimulus *s, const double *r, double t, double v, int mergeable)
+{
+    const double t_0 = r[VR_t_0];
+    while (s->count > 0 && s->ring[(s->first + s->count - 1) % HISTORY_CAPACITY].t > t)
+        s->count--;    /* the host went back in time (a rejected solver step): forget the future */
+    if (s->count > 0) {
+        VoltageChange *last = &s->ring[(s->first + s->count - 1) % HISTORY_CAPACITY];
+        int crowded = s->count >= HISTORY_CAPACITY / 2
+                      && t - last->t < t_0 / (HISTORY_CAPACITY / 2);
+        if (last->t == t || (mergeable && crowded)) {
+            last->v = v;               /* same instant, or merged into the previous change */
+            s->merged += last->t != t;
+            return 0;
+        }
+    }
+    if (s->count == HISTORY_CAPACITY)
+        return -1;
+    s->ring[(s->first + s->count) % HISTORY_CAPACITY] = (VoltageChange){t, v};
+    s->count++;
+    return 0;
+}
+
+static double pulse_level(const Stimulus *s)
+{
+    return s->pulse_end > -INFINITY ? s->pulse_amp : 0.0;
+}
+
+/* Electrode voltage changed (or may have): record it for the delayed side. */
+static int update_voltage(Stimulus *s, const double *r, double t, int mergeable)
+{
+    double v = pulse_level(s) + s->v_ext;
+    if (v == s->v)
+        return 0;
+    s->v = v;
+    return push(s, r, t, v, mergeable);
+}
+
+static void fire_onset(Stimulus *s, const double *r)
+{
+    double t = s->next_onset, f = r[VR_frequency];
+    if (f <= 0.0 || !(t < r[VR_train_start] + r[VR_train_duration])) {
+        s->next_onset = INFINITY;   /* idle until frequency > 0 or the train moves */
+        return;
+    }
+    s->pulse_amp = r[VR_amplitude];
+    s->pulse_end = t + r[VR_pulse_width];
+    if (f != s->anchor_f) {         /* frequency is read at each onset */
+        s->anchor_t = t;
+        s->anchor_f = f;
+        s->n = 0.0;
+    }
+    s->n += 1.0;
+    s->next_onset = s->anchor_t + s->n / s->anchor_f;
+}
+
+static void delayed_changes(Stimulus *s, const double *r, double t)
+{
+    while (s->count > 0 && due(s->ring[s->first].t + r[VR_t_0], t)) {
+        s->v_d = s->ring[s->first].v;
+        s->first = (s->first + 1) % HISTORY_CAPACITY;
+        s->count--;
+    }
+}
+
+void stim_start(Stimulus *s, const double *r, double t)
+{
+    s->first = s->count = 0;
+    s->merged = 0;
+    s->v = s->v_d = 0.0;             /* at rest before the start */
+    s->pulse_amp = 0.0;
+    s->pulse_end = -INFINITY;
+    s->v_ext = r[VR_v_ext];
+    s->anchor_f = r[VR_frequency];
+    s->anchor_t = r[VR_train_start];
+    s->n = 0.0;
+    s->next_onset = INFINITY;
+    if (s->anchor_f > 0.0) {
+        if (t > s->anchor_t)         /* started inside the train: first onset at or after t */
+            s->n = ceil((t - s->anchor_t) * s->anchor_f - TIME_EPS);
+        s->next_onset = s->anchor_t + s->n / s->anchor_f;
+    }
+}
+
+int stim_events(Stimulus *s, const double *r, double t)
+{
+    int status = 0;
+    for (;;) {
+        if (s->pulse_end > -INFINITY && due(s->pulse_end, t) && !(s->next_onset < s->pulse_end)) {
+            s->pulse_end = -INFINITY;
+            status |= update_voltage(s, r, t, 0);
+        } else if (due(s->next_onset, t)) {
+            fire_onset(s, r);
+            status |= update_voltage(s, r, t, 0);
+        } else {
+            break;
+        }
+    }
+    status |= update_voltage(s, r, t, 1);   /* v_ext set before the event */
+    delayed_changes(s, r, t);
+    return status;
+}
+
+double stim_next_event(const Stimulus *s, const double *r, double t)
+{
+    double next = fmin(s->next_onset, s->pulse_end > t ? s->pulse_end : INFINITY);
+    if (s->count > 0)
+        next = fmin(next, s->ring[s->first].t + r[VR_t_0]);
+    return next;
+}
+
+int stim_set_v_ext(Stimulus *s, const double *r, double value, double t)
+{
+    /* a host interpolating a constant input wobbles by rounding errors; such a
+     * change would only add a delayed event, so changes below 1e-12 relative are ignored */
+    if (fabs(value - s->v_ext) <= V_EXT_RESOLUTION * fmax(1.0, fabs(value)))
+        return 0;
+    s->v_ext = value;
+    int status = update_voltage(s, r, t, 1);
+    delayed_changes(s, r, t);   /* t_0 = 0: the delayed side follows at once */
+    return status;
+}
+
+void stim_reschedule(Stimulus *s, const double *r, double t)
+{
+    double f = r[VR_frequency], start = r[VR_train_start];
+    if (f <= 0.0)
+        return;                      /* read at the next onset */
+    if (start > t) {                 /* the train has not begun: it starts at train_start */
+        s->anchor_t = start;
+        s->anchor_f = f;
+        s->n = 0.0;
+        s->next_onset = start;
+    } else if (s->next_onset == INFINITY && t < start + r[VR_train_duration]) {
+        s->anchor_t = t;             /* was idle: resume now */
+        s->anchor_f = f;
+        s->n = 0.0;
+        s->next_onset = t;
+    }
+}
