@@ -13,3 +13,15 @@ def ref_traces(protos):
     """Converged reference traces of every protocol, computed once per run."""
     return {n: reference.simulate(pr.settings, pr.stop_time, v_ext_steps=pr.v_ext)
             for n, pr in protos.items()}
+
+
+@pytest.fixture(scope="session")
+def fmu_path():
+    from muscle_fmu.build import build
+    return build()
+
+
+@pytest.fixture(scope="session")
+def unzipped(fmu_path, tmp_path_factory):
+    import fmpy
+    return fmpy.extract(str(fmu_path), unzipdir=str(tmp_path_factory.mktemp("fmu")))

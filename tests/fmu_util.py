@@ -1,0 +1,61 @@
+"""Low-level access to the FMU through fmpy, with the FMU's log captured."""
+from __future__ import annotations
+
+from ctypes import byref
+
+from fmpy import read_model_description
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+from fmpy.logging import addLoggerProxy
+
+from muscle_fmu.variables import VALUE_REFERENCE as VR
+
+
+class Log:
+    def __init__(self):
+        self.records = []
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self.callbacks))    # fmpy formats the printf-style message
+
+    def _log(self, env, name, status, category, message):
+        self.records.append((status, category.decode(), message.decode()))
+
+    def text(self) -> str:
+        return "\n".join(m for _, _, m in self.records)
+
+    def clear(self):
+        self.records.clear()
+
+
+def open_fmu(unzipped, kind="CS", name="m", log: Log | None = None, guid=None, logging_on=False):
+    """An instantiated FMU2Slave (kind CS) or FMU2Model (kind ME); keeps its Log at .log."""
+    md = read_model_description(unzipped)
+    cls = FMU2Slave if kind == "CS" else FMU2Model
+    fmu = cls(guid=guid or md.guid, unzipDirectory=unzipped, modelIdentifier="muscle", instanceName=name)
+    fmu.log = log or Log()
+    fmu.instantiate(callbacks=fmu.log.callbacks, loggingOn=logging_on)
+    return fmu
+
+
+def start(fmu, settings=None, t0=0.0):
+    fmu.setupExperiment(startTime=t0)
+    fmu.enterInitializationMode()
+    for name, value in (settings or {}).items():
+        fmu.setReal([VR[name]], [value])
+    fmu.exitInitializationMode()
+
+
+def get(fmu, *names):
+    return fmu.getReal([VR[n] for n in names])
+
+
+def run_cs(fmu, t_stop, h, names=("f",), t0=0.0):
+    """Fixed communication steps t0 + k h; returns rows of `names` after each step."""
+    rows, n = [], int(round((t_stop - t0) / h))
+    for k in range(n):
+        fmu.doStep(t0 + k * h, (t0 + (k + 1) * h) - (t0 + k * h))
+        rows.append(get(fmu, *names))
+    return rows

@@ -1,0 +1,122 @@
+"""build/muscle.fmu: contents, model description, exports, GUID, rebuild from sources."""
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from muscle_fmu import build, codegen, model_description
+from muscle_fmu.fmu_run import simulate_fmu
+from muscle_fmu.variables import STATE_NAMES, VARIABLES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_archive_layout(fmu_path):
+    names = set(zipfile.ZipFile(fmu_path).namelist())
+    assert {"modelDescription.xml", "binaries/linux64/muscle.so", "documentation/index.html"} <= names
+    c_files = {f"sources/{p.name}" for p in (ROOT / "fmu_src").glob("*.[ch]")}
+    assert c_files | {"sources/guid.h"} <= names
+
+
+def test_fmpy_validate_finds_no_problem(fmu_path):
+    assert validate_fmu(str(fmu_path)) == []
+
+
+def test_model_description_matches_the_table(fmu_path):
+    md = read_model_description(str(fmu_path))
+    assert md.fmiVersion == "2.0"
+    assert md.modelExchange.modelIdentifier == md.coSimulation.modelIdentifier == "muscle"
+    cs = md.coSimulation
+    assert cs.canHandleVariableCommunicationStepSize and cs.canGetAndSetFMUstate
+    assert cs.canSerializeFMUstate and not cs.needsExecutionTool
+    assert md.numberOfEventIndicators == 2
+    assert (md.defaultExperiment.startTime, md.defaultExperiment.stopTime) == ("0", "0.6")
+    by_name = {v.name: v for v in md.modelVariables}
+    assert [v.name for v in md.modelVariables] == [v.name for v in VARIABLES]
+    for var in VARIABLES:
+        v = by_name[var.name]
+        assert v.description == var.description and v.unit == var.unit
+        if var.start is not None:
+            assert float(v.start) == var.start
+    nominal = {n: float(by_name[n].nominal) for n in STATE_NAMES}
+    assert nominal == {"q": 1e-6, "q_d": 1e-6, "Ca": 0.1, "x_ce": 1e-3}
+    units = {u.name: u for u in md.unitDefinitions}
+    assert {v.unit for v in VARIABLES} <= set(units)
+    ohm = units["Ohm"].baseUnit
+    assert (ohm.kg, ohm.m, ohm.s, ohm.A) == (1, 2, -3, -2)
+    assert units["mol/L"].baseUnit.factor == 1000.0
+    assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "f_ce"]
+    assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATE_NAMES]
+    assert {u.variable.name for u in md.initialUnknowns} >= {"f", "x", "q", "x_ce", "der(Ca)"}
+    fixed = {v.name for v in md.modelVariables if v.variability == "tunable"}
+    assert fixed == {"k_l", "pulse_width", "train_start", "train_duration"}
+
+
+def test_only_fmi2_symbols_are_exported(fmu_path, tmp_path):
+    lib = tmp_path / "muscle.so"
+    lib.write_bytes(zipfile.ZipFile(fmu_path).read("binaries/linux64/muscle.so"))
+    out = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True).stdout
+    symbols = [line.split()[-1] for line in out.splitlines() if line.split()[1] in "TDBR"]
+    header = (build.fmi_headers() / "fmi2Functions.h").read_text()
+    declared = {w.split()[-1].rstrip(";") for w in header.splitlines() if w.strip().startswith("FMI2_Export")}
+    assert set(symbols) == declared and len(declared) == 44
+
+
+def test_generated_c_files_are_fresh():
+    for name, text in codegen.generated().items():
+        assert (ROOT / "fmu_src" / name).read_text() == text, f"run muscle-fmu build to refresh {name}"
+
+
+def test_guid_changes_with_any_source(tmp_path):
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "fmu_src", src)
+    before = build.guid_for(build.sources(src))
+    model_c = src / "model.c"
+    model_c.write_text(model_c.read_text() + "\n/* changed */\n")
+    assert build.guid_for(build.sources(src)) != before
+    assert build.guid_for(build.sources(ROOT / "fmu_src")) == before
+
+
+def test_second_build_does_not_recompile(fmu_path):
+    lib = ROOT / "build" / "gen" / "muscle.so"
+    stamp = lib.stat().st_mtime_ns
+    build.build()
+    assert lib.stat().st_mtime_ns == stamp
+
+
+def test_fmpy_compile_rebuilds_a_working_binary_from_sources(fmu_path, tmp_path):
+    from fmpy.build import build_platform_binary
+    unzipped = Path(fmpy.extract(str(fmu_path), unzipdir=str(tmp_path / "u")))
+    shutil.rmtree(unzipped / "binaries")
+    env_path = os.environ["PATH"]
+    os.environ["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env_path  # pip's cmake
+    try:
+        (tmp_path / "b").mkdir()
+        build_platform_binary(unzipped, build_dir=tmp_path / "b")
+    finally:
+        os.environ["PATH"] = env_path
+    assert (unzipped / "binaries" / "linux64" / "muscle.so").exists()
+    rebuilt = simulate_fmu(unzipped, {}, 0.6, "CoSimulation", 1e-3)
+    original = simulate_fmu(fmu_path, {}, 0.6, "CoSimulation", 1e-3)
+    assert rebuilt["f"].max() == pytest.approx(0.70, abs=0.01)
+    assert np.abs(rebuilt["f"] - original["f"]).max() < 1e-9
+
+
+def test_documentation_holds_equations_and_table(fmu_path):
+    page = zipfile.ZipFile(fmu_path).read("documentation/index.html").decode()
+    assert "dCa/dt = a_c1 (q&#x27; - q_th) zeta_q - k_rec Ca" in page or "dCa/dt = a_c1 (q' - q_th)" in page
+    for var in VARIABLES:
+        assert f"<td>{var.name}</td>" in page
+
+
+def test_model_description_source_list_is_complete():
+    md = model_description.text("{x}", ["a.c"])
+    assert md.count('<File name="a.c"/>') == 2

@@ -1,0 +1,117 @@
+"""The FMU's stimulus, delay, rest and load semantics, checked against closed forms."""
+import math
+from ctypes import c_double
+
+import numpy as np
+import pytest
+
+from fmu_util import get, open_fmu, run_cs, start
+from muscle_fmu import reference, validate
+from muscle_fmu.variables import VALUE_REFERENCE as VR
+
+TAU = 692.0 * 1.23e-7
+
+
+def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
+    rows = validate.validate(fmu_path, report=tmp_path)
+    assert len(rows) == 9 * 5
+    bad = [r.line() for r in rows if not r.ok]
+    assert not bad, "\n".join(bad)
+    cs = [r for r in rows if r.mode == "CS"]
+    assert max(r.df for r in cs) < 1e-7      # CS is exact up to the integrator's tolerance
+    assert len(list(tmp_path.glob("*.png"))) == 9
+
+
+@pytest.mark.parametrize("setting", [{"frequency": 0.0}, {"frequency": -5.0}, {"amplitude": 0.0}])
+def test_no_pulses(unzipped, setting):
+    fmu = open_fmu(unzipped)
+    start(fmu, setting)
+    rows = np.array(run_cs(fmu, 0.2, 1e-3, ("v", "q_c", "f")))
+    assert np.all(rows[:, 0] == 0.0) and np.all(rows[:, 1] == 0.0)
+    assert np.ptp(rows[:, 2]) == 0.0
+
+
+def test_amplitude_and_frequency_are_read_at_onset(unzipped):
+    fmu = open_fmu(unzipped)
+    start(fmu, {"train_duration": 0.1})
+    h = 1e-5
+    fmu.doStep(0.0, h)
+    fmu.setReal([VR["amplitude"], VR["frequency"]], [3.0, 100.0])   # during the first pulse
+    t, seen = h, []
+    while t < 0.06:
+        fmu.doStep(t, h)
+        t += h
+        seen.append((t, get(fmu, "v")[0]))
+    assert all(v == 6.6 for s, v in seen if s < 4e-4 - 1e-9)        # first pulse keeps 6.6 V
+    on = [s for (s, v), (_, prev) in zip(seen[1:], seen) if v > 0 and prev == 0]
+    assert on[0] == pytest.approx(1 / 35, abs=h)                     # next onset: old period
+    assert on[1] == pytest.approx(1 / 35 + 0.01, abs=h)              # then the new one
+    assert max(v for s, v in seen if s > 0.02) == 3.0
+
+
+def test_pulses_resume_when_frequency_becomes_positive(unzipped):
+    fmu = open_fmu(unzipped)
+    start(fmu, {"frequency": 0.0})
+    run_cs(fmu, 0.05, 1e-3)
+    fmu.setReal([VR["frequency"]], [20.0])
+    fmu.doStep(0.05, 1e-4)
+    assert get(fmu, "v") == [6.6]
+
+
+def test_v_ext_reaches_the_delayed_charge_after_t_0(unzipped):
+    fmu = open_fmu(unzipped)
+    start(fmu, {"amplitude": 0.0})
+    h, t = 1e-4, 0.0
+    run_cs(fmu, 0.1, h)
+    fmu.setReal([VR["v_ext"]], [-3.6])
+    delayed = {}
+    for k in range(1000, 1400):
+        fmu.doStep(k * h, h)
+        delayed[k + 1] = get(fmu, "q_d", "q")
+    t_0 = 0.0215
+    for k, (q_d, q) in delayed.items():
+        t = k * h - 0.1
+        assert q == pytest.approx(-1.23e-7 * 3.6 * (1 - math.exp(-t / TAU)), rel=1e-12, abs=1e-22)
+        s = t - t_0
+        expect = 0.0 if s <= 0 else -1.23e-7 * 3.6 * (1 - math.exp(-s / TAU))
+        assert q_d == pytest.approx(expect, rel=1e-9, abs=1e-18)   # 1e-18 C: 2e-16 s of timing
+
+
+def test_starts_at_rest(unzipped):
+    fmu = open_fmu(unzipped, kind="ME")
+    start(fmu, {"train_start": 0.1})
+    der, z = (c_double * 4)(), (c_double * 2)()
+    fmu.getDerivatives(der, 4)
+    assert der[0] == der[1] == der[2] == 0.0 and abs(der[3]) < 1e-15
+    fmu.getEventIndicators(z, 2)
+    assert z[0] == -4.12e-7          # |q_d| - q_th: a residual, not a sign
+    f0 = get(fmu, "f")[0]
+    assert f0 == pytest.approx(0.704 * (1 - math.exp(13.6 * 0.0303)) / (1 + math.exp(100 * 0.0303)), rel=1e-12)
+
+
+def test_host_spring_through_f_load_equals_a_stiffer_load(unzipped):
+    """Closing the loop f_load = k_h x from the host equals k_l + k_h inside the model."""
+    k_h, h = 400.0, 1e-5
+    fmu = open_fmu(unzipped)
+    f_rest = reference.simulate({"k_l": 100.0 + k_h}, 0.001)["f"][0]
+    start(fmu, {"f_load": k_h * f_rest / (100.0 + k_h)})     # the closed loop at rest
+    f = []
+    for k in range(int(0.4 / h)):
+        x = get(fmu, "x")[0]
+        fmu.setReal([VR["f_load"]], [k_h * x])
+        fmu.doStep(k * h, h)
+        f.append(get(fmu, "f")[0])
+    ref = reference.simulate({"k_l": 100.0 + k_h}, 0.4, dt_out=h)
+    # f_load only enters at communication points: first-order coupling error in h
+    err = np.abs(np.array(f) - ref["f"][1:]).max()
+    assert err < 1.5e-3          # measured 5.9e-4 at h = 1e-5
+    assert max(f) == pytest.approx(ref["f"].max(), abs=1e-4)
+
+
+def test_tunable_load_can_change_between_steps(unzipped):
+    fmu = open_fmu(unzipped)
+    start(fmu)
+    run_cs(fmu, 0.2, 1e-3)
+    fmu.setReal([VR["k_l"]], [1000.0])
+    run_cs(fmu, 0.25, 1e-3, t0=0.2)
+    assert get(fmu, "k_l") == [1000.0]
