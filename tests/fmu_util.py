@@ -52,10 +52,16 @@ def get(fmu, *names):
     return fmu.getReal([VR[n] for n in names])
 
 
+def steps(t_stop, h, t0=0.0):
+    """(communication point, step size) of fixed steps t0 + k h up to t_stop."""
+    n = int(round((t_stop - t0) / h))
+    return [(t0 + k * h, (t0 + (k + 1) * h) - (t0 + k * h)) for k in range(n)]
+
+
 def run_cs(fmu, t_stop, h, names=("f",), t0=0.0):
-    """Fixed communication steps t0 + k h; returns rows of `names` after each step."""
-    rows, n = [], int(round((t_stop - t0) / h))
-    for k in range(n):
-        fmu.doStep(t0 + k * h, (t0 + (k + 1) * h) - (t0 + k * h))
+    """Fixed communication steps; returns rows of `names` after each step."""
+    rows = []
+    for t, dt in steps(t_stop, h, t0):
+        fmu.doStep(t, dt)
         rows.append(get(fmu, *names))
     return rows
