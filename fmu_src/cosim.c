@@ -81,14 +81,15 @@ static int stretch_crossing(Model *m, const Piece *pc, double t, const double y[
     return dopri_step(m, pc, t, y, hi, k, y_new, err);
 }
 
-/* Integrate Ca and x_ce across one smooth piece [m->time, t_b]. */
-static int integrate_piece(Model *m, const Piece *pc, double t_b)
+/* Integrate Ca and x_ce across one smooth piece [m->time, t_b], or part of it
+ * when *budget runs out (then the piece is shortened: *t_reached < t_b). */
+static int integrate_piece(Model *m, const Piece *pc, double t_b, long *budget, double *t_reached)
 {
     double t = m->time, y[2] = {P(Ca), P(x_ce)}, k[7][2], y_new[2], err;
     double h = m->h > 0.0 ? m->h : 1e-5;
     if (rhs(m, pc, t, y, k[0]))
         return -1;
-    while (t < t_b) {
+    while (t < t_b && (*budget)-- > 0) {
         int last = h >= t_b - t;
         double step = last ? t_b - t : h;
         if (dopri_step(m, pc, t, y, step, k, y_new, &err)
@@ -115,6 +116,7 @@ static int integrate_piece(Model *m, const Piece *pc, double t_b)
     m->h = h;
     P(Ca) = y[0];
     P(x_ce) = y[1];
+    *t_reached = t;
     return 0;
 }
 
@@ -128,6 +130,7 @@ static int history_full(Model *m)
 
 int cosim_step(Model *m, double t_end)
 {
+    long budget = COSIM_MAX_STEPS;
     for (;;) {
         if (stim_events(&m->stim, m->r, m->time))
             return history_full(m);
@@ -138,10 +141,13 @@ int cosim_step(Model *m, double t_end)
         if (t_c < INFINITY)
             t_b = m->time + t_c;
         Piece pc = {m->time, P(q_d), m->stim.v_d};
-        if (integrate_piece(m, &pc, t_b))
+        double t_r;
+        if (integrate_piece(m, &pc, t_b, &budget, &t_r))
             return -1;
-        P(q) = model_charge_after(m, P(q), m->stim.v, t_b - m->time);
-        P(q_d) = model_charge_after(m, P(q_d), m->stim.v_d, t_b - m->time);
-        m->time = t_b;
+        P(q) = model_charge_after(m, P(q), m->stim.v, t_r - m->time);
+        P(q_d) = model_charge_after(m, P(q_d), m->stim.v_d, t_r - m->time);
+        m->time = t_r;
+        if (t_r < t_b)
+            return COSIM_BUDGET;
     }
 }

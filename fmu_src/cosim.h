@@ -11,7 +11,13 @@
 #define COSIM_ATOL_CA 1e-10
 #define COSIM_ATOL_X 1e-12
 
-/* Advance m from m->time to t_end (> m->time); 0, or -1 with m->message. */
+/* At most this many Runge-Kutta steps per call, so that no step size can hang
+ * the host; beyond it cosim_step stops at a consistent time and returns COSIM_BUDGET. */
+#define COSIM_MAX_STEPS 500000
+#define COSIM_BUDGET 1
+
+/* Advance m from m->time to t_end (> m->time): 0, COSIM_BUDGET (m->time is where it
+ * stopped), or -1 with m->message. */
 MUSCLE_INTERNAL int cosim_step(Model *m, double t_end);
 
 #endif

@@ -22,9 +22,11 @@ enum {
     S_STEP_COMPLETE = 1 << 4, /* CS */
     S_TERMINATED = 1 << 5,
     S_ERROR = 1 << 6,
+    S_STEP_FAILED = 1 << 7,  /* CS: fmi2DoStep returned fmi2Discard */
 };
-#define S_ANY (S_INSTANTIATED | S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_TERMINATED | S_ERROR)
-#define S_RUNNING (S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_TERMINATED | S_ERROR)
+#define S_ANY (S_INSTANTIATED | S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_STEP_FAILED \
+               | S_TERMINATED | S_ERROR)
+#define S_RUNNING (S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
 
 /* Logging categories, as declared in modelDescription.xml. */
 static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
@@ -59,7 +61,7 @@ static void vlog(Instance *inst, fmi2Status status, unsigned category, const cha
 {
     if (!inst->cb.logger)
         return;
-    int always = status >= fmi2Error;   /* errors are always reported */
+    int always = status >= fmi2Discard;   /* discards and errors are always reported */
     if (!always && !(inst->log_mask & (category | LOG_ALL)))
         return;
     char msg[MODEL_MESSAGE_SIZE + 128];
@@ -88,6 +90,14 @@ static fmi2Status error(Instance *inst, const char *fmt, ...)
     return fmi2Error;
 }
 
+static void vlog_discard(Instance *inst, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(inst, fmi2Discard, LOG_WARNING, fmt, ap);
+    va_end(ap);
+}
+
 /* A refused call that leaves the instance as it was (bad argument, not a model failure). */
 static fmi2Status refuse(Instance *inst, const char *fmt, ...)
 {
@@ -107,6 +117,7 @@ static const char *state_name(int state)
     case S_CONTINUOUS: return "Continuous-Time Mode";
     case S_STEP_COMPLETE: return "Step Complete";
     case S_TERMINATED: return "Terminated";
+    case S_STEP_FAILED: return "Step Failed";
     default: return "Error";
     }
 }
@@ -231,7 +242,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    ENTER("fmi2Terminate", S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE);
+    ENTER("fmi2Terminate", S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_STEP_FAILED);
     inst->state = S_TERMINATED;
     return fmi2OK;
 }
@@ -607,7 +618,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
     static const fmi2ValueReference DERS[NUM_STATES] = DERIVATIVE_VRS;
     if (nx != NUM_STATES || !dx)
         return refuse(inst, "fmi2GetDerivatives: nx = %u; expected %d", (unsigned)nx, NUM_STATES);
-    if (model_derivatives(&inst->m))
+    if (inst->state != S_ERROR && model_derivatives(&inst->m))   /* Error: the last values */
         return error(inst, "fmi2GetDerivatives at t = %.17g s: %s", inst->m.time, inst->m.message);
     for (size_t k = 0; k < nx; k++)
         dx[k] = inst->m.r[DERS[k]];
@@ -638,7 +649,15 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_se
     double t_end = t + h;
     if (!isfinite(t_end) || !(t_end > m->time))
         return refuse(inst, "fmi2DoStep: step of %g s from %.17g s does not advance time", h, t);
-    if (cosim_step(m, t_end))
+    int done = cosim_step(m, t_end);
+    if (done == COSIM_BUDGET) {
+        inst->state = S_STEP_FAILED;
+        vlog_discard(inst, "fmi2DoStep: stopped at t = %.17g s after %d internal steps; the step to %.17g s "
+                     "is too long (fmi2GetRealStatus(fmi2LastSuccessfulTime) gives the time reached)",
+                     m->time, COSIM_MAX_STEPS, t_end);
+        return fmi2Discard;
+    }
+    if (done)
         return error(inst, "fmi2DoStep from t = %.17g s: %s", t, m->message);
     m->time = t_end;
     return fmi2OK;
