@@ -1,0 +1,108 @@
+"""Property-based fuzzing of the FMI interface (hypothesis), in a child process.
+
+Random call sequences with random values go to tests/fuzz_child.py, which
+checks every status against the FMI 2.0 state machine (see its docstring).
+CI: a fixed seed and >= 10,000 calls. By hand, more:
+    MUSCLE_FMU_FUZZ_EXAMPLES=20000 .venv/bin/python -m pytest tests/test_fuzz.py -s
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import strategies as st
+
+from muscle_fmu.variables import VARIABLES
+
+CHILD = Path(__file__).resolve().parent / "fuzz_child.py"
+EXAMPLES = int(os.environ.get("MUSCLE_FMU_FUZZ_EXAMPLES", "400"))
+TIMEOUT = 60.0   # seconds per sequence: longer means a hang
+
+NASTY = [float("nan"), float("inf"), -float("inf"), 1e308, -1e308, 0.0, -1.0, 1e-300, -1e-300]
+VRS = st.one_of(st.integers(0, len(VARIABLES) - 1), st.sampled_from([len(VARIABLES), 999, 2**31 - 1]))
+VALUES = st.one_of(st.sampled_from(NASTY), st.floats(-1e3, 1e3), st.floats(allow_nan=True, allow_infinity=True))
+STEPS = st.one_of(st.sampled_from([1e-5, 1e-3, 0.05, 1.0, 1e308, 0.0, -1e-3, float("nan"), float("inf")]),
+                  st.floats(1e-6, 0.5))
+
+
+def call(name, *args):
+    return st.tuples(st.just(name), st.tuples(*args).map(list))
+
+
+COMMON = [
+    call("setupExperiment", VALUES), call("enterInit"), call("exitInit"), call("terminate"),
+    call("reset"), call("setReal", VRS, VALUES), call("getReal", VRS), call("getInteger", VRS),
+    call("setBoolean", VRS, st.integers(0, 1)),
+    call("setDebugLogging", st.sampled_from(["logEvents", "logAll", "logNonsense", ""])),
+    call("getState"), call("setState", st.integers(0, 9)), call("freeState", st.integers(0, 9)),
+    call("serialize", st.integers(0, 9)),
+]
+CS_CALLS = COMMON + [call("doStep", st.booleans(), VALUES, STEPS)] * 4
+ME_CALLS = COMMON + [
+    call("newDiscreteStates"), call("enterEventMode"), call("enterCT"), call("completedStep"),
+    call("setTime", VALUES), call("setStates", st.lists(VALUES, min_size=4, max_size=4)),
+    call("getDerivatives"), call("getEventIndicators"),
+]
+START = [["setupExperiment", [0.0]], ["enterInit", []]]   # most sequences get past initialisation
+
+
+def sequences(calls):
+    body = st.lists(st.one_of(calls), min_size=20, max_size=80)
+    return st.tuples(st.booleans(), body).map(lambda p: (START + [["exitInit", []]] if p[0] else []) + p[1])
+
+
+class Child:
+    def __init__(self, unzipped):
+        self.unzipped, self.proc, self.calls = unzipped, None, 0
+
+    def run(self, kind, calls):
+        if self.proc is None or self.proc.poll() is not None:
+            self.proc = subprocess.Popen([sys.executable, str(CHILD), self.unzipped], stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, text=True)
+        self.proc.stdin.write(json.dumps({"kind": kind, "calls": calls}) + "\n")
+        self.proc.stdin.flush()
+        line = _readline(self.proc, TIMEOUT)
+        if line is None:
+            code = self.proc.poll()
+            self.proc.kill()
+            self.proc = None
+            raise AssertionError(f"child {'hung' if code is None else f'died ({code})'} on {kind} {calls}")
+        answer = json.loads(line)
+        self.calls += answer["calls"]
+        assert not answer["problems"], answer["problems"]
+
+    def close(self):
+        if self.proc:
+            self.proc.stdin.close()
+            self.proc.wait(10)
+
+
+def _readline(proc, timeout):
+    import selectors
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    if not sel.select(timeout):
+        return None
+    return proc.stdout.readline() or None
+
+
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_fuzz_fmi_calls(unzipped, kind):
+    child = Child(unzipped)
+
+    @seed(20261212)
+    @settings(max_examples=EXAMPLES, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(sequences(CS_CALLS if kind == "CS" else ME_CALLS))
+    def one(calls):
+        child.run(kind, calls)
+
+    try:
+        one()
+    finally:
+        child.close()
+    print(f"{kind}: {child.calls} FMI calls")
+    assert child.calls >= 5_000      # two kinds: >= 10,000 calls per run
