@@ -31,6 +31,12 @@ static const double E[7] = {71.0 / 57600, 0.0, -71.0 / 16695, 71.0 / 1920,
                             -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
 
 /* One step of size h from (t, y) with k[0] = f(t, y): y_new, k[6] = f(t+h, y_new), error norm. */
+static double atol_x(const Model *m)
+{
+    double k_eff = P(k_l) * P(k_s0) / (P(k_l) + P(k_s0)) + P(k_p0);
+    return COSIM_ATOL_F / k_eff;
+}
+
 static int dopri_step(Model *m, const Piece *pc, double t, const double y[2], double h,
                       double k[7][2], double y_new[2], double *err)
 {
@@ -48,7 +54,7 @@ static int dopri_step(Model *m, const Piece *pc, double t, const double y[2], do
             return -1;
         if (s == 6) { y_new[0] = yt[0]; y_new[1] = yt[1]; }
     }
-    double atol[2] = {COSIM_ATOL_CA, COSIM_ATOL_X}, sum = 0.0;
+    double atol[2] = {COSIM_ATOL_CA, atol_x(m)}, sum = 0.0;
     for (int i = 0; i < 2; i++) {
         double e = 0.0;
         for (int j = 0; j < 7; j++)

@@ -6,10 +6,11 @@
 
 #include "model.h"
 
-/* Relative tolerance and absolute tolerances (Ca in mol/L, x_ce in m). */
+/* Relative tolerance and absolute tolerances: Ca in mol/L; x_ce through the force
+ * it makes, COSIM_ATOL_F / (effective stiffness), so stiff loads stay accurate in f. */
 #define COSIM_RTOL 1e-9
 #define COSIM_ATOL_CA 1e-10
-#define COSIM_ATOL_X 1e-12
+#define COSIM_ATOL_F 1e-10
 
 /* At most this many Runge-Kutta steps per call, so that no step size can hang
  * the host; beyond it cosim_step stops at a consistent time and returns COSIM_BUDGET. */

@@ -39,19 +39,27 @@ static double release_rate(const Model *m, double q_d)
     return P(a_c1) * dq * sigmoid(P(s_q) * dq);
 }
 
+#define EXP_MAX 700.0   /* exp() arguments are capped here: only unphysical states get that far */
+
 static double f_ce(const Model *m, double ca)
 {
     double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca);
     if (d >= 0.0)
         return P(f_max) * (1.0 - exp(-a * d)) * sigmoid(s * d);
     double u = -d;   /* numerator and denominator scaled by e^{-s u}: no overflow */
-    return P(f_max) * (exp(-s * u) - exp((a - s) * u)) / (exp(-s * u) + 1.0);
+    double e_s = exp(-s * u), e_as = exp(fmin((a - s) * u, EXP_MAX));
+    return P(f_max) * (e_s - e_as) / (e_s + 1.0);
 }
 
 static double df_ce_dca(const Model *m, double ca)
 {
-    double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca), sg = sigmoid(s * d);
-    return P(f_max) * (a * exp(-a * d) * sg + (1.0 - exp(-a * d)) * s * sg * (1.0 - sg));
+    double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca);
+    if (d >= 0.0) {
+        double sg = sigmoid(s * d);
+        return P(f_max) * (a * exp(-a * d) * sg + (1.0 - exp(-a * d)) * s * sg * (1.0 - sg));
+    }
+    double u = -d, e_s = exp(-s * u), e_as = exp(fmin((a - s) * u, EXP_MAX));
+    return P(f_max) * (a * e_as / (1.0 + e_s) + s * (e_s - e_as) / ((1.0 + e_s) * (1.0 + e_s)));
 }
 
 /* --- mechanical stage (eqs. 10-16) */

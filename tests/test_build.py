@@ -120,3 +120,8 @@ def test_documentation_holds_equations_and_table(fmu_path):
 def test_model_description_source_list_is_complete():
     md = model_description.text("{x}", ["a.c"])
     assert md.count('<File name="a.c"/>') == 2
+
+
+def test_logging_categories_are_declared(fmu_path):
+    md = read_model_description(str(fmu_path))
+    assert [c.name for c in md.logCategories] == ["logEvents", "logStatusWarning", "logStatusError", "logAll"]

@@ -59,3 +59,16 @@ def test_non_monotonic_viscosity_is_refused():
     p = resolve({"a_mc2": 10.0})
     with pytest.raises(eq.ModelError, match="c_0"):
         eq.ce_velocity(0.1, 10.0, 0.0, 1.0, p)   # a_mc1*f_ce*e^-2 = 4.7 > c_0
+
+
+@pytest.mark.parametrize("ca", [-100.0, -1.0, -1e-3, 0.0, 0.03, 0.0303, 0.1, 1.0])
+def test_df_ce_dCa_is_the_derivative_of_f_ce(ca):
+    h = 1e-6 * max(1.0, abs(ca))
+    numeric = (eq.f_ce(ca + h, P) - eq.f_ce(ca - h, P)) / (2 * h)
+    assert eq.df_ce_dCa(ca, P) == pytest.approx(numeric, rel=1e-6, abs=1e-9)   # abs: rounding of the difference
+
+
+def test_f_ce_stays_finite_when_a_c2_exceeds_s_Ca():
+    p = {**resolve(), "a_c2": 200.0}    # a set the parameter checks refuse; the formulas must still not overflow
+    for ca in (-1e3, -10.0, 0.0):
+        assert math.isfinite(eq.f_ce(ca, p)) and math.isfinite(eq.df_ce_dCa(ca, p))

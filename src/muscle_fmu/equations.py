@@ -58,6 +58,9 @@ def dCa_dt(q_delayed: float, ca: float, p) -> float:
     return release_rate(q_delayed, p) - k_rec(p) * ca
 
 
+EXP_MAX = 700.0   # exp() arguments are capped here: only unphysical states get that far
+
+
 def f_ce(ca: float, p) -> float:
     """Eq. (8)-(9), written so that no exponential can overflow below Ca_th."""
     d = ca - p["Ca_th"]
@@ -65,14 +68,19 @@ def f_ce(ca: float, p) -> float:
     if d >= 0.0:
         return p["f_max"] * (1.0 - math.exp(-a * d)) * sigmoid(s * d)
     u = -d   # (1 - e^{a u}) / (1 + e^{s u}), numerator and denominator scaled by e^{-s u}
-    return p["f_max"] * (math.exp(-s * u) - math.exp((a - s) * u)) / (math.exp(-s * u) + 1.0)
+    e_s, e_as = math.exp(-s * u), math.exp(min((a - s) * u, EXP_MAX))
+    return p["f_max"] * (e_s - e_as) / (e_s + 1.0)
 
 
 def df_ce_dCa(ca: float, p) -> float:
     d = ca - p["Ca_th"]
     a, s = p["a_c2"], p["s_Ca"]
-    sg = sigmoid(s * d)
-    return p["f_max"] * (a * math.exp(-a * d) * sg + (1.0 - math.exp(-a * d)) * s * sg * (1.0 - sg))
+    if d >= 0.0:
+        sg = sigmoid(s * d)
+        return p["f_max"] * (a * math.exp(-a * d) * sg + (1.0 - math.exp(-a * d)) * s * sg * (1.0 - sg))
+    u = -d   # the same scaling as f_ce
+    e_s, e_as = math.exp(-s * u), math.exp(min((a - s) * u, EXP_MAX))
+    return p["f_max"] * (a * e_as / (1.0 + e_s) + s * (e_s - e_as) / (1.0 + e_s) ** 2)
 
 
 # --- mechanical stage (eqs. 10-16)

@@ -1,0 +1,60 @@
+"""Long runs (marker `slow`: pytest -m slow): flat memory, linear time, rest, plateau."""
+import resource
+import time
+
+import numpy as np
+import pytest
+
+from fmu_util import get, open_fmu, start
+from muscle_fmu.variables import VALUE_REFERENCE as VR
+
+pytestmark = pytest.mark.slow
+
+
+def rss_kib() -> int:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * resource.getpagesize() // 1024
+
+
+def test_one_hour_at_1ms_steps(unzipped):
+    """3.6e6 communication steps of a repeated tetanus (a 0.3 s train every 2 s via train_start)."""
+    fmu = open_fmu(unzipped)
+    start(fmu)
+    h, t, minute = 1e-3, 0.0, 60_000
+    seconds, memory = [], []
+    for m in range(60):
+        t0 = time.perf_counter()
+        for k in range(minute):
+            n = m * minute + k
+            if n % 2000 == 1000:                       # every 2 s, the next train starts in 1 s
+                fmu.setReal([VR["train_start"]], [(n + 1000) * h])
+            fmu.doStep(n * h, h)
+        seconds.append(time.perf_counter() - t0)
+        memory.append(rss_kib())
+        assert np.isfinite(get(fmu, "f")[0])
+    print(f"per simulated minute: {np.median(seconds):.2f} s; RSS {memory[0]} -> {memory[-1]} KiB")
+    assert memory[-1] - memory[0] < 1024                # flat: < 1 MiB growth over the hour
+    assert np.mean(seconds[-10:]) < 1.3 * np.mean(seconds[:10])   # linear in simulated time
+
+
+def test_unstimulated_muscle_stays_exactly_at_rest(unzipped):
+    fmu = open_fmu(unzipped)
+    start(fmu, {"amplitude": 0.0})
+    rest = get(fmu, "f", "x", "Ca", "q_c")
+    for k in range(600_000):                            # 10 minutes at 1 ms
+        fmu.doStep(k * 1e-3, 1e-3)
+    assert get(fmu, "f", "x", "Ca", "q_c") == rest
+
+
+def test_sixty_second_tetanus_has_no_drift(unzipped):
+    fmu = open_fmu(unzipped)
+    start(fmu, {"train_duration": 60.0})
+    plateau = {}
+    for k in range(60_000):
+        fmu.doStep(k * 1e-3, 1e-3)
+        if (k + 1) % 10_000 == 0:
+            plateau[(k + 1) // 1000] = get(fmu, "f")[0]
+    values = np.array(list(plateau.values()))
+    print("plateau at 10..60 s:", plateau)
+    assert np.ptp(values[1:]) < 1e-9                   # the same force at 20, 30, ..., 60 s
+    assert values[-1] == pytest.approx(0.7030, abs=5e-4)
