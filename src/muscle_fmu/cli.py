@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .equations import ModelError
 
@@ -20,12 +21,41 @@ def _settings(pairs: list[str]) -> dict[str, float]:
     return out
 
 
+def _columns(text: str | None) -> dict[str, str]:
+    out = {}
+    for pair in (text or "").split(","):
+        if pair.strip():
+            key, sep, name = pair.partition("=")
+            if not sep:
+                raise ModelError(f"--columns expects KEY=NAME[,KEY=NAME...], got '{pair}'")
+            out[key.strip()] = name.strip()
+    return out
+
+
+def _names(text: str | None) -> list[str]:
+    return [n.strip() for n in (text or "").split(",") if n.strip()]
+
+
+def _bounds(pairs: list[str]) -> dict[str, tuple[float, float]]:
+    out = {}
+    for pair in pairs:
+        name, sep, rng = pair.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        try:
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise ModelError(f"--bounds expects NAME=LOW:HIGH, got '{pair}'") from None
+        if not (sep and sep2):
+            raise ModelError(f"--bounds expects NAME=LOW:HIGH, got '{pair}'")
+    return out
+
+
 def cmd_simulate(args) -> int:
-    from . import paper_scheme, plots, protocols, reference
+    from . import paper_scheme, param_files, plots, protocols, reference
     from .summary import format_summary, summarize
 
     proto = protocols.get(args.protocol)
-    extra = _settings(args.set)
+    extra = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
     p = proto.params(extra)
     settings = {**proto.settings, **extra}
     t_stop = args.stop_time or proto.stop_time
@@ -66,6 +96,37 @@ def cmd_validate(args) -> int:
     return validate_main(args.fmu, args.protocol)
 
 
+def cmd_identify(args) -> int:
+    from . import fit_report, identify, trials
+    from .build import build
+
+    outs = fit_report.check_outputs(args.out or [])
+    loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
+    config = identify.FitConfig(
+        fitted=_names(args.fit) or list(identify.DEFAULT_FITTED), per_trial=_names(args.per_trial),
+        bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt)
+    result = identify.identify(loaded, args.fmu or build(), config)
+    print(fit_report.table(result, loaded))
+    fit_report.write(result, loaded, outs)
+    if args.plot:
+        fit_report.plot(result, loaded, Path(args.plot))
+    for p in outs + ([Path(args.plot)] if args.plot else []):
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_sensitivity(args) -> int:
+    from . import sensitivity
+    from .build import build
+
+    names = args.protocol or list(sensitivity.DEFAULT_PROTOCOLS)
+    ranked = sensitivity.compute(args.fmu or build(), names)
+    print(sensitivity.format_table(ranked, names))
+    sensitivity.plot(ranked, names, Path(args.plot))
+    print(f"wrote {args.plot}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from .demo import main as demo_main
     return demo_main(args.out)
@@ -82,6 +143,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--scheme", choices=["reference", "paper"], default="reference",
                    help="converged reference solver or the paper's fixed-step scheme")
     s.add_argument("--fmu", help="run this FMU (Co-Simulation via fmpy) instead of the Python model")
+    s.add_argument("--params", help="parameter set from `identify`: FIT.json or FIT.ssv")
     s.add_argument("--stop-time", type=float, help="override the protocol's stop time [s]")
     s.add_argument("--out", help="write the trace as CSV")
     s.add_argument("--plot", help="write a PNG of the three stages")
@@ -98,6 +160,27 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--fmu", default=None, help="FMU to check (default: build it)")
     v.add_argument("--protocol", action="append", help="only these protocols")
     v.set_defaults(func=cmd_validate)
+
+    i = sub.add_parser("identify", help="fit the model to measured trials (CSV)")
+    i.add_argument("trials", nargs="+", metavar="TRIAL.csv")
+    i.add_argument("--out", action="append", help="FIT.json and/or FIT.ssv (repeatable)")
+    i.add_argument("--columns", help="column names, e.g. time=time_s,f=force_N,stim=stim")
+    i.add_argument("--fit", help="comma-separated parameters to fit (default f_max,c_0,k_s0,alpha,a_c2,a_mc1,t_0)")
+    i.add_argument("--per-trial", help="parameters fitted separately for each trial, e.g. amplitude")
+    i.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH")
+    i.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="fixed value for every trial (e.g. k_l, amplitude)")
+    i.add_argument("--starts", type=int, default=4, help="number of SLSQP starts")
+    i.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
+    i.add_argument("--plot", help="PNG of measured vs fitted force")
+    i.add_argument("--fmu", help="FMU whose native library runs the model (default: build it)")
+    i.set_defaults(func=cmd_identify)
+
+    n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")
+    n.add_argument("--protocol", action="append", help="protocols (default tetanus, incomplete_tetanus)")
+    n.add_argument("--plot", default="docs/sensitivity.png")
+    n.add_argument("--fmu")
+    n.set_defaults(func=cmd_sensitivity)
 
     d = sub.add_parser("demo", help="build the FMU and run the paper's Fig. 7 protocols through it")
     d.add_argument("--out", default="docs/fig7.png", help="figure to write")

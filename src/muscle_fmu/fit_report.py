@@ -1,0 +1,77 @@
+"""What `muscle-fmu identify` writes: FIT.json, FIT.ssv, a table and the measured-vs-fitted plot."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from .equations import ModelError  # noqa: E402
+from .identify import FitResult  # noqa: E402
+from .param_files import ssv_text, write_atomic  # noqa: E402
+from .trials import Trial  # noqa: E402
+from .variables import BY_NAME  # noqa: E402
+
+
+def as_json(res: FitResult, trials: list[Trial]) -> dict:
+    return {
+        "parameters": res.parameters,
+        "fitted": res.fitted,
+        "standard_error": res.stderr,
+        "at_bound": res.at_bound,
+        "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": off, "settings": {**tr.settings, **own}}
+                   for tr, rmse, r2, off, own in zip(trials, res.rmse, res.r2, res.offsets, res.per_trial)],
+        "model_runs": res.model_runs,
+        "seconds": res.seconds,
+    }
+
+
+def table(res: FitResult, trials: list[Trial]) -> str:
+    lines = [f"{'parameter':24s} {'value':>13s} {'std. error':>11s}  unit"]
+    for label in res.fitted:
+        name = label.split("[")[0]
+        value = res.parameters[name] if "[" not in label else \
+            res.per_trial[[t.name for t in trials].index(label[len(name) + 1:-1])][name]
+        flag = "  (at bound)" if label in res.at_bound else ""
+        lines.append(f"{label:24s} {value:13.6g} {res.stderr[label]:11.3g}  {BY_NAME[name].unit}{flag}")
+    lines.append("")
+    lines += [f"{tr.name:24s} RMSE {rmse:.4g} N  R2 {r2:.4f}  offset {off:.4g} N"
+              for tr, rmse, r2, off in zip(trials, res.rmse, res.r2, res.offsets)]
+    lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s")
+    return "\n".join(lines)
+
+
+def plot(res: FitResult, trials: list[Trial], path: Path) -> None:
+    n = len(trials)
+    fig, axes = plt.subplots(1, n, figsize=(4.5 * n, 3.5), squeeze=False)
+    for ax, tr, t, f, m, r2 in zip(axes[0], trials, res.times, res.measured, res.predicted, res.r2):
+        ax.plot(t, f, color="0.5", lw=2, label="measured")
+        ax.plot(t, m, color="C3", lw=1, label=f"fitted (R2 {r2:.3f})")
+        ax.set_title(tr.name, fontsize=9)
+        ax.set_xlabel("time [s]")
+    axes[0][0].set_ylabel("force [N]")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def check_outputs(outs: list[str]) -> list[Path]:
+    paths = [Path(o) for o in outs]
+    for p in paths:
+        if p.suffix not in (".json", ".ssv"):
+            raise ModelError(f"--out {p}: expected a .json or .ssv file name")
+    return paths
+
+
+def write(res: FitResult, trials: list[Trial], outs: list[Path]) -> None:
+    """All outputs at the end of a successful fit, each written whole or not at all."""
+    for p in outs:
+        text = json.dumps(as_json(res, trials), indent=1) + "\n" if p.suffix == ".json" \
+            else ssv_text(res.parameters)
+        write_atomic(p, text)

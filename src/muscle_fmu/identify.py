@@ -1,0 +1,367 @@
+"""Parameter identification, as in the paper: electrical stage from current, the rest from force.
+
+Stage 1 fits R_in, C, R_ex to recorded current (closed-form RC model,
+scipy least_squares). Stage 2 takes t_0 from the measured lag between
+stimulus and force onset, then fits the remaining parameters by SLSQP on the
+summed squared force error, on scaled parameters (log where the lower bound
+is positive), from several starts. Every model run goes through the FMU's
+native library in-process (native.NativeModel). A per-trial force offset is
+eliminated in closed form (the recorded baseline is not the model's rest).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares, minimize
+
+from . import equations as eq
+from .equations import ModelError
+from .native import NativeModel
+from .params import resolve
+from .stimulus import Charge
+from .trials import Trial, resample, stimulation
+from .variables import BY_NAME, PARAMETERS
+
+DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0"]
+ELECTRICAL = ["R_in", "C", "R_ex"]
+PARAMETER_NAMES = [v.name for v in PARAMETERS]
+LOG_SPAN = 1e3        # default bounds: start / 1e3 .. start * 1e3, within the table's range
+LOG_SPAN_RATE = 20.0  # alpha: the recovery rate -ln(alpha) may fall to 1/20 of its start
+T0_MAX = 0.2          # s, default upper bound of the dead time
+STEP0 = 0.3           # length of SLSQP's first step in scaled parameters
+PENALTY = 1e3         # scaled cost of a parameter set the model refuses (the start costs <= 1)
+
+
+@dataclass
+class FitConfig:
+    fitted: list[str] = field(default_factory=lambda: list(DEFAULT_FITTED))
+    per_trial: list[str] = field(default_factory=list)
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    base: dict[str, float] = field(default_factory=dict)   # settings for every trial (e.g. k_l)
+    starts: int = 4
+    dt: float = 5e-4
+    seed: int = 0
+    progress: bool = True
+
+
+@dataclass
+class Entry:
+    """One fitted number: a shared parameter (trial None) or a per-trial one."""
+    name: str
+    trial: int | None
+    start: float
+    lo: float
+    hi: float
+
+    @property
+    def log(self) -> bool:
+        return self.lo > 0.0
+
+    @property
+    def scale(self) -> float:
+        return 1.0 if self.log else max(abs(self.start), (self.hi - self.lo) / 10.0, 1e-9)
+
+    def to_z(self, p: float) -> float:
+        return math.log(p / self.start) if self.log else (p - self.start) / self.scale
+
+    def to_p(self, z: float) -> float:
+        return self.start * math.exp(z) if self.log else self.start + z * self.scale
+
+    def label(self, trials) -> str:
+        return self.name if self.trial is None else f"{self.name}[{trials[self.trial].name}]"
+
+
+def check_names(names, what):
+    for n in names:
+        if n not in BY_NAME or BY_NAME[n].causality not in ("parameter", "input"):
+            raise ModelError(f"{what}: unknown parameter '{n}'; expected one of {', '.join(PARAMETER_NAMES)}")
+
+
+def default_bounds(name: str, start: float) -> tuple[float, float]:
+    v = BY_NAME[name]
+    if name == "t_0":
+        return 0.0, max(T0_MAX, 2.0 * start)
+    if name == "alpha":      # log(alpha) = -k_rec: bound the recovery rate to k_rec/20 .. 709 1/s
+        return 1e-300, math.exp(math.log(start) / LOG_SPAN_RATE)
+    if start > 0.0 and (v.low >= 0.0 or name == "amplitude"):   # |amplitude| is what acts
+        lo, hi = start / LOG_SPAN, start * LOG_SPAN
+        return max(lo, v.low), min(hi, v.high)
+    width = 10.0 * max(abs(start), 1.0)
+    return max(v.low, start - width), min(v.high, start + width)
+
+
+def threshold_voltage(p: dict, width: float) -> float:
+    """Smallest pulse amplitude that releases calcium: q_th / (C (1 - exp(-w / (R_in C))))."""
+    return p["q_th"] / (p["C"] * -math.expm1(-width / (p["R_in"] * p["C"])))
+
+
+def make_entry(name, trial, start, bounds, floor=None) -> Entry:
+    lo, hi = bounds.get(name) or default_bounds(name, start)
+    if floor is not None and name not in bounds:
+        lo = max(lo, floor)     # below the threshold a pulse does nothing: no gradient to follow
+    if not lo <= start <= hi:
+        raise ModelError(f"bounds for {name} [{lo:g}, {hi:g}] {BY_NAME[name].unit} exclude the start "
+                         f"value {start:g}")
+    if lo > 0.0 and not math.isfinite(hi):
+        hi = start * 1e6
+    return Entry(name, trial, start, lo, hi)
+
+
+class Progress:
+    def __init__(self, on: bool):
+        self.on, self.n, self.best, self.t0 = on, 0, math.inf, time.perf_counter()
+
+    def update(self, cost: float, start: int, starts: int):
+        self.n += 1
+        self.best = min(self.best, cost)
+        if self.on and self.n % 10 == 0:
+            sys.stderr.write(f"\rfit: start {start + 1}/{starts}  model runs {self.n}  best cost "
+                             f"{self.best:.4g}  {time.perf_counter() - self.t0:.1f} s ")
+            sys.stderr.flush()
+
+    def done(self):
+        if self.on:
+            sys.stderr.write("\n")
+
+
+class Problem:
+    """Residuals of all trials as a function of the scaled vector z."""
+
+    def __init__(self, trials: list[Trial], params: dict, entries: list[Entry], native: NativeModel, dt: float):
+        self.trials, self.params, self.entries, self.native = trials, params, entries, native
+        self.data = [resample(tr, dt) for tr in trials]
+
+    def values(self, z) -> tuple[dict, list[dict]]:
+        shared, per = dict(self.params), [dict() for _ in self.trials]
+        for e, zi in zip(self.entries, z):
+            (shared if e.trial is None else per[e.trial])[e.name] = e.to_p(float(zi))
+        return shared, per
+
+    def predict(self, z) -> list[np.ndarray]:
+        shared, per = self.values(z)
+        out = []
+        for tr, (t, _), own in zip(self.trials, self.data, per):
+            settings, steps = stimulation(tr, {**shared, **tr.settings, **own})
+            out.append(self.native.run(settings, t, steps))
+        return out
+
+    def residuals(self, z) -> tuple[np.ndarray, list[float]]:
+        """Force residuals with each trial's offset (mean residual) removed, and the offsets."""
+        res, offsets = [], []
+        for (t, f), model in zip(self.data, self.predict(z)):
+            r = f - model
+            offsets.append(float(r.mean()))
+            res.append(r - offsets[-1])
+        return np.concatenate(res), offsets
+
+
+def fit_electrical(trials: list[Trial], params: dict) -> dict[str, float]:
+    """R_in, C, R_ex from recorded voltage and current (paper, Fig. 6)."""
+    use = [tr for tr in trials if "v" in tr.data and "i" in tr.data]
+    if not use:
+        return {}
+    x0 = np.log([params[n] for n in ELECTRICAL])
+
+    def resid(x):
+        p = {**params, **dict(zip(ELECTRICAL, np.exp(x)))}
+        out = []
+        for tr in use:
+            charge = Charge.build(p, tr.v_ext_steps)
+            model = np.array([eq.current(charge.q(t), charge.voltage(t), p) for t in tr.time])
+            out.append((tr.data["i"] - model) / max(np.abs(tr.data["i"]).max(), 1e-30))
+        return np.concatenate(out)
+
+    sol = least_squares(resid, x0, x_scale=1.0, xtol=1e-12, ftol=1e-12)
+    return dict(zip(ELECTRICAL, map(float, np.exp(sol.x))))
+
+
+def onset(t: np.ndarray, f: np.ndarray, before: float) -> float | None:
+    """First time the force leaves its pre-stimulus baseline by 5 sigma and 2 % of the rise."""
+    pre = f[t < before]
+    base, noise = (pre.mean(), pre.std()) if len(pre) > 3 else (f[0], 0.0)
+    rise = f.max() - base
+    if rise <= 0.0:
+        return None
+    above = np.nonzero((f > base + max(5 * noise, 0.02 * rise)) & (t >= before))[0]
+    return float(t[above[0]]) if len(above) else None
+
+
+def first_stimulus(trial: Trial, settings: dict) -> float:
+    if trial.v_ext_steps:
+        return min(t for t, v in trial.v_ext_steps if v != 0.0)
+    return settings.get("train_start", 0.0)
+
+
+def dead_time_from_lag(problem: Problem) -> float | None:
+    """t_0 = measured onset lag - the model's own lag with t_0 = 0 (median over trials)."""
+    z0 = np.zeros(len(problem.entries))
+    probe = Problem(problem.trials, {**problem.params, "t_0": 0.0},
+                    [e for e in problem.entries if e.name != "t_0"], problem.native, 0.0)
+    probe.data = problem.data
+    model = probe.predict(z0[: len(probe.entries)])
+    lags = []
+    for tr, (t, f), m in zip(problem.trials, problem.data, model):
+        s = first_stimulus(tr, {**problem.params, **tr.settings})
+        a, b = onset(t, f, s), onset(t, m, s)
+        if a is not None and b is not None:
+            lags.append(a - b)
+    return float(np.median(lags)) if lags else None
+
+
+@dataclass
+class FitResult:
+    parameters: dict[str, float]
+    fitted: list[str]
+    per_trial: list[dict[str, float]]
+    offsets: list[float]
+    rmse: list[float]
+    r2: list[float]
+    stderr: dict[str, float]
+    at_bound: list[str]
+    model_runs: int
+    seconds: float
+    cost: float
+    times: list[np.ndarray]
+    measured: list[np.ndarray]
+    predicted: list[np.ndarray]
+
+
+def _solve(problem: Problem, z0, progress: Progress, start: int, starts: int):
+    """SLSQP from z0. The cost is scaled so that its first gradient has norm STEP0: SLSQP's
+    first step is the negative gradient, and a long one lands where the model is flat."""
+    h, scale = 1e-4, 1.0
+
+    def cost(z):
+        try:
+            sse = float(np.sum(problem.residuals(z)[0] ** 2))
+        except ModelError:      # outside what the model allows (e.g. non-monotonic viscosity):
+            return PENALTY      # SLSQP's line search backs off
+        progress.update(sse, start, starts)
+        return sse / scale
+
+    def jac(z):
+        c0, g = cost(z), np.empty(len(z))
+        for k in range(len(z)):
+            dz = np.array(z, dtype=float)
+            dz[k] += h
+            g[k] = (cost(dz) - c0) / h
+        return g
+
+    scale = cost(z0) or 1.0
+    scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
+    bounds = [(e.to_z(e.lo), e.to_z(e.hi)) for e in problem.entries]
+    sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=_constraints(problem),
+                   options={"maxiter": 300, "ftol": 1e-14})
+    return sol.x, float(sol.fun) * scale
+
+
+def _constraints(problem: Problem) -> list[dict]:
+    """With a_mc2 > 0 the viscosity must stay monotonic: c_0 > a_mc1 f_max e^-2 (1 % margin)."""
+    def margin(z):
+        p, _ = problem.values(z)
+        if not p["a_mc2"] > 0.0:
+            return 1.0
+        return math.log(p["c_0"]) - math.log(max(p["a_mc1"] * p["f_max"], 1e-300)) + 2.0 - 0.01
+    return [{"type": "ineq", "fun": margin}]
+
+
+def _starts(entries, n, seed):
+    rng = np.random.default_rng(seed)
+    out = [np.zeros(len(entries))]
+    for _ in range(n - 1):
+        z = rng.normal(0.0, 1.0, len(entries))
+        lo = np.array([e.to_z(e.lo) for e in entries])
+        hi = np.array([e.to_z(e.hi) for e in entries])
+        out.append(np.clip(z, lo, hi))
+    return out
+
+
+def _stderr(problem: Problem, z, n_res) -> np.ndarray:
+    """Approximate standard errors of z from the residual Jacobian at the optimum."""
+    h = 1e-4
+    r0 = problem.residuals(z)[0]
+    J = np.empty((len(r0), len(z)))
+    for k in range(len(z)):
+        for step in (h, -h):          # backwards where a forward step leaves the allowed set
+            dz = np.array(z, dtype=float)
+            dz[k] += step
+            try:
+                J[:, k] = (problem.residuals(dz)[0] - r0) / step
+                break
+            except ModelError:
+                continue
+    dof = max(n_res - len(z), 1)
+    s2 = float(r0 @ r0) / dof
+    _, sv, vt = np.linalg.svd(J, full_matrices=False)
+    null = sv <= 1e-8 * sv.max() if sv.size and sv.max() > 0 else np.ones(len(z), bool)
+    var = (vt[~null].T ** 2) @ (s2 / sv[~null] ** 2)
+    # a direction the data do not constrain at all: infinite error for every parameter in it
+    unconstrained = (np.abs(vt[null]) > 1e-6).any(axis=0) if null.any() else np.zeros(len(z), bool)
+    return np.where(unconstrained, np.inf, np.sqrt(var))
+
+
+def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
+    config = config or FitConfig()
+    check_names(config.fitted, "--fit")
+    check_names(config.per_trial, "--per-trial")
+    check_names(config.base, "--set")
+    check_names(config.bounds, "--bounds")
+    t_start = time.perf_counter()
+    params = resolve(config.base)
+    params.update(fit_electrical(trials, params))
+    per_trial = list(config.per_trial)
+    gate_only = any("stim" in tr.data and not tr.amplitude_known for tr in trials)
+    if gate_only and "amplitude" not in per_trial and "amplitude" not in config.base:
+        per_trial.append("amplitude")          # a gate gives timing, not amplitude: fit it per trial
+    entries = [make_entry(n, None, params[n], config.bounds) for n in config.fitted if n not in per_trial]
+    for j, tr in enumerate(trials):
+        for n in per_trial:
+            if n not in tr.settings:
+                floor = 1.001 * threshold_voltage(params, min(w for w in tr.pulse_widths())) \
+                    if n == "amplitude" and tr.pulse_widths() else None
+                entries.append(make_entry(n, j, params[n], config.bounds, floor))
+    native = NativeModel(fmu)
+    try:
+        problem = Problem(trials, params, entries, native, config.dt)
+        if "t_0" in config.fitted:
+            lag = dead_time_from_lag(problem)
+            if lag is not None:
+                e = next(e for e in entries if e.name == "t_0")
+                e.start = min(max(lag, e.lo), e.hi)
+        progress = Progress(config.progress)
+        best = None
+        for k, z0 in enumerate(_starts(entries, config.starts, config.seed)):
+            z, c = _solve(problem, z0, progress, k, config.starts)
+            if best is None or c < best[1]:
+                best = (z, c)
+        progress.done()
+        return _result(problem, best[0], best[1], config, native.runs, time.perf_counter() - t_start)
+    finally:
+        native.close()
+
+
+def _result(problem: Problem, z, cost, config, runs, seconds) -> FitResult:
+    res, offsets = problem.residuals(z)
+    shared, per = problem.values(z)
+    predicted = [m + o for m, o in zip(problem.predict(z), offsets)]
+    rmse, r2 = [], []
+    for (t, f), m in zip(problem.data, predicted):
+        sse = float(np.sum((f - m) ** 2))
+        rmse.append(math.sqrt(sse / len(f)))
+        r2.append(1.0 - sse / float(np.sum((f - f.mean()) ** 2)))
+    se_z = _stderr(problem, z, len(res))
+    labels = [e.label(problem.trials) for e in problem.entries]
+    stderr, at_bound = {}, []
+    for e, zi, s, label in zip(problem.entries, z, se_z, labels):
+        p = e.to_p(float(zi))
+        stderr[label] = float(p * s if e.log else e.scale * s)
+        span = e.to_z(e.hi) - e.to_z(e.lo)
+        if min(zi - e.to_z(e.lo), e.to_z(e.hi) - zi) < 1e-3 * span:
+            at_bound.append(label)
+    parameters = {n: float(shared[n]) for n in PARAMETER_NAMES}
+    return FitResult(parameters, labels, per, offsets, rmse, r2, stderr, at_bound, runs, seconds, cost,
+                     [t for t, _ in problem.data], [f for _, f in problem.data], predicted)

@@ -1,0 +1,71 @@
+"""Parameter sets on disk: SSP parameter values (.ssv, SSP 1.0) and FIT.json.
+
+`.ssv` is the FMI ecosystem's format for handing parameters to an FMU;
+fmpy reads (and validates) it with fmpy.ssp.ssd.read_ssv.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from .equations import ModelError
+from .model_description import UNITS
+from .params import resolve
+from .variables import BY_NAME, SETTABLE
+
+SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+
+
+def ssv_text(parameters: dict[str, float], name: str = "muscle-fmu fit") -> str:
+    units = sorted({BY_NAME[n].unit for n in parameters})
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<ssv:ParameterSet xmlns:ssv="{SSV_NS}" xmlns:ssc="{SSC_NS}" version="1.0" name={quoteattr(name)}>',
+             "  <ssv:Parameters>"]
+    for n, v in parameters.items():
+        lines.append(f'    <ssv:Parameter name="{n}"><ssv:Real value="{float(v)!r}" unit={quoteattr(BY_NAME[n].unit)}/>'
+                     "</ssv:Parameter>")
+    lines += ["  </ssv:Parameters>", "  <ssv:Units>"]
+    for u in units:
+        exps, factor = UNITS[u]
+        attrs = " ".join(f'{k}="{e}"' for k, e in exps.items())
+        if factor != 1.0:
+            attrs += f' factor="{factor:g}"'
+        lines.append(f"    <ssc:Unit name={quoteattr(u)}><ssc:BaseUnit {attrs}/></ssc:Unit>")
+    lines += ["  </ssv:Units>", "</ssv:ParameterSet>", ""]
+    return "\n".join(lines)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def read(path: str | Path) -> dict[str, float]:
+    """Parameters from FIT.json ("parameters") or an .ssv file, checked like --set."""
+    path = Path(path)
+    if not path.exists():
+        raise ModelError(f"{path}: no such parameter file")
+    if path.suffix == ".ssv":
+        from fmpy.ssp.ssd import read_ssv
+        try:
+            values = {p.name: float(p.value) for p in read_ssv(str(path)).parameters}
+        except Exception as e:      # lxml / schema errors: say which file
+            raise ModelError(f"{path}: not a valid SSP parameter-values file: {e}") from None
+    elif path.suffix == ".json":
+        try:
+            values = json.loads(path.read_text(encoding="utf-8"))["parameters"]
+        except (json.JSONDecodeError, KeyError, TypeError) as e:
+            raise ModelError(f"{path}: expected a JSON object with \"parameters\" ({e})") from None
+    else:
+        raise ModelError(f"{path}: unknown parameter file type; expected .json or .ssv")
+    for n, v in values.items():
+        if n not in SETTABLE:
+            raise ModelError(f"{path}: unknown parameter '{n}'")
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ModelError(f"{path}: parameter '{n}' = {v!r} is not a finite number")
+    resolve(values)
+    return {n: float(v) for n, v in values.items()}

@@ -1,0 +1,192 @@
+"""Measured trials for identification: CSV + optional sidecar JSON, checked line by line.
+
+A trial CSV has a header line and columns `time` [s] and `f` [N], optionally
+`x` [m], `v` [V], `i` [A] and `stim` (a 0/1 stimulator gate); other names map
+onto these with `columns` ({"f": "force_N", ...}). Stimulation comes from, in
+this order: a `v` column (the recorded electrode voltage), a `stim` gate
+(pulse onsets and widths from its edges, amplitude from the sidecar or
+fitted), or protocol fields in the sidecar (amplitude, frequency,
+pulse_width, train_start, train_duration). The sidecar TRIAL.json may also
+fix any parameter for that trial; keys that are not variable names are
+ignored (recordings carry metadata), except inside an explicit "settings"
+object, where an unknown name is an error.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .equations import ModelError
+from .variables import SETTABLE
+
+COLUMNS = ("time", "f", "x", "v", "i", "stim")
+PROTOCOL_KEYS = ("amplitude", "frequency", "pulse_width", "train_start", "train_duration")
+
+
+@dataclass
+class Trial:
+    file: str
+    time: np.ndarray
+    data: dict[str, np.ndarray]            # f, and any of x, v, i, stim
+    settings: dict[str, float] = field(default_factory=dict)   # from the sidecar
+    v_ext_steps: list[tuple[float, float]] = field(default_factory=list)
+    ignored_keys: list[str] = field(default_factory=list)
+    amplitude_known: bool = True
+
+    @property
+    def name(self) -> str:
+        return Path(self.file).stem
+
+    def pulse_widths(self) -> list[float]:
+        """Widths of the gate's pulses (empty unless stimulated through a gate)."""
+        if "stim" not in self.data or "v" in self.data:
+            return []
+        return [b[0] - a[0] for a, b in zip(self.v_ext_steps[::2], self.v_ext_steps[1::2])]
+
+
+def _number(text: str, where: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise ModelError(f"{where}: '{text}' is not a number") from None
+    if not math.isfinite(x):
+        raise ModelError(f"{where}: {text} is not a finite number")
+    return x
+
+
+def read_table(path: Path, columns: dict[str, str]) -> dict[str, np.ndarray]:
+    """The mapped columns of a CSV, every value checked, errors naming line and column."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = [(n, r) for n, r in enumerate(csv.reader(fh), start=1) if r and not r[0].startswith("#")]
+    if not rows:
+        raise ModelError(f"{path}: empty file; expected a header line and data")
+    header_line, header = rows[0]
+    header = [h.strip() for h in header]
+    index = {}
+    for key in COLUMNS:
+        name = columns.get(key, key)
+        if name in header:
+            index[key] = header.index(name)
+    for key in ("time", "f"):
+        if key not in index:
+            raise ModelError(f"{path}: line {header_line}: missing column '{columns.get(key, key)}' "
+                             f"(have: {', '.join(header)}); map it with --columns {key}=NAME")
+    out = {k: np.empty(len(rows) - 1) for k in index}
+    for k, (line, row) in enumerate(rows[1:]):
+        for key, col in index.items():
+            where = f"{path}: line {line}, column '{header[col]}'"
+            if col >= len(row):
+                raise ModelError(f"{where}: missing value")
+            out[key][k] = _number(row[col].strip(), where)
+        if k > 0 and not out["time"][k] > out["time"][k - 1]:
+            raise ModelError(f"{path}: line {line}, column '{header[index['time']]}': time "
+                             f"{out['time'][k]:g} s is not after the previous {out['time'][k - 1]:g} s; "
+                             "expected strictly increasing times")
+    if len(rows) < 3:
+        raise ModelError(f"{path}: only {len(rows) - 1} data lines; expected at least 2")
+    return out
+
+
+def read_sidecar(path: Path) -> tuple[dict[str, float], list[str]]:
+    side = path.with_suffix(".json")
+    if not side.exists():
+        return {}, []
+    try:
+        data = json.loads(side.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise ModelError(f"{side}: line {e.lineno}, column {e.colno}: {e.msg}") from None
+    settings, ignored = {}, []
+    strict = data.get("settings", {})
+    for name in strict:
+        if name not in SETTABLE:
+            raise ModelError(f"{side}: unknown parameter '{name}' in \"settings\"; "
+                             f"expected one of {', '.join(SETTABLE)}")
+    for name, value in {**{k: v for k, v in data.items() if k != "settings"}, **strict}.items():
+        if name in SETTABLE and isinstance(value, (int, float)) and not isinstance(value, bool):
+            settings[name] = float(value)
+        else:
+            ignored.append(name)
+    return settings, ignored
+
+
+def gate_pulses(time: np.ndarray, stim: np.ndarray) -> list[tuple[float, float]]:
+    """(onset, width) of each high phase of a 0/1 gate: from the first high sample to the first low one."""
+    high = stim > 0.5
+    rise = np.nonzero(high[1:] & ~high[:-1])[0] + 1
+    fall = np.nonzero(~high[1:] & high[:-1])[0] + 1
+    if high[0]:
+        rise = np.insert(rise, 0, 0)
+    pulses = []
+    for r in rise:
+        f = fall[fall > r]
+        end = time[f[0]] if len(f) else time[-1]
+        pulses.append((float(time[r]), float(end - time[r])))
+    return pulses
+
+
+def pulse_steps(pulses, amplitude: float) -> list[tuple[float, float]]:
+    steps = []
+    for onset, width in pulses:
+        steps += [(onset, amplitude), (onset + width, 0.0)]
+    return steps
+
+
+def voltage_steps(time: np.ndarray, v: np.ndarray) -> list[tuple[float, float]]:
+    """A recorded voltage as steps at the samples where it changes."""
+    change = np.nonzero(np.diff(v) != 0.0)[0] + 1
+    steps = [(float(time[k]), float(v[k])) for k in change]
+    if v[0] != 0.0:
+        steps.insert(0, (float(time[0]), float(v[0])))
+    return steps
+
+
+def load(path: str | Path, columns: dict[str, str] | None = None) -> Trial:
+    path = Path(path)
+    if not path.exists():
+        raise ModelError(f"{path}: no such file")
+    table = read_table(path, columns or {})
+    settings, ignored = read_sidecar(path)
+    time = table.pop("time")
+    trial = Trial(str(path), time, table, settings, ignored_keys=ignored)
+    if "v" in table:
+        trial.v_ext_steps = voltage_steps(time, table["v"])   # the recorded voltage is all the stimulation
+    elif "stim" in table:
+        pulses = gate_pulses(time, table["stim"])
+        if not pulses:
+            raise ModelError(f"{path}: the stim column never goes high; no stimulation to fit against")
+        trial.amplitude_known = "amplitude" in settings
+        trial.v_ext_steps = pulse_steps(pulses, 1.0)   # unit pulses, scaled by amplitude per run
+    elif not any(k in settings for k in PROTOCOL_KEYS):
+        raise ModelError(f"{path}: no stimulation information: expected a 'v' or 'stim' column, or "
+                         f"protocol fields ({', '.join(PROTOCOL_KEYS)}) in {path.with_suffix('.json').name}")
+    return trial
+
+
+def stimulation(trial: Trial, settings: dict) -> tuple[dict[str, float], list[tuple[float, float]]]:
+    """Settings and v_ext steps for one model run of this trial: a recorded voltage or a
+    gate drives v_ext (the gate's unit pulses scaled by `amplitude`) with the generator off."""
+    if "v" in trial.data:
+        return {**settings, "amplitude": 0.0}, list(trial.v_ext_steps)
+    if "stim" in trial.data:
+        amp = settings["amplitude"]
+        return {**settings, "amplitude": 0.0}, [(t, v * amp) for t, v in trial.v_ext_steps]
+    return dict(settings), []
+
+
+def resample(trial: Trial, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Block means of the force over blocks of about `dt` (never finer than the data),
+    at the blocks' mean times (> 0): fine sampling costs nothing and averages noise."""
+    t, f = trial.time, trial.data["f"]
+    step = float(np.median(np.diff(t)))
+    n = max(1, int(round(dt / step)))
+    m = (len(t) // n) * n
+    tb = t[:m].reshape(-1, n).mean(axis=1)
+    fb = f[:m].reshape(-1, n).mean(axis=1)
+    keep = tb > 0.0
+    return tb[keep], fb[keep]
+
