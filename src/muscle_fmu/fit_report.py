@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import matplotlib
@@ -20,7 +21,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
     return {
         "parameters": res.parameters,
         "fitted": res.fitted,
-        "standard_error": res.stderr,
+        "standard_error": {k: (v if math.isfinite(v) else None) for k, v in res.stderr.items()},
         "at_bound": res.at_bound,
         "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": off, "settings": {**tr.settings, **own}}
                    for tr, rmse, r2, off, own in zip(trials, res.rmse, res.r2, res.offsets, res.per_trial)],
@@ -70,7 +71,8 @@ def check_outputs(outs: list[str]) -> list[Path]:
 
 
 def write(res: FitResult, trials: list[Trial], outs: list[Path]) -> None:
-    """All outputs at the end of a successful fit, each written whole or not at all."""
+    """All outputs at the end of a successful fit, each written whole or not at all.
+    A standard error of null (JSON) / inf (table) marks a parameter the data do not constrain."""
     for p in outs:
         text = json.dumps(as_json(res, trials), indent=1) + "\n" if p.suffix == ".json" \
             else ssv_text(res.parameters)

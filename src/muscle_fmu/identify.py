@@ -58,18 +58,35 @@ class Entry:
     hi: float
 
     @property
+    def kind(self) -> str:
+        """rate: alpha, scaled through k_rec = -ln(alpha); log: positive; lin: may reach 0."""
+        if self.name == "alpha":
+            return "rate"
+        return "log" if self.lo > 0.0 else "lin"
+
+    @property
     def log(self) -> bool:
-        return self.lo > 0.0
+        return self.kind == "log"
 
     @property
     def scale(self) -> float:
-        return 1.0 if self.log else max(abs(self.start), (self.hi - self.lo) / 10.0, 1e-9)
+        return max(abs(self.start), (self.hi - self.lo) / 10.0, 1e-9) if self.kind == "lin" else 1.0
 
     def to_z(self, p: float) -> float:
+        if self.kind == "rate":
+            return -math.log(math.log(max(p, 1e-300)) / math.log(self.start))   # increasing in p
         return math.log(p / self.start) if self.log else (p - self.start) / self.scale
 
     def to_p(self, z: float) -> float:
+        if self.kind == "rate":
+            return self.start ** math.exp(-z)
         return self.start * math.exp(z) if self.log else self.start + z * self.scale
+
+    def stderr(self, z: float, se_z: float) -> float:
+        p = self.to_p(z)
+        if self.kind == "rate":          # d alpha / dz = alpha ln(alpha)
+            return abs(p * math.log(p)) * se_z
+        return p * se_z if self.log else self.scale * se_z
 
     def label(self, trials) -> str:
         return self.name if self.trial is None else f"{self.name}[{trials[self.trial].name}]"
@@ -357,8 +374,7 @@ def _result(problem: Problem, z, cost, config, runs, seconds) -> FitResult:
     labels = [e.label(problem.trials) for e in problem.entries]
     stderr, at_bound = {}, []
     for e, zi, s, label in zip(problem.entries, z, se_z, labels):
-        p = e.to_p(float(zi))
-        stderr[label] = float(p * s if e.log else e.scale * s)
+        stderr[label] = float(e.stderr(float(zi), s))
         span = e.to_z(e.hi) - e.to_z(e.lo)
         if min(zi - e.to_z(e.lo), e.to_z(e.hi) - zi) < 1e-3 * span:
             at_bound.append(label)

@@ -1,0 +1,179 @@
+"""Identification: recovery from synthetic data, electrical stage, round trip, bad input, real data."""
+import json
+import math
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.ssp.ssd import read_ssv
+
+from muscle_fmu import cli, equations as eq, fit_report, identify, param_files, reference, sensitivity, trials
+from muscle_fmu.params import resolve
+from muscle_fmu.stimulus import Charge, voltage_steps
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "workloopR"   # ../shared beside the checkout
+WORKLOOP_COLUMNS = {"time": "time_s", "f": "force_N", "stim": "stim"}
+DT = 5e-4
+TRUTH = {"f_max": 0.704 * 1.3, "c_0": 2.37 * 0.7, "a_c2": 13.6 * 1.3,
+         "alpha": 4.41e-32 ** 0.7}       # k_rec 30 % slower
+PROTOCOL = {"twitch": {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.001},
+            "incomplete": {"amplitude": 4.2, "frequency": 20.0, "train_duration": 0.3}}
+
+
+def write_trial(path: Path, t, columns: dict, sidecar: dict | None = None):
+    header = ",".join(["time", *columns])
+    rows = [",".join(f"{v:.12g}" for v in row) for row in zip(t, *columns.values())]
+    path.write_text("\n".join([header, *rows]) + "\n")
+    if sidecar is not None:
+        path.with_suffix(".json").write_text(json.dumps(sidecar))
+    return path
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    """Two trials from the truth with 1 % Gaussian noise (sigma = 1 % of the peak force)."""
+    d = tmp_path_factory.mktemp("synthetic")
+    rng = np.random.default_rng(7)
+    files, sigma = [], {}
+    for name, proto in PROTOCOL.items():
+        tr = reference.simulate({**TRUTH, **proto}, 0.5, dt_out=DT)
+        s = 0.01 * np.abs(tr["f"]).max()
+        f = tr["f"] + rng.normal(0.0, s, len(tr.time))
+        files.append(write_trial(d / f"{name}.csv", tr.time, {"f": f}, proto))
+        sigma[name] = s
+    return files, sigma
+
+
+def test_recovers_identifiable_parameters(fmu_path, synthetic):
+    files, sigma = synthetic
+    loaded = [trials.load(f) for f in files]
+    fitted = list(TRUTH)
+    config = identify.FitConfig(fitted=fitted, starts=2, dt=DT, progress=False)
+    res = identify.identify(loaded, fmu_path, config)
+    for tr, rmse in zip(loaded, res.rmse):
+        assert rmse <= 1.5 * sigma[tr.name], (tr.name, rmse, sigma[tr.name])
+    ranked = dict(sensitivity.compute(fmu_path, ["twitch", "incomplete_tetanus"]))
+    identifiable = [n for n in fitted if (ranked.get(n) or 0.0) >= 0.05]
+    assert set(identifiable) == set(fitted)          # all four move the force visibly
+    for n in identifiable:
+        got, want = res.parameters[n], TRUTH[n]
+        if n == "alpha":                             # compare the rate it sets
+            got, want = -math.log(got), -math.log(want)
+        assert got == pytest.approx(want, rel=0.05), n
+
+
+def test_electrical_stage_recovers_R_in_C_R_ex():
+    truth = {"R_in": 692.0 * 1.2, "C": 1.23e-7 * 0.8, "R_ex": 558.0 * 1.1}
+    p = resolve({**truth, "train_duration": 0.05})
+    t = np.arange(0, 0.05, 1e-5)
+    v = np.array([Charge.build(p, voltage_steps(p)).voltage(s) for s in t])   # the recorded voltage
+    charge = Charge.build(p, trials.voltage_steps(t, v))                      # drives the true current
+    i = np.array([eq.current(charge.q(s), charge.voltage(s), p) for s in t])
+    rng = np.random.default_rng(3)
+    i_noisy = i + rng.normal(0.0, 0.01 * np.abs(i).max(), len(t))
+    tr = trials.Trial("synthetic.csv", t, {"f": np.zeros(len(t)), "v": v, "i": i_noisy})
+    tr.v_ext_steps = trials.voltage_steps(t, v)
+    fit = identify.fit_electrical([tr], resolve())
+    for n, want in truth.items():
+        assert fit[n] == pytest.approx(want, rel=0.01), n
+
+
+def test_cli_writes_json_and_ssv(fmu_path, synthetic, tmp_path):
+    files, _ = synthetic
+    out_json, out_ssv = tmp_path / "fit.json", tmp_path / "fit.ssv"
+    assert cli.main(["identify", str(files[0]), "--fit", "f_max,c_0", "--starts", "1", "--dt", str(DT),
+                     "--out", str(out_json), "--out", str(out_ssv), "--fmu", str(fmu_path),
+                     "--plot", str(tmp_path / "fit.png")]) == 0
+    fit = json.loads(out_json.read_text())
+    assert set(fit["parameters"]) == set(identify.PARAMETER_NAMES)
+    assert fit["fitted"] == ["f_max", "c_0"] and 0.9 < fit["trials"][0]["r2"] <= 1.0
+    ssv = {p.name: float(p.value) for p in read_ssv(str(out_ssv)).parameters}   # schema-validated
+    assert ssv == fit["parameters"]
+    assert cli.main(["simulate", "--protocol", "twitch", "--params", str(out_ssv)]) == 0
+    assert cli.main(["simulate", "--protocol", "twitch", "--params", str(out_json), "--fmu", str(fmu_path)]) == 0
+
+
+def test_round_trip_identify_ssv_fmu(fmu_path, synthetic, tmp_path):
+    """identify -> .ssv -> the documented fmpy call on the FMU reproduces the fitted trace."""
+    files, _ = synthetic
+    tr = trials.load(files[0])
+    res = identify.identify([tr], fmu_path, identify.FitConfig(fitted=["f_max", "c_0"], starts=1, dt=DT,
+                                                                 progress=False))
+    out = tmp_path / "fit.ssv"
+    fit_report.write(res, [tr], [out])
+    start_values = {p.name: float(p.value) for p in read_ssv(str(out)).parameters}
+    run = fmpy.simulate_fmu(str(fmu_path), fmi_type="CoSimulation", output_interval=DT, stop_time=0.5,
+                            start_values={**start_values, **PROTOCOL["twitch"]}, output=["f"])
+    k = np.rint(res.times[0] / DT).astype(int)
+    fitted = res.predicted[0] - res.offsets[0]
+    assert np.abs(np.asarray(run["f"])[k] - fitted).max() < 1e-6
+
+
+@pytest.mark.parametrize("content,sidecar,message", [
+    ("t,f\n0,1\n0.1,2\n", {"amplitude": 6.6}, "line 1: missing column 'time'"),
+    ("time,force\n0,1\n0.1,2\n", {"amplitude": 6.6}, "line 1: missing column 'f'"),
+    ("time,f\n0,1\n0.1,2\n0.1,3\n", {"amplitude": 6.6}, "line 4, column 'time': time 0.1 s is not after"),
+    ("time,f\n0,1\n0.2,2\n0.1,3\n", {"amplitude": 6.6}, "line 4, column 'time'"),
+    ("time,f\n0,1\n0.1,nan\n", {"amplitude": 6.6}, "line 3, column 'f': nan is not a finite number"),
+    ("time,f\n0,1\n0.1,abc\n", {"amplitude": 6.6}, "line 3, column 'f': 'abc' is not a number"),
+    ("time,f\n0,1\n0.1,2\n", None, "no stimulation information"),
+    ("time,f\n0,1\n0.1,2\n", {"settings": {"bogus": 1}}, "unknown parameter 'bogus'"),
+])
+def test_bad_trial_files(tmp_path, content, sidecar, message, capsys):
+    path = tmp_path / "trial.csv"
+    path.write_text(content)
+    if sidecar is not None:
+        path.with_suffix(".json").write_text(json.dumps(sidecar))
+    out = tmp_path / "fit.json"
+    assert cli.main(["identify", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "trial" in err
+    assert not out.exists() and not list(tmp_path.glob("*.tmp"))
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--fit", "f_max,bogus"], "--fit: unknown parameter 'bogus'"),
+    (["--bounds", "f_max=1:2"], "bounds for f_max [1, 2] N exclude the start value 0.704"),
+    (["--bounds", "f_max=1"], "--bounds expects NAME=LOW:HIGH"),
+    (["--out", "fit.txt"], "expected a .json or .ssv file name"),
+])
+def test_bad_options(fmu_path, synthetic, tmp_path, args, message, capsys):
+    files, _ = synthetic
+    out = tmp_path / "fit.json"
+    full = ["identify", str(files[0]), "--starts", "1", "--fmu", str(fmu_path), *args]
+    if "--out" not in args:
+        full += ["--out", str(out)]
+    assert cli.main(full) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_real_twitch_fits_with_r2_above_098(fmu_path):
+    tr = trials.load(DATA / "twitch.csv", WORKLOOP_COLUMNS)
+    assert tr.ignored_keys and not tr.amplitude_known          # metadata in the sidecar, no amplitude
+    assert tr.v_ext_steps == [(0.1001, 1.0), (0.1003, 0.0)]    # the gate: one 0.2 ms pulse
+    config = identify.FitConfig(starts=1, base={"amplitude": 6.6}, progress=False)
+    res = identify.identify([tr], fmu_path, config)
+    assert res.r2[0] >= 0.98
+    baseline = 0.2230895                                        # force_baseline_N in twitch.json
+    rest = eq.f_ce(0.0, resolve({n: res.parameters[n] for n in identify.DEFAULT_FITTED}))
+    assert res.offsets[0] == pytest.approx(baseline - rest, abs=2e-3)
+
+
+def test_sensitivity_ranks_a_ms_and_a_mc2_negligible(fmu_path):
+    ranked = dict(sensitivity.compute(fmu_path, ["tetanus", "incomplete_tetanus"]))
+    big = min(ranked[n] for n in ("f_max", "c_0", "a_c1", "Ca_th", "a_c2", "alpha"))
+    assert big > 0.05
+    assert ranked["a_ms"] < 1e-6 * big and ranked["a_mc2"] < 1e-6 * big
+    assert ranked["k_p0"] is None
+
+
+def test_param_file_errors(tmp_path):
+    bad = tmp_path / "p.json"
+    bad.write_text(json.dumps({"parameters": {"R_in": -1.0}}))
+    with pytest.raises(eq.ModelError, match="R_in = -1 Ohm is outside its range"):
+        param_files.read(bad)
+    bad.write_text(json.dumps({"parameters": {"nope": 1.0}}))
+    with pytest.raises(eq.ModelError, match="unknown parameter 'nope'"):
+        param_files.read(bad)
