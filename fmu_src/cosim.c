@@ -144,8 +144,10 @@ int cosim_step(Model *m, double t_end)
             return 0;
         double t_b = fmin(t_end, stim_next_event(&m->stim, m->r, m->time));
         double t_c = model_threshold_time(m, P(q_d), m->stim.v_d, t_b - m->time);
-        if (t_c < INFINITY)
+        if (t_c < INFINITY && m->time + t_c > m->time)   /* a crossing within rounding of now is now */
             t_b = m->time + t_c;
+        if (budget-- <= 0)          /* every piece counts, so no pattern of pieces can spin */
+            return COSIM_BUDGET;
         Piece pc = {m->time, P(q_d), m->stim.v_d};
         double t_r;
         if (integrate_piece(m, &pc, t_b, &budget, &t_r))

@@ -39,3 +39,22 @@ def test_dead_time_zero_in_model_exchange(fmu_path):
     k = np.rint(me.time / 1e-4).astype(int)
     on = np.abs(me.time - k * 1e-4) < 1e-9
     assert np.abs(me["f"][on] - ref["f"][k[on]]).max() < 1e-4
+
+
+def test_late_start_times_give_the_same_twitch(unzipped):
+    """Far from t = 0 a time step is coarse in absolute terms (ulp(1e3 s) = 1.1e-13 s):
+    a threshold crossing closer than that to a piece start once made fmi2DoStep spin
+    (first at t0 = 1030 s). 301 start times from 1000 to 4000 s must all run and agree."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).parent))
+    from fmu_util import open_fmu, run_cs, start
+    base = open_fmu(unzipped, name="t0")
+    start(base, {"train_duration": 0.001})
+    a = np.array(run_cs(base, 0.3, 1e-3))
+    late = open_fmu(unzipped, name="late")
+    for t0 in np.linspace(1000.0, 4000.0, 301):
+        late.reset()
+        start(late, {"train_duration": 0.001, "train_start": float(t0)}, t0=float(t0))
+        b = np.array(run_cs(late, float(t0) + 0.3, 1e-3, t0=float(t0)))   # raises on fmi2Discard
+        assert np.abs(a - b).max() < 1e-6, t0
