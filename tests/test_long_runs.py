@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fmu_util import get, open_fmu, start
+from muscle_fmu import reference
 from muscle_fmu.variables import VALUE_REFERENCE as VR
 
 pytestmark = pytest.mark.slow
@@ -57,4 +58,5 @@ def test_sixty_second_tetanus_has_no_drift(unzipped):
     values = np.array(list(plateau.values()))
     print("plateau at 10..60 s:", plateau)
     assert np.ptp(values[1:]) < 1e-9                   # the same force at 20, 30, ..., 60 s
-    assert values[-1] == pytest.approx(0.7030, abs=5e-4)
+    ref = reference.simulate({"train_duration": 60.0}, 10.0, dt_out=1e-3)   # converged solver at 10 s
+    assert plateau[10] == pytest.approx(ref["f"][-1], abs=1e-7)

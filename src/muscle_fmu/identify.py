@@ -272,18 +272,23 @@ def _solve(problem: Problem, z0, progress: Progress, start: int, starts: int):
     scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
     bounds = [(e.to_z(e.lo), e.to_z(e.hi)) for e in problem.entries]
     sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=_constraints(problem),
-                   options={"maxiter": 300, "ftol": 1e-14})
+                   options={"maxiter": 150, "ftol": 1e-9})
     return sol.x, float(sol.fun) * scale
 
 
 def _constraints(problem: Problem) -> list[dict]:
-    """With a_mc2 > 0 the viscosity must stay monotonic: c_0 > a_mc1 f_max e^-2 (1 % margin)."""
-    def margin(z):
+    """Keep the viscosity valid (1 % margins): positive at the resting (most negative) f_ce,
+    c_0 > a_mc1 |f_ce(0)|, and with a_mc2 > 0 monotonic, c_0 > a_mc1 f_max e^-2."""
+    def positive(z):
+        p, _ = problem.values(z)
+        return math.log(p["c_0"]) - math.log(max(p["a_mc1"] * abs(eq.f_ce(0.0, p)), 1e-300)) - 0.01
+
+    def monotonic(z):
         p, _ = problem.values(z)
         if not p["a_mc2"] > 0.0:
             return 1.0
         return math.log(p["c_0"]) - math.log(max(p["a_mc1"] * p["f_max"], 1e-300)) + 2.0 - 0.01
-    return [{"type": "ineq", "fun": margin}]
+    return [{"type": "ineq", "fun": positive}, {"type": "ineq", "fun": monotonic}]
 
 
 def _starts(entries, n, seed):
@@ -317,7 +322,7 @@ def _stderr(problem: Problem, z, n_res) -> np.ndarray:
     null = sv <= 1e-8 * sv.max() if sv.size and sv.max() > 0 else np.ones(len(z), bool)
     var = (vt[~null].T ** 2) @ (s2 / sv[~null] ** 2)
     # a direction the data do not constrain at all: infinite error for every parameter in it
-    unconstrained = (np.abs(vt[null]) > 1e-6).any(axis=0) if null.any() else np.zeros(len(z), bool)
+    unconstrained = (np.abs(vt[null]) > 0.1).any(axis=0) if null.any() else np.zeros(len(z), bool)
     return np.where(unconstrained, np.inf, np.sqrt(var))
 
 

@@ -44,15 +44,17 @@ def index(name: str) -> int:
     return VALUE_REFERENCE[name] + 1      # ScalarVariable indices are 1-based
 
 
+def base_unit_attrs(unit: str) -> str:
+    """SI exponents (and factor) of a unit as XML attributes, for FMI and SSP alike."""
+    exps, factor = UNITS[unit]
+    attrs = " ".join(f'{k}="{e}"' for k, e in exps.items())
+    return attrs + (f' factor="{factor:g}"' if factor != 1.0 else "")
+
+
 def _unit_definitions() -> list[str]:
     used = sorted({v.unit for v in VARIABLES})
     out = ["  <UnitDefinitions>"]
-    for u in used:
-        exps, factor = UNITS[u]
-        attrs = " ".join(f'{k}="{e}"' for k, e in exps.items())
-        if factor != 1.0:
-            attrs += f' factor="{factor:g}"'
-        out.append(f"    <Unit name={quoteattr(u)}><BaseUnit {attrs}/></Unit>")
+    out += [f"    <Unit name={quoteattr(u)}><BaseUnit {base_unit_attrs(u)}/></Unit>" for u in used]
     return out + ["  </UnitDefinitions>"]
 
 

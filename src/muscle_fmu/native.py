@@ -6,16 +6,32 @@ instance per run; fmi2Reset brings the instance back to its defaults.
 from __future__ import annotations
 
 import tempfile
-from ctypes import c_double, c_uint
+from ctypes import byref, c_double, c_uint
 from pathlib import Path
 
 import fmpy
 import numpy as np
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+from fmpy.logging import addLoggerProxy
 
 from .equations import ModelError
 from .params import resolve
 from .variables import VALUE_REFERENCE as VR
+
+
+def _callbacks(owner):
+    """Keep the FMU's last log message (for the error) instead of printing it."""
+    def log(env, name, status, category, message):
+        owner.last_message = message.decode(errors="replace")
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(log)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))
+    return cb
 
 
 class NativeModel:
@@ -25,7 +41,9 @@ class NativeModel:
         md = fmpy.read_model_description(unzipped)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="muscle",
                              instanceName="native")
-        self.fmu.instantiate()
+        self.last_message = ""
+        self.callbacks = _callbacks(self)
+        self.fmu.instantiate(callbacks=self.callbacks)
         self.runs = 0
 
     def run(self, settings: dict, times: np.ndarray, v_ext_steps=(), outputs=("f",)) -> np.ndarray:
@@ -48,16 +66,19 @@ class NativeModel:
         buf = (c_double * len(outputs))()
         out = np.empty((len(times), len(outputs)))
         t, row = 0.0, 0
-        for k, tp in enumerate(points):
-            if t in level:
-                f.fmi2SetReal(f.component, vr_v, 1, (c_double * 1)(level[t]))
-            if tp > t:
-                f.fmi2DoStep(f.component, t, tp - t, 1)
-                t = tp
-            if keep[k]:
-                f.fmi2GetReal(f.component, vr_out, len(outputs), buf)
-                out[row] = buf[:]
-                row += 1
+        try:
+            for k, tp in enumerate(points):
+                if t in level:
+                    f.fmi2SetReal(f.component, vr_v, 1, (c_double * 1)(level[t]))
+                if tp > t:
+                    f.fmi2DoStep(f.component, t, tp - t, 1)
+                    t = tp
+                if keep[k]:
+                    f.fmi2GetReal(f.component, vr_out, len(outputs), buf)
+                    out[row] = buf[:]
+                    row += 1
+        except FMICallException:           # the next run resets the instance
+            raise ModelError(f"the FMU failed at t = {t:g} s: {self.last_message}") from None
         self.runs += 1
         if not np.isfinite(out).all():
             raise ModelError("the FMU returned a non-finite output")

@@ -11,7 +11,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from .equations import ModelError
-from .model_description import UNITS
+from .model_description import base_unit_attrs
 from .params import resolve
 from .variables import BY_NAME, SETTABLE
 
@@ -28,12 +28,7 @@ def ssv_text(parameters: dict[str, float], name: str = "muscle-fmu fit") -> str:
         lines.append(f'    <ssv:Parameter name="{n}"><ssv:Real value="{float(v)!r}" unit={quoteattr(BY_NAME[n].unit)}/>'
                      "</ssv:Parameter>")
     lines += ["  </ssv:Parameters>", "  <ssv:Units>"]
-    for u in units:
-        exps, factor = UNITS[u]
-        attrs = " ".join(f'{k}="{e}"' for k, e in exps.items())
-        if factor != 1.0:
-            attrs += f' factor="{factor:g}"'
-        lines.append(f"    <ssc:Unit name={quoteattr(u)}><ssc:BaseUnit {attrs}/></ssc:Unit>")
+    lines += [f"    <ssc:Unit name={quoteattr(u)}><ssc:BaseUnit {base_unit_attrs(u)}/></ssc:Unit>" for u in units]
     lines += ["  </ssv:Units>", "</ssv:ParameterSet>", ""]
     return "\n".join(lines)
 
