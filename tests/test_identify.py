@@ -1,6 +1,7 @@
 """Identification: recovery from synthetic data, electrical stage, round trip, bad input, real data."""
 import json
 import math
+import os
 from pathlib import Path
 
 import fmpy
@@ -12,7 +13,9 @@ from muscle_fmu import cli, equations as eq, fit_report, identify, param_files, 
 from muscle_fmu.params import resolve
 from muscle_fmu.stimulus import Charge, voltage_steps
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "workloopR"   # ../shared beside the checkout
+# the recordings are not ours to ship (workloopR, GPL): they sit in ../shared beside the checkout
+DATA = Path(os.environ.get("MUSCLE_FMU_WORKLOOPR_DIR",
+                           Path(__file__).resolve().parents[2] / "shared" / "data" / "workloopR"))
 WORKLOOP_COLUMNS = {"time": "time_s", "f": "force_N", "stim": "stim"}
 DT = 5e-4
 TRUTH = {"f_max": 0.704 * 1.3, "c_0": 2.37 * 0.7, "a_c2": 13.6 * 1.3,
@@ -150,6 +153,8 @@ def test_bad_options(fmu_path, synthetic, tmp_path, args, message, capsys):
 
 
 def test_real_twitch_fits_with_r2_above_098(fmu_path):
+    if not (DATA / "twitch.csv").exists():
+        pytest.skip(f"workloopR recordings not found at {DATA} (set MUSCLE_FMU_WORKLOOPR_DIR)")
     tr = trials.load(DATA / "twitch.csv", WORKLOOP_COLUMNS)
     assert tr.ignored_keys and not tr.amplitude_known          # metadata in the sidecar, no amplitude
     assert tr.v_ext_steps == [(0.1001, 1.0), (0.1003, 0.0)]    # the gate: one 0.2 ms pulse
