@@ -115,3 +115,20 @@ def test_tunable_load_can_change_between_steps(unzipped):
     fmu.setReal([VR["k_l"]], [1000.0])
     run_cs(fmu, 0.25, 1e-3, t0=0.2)
     assert get(fmu, "k_l") == [1000.0]
+
+
+@pytest.mark.parametrize("h,tolerance", [(1e-4, 1e-9), (1e-6, 0.05)])
+def test_delay_history_stays_bounded_whatever_the_step_pattern(unzipped, h, tolerance):
+    """v_ext toggled at every step. At 1e-4 s steps (215 changes within t_0) the delay is
+    exact; at 1e-6 s (21,500) changes closer than t_0/8192 are merged and the delayed
+    charge may lag by up to that (measured 2.3 % of the peak charge)."""
+    fmu = open_fmu(unzipped)
+    start(fmu, {"amplitude": 0.0})
+    n, lag = int(round(0.05 / h)), int(round(0.0215 / h))
+    q, q_d = np.empty(n), np.empty(n)
+    for k in range(n):
+        fmu.setReal([VR["v_ext"]], [-7.2 if k % 2 == 0 else 0.0])
+        fmu.doStep(k * h, h)
+        q[k], q_d[k] = get(fmu, "q", "q_d")
+    err = np.abs(q_d[lag:] - q[:-lag]).max() / np.abs(q).max()
+    assert err < tolerance
