@@ -14,20 +14,44 @@ static int due(double t_event, double t)
     return t_event <= t + TIME_EPS * fmax(1.0, fabs(t));
 }
 
+static VoltageChange *from_end(Stimulus *s, int k)
+{
+    return &s->ring[(s->first + s->count - 1 - k) % HISTORY_CAPACITY];
+}
+
+/* When the ring is half full, v_ext changes closer than t_0/(capacity/2) to a bucket's
+ * start are merged: the bucket's first entry holds the mean voltage up to the last
+ * change (so the delayed charge keeps its integral) and its second entry that change. */
+static int merge_into_bucket(Stimulus *s, double t, double v, double window)
+{
+    if (!s->bucket || s->count < 2 || !(t - from_end(s, 1)->t < window))
+        return 0;
+    VoltageChange *start = from_end(s, 1), *tail = from_end(s, 0);
+    s->bucket_integral += tail->v * (t - tail->t);
+    start->v = s->bucket_integral / (t - start->t);
+    tail->t = t;
+    tail->v = v;
+    s->merged++;
+    return 1;
+}
+
 static int push(Stimulus *s, const double *r, double t, double v, int mergeable)
 {
-    const double t_0 = r[VR_t_0];
-    while (s->count > 0 && s->ring[(s->first + s->count - 1) % HISTORY_CAPACITY].t > t)
+    const double window = r[VR_t_0] / (HISTORY_CAPACITY / 2);
+    while (s->count > 0 && from_end(s, 0)->t > t) {
         s->count--;    /* the host went back in time (a rejected solver step): forget the future */
-    if (s->count > 0) {
-        VoltageChange *last = &s->ring[(s->first + s->count - 1) % HISTORY_CAPACITY];
-        int crowded = s->count >= HISTORY_CAPACITY / 2
-                      && t - last->t < t_0 / (HISTORY_CAPACITY / 2);
-        if (last->t == t || (mergeable && crowded)) {
-            last->v = v;               /* same instant, or merged into the previous change */
-            s->merged += last->t != t;
-            return 0;
-        }
+        s->bucket = 0;
+    }
+    if (s->count > 0 && from_end(s, 0)->t == t) {
+        from_end(s, 0)->v = v;          /* the same instant: the last value counts */
+        return 0;
+    }
+    if (mergeable && merge_into_bucket(s, t, v, window))
+        return 0;
+    s->bucket = 0;
+    if (mergeable && s->count >= HISTORY_CAPACITY / 2 && t - from_end(s, 0)->t < window) {
+        s->bucket = 1;                  /* open a bucket at the last change */
+        s->bucket_integral = from_end(s, 0)->v * (t - from_end(s, 0)->t);
     }
     if (s->count == HISTORY_CAPACITY)
         return -1;
@@ -81,7 +105,8 @@ static void delayed_changes(Stimulus *s, const double *r, double t)
 void stim_start(Stimulus *s, const double *r, double t)
 {
     s->first = s->count = 0;
-    s->merged = 0;
+    s->merged = s->bucket = 0;
+    s->bucket_integral = 0.0;
     s->v = s->v_d = 0.0;             /* at rest before the start */
     s->pulse_amp = 0.0;
     s->pulse_end = -INFINITY;

@@ -6,8 +6,8 @@
 
 #include "variables.h"
 
-/* Pending delayed voltage changes at most; v_ext changes are merged when more
- * than half of it is used (see docs/model.md, "Delay history"). */
+/* Pending delayed voltage changes at most; v_ext changes are merged, keeping the
+ * voltage's integral, when more than half of it is used (docs/model.md, "Delay history"). */
 #define HISTORY_CAPACITY 16384
 
 typedef struct {
@@ -25,6 +25,8 @@ typedef struct {
     double v;              /* electrode voltage now: pulse + v_ext */
     double v_d;            /* electrode voltage t_0 ago */
     int merged;            /* number of v_ext changes merged so far */
+    int bucket;            /* 1: the last two entries are an open merge bucket */
+    double bucket_integral; /* integral of v from the bucket's start to its last change */
     /* ring of changes of v still to reach the delayed side (t + t_0 > now) */
     int first, count;
     VoltageChange ring[HISTORY_CAPACITY];

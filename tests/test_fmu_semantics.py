@@ -117,17 +117,21 @@ def test_tunable_load_can_change_between_steps(unzipped):
     assert get(fmu, "k_l") == [1000.0]
 
 
-@pytest.mark.parametrize("h,tolerance", [(1e-4, 1e-9), (1e-6, 0.05)])
-def test_delay_history_stays_bounded_whatever_the_step_pattern(unzipped, h, tolerance):
-    """v_ext toggled at every step. At 1e-4 s steps (215 changes within t_0) the delay is
-    exact; at 1e-6 s (21,500) changes closer than t_0/8192 are merged and the delayed
-    charge may lag by up to that (measured 2.3 % of the peak charge)."""
+@pytest.mark.parametrize("signal,h,tolerance", [
+    ("toggle", 1e-4, 1e-9),     # 215 changes within t_0: exact
+    ("toggle", 1e-6, 0.02),     # 21,500: merged; the delayed side lacks the ripple (1.2 % measured)
+    ("sine", 1e-6, 1e-5),       # 21,500 changes of a smooth 100 Hz input: 9e-7 measured
+])
+def test_delay_history_stays_bounded_whatever_the_step_pattern(unzipped, signal, h, tolerance):
+    """v_ext changed at every step. Beyond 8192 pending changes, changes closer than
+    t_0/8192 are merged keeping the voltage's integral, so the delayed charge keeps its mean."""
     fmu = open_fmu(unzipped)
     start(fmu, {"amplitude": 0.0})
     n, lag = int(round(0.05 / h)), int(round(0.0215 / h))
     q, q_d = np.empty(n), np.empty(n)
     for k in range(n):
-        fmu.setReal([VR["v_ext"]], [-7.2 if k % 2 == 0 else 0.0])
+        v = (-7.2 if k % 2 == 0 else 0.0) if signal == "toggle" else -3.6 - 3.6 * math.sin(200 * math.pi * k * h)
+        fmu.setReal([VR["v_ext"]], [v])
         fmu.doStep(k * h, h)
         q[k], q_d[k] = get(fmu, "q", "q_d")
     err = np.abs(q_d[lag:] - q[:-lag]).max() / np.abs(q).max()

@@ -5,6 +5,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from fmu_util import get, open_fmu, run_cs, start, steps
+from muscle_fmu.variables import VALUE_REFERENCE as VR
 from muscle_fmu.variables import OUTPUT_NAMES
 
 OUT = tuple(OUTPUT_NAMES)
@@ -73,18 +74,25 @@ def reference_run(unzipped, settings, name="solo"):
     return run_cs(fmu, 0.3, 1e-3, ("f", "x"))
 
 
-@pytest.mark.parametrize("state", ["instantiated", "init", "running", "terminated", "error"])
+@pytest.mark.parametrize("state", ["instantiated", "init", "running", "terminated", "error", "step failed"])
 def test_reset_in_every_state_reruns_identically(unzipped, state):
     expected = reference_run(unzipped, {})
     fmu = open_fmu(unzipped)
     if state != "instantiated":
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-    if state in ("running", "terminated"):
+    if state in ("running", "terminated", "step failed"):
         fmu.exitInitializationMode()
         run_cs(fmu, 0.1, 1e-3)
     if state == "terminated":
         fmu.terminate()
+    if state == "step failed":                 # a step too long for the budget: fmi2Discard
+        fmu.setReal([VR["train_duration"]], [1e6])
+        with pytest.raises(FMICallException, match="discard"):
+            fmu.doStep(0.1, 1e6)
+        with pytest.raises(FMICallException):
+            fmu.doStep(0.1, 1e-3)
+        assert "not allowed in state Step Failed" in fmu.log.text()
     if state == "error":                       # a failed initialisation puts it in Error
         fmu.setReal([0], [float("nan")])
         with pytest.raises(FMICallException):
