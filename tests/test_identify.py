@@ -182,3 +182,20 @@ def test_param_file_errors(tmp_path):
     bad.write_text(json.dumps({"parameters": {"nope": 1.0}}))
     with pytest.raises(eq.ModelError, match="unknown parameter 'nope'"):
         param_files.read(bad)
+
+
+def test_recorded_voltage_and_current_drive_both_stages(fmu_path, tmp_path):
+    """A trial with v and i columns: stage 1 finds R_in, C, R_ex from the current; the recorded
+    voltage is the stimulation of stage 2."""
+    truth = {"R_in": 692.0 * 1.15, "C": 1.23e-7 * 0.9, "R_ex": 558.0 * 1.2, "f_max": 0.6}
+    dt = 1e-5
+    ref = reference.simulate({**truth, "frequency": 20.0, "amplitude": 5.0}, 0.4, dt_out=dt)
+    rng = np.random.default_rng(11)
+    i = ref["i"] + rng.normal(0.0, 0.005 * np.abs(ref["i"]).max(), len(ref.time))
+    path = write_trial(tmp_path / "vi.csv", ref.time, {"f": ref["f"], "v": ref["v"], "i": i})
+    tr = trials.load(path)
+    res = identify.identify([tr], fmu_path, identify.FitConfig(fitted=["f_max"], starts=1, progress=False))
+    for n in ("R_in", "C", "R_ex"):
+        assert res.parameters[n] == pytest.approx(truth[n], rel=0.01), n
+    assert res.parameters["f_max"] == pytest.approx(0.6, rel=0.01)
+    assert res.r2[0] > 0.999
