@@ -1,0 +1,68 @@
+"""<ModelStructure> is complete: perturbing each known changes only declared unknowns."""
+from ctypes import c_double
+
+import numpy as np
+
+from fmu_util import open_fmu, start
+from muscle_fmu import structure
+from muscle_fmu.variables import PARAMETERS, STATE_NAMES, VALUE_REFERENCE as VR
+
+INPUTS = ["amplitude", "frequency", "v_ext", "f_load"]
+UNKNOWNS = structure.OUTPUTS + structure.DERIVATIVES
+
+
+def unknowns(fmu):
+    return np.array(fmu.getReal([VR[n] for n in UNKNOWNS]))
+
+
+def changed(before, after):
+    return {n for n, a, b in zip(UNKNOWNS, before, after) if a != b}
+
+
+def test_continuous_dependencies_are_declared(unzipped):
+    """Mid-tetanus in Continuous-Time Mode: each state and input moved by 1e-3 relative."""
+    fmu = open_fmu(unzipped, kind="ME")
+    start(fmu)
+    fmu.enterContinuousTimeMode()
+    x0 = (c_double * 4)(2e-7, 3e-7, 0.5, 2e-3)      # charge on, calcium up, shortened
+    fmu.setContinuousStates(x0, 4)
+    base = unknowns(fmu)
+    for k, name in enumerate(STATE_NAMES):
+        x = (c_double * 4)(*x0)
+        x[k] *= 1.001
+        fmu.setContinuousStates(x, 4)
+        got = changed(base, unknowns(fmu))
+        declared = {u for u in UNKNOWNS if name in structure.CONTINUOUS[u]}
+        assert got <= declared, (name, got - declared)
+        assert got, name                                   # and it does act on something
+    fmu.setContinuousStates(x0, 4)
+    for name in ("v_ext", "f_load"):                       # amplitude, frequency act at onsets only
+        fmu.setReal([VR[name]], [0.01])
+        got = changed(base, unknowns(fmu))
+        declared = {u for u in UNKNOWNS if name in structure.CONTINUOUS[u]}
+        assert got and got <= declared, (name, got - declared)
+        fmu.setReal([VR[name]], [0.0])
+
+
+def test_initial_dependencies_are_declared(unzipped):
+    """In Initialization Mode: each parameter and input moved; initial unknowns that change
+    must list it."""
+    initial = structure.initial_unknowns()
+    fmu = open_fmu(unzipped, kind="ME")
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+
+    def values():
+        return np.array(fmu.getReal([VR[n] for n in initial]))
+
+    base = values()
+    for name in [v.name for v in PARAMETERS] + INPUTS:
+        start_value = fmu.getReal([VR[name]])[0]
+        new = start_value * 1.01 if start_value else 0.01
+        if name == "t_0":
+            new = 0.0                                      # t_0 = 0: the delayed side starts at once
+        fmu.setReal([VR[name]], [new])
+        got = {n for n, a, b in zip(initial, base, values()) if a != b}
+        declared = {n for n in initial if name in structure.initial(n)}
+        assert got <= declared, (name, got - declared)
+        fmu.setReal([VR[name]], [start_value])
