@@ -165,7 +165,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("trials", nargs="+", metavar="TRIAL.csv")
     i.add_argument("--out", action="append", help="FIT.json and/or FIT.ssv (repeatable)")
     i.add_argument("--columns", help="column names, e.g. time=time_s,f=force_N,stim=stim")
-    i.add_argument("--fit", help="comma-separated parameters to fit (default f_max,c_0,k_s0,alpha,a_c2,a_mc1,t_0)")
+    i.add_argument("--fit", help="comma-separated parameters to fit (default f_max,c_0,k_s0,alpha,a_c2,a_mc1; "
+                   "t_0 comes from the onset lag unless listed here or set with --set)")
     i.add_argument("--per-trial", help="parameters fitted separately for each trial, e.g. amplitude")
     i.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH")
     i.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",

@@ -23,6 +23,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "fitted": res.fitted,
         "standard_error": {k: (v if math.isfinite(v) else None) for k, v in res.stderr.items()},
         "at_bound": res.at_bound,
+        "t_0_from_lag": res.t0_from_lag,
         "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": off, "settings": {**tr.settings, **own}}
                    for tr, rmse, r2, off, own in zip(trials, res.rmse, res.r2, res.offsets, res.per_trial)],
         "model_runs": res.model_runs,
@@ -31,7 +32,11 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
 
 
 def table(res: FitResult, trials: list[Trial]) -> str:
-    lines = [f"{'parameter':24s} {'value':>13s} {'std. error':>11s}  unit"]
+    lines = []
+    if res.t0_from_lag is not None:
+        lines.append(f"t_0 from the measured onset lag: {res.t0_from_lag:.6g} s"
+                     + ("" if "t_0" in res.fitted else " (held)"))
+    lines.append(f"{'parameter':24s} {'value':>13s} {'std. error':>11s}  unit")
     for label in res.fitted:
         name = label.split("[")[0]
         value = res.parameters[name] if "[" not in label else \

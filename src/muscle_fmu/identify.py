@@ -26,7 +26,8 @@ from .stimulus import Charge
 from .trials import Trial, resample, stimulation
 from .variables import BY_NAME, PARAMETERS
 
-DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0"]
+# t_0 is not fitted by default: it comes from the measured onset lag, as in the paper
+DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1"]
 ELECTRICAL = ["R_in", "C", "R_ex"]
 PARAMETER_NAMES = [v.name for v in PARAMETERS]
 LOG_SPAN = 1e3        # default bounds: start / 1e3 .. start * 1e3, within the table's range
@@ -196,15 +197,38 @@ def fit_electrical(trials: list[Trial], params: dict) -> dict[str, float]:
     return dict(zip(ELECTRICAL, map(float, np.exp(sol.x))))
 
 
-def onset(t: np.ndarray, f: np.ndarray, before: float) -> float | None:
-    """First time the force leaves its pre-stimulus baseline by 5 sigma and 2 % of the rise."""
+def onset_level(t: np.ndarray, f: np.ndarray, before: float) -> float:
+    """Fraction of the rise at which to time the onset: 10 %, or higher if the noise
+    before the stimulus (5 sigma) needs it."""
     pre = f[t < before]
-    base, noise = (pre.mean(), pre.std()) if len(pre) > 3 else (f[0], 0.0)
+    rise = f.max() - (pre.mean() if len(pre) > 3 else f[0])
+    noise = pre.std() if len(pre) > 3 else 0.0
+    return min(0.5, max(0.1, 5.0 * noise / rise)) if rise > 0.0 else 0.1
+
+
+def _crossing(t, f, before, y):
+    above = np.nonzero((f > y) & (t >= before))[0]
+    if not len(above):
+        return None
+    k = above[0]
+    if k == 0:
+        return float(t[0])
+    return float(t[k - 1] + (t[k] - t[k - 1]) * (y - f[k - 1]) / (f[k] - f[k - 1]))
+
+
+def onset(t: np.ndarray, f: np.ndarray, before: float, level: float) -> float | None:
+    """Force onset after `before`: the line through the crossings of `level` and 2 x `level`
+    of the rise, extrapolated back to the baseline (less dependent on the rise's speed
+    than a threshold crossing)."""
+    pre = f[t < before]
+    base = pre.mean() if len(pre) > 3 else f[0]
     rise = f.max() - base
     if rise <= 0.0:
         return None
-    above = np.nonzero((f > base + max(5 * noise, 0.02 * rise)) & (t >= before))[0]
-    return float(t[above[0]]) if len(above) else None
+    t1, t2 = (_crossing(t, f, before, base + k * level * rise) for k in (1, 2))
+    if t1 is None or t2 is None:
+        return None
+    return max(before, 2.0 * t1 - t2)
 
 
 def first_stimulus(trial: Trial, settings: dict) -> float:
@@ -223,7 +247,8 @@ def dead_time_from_lag(problem: Problem) -> float | None:
     lags = []
     for tr, (t, f), m in zip(problem.trials, problem.data, model):
         s = first_stimulus(tr, {**problem.params, **tr.settings})
-        a, b = onset(t, f, s), onset(t, m, s)
+        level = onset_level(t, f, s)     # the same level for data and model: no bias from noise
+        a, b = onset(t, f, s, level), onset(t, m, s, level)
         if a is not None and b is not None:
             lags.append(a - b)
     return float(np.median(lags)) if lags else None
@@ -245,6 +270,7 @@ class FitResult:
     times: list[np.ndarray]
     measured: list[np.ndarray]
     predicted: list[np.ndarray]
+    t0_from_lag: float | None = None
 
 
 def _solve(problem: Problem, z0, progress: Progress, start: int, starts: int):
@@ -349,10 +375,13 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
     native = NativeModel(fmu)
     try:
         problem = Problem(trials, params, entries, native, config.dt)
-        if "t_0" in config.fitted:
-            lag = dead_time_from_lag(problem)
-            if lag is not None:
-                e = next(e for e in entries if e.name == "t_0")
+        lag = None if "t_0" in config.base else dead_time_from_lag(problem)
+        if lag is not None:
+            lag = max(lag, 0.0)
+            e = next((e for e in entries if e.name == "t_0"), None)
+            if e is None:
+                params["t_0"] = lag               # held at the lag; --fit t_0 refines it
+            else:
                 e.start = min(max(lag, e.lo), e.hi)
         progress = Progress(config.progress)
         best = None
@@ -361,7 +390,9 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
             if best is None or c < best[1]:
                 best = (z, c)
         progress.done()
-        return _result(problem, best[0], best[1], config, native.runs, time.perf_counter() - t_start)
+        result = _result(problem, best[0], best[1], config, native.runs, time.perf_counter() - t_start)
+        result.t0_from_lag = lag
+        return result
     finally:
         native.close()
 
