@@ -3,7 +3,7 @@
 - one model run through the native library
 - the paper's two-trial stage-2 fit: tetanus + incomplete tetanus simulated
   with f_max, c_0, a_c2 and k_rec moved by 30 % and 1 % noise, the default
-  fitted set (7 parameters) and 4 SLSQP starts
+  fitted set (6 parameters; t_0 from the onset lag) and 4 SLSQP starts
 - the same with the real workloopR twitch and tetanus (gate stimulation, per-trial amplitude)
 """
 from __future__ import annotations
@@ -55,7 +55,8 @@ def main():
     native.close()
     with tempfile.TemporaryDirectory() as tmp:
         res = identify.identify(synthetic_trials(Path(tmp)), fmu, identify.FitConfig(progress=False))
-    report("two-trial stage-2 fit, synthetic tetanus + incomplete tetanus, 7 parameters, 4 starts", res)
+    report(f"two-trial stage-2 fit, synthetic tetanus + incomplete tetanus, {len(res.fitted)} parameters, "
+           "4 starts", res)
     for n, v in TRUTH.items():
         print(f"  {n}: fitted {res.parameters[n]:.6g}, truth {v:.6g}")
     real = [trials.load(DATA / f"{n}.csv", COLUMNS) for n in ("twitch", "tetanus")]
