@@ -137,8 +137,9 @@ class Progress:
         self.n += 1
         self.best = min(self.best, cost)
         if self.on and self.n % 10 == 0:
-            sys.stderr.write(f"\rfit: start {start + 1}/{starts}  model runs {self.n}  best cost "
-                             f"{self.best:.4g}  {time.perf_counter() - self.t0:.1f} s ")
+            bar = "#" * (start + 1) + "-" * (starts - start - 1)
+            sys.stderr.write(f"\rfit [{bar}] start {start + 1}/{starts}  model runs {self.n}  "
+                             f"best SSE {self.best:.4g} N^2  {time.perf_counter() - self.t0:.1f} s ")
             sys.stderr.flush()
 
     def done(self):
