@@ -370,9 +370,10 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
     for j, tr in enumerate(trials):
         for n in per_trial:
             if n not in tr.settings:
-                floor = 1.001 * threshold_voltage(params, min(w for w in tr.pulse_widths())) \
+                floor = 1.001 * threshold_voltage(params, min(tr.pulse_widths())) \
                     if n == "amplitude" and tr.pulse_widths() else None
-                entries.append(make_entry(n, j, params[n], config.bounds, floor))
+                start = max(params[n], 1.5 * floor) if floor else params[n]   # short pulses need more
+                entries.append(make_entry(n, j, start, config.bounds, floor))
     native = NativeModel(fmu)
     try:
         problem = Problem(trials, params, entries, native, config.dt)
