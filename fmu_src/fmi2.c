@@ -258,12 +258,22 @@ fmi2Status fmi2Reset(fmi2Component c)
 
 /* ---- getting and setting values */
 
+/* Outputs and derivatives from the current state; never a NaN or inf with fmi2OK. */
 static int compute(Instance *inst)
 {
     Model *m = &inst->m;
-    if (inst->state == S_INIT && model_start(m, inst->start_time))
+    if (inst->state == S_INIT && (model_check(m) || model_start(m, inst->start_time)))
         return -1;    /* initialization mode: the rest state of the values set so far */
-    return model_outputs(m) || model_derivatives(m);
+    if (model_outputs(m) || model_derivatives(m))
+        return -1;
+    for (unsigned vr = FIRST_OUTPUT; vr < NUM_VARS; vr++)
+        if (!isfinite(m->r[vr])) {
+            snprintf(m->message, MODEL_MESSAGE_SIZE, "%s = %g at t = %.17g s: the state (q = %g C, "
+                     "q_d = %g C, Ca = %g mol/L, x_ce = %g m) is outside what the model can evaluate",
+                     var_info(vr)->name, m->r[vr], m->time, m->r[VR_q], m->r[VR_q_d], m->r[VR_Ca], m->r[VR_x_ce]);
+            return -1;
+        }
+    return 0;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[])
@@ -274,8 +284,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     for (size_t k = 0; k < n; k++)
         if (vr[k] >= NUM_VARS)
             return refuse(inst, "fmi2GetReal: unknown value reference %u; expected 0..%d", vr[k], NUM_VARS - 1);
-    if (inst->state != S_ERROR && compute(inst))
-        return error(inst, "fmi2GetReal: %s", inst->m.message);
+    if (inst->state != S_ERROR && compute(inst))   /* in Initialization Mode the host can still mend it */
+        return (inst->state == S_INIT ? refuse : error)(inst, "fmi2GetReal: %s", inst->m.message);
     for (size_t k = 0; k < n; k++)
         value[k] = inst->m.r[vr[k]];
     return fmi2OK;
@@ -618,8 +628,9 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
     static const fmi2ValueReference DERS[NUM_STATES] = DERIVATIVE_VRS;
     if (nx != NUM_STATES || !dx)
         return refuse(inst, "fmi2GetDerivatives: nx = %u; expected %d", (unsigned)nx, NUM_STATES);
-    if (inst->state != S_ERROR && model_derivatives(&inst->m))   /* Error: the last values */
-        return error(inst, "fmi2GetDerivatives at t = %.17g s: %s", inst->m.time, inst->m.message);
+    if (inst->state != S_ERROR && compute(inst))   /* Error: the last values */
+        return (inst->state == S_INIT ? refuse : error)(inst, "fmi2GetDerivatives at t = %.17g s: %s",
+                                                         inst->m.time, inst->m.message);
     for (size_t k = 0; k < nx; k++)
         dx[k] = inst->m.r[DERS[k]];
     return fmi2OK;
@@ -631,6 +642,9 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t ni)
     if (ni != 2 || !z)
         return refuse(inst, "fmi2GetEventIndicators: ni = %u; expected 2", (unsigned)ni);
     model_event_indicators(&inst->m, z);
+    if (!isfinite(z[0]) || !isfinite(z[1]))
+        return error(inst, "fmi2GetEventIndicators at t = %.17g s: an indicator is not finite (x_ce = %g m, "
+                     "Ca = %g mol/L)", inst->m.time, inst->m.r[VR_x_ce], inst->m.r[VR_Ca]);
     return fmi2OK;
 }
 

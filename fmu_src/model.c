@@ -91,7 +91,7 @@ static int check_viscosity(Model *m, double A, double kappa)
                     "a_mc1*f_ce*e^-2 = %g N.s/m", c0, A * exp(kappa - 2.0));
     if (A < 0.0 && !(c0 > -A * (1.0 + kappa)))
         return fail(m, "viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive: c_0 = %g N.s/m "
-                    "must exceed |a_mc1*f_ce| = %g N.s/m", c0, -A);
+                    "must exceed |a_mc1*f_ce|*(1 + a_mc2*|g|) = %g N.s/m", c0, -A * (1.0 + kappa));
     return 0;
 }
 

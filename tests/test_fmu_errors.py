@@ -127,3 +127,33 @@ def test_unknown_logging_category(unzipped):
         fmu.setDebugLogging(True, ["logNonsense"])
     assert "unknown logging category 'logNonsense'" in fmu.log.text()
     fmu.setDebugLogging(True, ["logEvents"])
+
+
+def test_no_nan_output_from_a_bad_parameter_in_initialization_mode(unzipped):
+    fmu = open_fmu(unzipped)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([VR["C"]], [math.nan])
+    with pytest.raises(FMICallException):
+        fmu.getReal([VR["i"]])
+    assert "C = nan is not finite" in fmu.log.text()
+    fmu.setReal([VR["C"]], [1.23e-7])          # still in Initialization Mode: mend and go on
+    fmu.exitInitializationMode()
+    run_cs(fmu, 0.01, 1e-3)
+
+
+def test_no_nan_output_from_an_overflowing_state(unzipped):
+    fmu = open_fmu(unzipped, kind="ME")
+    start(fmu)
+    fmu.enterContinuousTimeMode()
+    fmu.setContinuousStates((c_double * 4)(0.0, 0.0, 0.0, 1e308), 4)   # k_l x_ce overflows
+    with pytest.raises(FMICallException):
+        fmu.getReal([VR["x"]])
+    assert "fmi2GetReal: viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive" in fmu.log.text()
+    fmu.reset()
+    start(fmu, {"a_mc2": 0.0})                 # without the implicit viscosity: f overflows to inf
+    fmu.enterContinuousTimeMode()
+    fmu.setContinuousStates((c_double * 4)(0.0, 0.0, 0.0, 1e308), 4)
+    with pytest.raises(FMICallException):
+        fmu.getReal([VR["x"]])
+    assert "f = inf at t = 0 s: the state" in fmu.log.text()

@@ -150,7 +150,7 @@ def check_viscosity(A: float, kappa: float, c0: float) -> None:
     if A < 0.0 and not c0 > -A * (1.0 + kappa):
         raise ModelError(
             f"viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive: c_0 = {c0:g} N.s/m must exceed "
-            f"|a_mc1*f_ce| = {-A:g} N.s/m")
+            f"|a_mc1*f_ce|*(1 + a_mc2*|g|) = {-A * (1.0 + kappa):g} N.s/m")
 
 
 def net_force(x_ce: float, fce: float, f: float, x: float, p) -> float:
