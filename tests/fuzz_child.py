@@ -5,7 +5,7 @@ line: {"calls": n, "problems": [...]}. A crash or hang of the FMU kills or
 stalls this process, which the parent sees. Checks, per call:
 - the status is one the standard allows (OK, Warning, Discard, Error; never Fatal);
 - a call the standard does not allow in the current state does not return OK;
-- an OK never comes with a NaN value;
+- an OK never comes with a NaN (or infinite) value;
 - after any Error, fmi2Reset returns OK and a short run works again.
 """
 from __future__ import annotations
@@ -191,8 +191,8 @@ class Runner:
                 self.problems.append(f"{where}: status {status}")
             if allowed is not None and self.state not in allowed and status == OK:
                 self.problems.append(f"{where}: OK although not allowed")
-            if status == OK and any(math.isnan(v) for v in values):
-                self.problems.append(f"{where}: OK with NaN {values}")
+            if status == OK and not all(math.isfinite(v) for v in values):
+                self.problems.append(f"{where}: OK with a non-finite value {values}")
             if status == ERROR:
                 self.check_recovery(where)
             elif status in (OK, DISCARD):
