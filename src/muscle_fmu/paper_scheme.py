@@ -12,9 +12,9 @@ import numpy as np
 
 from . import equations as eq
 from .params import resolve
-from .reference import ce_speed
+from .reference import ce_speed, outputs_trace
 from .stimulus import Charge, voltage_steps
-from .traces import Trace, output_times
+from .traces import COLUMNS, Trace, output_times
 
 DT = 1e-5
 
@@ -42,15 +42,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
 
 def _sampled(p, volts, q, ca, x_ce, t_out, dt) -> Trace:
     idx = np.minimum(np.rint(t_out / dt).astype(int), len(q) - 1)
-    cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
-    for n, k in enumerate(idx):
-        fce = eq.f_ce(ca[k], p)
-        ks = eq.k_s(fce, p)
-        f = eq.tension(x_ce[k], ks, p, p["f_load"])
-        v = volts(t_out[n])
-        cols["f"][n], cols["x"][n] = f, eq.displacement(x_ce[k], f, ks)
-        cols["v"][n], cols["i"][n], cols["q_c"][n] = v, eq.current(q[k], v, p), abs(q[k])
-        cols["Ca"][n], cols["f_ce"][n] = ca[k], fce
-    if not all(np.isfinite(c).all() for c in cols.values()):
+    trace = outputs_trace(p, t_out, q[idx], [volts(t) for t in t_out], ca[idx], x_ce[idx])
+    if not all(np.isfinite(trace[c]).all() for c in COLUMNS):
         raise eq.ModelError("the paper's fixed-step scheme diverged; use the reference solver")
-    return Trace({"time": t_out, **cols})
+    return trace

@@ -122,14 +122,19 @@ def _stretch_event(p):
 
 
 def _outputs(p, charge, t_out, y_out) -> Trace:
+    q = [charge.q(t) for t in t_out]
+    v = [charge.voltage(t) for t in t_out]
+    return outputs_trace(p, t_out, q, v, y_out[:, 0], y_out[:, 1])
+
+
+def outputs_trace(p, t_out, q, v, ca, x_ce) -> Trace:
+    """All outputs from the states (charge, voltage, Ca, x_ce) at each output time."""
     cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
-    for n, t in enumerate(t_out):
-        ca, x_ce = y_out[n]
-        fce = eq.f_ce(ca, p)
+    for n in range(len(t_out)):
+        fce = eq.f_ce(ca[n], p)
         ks = eq.k_s(fce, p)
-        f = eq.tension(x_ce, ks, p, p["f_load"])
-        q, v = charge.q(t), charge.voltage(t)
-        cols["f"][n], cols["x"][n] = f, eq.displacement(x_ce, f, ks)
-        cols["v"][n], cols["i"][n], cols["q_c"][n] = v, eq.current(q, v, p), abs(q)
-        cols["Ca"][n], cols["f_ce"][n] = ca, fce
+        f = eq.tension(x_ce[n], ks, p, p["f_load"])
+        cols["f"][n], cols["x"][n] = f, eq.displacement(x_ce[n], f, ks)
+        cols["v"][n], cols["i"][n], cols["q_c"][n] = v[n], eq.current(q[n], v[n], p), abs(q[n])
+        cols["Ca"][n], cols["f_ce"][n] = ca[n], fce
     return Trace({"time": t_out, **cols})
