@@ -21,7 +21,7 @@ def test_one_hour_at_1ms_steps(unzipped):
     """3.6e6 communication steps of a repeated tetanus (a 0.3 s train every 2 s via train_start)."""
     fmu = open_fmu(unzipped)
     start(fmu)
-    h, t, minute = 1e-3, 0.0, 60_000
+    h, minute = 1e-3, 60_000
     seconds, memory = [], []
     for m in range(60):
         t0 = time.perf_counter()

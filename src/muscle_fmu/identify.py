@@ -10,6 +10,7 @@ eliminated in closed form (the recorded baseline is not the model's rest).
 """
 from __future__ import annotations
 
+import copy
 import math
 import sys
 import time
@@ -240,11 +241,10 @@ def first_stimulus(trial: Trial, settings: dict) -> float:
 
 def dead_time_from_lag(problem: Problem) -> float | None:
     """t_0 = measured onset lag - the model's own lag with t_0 = 0 (median over trials)."""
-    z0 = np.zeros(len(problem.entries))
-    probe = Problem(problem.trials, {**problem.params, "t_0": 0.0},
-                    [e for e in problem.entries if e.name != "t_0"], problem.native, 0.0)
-    probe.data = problem.data
-    model = probe.predict(z0[: len(probe.entries)])
+    probe = copy.copy(problem)            # same trials and resampled data, no dead time
+    probe.params = {**problem.params, "t_0": 0.0}
+    probe.entries = [e for e in problem.entries if e.name != "t_0"]
+    model = probe.predict(np.zeros(len(probe.entries)))
     lags = []
     for tr, (t, f), m in zip(problem.trials, problem.data, model):
         s = first_stimulus(tr, {**problem.params, **tr.settings})
@@ -392,14 +392,14 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
             if best is None or c < best[1]:
                 best = (z, c)
         progress.done()
-        result = _result(problem, best[0], best[1], config, native.runs, time.perf_counter() - t_start)
+        result = _result(problem, best[0], best[1], native.runs, time.perf_counter() - t_start)
         result.t0_from_lag = lag
         return result
     finally:
         native.close()
 
 
-def _result(problem: Problem, z, cost, config, runs, seconds) -> FitResult:
+def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
     res, offsets = problem.residuals(z)
     shared, per = problem.values(z)
     predicted = [m + o for m, o in zip(problem.predict(z), offsets)]

@@ -8,7 +8,6 @@ stretch switch of k_p (x = 0) is located as a solve_ivp event.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from scipy.integrate import solve_ivp

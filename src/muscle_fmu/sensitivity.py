@@ -17,7 +17,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import protocols  # noqa: E402
-from .equations import ModelError  # noqa: E402
 from .native import NativeModel  # noqa: E402
 from .variables import PARAMETERS  # noqa: E402
 
@@ -82,6 +81,3 @@ def plot(ranked, names, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-__all__ = ["compute", "format_table", "plot", "ModelError"]
