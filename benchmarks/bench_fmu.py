@@ -18,8 +18,8 @@ import fmpy
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from fmu_util import open_fmu, start  # noqa: E402
 
-from muscle_fmu.build import build  # noqa: E402
-from muscle_fmu.protocols import project_root  # noqa: E402
+from muscle_fmu.fmu.build import build  # noqa: E402
+from muscle_fmu.model.protocols import project_root  # noqa: E402
 
 
 def timed(fn, repeat):

@@ -15,9 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from muscle_fmu import identify, protocols, reference, trials
-from muscle_fmu.build import build
-from muscle_fmu.native import NativeModel
+from muscle_fmu.fit import identify
+
+from muscle_fmu.model import protocols, reference
+
+from muscle_fmu.fit import trials
+from muscle_fmu.fmu.build import build
+from muscle_fmu.fmu.native import NativeModel
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "workloopR"
 COLUMNS = {"time": "time_s", "f": "force_N", "stim": "stim"}

@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from muscle_fmu import fit_report, identify, trials
-from muscle_fmu.build import build
+from muscle_fmu.fit import report as fit_report, identify, trials
+from muscle_fmu.fmu.build import build
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "workloopR"

@@ -1,6 +1,6 @@
 import pytest
 
-from muscle_fmu import protocols, reference
+from muscle_fmu.model import protocols, reference
 
 
 @pytest.fixture(scope="session")
@@ -17,7 +17,7 @@ def ref_traces(protos):
 
 @pytest.fixture(scope="session")
 def fmu_path():
-    from muscle_fmu.build import build
+    from muscle_fmu.fmu.build import build
     return build()
 
 

@@ -8,7 +8,7 @@ from fmpy.fmi2 import (FMU2Model, FMU2Slave, calloc, fmi2CallbackAllocateMemoryT
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
 from fmpy.logging import addLoggerProxy
 
-from muscle_fmu.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 
 class Log:

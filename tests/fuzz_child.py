@@ -22,7 +22,7 @@ from fmpy.fmi2 import fmi2EventInfo
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fmu_util import open_fmu  # noqa: E402
 
-from muscle_fmu.variables import VALUE_REFERENCE  # noqa: E402
+from muscle_fmu.model.variables import VALUE_REFERENCE  # noqa: E402
 
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 F = VALUE_REFERENCE["f"]

@@ -12,9 +12,9 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from muscle_fmu import build, codegen, model_description
-from muscle_fmu.fmu_run import simulate_fmu
-from muscle_fmu.variables import STATE_NAMES, VARIABLES
+from muscle_fmu.fmu import build, codegen, model_description
+from muscle_fmu.fmu.run import simulate_fmu
+from muscle_fmu.model.variables import STATE_NAMES, VARIABLES
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,8 +1,10 @@
 """`muscle-fmu simulate` end to end: summary, CSV and plot."""
 import numpy as np
 
-from muscle_fmu import cli, reference_files
-from muscle_fmu.traces import COLUMNS, Trace
+from muscle_fmu import cli
+
+from muscle_fmu.model import reference_files
+from muscle_fmu.model.traces import COLUMNS, Trace
 
 
 def test_simulate_writes_csv_plot_and_summary(tmp_path, capsys):

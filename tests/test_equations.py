@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from muscle_fmu import equations as eq
-from muscle_fmu.params import resolve
+from muscle_fmu.model import equations as eq
+from muscle_fmu.model.params import resolve
 
 P = resolve()
 

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from muscle_fmu import reference
-from muscle_fmu.fmu_run import simulate_fmu
+from muscle_fmu.model import reference
+from muscle_fmu.fmu.run import simulate_fmu
 
 CASES = [
     {"k_l": 1e-3},                                  # almost no load: the muscle shortens freely

@@ -6,7 +6,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from fmu_util import Log, get, open_fmu, run_cs, start
-from muscle_fmu.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 
 def assert_reset_works(fmu):

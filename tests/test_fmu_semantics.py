@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from fmu_util import get, open_fmu, run_cs, start
-from muscle_fmu import reference, validate
-from muscle_fmu.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model import reference
+from muscle_fmu.fmu import validate
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 TAU = 692.0 * 1.23e-7
 

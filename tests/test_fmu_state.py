@@ -5,8 +5,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from fmu_util import get, open_fmu, run_cs, start, steps
-from muscle_fmu.variables import VALUE_REFERENCE as VR
-from muscle_fmu.variables import OUTPUT_NAMES
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR, OUTPUT_NAMES
 
 OUT = tuple(OUTPUT_NAMES)
 

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
-from muscle_fmu.variables import VARIABLES
+from muscle_fmu.model.variables import VARIABLES
 
 CHILD = Path(__file__).resolve().parent / "fuzz_child.py"
 EXAMPLES = int(os.environ.get("MUSCLE_FMU_FUZZ_EXAMPLES", "400"))

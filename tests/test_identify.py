@@ -9,9 +9,17 @@ import numpy as np
 import pytest
 from fmpy.ssp.ssd import read_ssv
 
-from muscle_fmu import cli, equations as eq, fit_report, identify, param_files, reference, sensitivity, trials
-from muscle_fmu.params import resolve
-from muscle_fmu.stimulus import Charge, voltage_steps
+from muscle_fmu import cli
+
+from muscle_fmu.model import equations as eq
+
+from muscle_fmu.fit import report as fit_report, identify, param_files
+
+from muscle_fmu.model import reference
+
+from muscle_fmu.fit import sensitivity, trials
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.stimulus import Charge, voltage_steps
 
 # the recordings are not ours to ship (workloopR, GPL): they sit in ../shared beside the checkout
 DATA = Path(os.environ.get("MUSCLE_FMU_WORKLOOPR_DIR",

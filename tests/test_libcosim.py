@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from muscle_fmu import protocols
-from muscle_fmu.fmu_run import simulate_fmu
-from muscle_fmu.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model import protocols
+from muscle_fmu.fmu.run import simulate_fmu
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 libcosim = pytest.importorskip("libcosimpy.CosimExecution")
 from libcosimpy.CosimEnums import CosimVariableType  # noqa: E402

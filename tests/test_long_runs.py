@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from fmu_util import get, open_fmu, start
-from muscle_fmu import reference
-from muscle_fmu.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model import reference
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 pytestmark = pytest.mark.slow
 

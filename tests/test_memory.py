@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from muscle_fmu.build import fmi_headers
+from muscle_fmu.fmu.build import fmi_headers
 
 ROOT = Path(__file__).resolve().parents[1]
 HARNESS = ROOT / "tests" / "harness" / "harness.c"

@@ -4,8 +4,8 @@ from ctypes import c_double
 import numpy as np
 
 from fmu_util import open_fmu, start
-from muscle_fmu import structure
-from muscle_fmu.variables import PARAMETERS, STATE_NAMES, VALUE_REFERENCE as VR
+from muscle_fmu.fmu import structure
+from muscle_fmu.model.variables import PARAMETERS, STATE_NAMES, VALUE_REFERENCE as VR
 
 INPUTS = ["amplitude", "frequency", "v_ext", "f_load"]
 UNKNOWNS = structure.OUTPUTS + structure.DERIVATIVES

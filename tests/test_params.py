@@ -3,8 +3,10 @@ import math
 
 import pytest
 
-from muscle_fmu import cli, reference
-from muscle_fmu.params import ModelError, resolve
+from muscle_fmu import cli
+
+from muscle_fmu.model import reference
+from muscle_fmu.model.params import ModelError, resolve
 
 
 @pytest.mark.parametrize("name,value,match", [

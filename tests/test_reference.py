@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from muscle_fmu import paper_scheme, reference, reference_files
-from muscle_fmu.summary import onset_time
-from muscle_fmu.traces import Trace
+from muscle_fmu.model import paper_scheme, reference, reference_files
+from muscle_fmu.model.summary import onset_time
+from muscle_fmu.model.traces import Trace
 
 TAU = 692.0 * 1.23e-7
 V_TH = 4.12e-7 / (1.23e-7 * (1 - math.exp(-4e-4 / TAU)))   # threshold voltage, 0.4 ms pulse

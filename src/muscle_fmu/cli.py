@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .equations import ModelError
+from muscle_fmu.model.equations import ModelError
 
 
 def _settings(pairs: list[str]) -> dict[str, float]:
@@ -51,8 +51,11 @@ def _bounds(pairs: list[str]) -> dict[str, tuple[float, float]]:
 
 
 def cmd_simulate(args) -> int:
-    from . import paper_scheme, param_files, plots, protocols, reference
-    from .summary import format_summary, summarize
+    from muscle_fmu.model import paper_scheme
+    from muscle_fmu.fit import param_files
+    from muscle_fmu import plots
+    from muscle_fmu.model import protocols, reference
+    from muscle_fmu.model.summary import format_summary, summarize
 
     proto = protocols.get(args.protocol)
     extra = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
@@ -60,7 +63,7 @@ def cmd_simulate(args) -> int:
     settings = {**proto.settings, **extra}
     t_stop = args.stop_time or proto.stop_time
     if args.fmu:
-        from .fmu_run import simulate_fmu
+        from muscle_fmu.fmu.run import simulate_fmu
         trace = simulate_fmu(args.fmu, settings, t_stop, v_ext_steps=proto.v_ext)
         source = f"FMU {args.fmu}"
     elif args.scheme == "paper":
@@ -79,26 +82,26 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_reference(args) -> int:
-    from .reference_files import write_all
+    from muscle_fmu.model.reference_files import write_all
     for path in write_all():
         print(f"wrote {path}")
     return 0
 
 
 def cmd_build(args) -> int:
-    from .build import build
+    from muscle_fmu.fmu.build import build
     print(f"wrote {build(args.out)}")
     return 0
 
 
 def cmd_validate(args) -> int:
-    from .validate import main as validate_main
+    from muscle_fmu.fmu.validate import main as validate_main
     return validate_main(args.fmu, args.protocol)
 
 
 def cmd_identify(args) -> int:
-    from . import fit_report, identify, trials
-    from .build import build
+    from muscle_fmu.fit import report as fit_report, identify, trials
+    from muscle_fmu.fmu.build import build
 
     outs = fit_report.check_outputs(args.out or [])
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
@@ -116,8 +119,8 @@ def cmd_identify(args) -> int:
 
 
 def cmd_sensitivity(args) -> int:
-    from . import sensitivity
-    from .build import build
+    from muscle_fmu.fit import sensitivity
+    from muscle_fmu.fmu.build import build
 
     names = args.protocol or list(sensitivity.DEFAULT_PROTOCOLS)
     ranked = sensitivity.compute(args.fmu or build(), names)
@@ -128,7 +131,7 @@ def cmd_sensitivity(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from .demo import main as demo_main
+    from muscle_fmu.demo import main as demo_main
     return demo_main(args.out)
 
 

@@ -11,11 +11,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from . import protocols, reference_files  # noqa: E402
-from .build import build  # noqa: E402
-from .fmu_run import simulate_fmu  # noqa: E402
-from .summary import format_summary, summarize  # noqa: E402
-from .traces import Trace  # noqa: E402
+from muscle_fmu.model import protocols, reference_files  # noqa: E402
+from muscle_fmu.fmu.build import build  # noqa: E402
+from muscle_fmu.fmu.run import simulate_fmu  # noqa: E402
+from muscle_fmu.model.summary import format_summary, summarize  # noqa: E402
+from muscle_fmu.model.traces import Trace  # noqa: E402
 
 FIG7 = ("tetanus", "incomplete_tetanus")
 

@@ -6,7 +6,7 @@ import matplotlib
 matplotlib.use("Agg")   # files only; no screen needed
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .traces import Trace  # noqa: E402
+from muscle_fmu.model.traces import Trace  # noqa: E402
 
 STAGES = [  # (column, scale, axis label) per panel
     [("v", 1.0, "v [V]"), ("i", 1e3, "i [mA]")],

@@ -10,10 +10,10 @@ import math
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from .equations import ModelError
-from .model_description import base_unit_attrs
-from .params import resolve
-from .variables import BY_NAME, SETTABLE
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.fmu.model_description import base_unit_attrs
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.variables import BY_NAME, SETTABLE
 
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"

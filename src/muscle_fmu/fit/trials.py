@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .equations import ModelError
-from .variables import SETTABLE
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.variables import SETTABLE
 
 COLUMNS = ("time", "f", "x", "v", "i", "stim")
 PROTOCOL_KEYS = ("amplitude", "frequency", "pulse_width", "train_start", "train_duration")

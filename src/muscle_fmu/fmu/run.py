@@ -6,9 +6,9 @@ from pathlib import Path
 import fmpy
 import numpy as np
 
-from .params import resolve
-from .traces import COLUMNS, Trace
-from .variables import INPUTS
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.traces import COLUMNS, Trace
+from muscle_fmu.model.variables import INPUTS
 
 INPUT_NAMES = [v.name for v in INPUTS]
 

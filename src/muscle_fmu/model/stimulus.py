@@ -10,7 +10,7 @@ import bisect
 import math
 from dataclasses import dataclass
 
-from . import equations as eq
+from muscle_fmu.model import equations as eq
 
 
 def pulse_onsets(p) -> list[float]:

@@ -5,13 +5,13 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .equations import ModelError
-from .params import resolve
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.params import resolve
 
 
 def project_root() -> Path:
     """The checkout: where validation/ and fmu_src/ live (editable install or cwd)."""
-    here = Path(__file__).resolve().parents[2]
+    here = Path(__file__).resolve().parents[3]
     for root in (here, Path.cwd()):
         if (root / "validation" / "protocols.toml").is_file():
             return root

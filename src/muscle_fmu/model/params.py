@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import math
 
-from . import equations as eq
-from .variables import BY_NAME, SETTABLE, defaults
-from .equations import ModelError
+from muscle_fmu.model import equations as eq
+from muscle_fmu.model.variables import BY_NAME, SETTABLE, defaults
+from muscle_fmu.model.equations import ModelError
 
 __all__ = ["ModelError", "resolve", "check"]
 

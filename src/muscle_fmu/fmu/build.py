@@ -16,9 +16,9 @@ from pathlib import Path
 
 import fmpy
 
-from . import codegen, docs_html, model_description
-from .equations import ModelError
-from .protocols import project_root
+from muscle_fmu.fmu import codegen, docs_html, model_description
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.protocols import project_root
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC",
           "-fvisibility=hidden", "-shared"]

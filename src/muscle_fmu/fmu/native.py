@@ -16,9 +16,9 @@ from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2Ca
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
 from fmpy.logging import addLoggerProxy
 
-from .equations import ModelError
-from .params import resolve
-from .variables import VALUE_REFERENCE as VR
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 
 def _callbacks(owner):

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
-from . import __version__, structure
-from .variables import VALUE_REFERENCE, VARIABLES, Var
+from muscle_fmu import __version__
+
+from muscle_fmu.fmu import structure
+from muscle_fmu.model.variables import VALUE_REFERENCE, VARIABLES, Var
 
 MODEL_IDENTIFIER = "muscle"
 EVENT_INDICATORS = 2     # |q_d| - q_th and the stretch switch x (see fmu_src/model.c)

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import reference
-from .protocols import Protocol, load_all, project_root
-from .traces import Trace
+from muscle_fmu.model import reference
+from muscle_fmu.model.protocols import Protocol, load_all, project_root
+from muscle_fmu.model.traces import Trace
 
 DT_OUT = 1e-4
 
@@ -22,7 +22,7 @@ def comment(proto: Protocol) -> str:
     sets = ", ".join(f"{k}={v:g}" for k, v in proto.settings.items()) or "defaults"
     ext = f"; v_ext steps {proto.v_ext}" if proto.v_ext else ""
     return (f"protocol {proto.name}: {proto.description}\n"
-            f"made by `muscle-fmu reference` (muscle_fmu.reference.simulate, rtol {reference.RTOL:g}); "
+            f"made by `muscle-fmu reference` (muscle_fmu.model.reference.simulate, rtol {reference.RTOL:g}); "
             f"settings {sets}{ext}; output every {DT_OUT:g} s")
 
 

@@ -19,13 +19,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares, minimize
 
-from . import equations as eq
-from .equations import ModelError
-from .native import NativeModel
-from .params import resolve
-from .stimulus import Charge
-from .trials import Trial, resample, stimulation
-from .variables import BY_NAME, PARAMETERS
+from muscle_fmu.model import equations as eq
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.fmu.native import NativeModel
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.stimulus import Charge
+from muscle_fmu.fit.trials import Trial, resample, stimulation
+from muscle_fmu.model.variables import BY_NAME, PARAMETERS
 
 # t_0 is not fitted by default: it comes from the measured onset lag, as in the paper
 DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1"]

@@ -16,9 +16,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import protocols  # noqa: E402
-from .native import NativeModel  # noqa: E402
-from .variables import PARAMETERS  # noqa: E402
+from muscle_fmu.model import protocols  # noqa: E402
+from muscle_fmu.fmu.native import NativeModel  # noqa: E402
+from muscle_fmu.model.variables import PARAMETERS  # noqa: E402
 
 DEFAULT_PROTOCOLS = ("tetanus", "incomplete_tetanus")
 DELTA = 0.01

@@ -10,11 +10,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .equations import ModelError  # noqa: E402
-from .identify import FitResult  # noqa: E402
-from .param_files import ssv_text, write_atomic  # noqa: E402
-from .trials import Trial  # noqa: E402
-from .variables import BY_NAME  # noqa: E402
+from muscle_fmu.model.equations import ModelError  # noqa: E402
+from muscle_fmu.fit.identify import FitResult  # noqa: E402
+from muscle_fmu.fit.param_files import ssv_text, write_atomic  # noqa: E402
+from muscle_fmu.fit.trials import Trial  # noqa: E402
+from muscle_fmu.model.variables import BY_NAME  # noqa: E402
 
 
 def as_json(res: FitResult, trials: list[Trial]) -> dict:

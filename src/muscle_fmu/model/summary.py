@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .stimulus import pulse_onsets
-from .traces import Trace
+from muscle_fmu.model.stimulus import pulse_onsets
+from muscle_fmu.model.traces import Trace
 
 ONSET_FRACTION = 0.01   # onset: force first above rest + 1 % of the rise to the peak
 

@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from . import equations as eq
-from .params import resolve
-from .stimulus import Charge, voltage_steps
-from .traces import Trace, output_times
+from muscle_fmu.model import equations as eq
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.stimulus import Charge, voltage_steps
+from muscle_fmu.model.traces import Trace, output_times
 
 RTOL = 1e-10
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from .variables import VALUE_REFERENCE, VARIABLES
+from muscle_fmu.model.variables import VALUE_REFERENCE, VARIABLES
 
 
 def _table() -> str:

@@ -15,10 +15,12 @@ from pathlib import Path
 import fmpy
 import numpy as np
 
-from . import plots, reference_files
-from .fmu_run import simulate_fmu
-from .protocols import load_all, project_root
-from .traces import Trace
+from muscle_fmu import plots
+
+from muscle_fmu.model import reference_files
+from muscle_fmu.fmu.run import simulate_fmu
+from muscle_fmu.model.protocols import load_all, project_root
+from muscle_fmu.model.traces import Trace
 
 LIMIT_F = 1e-4   # N
 LIMIT_X = 1e-6   # m
@@ -93,7 +95,7 @@ def validate(fmu: Path, names=None, report: Path | None = None) -> list[Row]:
 
 def main(fmu: str | None = None, names=None) -> int:
     if fmu is None:
-        from .build import build
+        from muscle_fmu.fmu.build import build
         fmu = build()
     print(HEADER, flush=True)
     rows = validate(Path(fmu), names)

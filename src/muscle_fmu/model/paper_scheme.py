@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import equations as eq
-from .params import resolve
-from .reference import ce_speed, outputs_trace
-from .stimulus import Charge, voltage_steps
-from .traces import COLUMNS, Trace, output_times
+from muscle_fmu.model import equations as eq
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.reference import ce_speed, outputs_trace
+from muscle_fmu.model.stimulus import Charge, voltage_steps
+from muscle_fmu.model.traces import COLUMNS, Trace, output_times
 
 DT = 1e-5
 

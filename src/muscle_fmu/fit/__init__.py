@@ -1,0 +1,1 @@
+"""Fitting the model to recordings: trials, identification, reports, parameter files and sensitivity."""

@@ -1,0 +1,1 @@
+"""The model: the variable table, its equations, the converged reference solver, the paper's scheme and the protocols."""
