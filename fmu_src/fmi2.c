@@ -41,6 +41,8 @@ typedef struct {
     unsigned log_mask;        /* categories switched on by fmi2SetDebugLogging */
     double start_time;
     double reported_next;     /* ME: nextEventTime given at the last fmi2NewDiscreteStates */
+    int rhs_changed;          /* ME: a value set in Event Mode changes der(x_ce) */
+    int nominal_changed;      /* ME: k_l set in Event Mode changes the nominal of x_ce */
     char name[128];
 } Instance;
 
@@ -234,7 +236,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     Model *m = &inst->m;
     if (model_check(m) || model_start(m, inst->start_time))
         return error(inst, "fmi2ExitInitializationMode: %s", m->message);
-    if (stim_events(&m->stim, m->r, m->time))
+    if (model_events(m) < 0)
         return error(inst, "fmi2ExitInitializationMode: delay history full");
     inst->state = inst->type == fmi2ModelExchange ? S_EVENT : S_STEP_COMPLETE;
     return fmi2OK;
@@ -264,13 +266,13 @@ static int compute(Instance *inst)
     Model *m = &inst->m;
     if (inst->state == S_INIT && (model_check(m) || model_start(m, inst->start_time)))
         return -1;    /* initialization mode: the rest state of the values set so far */
-    if (model_outputs(m) || model_derivatives(m))
+    if (model_evaluate(m))
         return -1;
     for (unsigned vr = FIRST_OUTPUT; vr < NUM_VARS; vr++)
         if (!isfinite(m->r[vr])) {
-            snprintf(m->message, MODEL_MESSAGE_SIZE, "%s = %g at t = %.17g s: the state (q = %g C, "
-                     "q_d = %g C, Ca = %g mol/L, x_ce = %g m) is outside what the model can evaluate",
-                     var_info(vr)->name, m->r[vr], m->time, m->r[VR_q], m->r[VR_q_d], m->r[VR_Ca], m->r[VR_x_ce]);
+            snprintf(m->message, MODEL_MESSAGE_SIZE, "%s = %g at t = %.17g s: the state (x_ce = %g m, "
+                     "with Ca = %g mol/L, q_d = %g C) is outside what the model can evaluate",
+                     var_info(vr)->name, m->r[vr], m->time, m->r[VR_x_ce], m->r[VR_Ca], m->r[VR_q_d]);
             return -1;
         }
     return 0;
@@ -313,6 +315,10 @@ static void apply_change(Instance *inst, unsigned vr, double value)
 {
     Model *m = &inst->m;
     int running = !(inst->state & (S_INSTANTIATED | S_INIT));
+    if (inst->state == S_EVENT && m->r[vr] != value && vr != VR_amplitude && vr != VR_frequency)
+        inst->rhs_changed = 1;   /* the host must restart its integrator (amplitude, frequency act at onsets) */
+    if (inst->state == S_EVENT && vr == VR_k_l && m->r[vr] != value)
+        inst->nominal_changed = 1;
     m->r[vr] = value;
     if (!running)
         return;
@@ -540,16 +546,21 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
     Model *m = &inst->m;
     if (!info)
         return refuse(inst, "fmi2NewDiscreteStates: eventInfo must not be NULL");
-    double v_before = m->stim.v, vd_before = m->stim.v_d;
-    if (stim_events(&m->stim, m->r, m->time))
+    double v_before = m->stim.v, vd_before = m->st.v_d;
+    int crossings = model_events(m);
+    if (crossings < 0)
         return error(inst, "fmi2NewDiscreteStates: delay history full at t = %.17g s", m->time);
-    if (m->stim.v != v_before || m->stim.v_d != vd_before)
-        log_event(inst, "t = %.17g s: v = %g V, delayed v = %g V", m->time, m->stim.v, m->stim.v_d);
-    double next = stim_next_event(&m->stim, m->r, m->time);
+    if (m->stim.v != v_before || m->st.v_d != vd_before || crossings)
+        log_event(inst, "t = %.17g s: v = %g V, delayed v = %g V, %d threshold crossing(s)", m->time,
+                  m->stim.v, m->st.v_d, crossings);
+    double next = fmin(stim_next_event(&m->stim, m->r, m->time), stages_next_crossing(m));
+    /* der(x_ce) changes its form where the delayed side does: a host must restart there */
+    int restart = crossings > 0 || m->st.v_d != vd_before || inst->rhs_changed;
+    info->nominalsOfContinuousStatesChanged = inst->nominal_changed ? fmi2True : fmi2False;
+    inst->rhs_changed = inst->nominal_changed = 0;
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
-    info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = restart ? fmi2True : fmi2False;
     info->nextEventTimeDefined = next < INFINITY;
     info->nextEventTime = next < INFINITY ? next : 0.0;
     inst->reported_next = next;
@@ -617,8 +628,9 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size
     ENTER("fmi2GetNominalsOfContinuousStates", S_ANY);
     if (nx != NUM_STATES || !x)
         return refuse(inst, "fmi2GetNominalsOfContinuousStates: nx = %u; expected %d", (unsigned)nx, NUM_STATES);
-    for (size_t k = 0; k < nx; k++)
-        x[k] = var_info(STATES[k])->nominal;
+    /* the scale of x_ce follows the stiffness it works against (the table's value before) */
+    int known = !(inst->state & (S_INSTANTIATED | S_INIT));
+    x[0] = known ? model_x_scale(&inst->m, FORCE_NOMINAL) : var_info(STATES[0])->nominal;
     return fmi2OK;
 }
 
@@ -639,10 +651,13 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t ni)
 {
     ENTER("fmi2GetEventIndicators", S_RUNNING);
-    if (ni != 2 || !z)
-        return refuse(inst, "fmi2GetEventIndicators: ni = %u; expected 2", (unsigned)ni);
+    if (ni != NUM_EVENT_INDICATORS || !z)
+        return refuse(inst, "fmi2GetEventIndicators: ni = %u; expected %d", (unsigned)ni, NUM_EVENT_INDICATORS);
+    if (inst->state != S_ERROR && compute(inst))
+        return (inst->state == S_INIT ? refuse : error)(inst, "fmi2GetEventIndicators at t = %.17g s: %s",
+                                                         inst->m.time, inst->m.message);
     model_event_indicators(&inst->m, z);
-    if (!isfinite(z[0]) || !isfinite(z[1]))
+    if (!isfinite(z[0]))
         return error(inst, "fmi2GetEventIndicators at t = %.17g s: an indicator is not finite (x_ce = %g m, "
                      "Ca = %g mol/L)", inst->m.time, inst->m.r[VR_x_ce], inst->m.r[VR_Ca]);
     return fmi2OK;

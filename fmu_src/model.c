@@ -26,18 +26,7 @@ static double sigmoid(double z)
     return e / (1.0 + e);
 }
 
-static double k_rec(const Model *m)
-{
-    return -log(P(alpha));
-}
-
-/* --- physiological stage (eqs. 3-9) */
-
-static double release_rate(const Model *m, double q_d)
-{
-    double dq = fabs(q_d) - P(q_th);
-    return P(a_c1) * dq * sigmoid(P(s_q) * dq);
-}
+/* --- physiological stage (eqs. 8-9); calcium itself is in closed form (stages.c) */
 
 #define EXP_MAX 700.0   /* exp() arguments are capped here: only unphysical states get that far */
 
@@ -133,17 +122,22 @@ static int ce_velocity(Model *m, double net, double fce, double g, double beta, 
     return 0;
 }
 
-int model_rates(Model *m, double q_d, double ca, double x_ce, double *dca, double *dx_ce)
+int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce)
 {
     double fce = f_ce(m, ca), ks;
     if (k_s(m, fce, &ks))
         return -1;
     double f = tension(m, x_ce, ks), x = x_ce - f / ks;
     double net = fce - k_p(m, x) * x_ce - f;
-    *dca = release_rate(m, q_d) - k_rec(m) * ca;
     double s = ks + P(k_l);
-    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * df_ce_dca(m, ca) * *dca / (s * s);
+    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * df_ce_dca(m, ca) * dca / (s * s);
     return ce_velocity(m, net, fce, g, ks / s, dx_ce);
+}
+
+double model_x_scale(const Model *m, double force)
+{
+    double k_eff = P(k_l) * P(k_s0) / (P(k_l) + P(k_s0)) + P(k_p0);
+    return force / k_eff;
 }
 
 double model_x(const Model *m, double ca, double x_ce)
@@ -248,21 +242,28 @@ int model_start(Model *m, double t)
     m->h = 0.0;
     P(q) = P(q_d) = P(Ca) = 0.0;
     P(x_ce) = x_ce;
+    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0};   /* at rest: no charge, no calcium */
     stim_start(&m->stim, m->r, t);
     return 0;
 }
 
-int model_derivatives(Model *m)
+int model_events(Model *m)
 {
-    double tau = P(R_in) * P(C);
-    P(der_q) = (m->stim.v * P(C) - P(q)) / tau;
-    P(der_q_d) = (m->stim.v_d * P(C) - P(q_d)) / tau;
-    return model_rates(m, P(q_d), P(Ca), P(x_ce), &P(der_Ca), &P(der_x_ce));
+    int crossings = stages_anchor(m, m->time);
+    if (stim_events(&m->stim, m->r, m->time))
+        return -1;
+    stages_set_voltages(m);
+    return crossings;
 }
 
-int model_outputs(Model *m)
+int model_evaluate(Model *m)
 {
-    double fce = f_ce(m, P(Ca)), ks;
+    StageValues sv;
+    stages_at(m, m->time, &sv);
+    P(q) = sv.q;
+    P(q_d) = sv.q_d;
+    P(Ca) = sv.ca;
+    double fce = f_ce(m, sv.ca), ks;
     if (k_s(m, fce, &ks))
         return -1;
     double v = m->stim.v;
@@ -270,13 +271,12 @@ int model_outputs(Model *m)
     P(f) = tension(m, P(x_ce), ks);
     P(x) = P(x_ce) - P(f) / ks;
     P(v) = v;
-    P(i) = (v - P(q) / P(C)) / P(R_in) + v / P(R_ex);
-    P(q_c) = fabs(P(q));
-    return 0;
+    P(i) = (v - sv.q / P(C)) / P(R_in) + v / P(R_ex);
+    P(q_c) = fabs(sv.q);
+    return model_ce_rate(m, sv.ca, sv.dca, P(x_ce), &P(der_x_ce));
 }
 
-void model_event_indicators(const Model *m, double z[2])
+void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS])
 {
-    z[0] = fabs(P(q_d)) - P(q_th);
-    z[1] = P(k_p0) > 0.0 ? model_x(m, P(Ca), P(x_ce)) : 1.0;
+    z[0] = P(k_p0) > 0.0 ? model_x(m, P(Ca), P(x_ce)) : 1.0;   /* the stretch switch x = 0 */
 }

@@ -3,15 +3,17 @@
 #ifndef MUSCLE_MODEL_H
 #define MUSCLE_MODEL_H
 
+#include "stages.h"
 #include "stimulus.h"
 #include "variables.h"
 
 #define MODEL_MESSAGE_SIZE 512
 
-typedef struct {
+typedef struct Model {
     double r[NUM_VARS];   /* every variable by value reference; states included */
     double time;
     double h;             /* last step of the co-simulation integrator */
+    Stages st;            /* charge, delayed charge and calcium at the last event */
     Stimulus stim;
     char message[MODEL_MESSAGE_SIZE];   /* why the last call failed */
 } Model;
@@ -21,17 +23,24 @@ typedef struct {
 MUSCLE_INTERNAL void model_defaults(Model *m);
 MUSCLE_INTERNAL int model_check(Model *m);                 /* ranges and derived conditions */
 MUSCLE_INTERNAL int model_start(Model *m, double t);       /* resting equilibrium at time t */
+/* The events due at m->time: anchor the stages, apply pulse edges and delayed changes.
+ * Returns the number of threshold crossings passed since the last call, or -1 (history full). */
+MUSCLE_INTERNAL int model_events(Model *m);
 
-/* Mechanics and calcium for a given delayed charge: dCa/dt and dx_ce/dt. */
-MUSCLE_INTERNAL int model_rates(Model *m, double q_d, double ca, double x_ce, double *dca, double *dx_ce);
-MUSCLE_INTERNAL int model_derivatives(Model *m);           /* fills r[der(...)] from the ME states */
-MUSCLE_INTERNAL int model_outputs(Model *m);               /* fills f, x, v, i, q_c, f_ce */
-MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[2]);
+/* dx_ce/dt for calcium ca, its rate dca and the state x_ce (eqs. 10-16). */
+MUSCLE_INTERNAL int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce);
+/* Stages at m->time, then every output and der(x_ce) into r[] (for the state x_ce in r[]). */
+MUSCLE_INTERNAL int model_evaluate(Model *m);
+#define NUM_EVENT_INDICATORS 1
+MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS]);
 
 /* Charge on C after dt at constant voltage v, from q0 (eq. 1, exact). */
 MUSCLE_INTERNAL double model_charge_after(const Model *m, double q0, double v, double dt);
 /* First time in (0, dt) at which |charge| crosses q_th, or INFINITY. */
 MUSCLE_INTERNAL double model_threshold_time(const Model *m, double q0, double v, double dt);
 MUSCLE_INTERNAL double model_x(const Model *m, double ca, double x_ce);   /* displacement */
+/* The shortening x_ce that makes `force` in the springs at rest (scale of x_ce). */
+MUSCLE_INTERNAL double model_x_scale(const Model *m, double force);
+#define FORCE_NOMINAL 0.1   /* N: x_ce's nominal is model_x_scale(FORCE_NOMINAL) */
 
 #endif

@@ -156,9 +156,7 @@ int stim_set_v_ext(Stimulus *s, const double *r, double value, double t)
     if (fabs(value - s->v_ext) <= V_EXT_RESOLUTION * fmax(1.0, fabs(value)))
         return 0;
     s->v_ext = value;
-    int status = update_voltage(s, r, t, 1);
-    delayed_changes(s, r, t);   /* t_0 = 0: the delayed side follows at once */
-    return status;
+    return update_voltage(s, r, t, 1);   /* the delayed side takes it at the next event */
 }
 
 void stim_reschedule(Stimulus *s, const double *r, double t)

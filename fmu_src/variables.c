@@ -41,9 +41,6 @@ static const VarInfo TABLE[NUM_VARS] = {
     {"q", "C", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1e-06},
     {"q_d", "C", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1e-06},
     {"x_ce", "m", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.001},
-    {"der(q)", "A", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
-    {"der(q_d)", "A", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
-    {"der(Ca)", "mol/(L.s)", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
     {"der(x_ce)", "m/s", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
 };
 

@@ -47,21 +47,18 @@
 #define VR_q 34
 #define VR_q_d 35
 #define VR_x_ce 36
-#define VR_der_q 37
-#define VR_der_q_d 38
-#define VR_der_Ca 39
-#define VR_der_x_ce 40
+#define VR_der_x_ce 37
 
-#define NUM_VARS 41
+#define NUM_VARS 38
 #define NUM_PARAMETERS 23
 #define FIRST_INPUT 23
 #define NUM_INPUTS 4
 #define FIRST_OUTPUT 27
 #define NUM_OUTPUTS 7
-#define NUM_STATES 4
+#define NUM_STATES 1
 /* continuous states in FMI order, and their derivatives */
-#define STATE_VRS {VR_q, VR_q_d, VR_Ca, VR_x_ce}
-#define DERIVATIVE_VRS {VR_der_q, VR_der_q_d, VR_der_Ca, VR_der_x_ce}
+#define STATE_VRS {VR_x_ce}
+#define DERIVATIVE_VRS {VR_der_x_ce}
 
 enum { CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL };
 enum { VAR_FIXED, VAR_TUNABLE, VAR_CONTINUOUS };

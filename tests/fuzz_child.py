@@ -22,7 +22,10 @@ from fmpy.fmi2 import fmi2EventInfo
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fmu_util import open_fmu  # noqa: E402
 
-from muscle_fmu.model.variables import VALUE_REFERENCE  # noqa: E402
+from muscle_fmu.fmu.model_description import EVENT_INDICATORS as NZ  # noqa: E402
+from muscle_fmu.model.variables import STATE_NAMES, VALUE_REFERENCE  # noqa: E402
+
+NX = len(STATE_NAMES)
 
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 F = VALUE_REFERENCE["f"]
@@ -130,12 +133,12 @@ class Runner:
         if name == "setTime":
             return self.status_of(f.fmi2SetTime, c, args[0]), []
         if name == "setStates":
-            x = (c_double * 4)(*args[0])
-            return self.status_of(f.fmi2SetContinuousStates, c, x, 4), []
+            x = (c_double * NX)(*args[0])
+            return self.status_of(f.fmi2SetContinuousStates, c, x, NX), []
         if name in ("getDerivatives", "getEventIndicators"):
-            n = 4 if name == "getDerivatives" else 2
+            n = NX if name == "getDerivatives" else NZ
             x = (c_double * n)()
-            fn = f.fmi2GetDerivatives if n == 4 else f.fmi2GetEventIndicators
+            fn = f.fmi2GetDerivatives if name == "getDerivatives" else f.fmi2GetEventIndicators
             return self.status_of(fn, c, x, n), list(x)
         raise ValueError(name)
 

@@ -37,7 +37,7 @@ def test_model_description_matches_the_table(fmu_path):
     cs = md.coSimulation
     assert cs.canHandleVariableCommunicationStepSize and cs.canGetAndSetFMUstate
     assert cs.canSerializeFMUstate and not cs.needsExecutionTool
-    assert md.numberOfEventIndicators == 2
+    assert md.numberOfEventIndicators == 1         # the stretch switch; the release switch is a time event
     assert (md.defaultExperiment.startTime, md.defaultExperiment.stopTime) == ("0", "0.6")
     by_name = {v.name: v for v in md.modelVariables}
     assert [v.name for v in md.modelVariables] == [v.name for v in VARIABLES]
@@ -46,8 +46,8 @@ def test_model_description_matches_the_table(fmu_path):
         assert v.description == var.description and v.unit == var.unit
         if var.start is not None:
             assert float(v.start) == var.start
-    nominal = {n: float(by_name[n].nominal) for n in STATE_NAMES}
-    assert nominal == {"q": 1e-6, "q_d": 1e-6, "Ca": 0.1, "x_ce": 1e-3}
+    assert STATE_NAMES == ["x_ce"]                  # charge and calcium are closed-form
+    assert md.numberOfContinuousStates == 1 and float(by_name["x_ce"].nominal) == 1e-3
     units = {u.name: u for u in md.unitDefinitions}
     assert {v.unit for v in VARIABLES} <= set(units)
     ohm = units["Ohm"].baseUnit
@@ -55,7 +55,8 @@ def test_model_description_matches_the_table(fmu_path):
     assert units["mol/L"].baseUnit.factor == 1000.0
     assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "f_ce"]
     assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATE_NAMES]
-    assert {u.variable.name for u in md.initialUnknowns} >= {"f", "x", "q", "x_ce", "der(Ca)"}
+    assert {u.variable.name for u in md.initialUnknowns} == {"f", "x", "v", "i", "q_c", "Ca", "f_ce", "x_ce",
+                                                             "der(x_ce)"}
     fixed = {v.name for v in md.modelVariables if v.variability == "tunable"}
     assert fixed == {"k_l", "pulse_width", "train_start", "train_duration"}
 

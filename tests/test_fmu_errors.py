@@ -6,7 +6,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from fmu_util import Log, get, open_fmu, run_cs, start
-from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR, VARIABLES
 
 
 def assert_reset_works(fmu):
@@ -47,7 +47,7 @@ def test_unknown_value_reference(unzipped):
     start(fmu)
     with pytest.raises(FMICallException):
         fmu.getReal([999])
-    assert "unknown value reference 999; expected 0..40" in fmu.log.text()
+    assert f"unknown value reference 999; expected 0..{len(VARIABLES) - 1}" in fmu.log.text()
     with pytest.raises(FMICallException):
         fmu.setReal([VR["f"]], [1.0])
     assert "f (value reference 27) is calculated by the model" in fmu.log.text()
@@ -116,8 +116,11 @@ def test_me_rejects_non_finite_states(unzipped):
     start(fmu)
     fmu.enterContinuousTimeMode()
     with pytest.raises(FMICallException):
-        fmu.setContinuousStates((c_double * 4)(0.0, 0.0, math.nan, 0.0), 4)
-    assert "Ca = nan; expected a finite value" in fmu.log.text()
+        fmu.setContinuousStates((c_double * 1)(math.nan), 1)
+    assert "x_ce = nan; expected a finite value" in fmu.log.text()
+    with pytest.raises(FMICallException):
+        fmu.setContinuousStates((c_double * 4)(0.0, 0.0, 0.0, 0.0), 4)   # the old state set
+    assert "nx = 4; expected 1" in fmu.log.text()
     fmu.reset()
 
 
@@ -146,14 +149,14 @@ def test_no_nan_output_from_an_overflowing_state(unzipped):
     fmu = open_fmu(unzipped, kind="ME")
     start(fmu)
     fmu.enterContinuousTimeMode()
-    fmu.setContinuousStates((c_double * 4)(0.0, 0.0, 0.0, 1e308), 4)   # k_l x_ce overflows
+    fmu.setContinuousStates((c_double * 1)(1e308), 1)   # k_l x_ce overflows
     with pytest.raises(FMICallException):
         fmu.getReal([VR["x"]])
     assert "fmi2GetReal: viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive" in fmu.log.text()
     fmu.reset()
     start(fmu, {"a_mc2": 0.0})                 # without the implicit viscosity: f overflows to inf
     fmu.enterContinuousTimeMode()
-    fmu.setContinuousStates((c_double * 4)(0.0, 0.0, 0.0, 1e308), 4)
+    fmu.setContinuousStates((c_double * 1)(1e308), 1)
     with pytest.raises(FMICallException):
         fmu.getReal([VR["x"]])
     assert "f = inf at t = 0 s: the state" in fmu.log.text()

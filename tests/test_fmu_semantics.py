@@ -81,11 +81,12 @@ def test_v_ext_reaches_the_delayed_charge_after_t_0(unzipped):
 def test_starts_at_rest(unzipped):
     fmu = open_fmu(unzipped, kind="ME")
     start(fmu, {"train_start": 0.1})
-    der, z = (c_double * 4)(), (c_double * 2)()
-    fmu.getDerivatives(der, 4)
-    assert der[0] == der[1] == der[2] == 0.0 and abs(der[3]) < 1e-15
-    fmu.getEventIndicators(z, 2)
-    assert z[0] == -4.12e-7          # |q_d| - q_th: a residual, not a sign
+    der, z = (c_double * 1)(), (c_double * 1)()
+    fmu.getDerivatives(der, 1)
+    assert abs(der[0]) < 1e-15       # x_ce at its resting equilibrium
+    fmu.getEventIndicators(z, 1)
+    assert z[0] == 1.0               # no stretch switch with k_p0 = 0
+    assert get(fmu, "q_c", "Ca") == [0.0, 0.0]
     f0 = get(fmu, "f")[0]
     assert f0 == pytest.approx(0.704 * (1 - math.exp(13.6 * 0.0303)) / (1 + math.exp(100 * 0.0303)), rel=1e-12)
 

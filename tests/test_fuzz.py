@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
-from muscle_fmu.model.variables import VARIABLES
+from muscle_fmu.model.variables import STATE_NAMES, VARIABLES
 
 CHILD = Path(__file__).resolve().parent / "fuzz_child.py"
 EXAMPLES = int(os.environ.get("MUSCLE_FMU_FUZZ_EXAMPLES", "400"))
@@ -43,7 +43,7 @@ COMMON = [
 CS_CALLS = COMMON + [call("doStep", st.booleans(), VALUES, STEPS)] * 4
 ME_CALLS = COMMON + [
     call("newDiscreteStates"), call("enterEventMode"), call("enterCT"), call("completedStep"),
-    call("setTime", VALUES), call("setStates", st.lists(VALUES, min_size=4, max_size=4)),
+    call("setTime", VALUES), call("setStates", st.lists(VALUES, min_size=len(STATE_NAMES), max_size=len(STATE_NAMES))),
     call("getDerivatives"), call("getEventIndicators"),
 ]
 START = [["setupExperiment", [0.0]], ["enterInit", []]]   # most sequences get past initialisation

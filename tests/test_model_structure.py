@@ -20,22 +20,23 @@ def changed(before, after):
 
 
 def test_continuous_dependencies_are_declared(unzipped):
-    """Mid-tetanus in Continuous-Time Mode: each state and input moved by 1e-3 relative."""
+    """Mid-tetanus in Continuous-Time Mode: the state and each input moved by 1e-3 relative."""
     fmu = open_fmu(unzipped, kind="ME")
     start(fmu)
     fmu.enterContinuousTimeMode()
-    x0 = (c_double * 4)(2e-7, 3e-7, 0.5, 2e-3)      # charge on, calcium up, shortened
-    fmu.setContinuousStates(x0, 4)
+    fmu.setTime(0.0225)                                  # calcium released, charge on
+    x0 = (c_double * 1)(2e-3)                           # shortened
+    fmu.setContinuousStates(x0, 1)
     base = unknowns(fmu)
     for k, name in enumerate(STATE_NAMES):
-        x = (c_double * 4)(*x0)
+        x = (c_double * 1)(*x0)
         x[k] *= 1.001
-        fmu.setContinuousStates(x, 4)
+        fmu.setContinuousStates(x, 1)
         got = changed(base, unknowns(fmu))
         declared = {u for u in UNKNOWNS if name in structure.CONTINUOUS[u]}
         assert got <= declared, (name, got - declared)
         assert got, name                                   # and it does act on something
-    fmu.setContinuousStates(x0, 4)
+    fmu.setContinuousStates(x0, 1)
     for name in ("v_ext", "f_load"):                       # amplitude, frequency act at onsets only
         fmu.setReal([VR[name]], [0.01])
         got = changed(base, unknowns(fmu))

@@ -183,7 +183,7 @@ static void model_exchange(void)
     initialise(c, 6.6);
     EXPECT(fmi2DoStep(c, 0.0, 1e-3, fmi2True), fmi2Error);          /* not in ME */
     fmi2EventInfo info;
-    double x[NUM_STATES], dx[NUM_STATES], nominal[NUM_STATES], z[2], t = 0.0, h = 2e-6;
+    double x[NUM_STATES], dx[NUM_STATES], nominal[NUM_STATES], z[1], t = 0.0, h = 2e-6;
     EXPECT(fmi2NewDiscreteStates(c, &info), fmi2OK);
     EXPECT(fmi2EnterContinuousTimeMode(c), fmi2OK);
     EXPECT(fmi2GetNominalsOfContinuousStates(c, nominal, NUM_STATES), fmi2OK);
@@ -200,7 +200,7 @@ static void model_exchange(void)
         t = t_next;
         EXPECT(fmi2SetTime(c, t), fmi2OK);
         EXPECT(fmi2SetContinuousStates(c, x, NUM_STATES), fmi2OK);
-        EXPECT(fmi2GetEventIndicators(c, z, 2), fmi2OK);
+        EXPECT(fmi2GetEventIndicators(c, z, 1), fmi2OK);
         fmi2Boolean enter = fmi2False, stop = fmi2False;
         EXPECT(fmi2CompletedIntegratorStep(c, fmi2True, &enter, &stop), fmi2OK);
         if (event || enter) {

@@ -9,7 +9,7 @@ from muscle_fmu.fmu import structure
 from muscle_fmu.model.variables import VALUE_REFERENCE, VARIABLES, Var
 
 MODEL_IDENTIFIER = "muscle"
-EVENT_INDICATORS = 2     # |q_d| - q_th and the stretch switch x (see fmu_src/model.c)
+EVENT_INDICATORS = 1     # the stretch switch x (fmu_src/model.c); the release switch is a time event
 LOG_CATEGORIES = {
     "logEvents": "pulse edges, delayed edges and threshold events",
     "logStatusWarning": "warnings",

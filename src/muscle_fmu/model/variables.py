@@ -116,15 +116,16 @@ OUTPUTS = [
     _out("f_ce", "N", "contractile-element force", nominal=0.1),
 ]
 
-# Continuous states (Ca is the output above). Their nominals are their real
-# scale: importers set absolute tolerances to nominal x rtol.
-STATES = [
+# The charge, the delayed charge and calcium are exact between events (closed form,
+# docs/model.md); the one continuous state is the mechanics, x_ce. Its nominal is
+# its real scale: importers set absolute tolerances to nominal x rtol.
+LOCALS = [
     Var("q", "local", "C", None, "signed charge on the membrane capacitance", PROJECT, nominal=1e-6),
     Var("q_d", "local", "C", None, "membrane charge delayed by t_0: q(t - t_0)", reading(3), nominal=1e-6),
     Var("x_ce", "local", "m", None, "contractile-element shortening", reading(4), nominal=1e-3),
 ]
-STATE_NAMES = ["q", "q_d", "Ca", "x_ce"]
-_DER_UNITS = {"q": "A", "q_d": "A", "Ca": "mol/(L.s)", "x_ce": "m/s"}
+STATE_NAMES = ["x_ce"]
+_DER_UNITS = {"x_ce": "m/s"}
 
 DERIVATIVES = [
     Var(f"der({s})", "local", _DER_UNITS[s], None, f"time derivative of {s}", PROJECT,
@@ -132,7 +133,7 @@ DERIVATIVES = [
     for s in STATE_NAMES
 ]
 
-VARIABLES: list[Var] = PARAMETERS + INPUTS + OUTPUTS + STATES + DERIVATIVES
+VARIABLES: list[Var] = PARAMETERS + INPUTS + OUTPUTS + LOCALS + DERIVATIVES
 BY_NAME: dict[str, Var] = {v.name: v for v in VARIABLES}
 VALUE_REFERENCE: dict[str, int] = {v.name: k for k, v in enumerate(VARIABLES)}
 OUTPUT_NAMES = [v.name for v in OUTPUTS]

@@ -1,0 +1,152 @@
+/* See stages.h; the equations are in docs/model.md, "Closed-form stages". */
+#include <math.h>
+
+#include "model.h"
+#include "stages.h"
+
+#define P(name) (m->r[VR_##name])
+#define PI 3.14159265358979323846
+
+static double tau(const struct Model *m) { return P(R_in) * P(C); }
+static double k_rec(const struct Model *m) { return -log(P(alpha)); }
+
+/* (1 - e^{-k t}) / k for k > 0, t >= 0 */
+static double relax(double k, double t)
+{
+    return -expm1(-k * t) / k;
+}
+
+/* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
+static double decay_convolution(double k, double a, double t)
+{
+    double x = a - k;
+    if (x >= 0.0)
+        return exp(-k * t) * (x == 0.0 ? t : -expm1(-x * t) / x);
+    return exp(-a * t) * expm1(x * t) / x;
+}
+
+void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d, double ca)
+{
+    double q_inf = P(C) * v_d;
+    double sign = q_d > 0.0 ? 1.0 : q_d < 0.0 ? -1.0 : (q_inf >= 0.0 ? 1.0 : -1.0);
+    p->t_a = t;
+    p->ca_a = ca;
+    p->d_0 = sign * q_d - P(q_th);
+    p->d_inf = sign * q_inf - P(q_th);
+    /* at a threshold (within what the charge moves in 1e-9 tau): on if it is rising */
+    if (fabs(p->d_0) <= 1e-9 * fabs(p->d_inf - p->d_0))
+        p->on = p->d_inf > p->d_0;
+    else
+        p->on = p->d_0 > 0.0;
+}
+
+void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca)
+{
+    double dt = fmax(t - p->t_a, 0.0), k = k_rec(m);
+    double c = p->ca_a * exp(-k * dt), release = 0.0;
+    if (p->on) {
+        double a = 1.0 / tau(m), b = p->d_0 - p->d_inf;
+        c += P(a_c1) * (p->d_inf * relax(k, dt) + b * decay_convolution(k, a, dt));
+        release = P(a_c1) * (p->d_inf + b * exp(-a * dt));
+    }
+    *ca = c;
+    *dca = release - k * c;
+}
+
+/* The sigmoid zeta_q of eq. (5) smooths the switch over |d| ~ 1/s_q. With d crossing 0 at
+ * speed A/tau (A = |C v_d - q_th|, the distance to the asymptote), the integral of
+ * a_c1 d (zeta_q - H(d)) dt is -a_c1 tau/A (pi^2/(6 s^2) + 7 pi^4/(60 s^4 A^2) + ...).
+ * A is floored at 40/s_q: an asymptote inside the sigmoid's width is not a crossing
+ * this expansion describes (docs/model.md). */
+double crossing_correction(const struct Model *m, double v_d)
+{
+    double s = P(s_q), A = fmax(fabs(fabs(P(C) * v_d) - P(q_th)), 40.0 / s), sA = s * A;
+    return -P(a_c1) * tau(m) * PI * PI / (6.0 * s * sA) * (1.0 + 0.7 * PI * PI / (sA * sA));
+}
+
+static const VoltageChange *change(const Stimulus *s, int k)
+{
+    return &s->ring[(s->first + k) % HISTORY_CAPACITY];
+}
+
+/* First pending change at or after time t (binary search: the ring is in time order). */
+static int first_at_or_after(const Stimulus *s, double t)
+{
+    int lo = 0, hi = s->count;
+    while (lo < hi) {
+        int mid = (lo + hi) / 2;
+        if (change(s, mid)->t < t) lo = mid + 1; else hi = mid;
+    }
+    return lo;
+}
+
+static double charge_at(const struct Model *m, double t)
+{
+    const Stimulus *s = &m->stim;
+    double t_a = m->st.t_q, q = m->st.q, v = m->st.v_q;
+    for (int k = first_at_or_after(s, t_a); k < s->count && change(s, k)->t < t; k++) {
+        q = model_charge_after(m, q, v, change(s, k)->t - t_a);
+        t_a = change(s, k)->t;
+        v = change(s, k)->v;
+    }
+    return model_charge_after(m, q, v, t - t_a);
+}
+
+/* Delayed charge and calcium from t_a to t_b under constant v_d, through every crossing. */
+static void advance(const struct Model *m, double v_d, double t_b, double *t_a, StageValues *x)
+{
+    double slack = 1e-13 * fmax(1.0, fabs(t_b));   /* a crossing at t_b within rounding is passed */
+    for (;;) {
+        CaPiece p;
+        ca_piece_start(m, &p, *t_a, x->q_d, v_d, x->ca);
+        double tc = model_threshold_time(m, x->q_d, v_d, INFINITY);
+        int cross = *t_a + tc <= t_b + slack;
+        double t_e = cross ? fmin(*t_a + tc, t_b) : t_b;
+        ca_piece_eval(m, &p, t_e, &x->ca, &x->dca);
+        x->q_d = model_charge_after(m, x->q_d, v_d, t_e - *t_a);
+        *t_a = t_e;
+        if (!cross)
+            return;
+        x->q_d = copysign(P(q_th), x->q_d);   /* exactly on the level: not found again */
+        x->ca += crossing_correction(m, v_d);
+        x->crossings++;
+    }
+}
+
+void stages_at(const struct Model *m, double t, StageValues *out)
+{
+    const Stimulus *s = &m->stim;
+    double t_a = m->st.t_d, v_d = m->st.v_d, t_0 = P(t_0);
+    out->q_d = m->st.q_d;
+    out->ca = m->st.ca;
+    out->crossings = 0;
+    /* pending changes reach the delayed side in order; the anchor has applied all before t_d */
+    for (int k = 0; k < s->count && change(s, k)->t + t_0 < t; k++) {
+        advance(m, v_d, change(s, k)->t + t_0, &t_a, out);
+        v_d = change(s, k)->v;
+    }
+    advance(m, v_d, t, &t_a, out);
+    out->q = charge_at(m, t);
+}
+
+int stages_anchor(struct Model *m, double t)
+{
+    StageValues x;
+    stages_at(m, t, &x);
+    m->st.t_q = m->st.t_d = t;
+    m->st.q = x.q;
+    m->st.q_d = x.q_d;
+    m->st.ca = x.ca;
+    return x.crossings;
+}
+
+void stages_set_voltages(struct Model *m)
+{
+    m->st.v_q = m->stim.v;
+    m->st.v_d = m->stim.v_d;
+}
+
+double stages_next_crossing(const struct Model *m)
+{
+    return m->st.t_d + model_threshold_time(m, m->st.q_d, m->st.v_d, INFINITY);
+}

@@ -1,0 +1,47 @@
+/* The electrical and calcium stages in closed form between events (docs/model.md,
+ * "Closed-form stages"): the charge, the delayed charge and calcium at any time,
+ * from an anchor and the pending voltage changes of the delay history, so a host
+ * integrates only the mechanics. Model core: no FMI types. */
+#ifndef MUSCLE_STAGES_H
+#define MUSCLE_STAGES_H
+
+#include "variables.h"
+
+/* Values at the last event; everything later follows from them in closed form. */
+typedef struct {
+    double t_q, q, v_q;         /* input side: charge at t_q, electrode voltage from t_q on */
+    double t_d, q_d, v_d, ca;   /* delayed side: delayed charge and calcium at t_d,
+                                   delayed voltage from t_d on */
+} Stages;
+
+/* Calcium on one piece of constant delayed voltage, with the release on or off throughout.
+ * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
+typedef struct {
+    double t_a, ca_a, d_inf, d_0;
+    int on;
+} CaPiece;
+
+typedef struct {
+    double q, q_d, ca, dca;     /* dca: dCa/dt */
+    int crossings;              /* threshold crossings passed since the anchor */
+} StageValues;
+
+struct Model;
+
+MUSCLE_INTERNAL void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d,
+                                    double ca);
+MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca);
+/* Calcium the printed sigmoid switch releases less than a sharp one, at a crossing of
+ * |q_d| = q_th under delayed voltage v_d (a jump applied at the crossing). */
+MUSCLE_INTERNAL double crossing_correction(const struct Model *m, double v_d);
+
+/* Values at time t (>= the anchor): walks the pending voltage changes and crossings. */
+MUSCLE_INTERNAL void stages_at(const struct Model *m, double t, StageValues *out);
+/* Move the anchor to time t; returns the number of crossings passed. The voltages are
+ * set afterwards, by stages_set_voltages, once the stimulus has applied its events at t. */
+MUSCLE_INTERNAL int stages_anchor(struct Model *m, double t);
+MUSCLE_INTERNAL void stages_set_voltages(struct Model *m);
+/* Next threshold crossing after the anchor under the anchor's delayed voltage, or INFINITY. */
+MUSCLE_INTERNAL double stages_next_crossing(const struct Model *m);
+
+#endif
