@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fmu_util import get, open_fmu, run_cs, start
-from muscle_fmu.model import reference
+from muscle_fmu.model import protocols, reference
 from muscle_fmu.fmu import validate
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
@@ -15,12 +15,18 @@ TAU = 692.0 * 1.23e-7
 
 def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
     rows = validate.validate(fmu_path, report=tmp_path)
-    assert len(rows) == 9 * 5
+    n = len(protocols.load_all())
+    assert len(rows) == n * (len(validate.ME_TOLERANCES) + len(validate.CS_STEPS))
     bad = [r.line() for r in rows if not r.ok]
     assert not bad, "\n".join(bad)
+    # CS is exact up to the integrator's tolerance; velocity_viscosity has the |dx/dt| kink
+    # of eq. (13) inside steps
     cs = [r for r in rows if r.mode == "CS"]
-    assert max(r.df for r in cs) < 1e-7      # CS is exact up to the integrator's tolerance
-    assert len(list(tmp_path.glob("*.png"))) == 9
+    assert max(r.df for r in cs if r.protocol != "velocity_viscosity") < 1e-8
+    assert max(r.df for r in cs) < 5e-8
+    me = [r for r in rows if r.mode == "ME" and r.setting == 1e-6]
+    assert max(r.df for r in me) < 1e-5      # the goal at the DefaultExperiment tolerance
+    assert len(list(tmp_path.glob("*.png"))) == n
 
 
 @pytest.mark.parametrize("setting", [{"frequency": 0.0}, {"frequency": -5.0}, {"amplitude": 0.0}])
@@ -138,3 +144,15 @@ def test_delay_history_stays_bounded_whatever_the_step_pattern(unzipped, signal,
         q[k], q_d[k] = get(fmu, "q", "q_d")
     err = np.abs(q_d[lag:] - q[:-lag]).max() / np.abs(q).max()
     assert err < tolerance
+
+
+def test_closed_form_calcium_matches_the_reference(unzipped, protos, ref_traces):
+    """Calcium in closed form (with the sigmoid's smoothing of the release added at each
+    crossing, -1.8e-8 mol/L per pulse at 3.6 V) against the reference, which integrates the
+    sigmoid itself: within 5e-9 mol/L (measured 2.3e-9 at Ca = 5.08, the reference's own
+    convergence) on every protocol."""
+    from muscle_fmu.fmu.run import simulate_fmu
+    for name, p in protos.items():
+        tr = simulate_fmu(unzipped, p.settings, p.stop_time, "CoSimulation", 1e-4, p.v_ext)
+        k = np.rint(tr.time / 1e-4).astype(int)
+        assert np.abs(tr["Ca"] - ref_traces[name]["Ca"][k]).max() < 5e-9, name

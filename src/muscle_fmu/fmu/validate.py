@@ -1,9 +1,9 @@
 """`muscle-fmu validate`: every protocol through the FMU (fmpy) against validation/reference.
 
-Model Exchange with fmpy's CVode at its default tolerance (the FMU's
-DefaultExperiment tolerance) and Co-Simulation at four communication steps.
-Prints one table, writes overlay plots to validation/report/, and returns
-non-zero on any failure.
+Model Exchange with fmpy's CVode at three relative tolerances (the FMU's
+DefaultExperiment 1e-6, Dymola's default 1e-4, Simulink's 1e-3) and
+Co-Simulation at four communication steps. Prints one table, writes overlay
+plots to validation/report/, and returns non-zero on any failure.
 """
 from __future__ import annotations
 
@@ -22,9 +22,12 @@ from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model.protocols import load_all, project_root
 from muscle_fmu.model.traces import Trace
 
-LIMIT_F = 1e-4   # N
+LIMIT_F = 1e-4   # N: CS at every step, ME at the DefaultExperiment tolerance
 LIMIT_X = 1e-6   # m
 CS_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
+# ME: relative tolerance -> limit on max |df| [N]; at loose tolerances what is left is the
+# host's own integration error of x_ce (docs/hosts.md has the figures)
+ME_TOLERANCES = {1e-6: LIMIT_F, 1e-4: 1e-3, 1e-3: 1e-2}
 GRID = reference_files.DT_OUT
 
 
@@ -32,22 +35,24 @@ GRID = reference_files.DT_OUT
 class Row:
     protocol: str
     mode: str
-    step: float | None
+    setting: float      # CS: communication step [s]; ME: relative tolerance
     df: float
     dx: float
     seconds: float
+    limit_f: float = LIMIT_F
 
     @property
     def ok(self) -> bool:
-        return self.df <= LIMIT_F and self.dx <= LIMIT_X
+        return self.df <= self.limit_f and self.dx <= LIMIT_X * self.limit_f / LIMIT_F
 
     def line(self) -> str:
-        step = "-" if self.step is None else f"{self.step:g}"
-        return (f"{self.protocol:20s} {self.mode:4s} {step:>6s} {self.df:11.3e} {self.dx:11.3e} "
-                f"{self.seconds:7.2f}  {'pass' if self.ok else 'FAIL'}")
+        what = f"{'rtol' if self.mode == 'ME' else 'h'} {self.setting:g}"
+        return (f"{self.protocol:20s} {self.mode:4s} {what:>11s} {self.df:11.3e} {self.dx:11.3e} "
+                f"{self.limit_f:9.0e} {self.seconds:7.2f}  {'pass' if self.ok else 'FAIL'}")
 
 
-HEADER = f"{'protocol':20s} {'mode':4s} {'step':>6s} {'max|df| N':>11s} {'max|dx| m':>11s} {'time s':>7s}  result"
+HEADER = (f"{'protocol':20s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
+          f"{'limit N':>9s} {'time s':>7s}  result")
 
 
 def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float]:
@@ -63,9 +68,10 @@ def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float]:
 
 
 def runs():
-    yield "ME", None
+    for rtol, limit in ME_TOLERANCES.items():
+        yield "ME", rtol, limit
     for step in CS_STEPS:
-        yield "CS", step
+        yield "CS", step, LIMIT_F
 
 
 def validate(fmu: Path, names=None, report: Path | None = None) -> list[Row]:
@@ -79,16 +85,17 @@ def validate(fmu: Path, names=None, report: Path | None = None) -> list[Row]:
                 continue
             ref = Trace.read_csv(reference_files.path_for(proto.name))
             curves = {"reference": ref}
-            for mode, step in runs():
+            for mode, setting, limit in runs():
+                me = mode == "ME"
                 t0 = time.perf_counter()
                 tr = simulate_fmu(unzipped, proto.settings, proto.stop_time,
-                                  "ModelExchange" if mode == "ME" else "CoSimulation",
-                                  step or 1e-4, proto.v_ext)
-                df, dx = compare(tr, ref, int(round(proto.stop_time / max(step or GRID, GRID))) + 1)
-                rows.append(Row(proto.name, mode, step, df, dx, time.perf_counter() - t0))
+                                  "ModelExchange" if me else "CoSimulation", 1e-4 if me else setting,
+                                  proto.v_ext, relative_tolerance=setting if me else None)
+                df, dx = compare(tr, ref, int(round(proto.stop_time / max(GRID if me else setting, GRID))) + 1)
+                rows.append(Row(proto.name, mode, setting, df, dx, time.perf_counter() - t0, limit))
                 print(rows[-1].line(), flush=True)
-                if mode == "ME" or step == 1e-3:
-                    curves[f"FMU {mode}" + (f" {step:g} s" if step else "")] = tr
+                if (me and setting == 1e-6) or setting == 1e-3:
+                    curves[f"FMU {mode} " + (f"rtol {setting:g}" if me else f"{setting:g} s")] = tr
             plots.plot_overlay(curves, report / f"{proto.name}.png", "f", f"{proto.name}: FMU vs reference")
     return rows
 
@@ -102,5 +109,6 @@ def main(fmu: str | None = None, names=None) -> int:
     failed = [r for r in rows if not r.ok]
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
     (project_root() / "validation" / "report" / "validation.txt").write_text(text)
-    print(f"{len(rows) - len(failed)}/{len(rows)} runs within |df| <= {LIMIT_F:g} N and |dx| <= {LIMIT_X:g} m")
+    print(f"{len(rows) - len(failed)}/{len(rows)} runs within their limits (|df| <= {LIMIT_F:g} N and "
+          f"|dx| <= {LIMIT_X:g} m; ME at looser tolerances as listed)")
     return 1 if failed else 0

@@ -3,8 +3,10 @@
 The electrical stage is solved in closed form (stimulus.Charge). Calcium and
 the contractile-element shortening are integrated with scipy's solve_ivp on
 pieces whose ends are every delayed voltage edge and every threshold crossing
-of the delayed charge, so no discontinuity or kink lies inside a piece. The
-stretch switch of k_p (x = 0) is located as a solve_ivp event.
+of the delayed charge, so no discontinuity or kink lies inside a piece, and
+the few-ns window around each crossing in which the sigmoid of eq. (5)
+switches the release is a piece of its own (an adaptive step over it would
+miss it). The stretch switch of k_p (x = 0) is located as a solve_ivp event.
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from muscle_fmu.model.params import resolve
 from muscle_fmu.model.stimulus import Charge, voltage_steps
 from muscle_fmu.model.traces import Trace, output_times
 
-RTOL = 1e-10
+RTOL = 1e-12
 
 
 def rhs_factory(p, charge: Charge):
@@ -49,11 +51,17 @@ def stiffness_rate(p) -> float:
     return k / p["c_0"]
 
 
+SIGMOID_WINDOW = 60.0   # zeta_q differs from a step by < e^-60 where s_q |q' - q_th| > 60
+
+
 def breakpoints(p, charge: Charge, t_stop: float) -> list[float]:
     t0 = p["t_0"]
     pts = {0.0, t_stop}
     pts.update(t + t0 for t in charge.times)
-    pts.update(t + t0 for t in charge.threshold_crossings(p["q_th"], t_stop))
+    for t in charge.threshold_crossings(p["q_th"], t_stop):
+        speed = abs(p["C"] * charge.voltage(t) - charge.q(t)) / eq.tau_e(p)   # |dq/dt| there
+        half = SIGMOID_WINDOW / (p["s_q"] * speed)
+        pts.update((t + t0 - half, t + t0, t + t0 + half))
     return sorted(t for t in pts if 0.0 <= t <= t_stop)
 
 
@@ -72,7 +80,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
 
 def _integrate(p, charge, pts, t_out, rtol, method):
     rhs = rhs_factory(p, charge)
-    atol = [1e-12 * rtol / RTOL, 1e-14 * rtol / RTOL]
+    atol = [1e-13 * rtol / RTOL, 1e-14 * rtol / RTOL]
     y = np.array([0.0, eq.rest_x_ce(p, p["f_load"])])
     y_out = np.empty((len(t_out), 2))
     y_out[0] = y
