@@ -4,7 +4,7 @@
 #define MUSCLE_VARIABLES_H
 
 /* Internal functions stay out of the shared library's exports. */
-#if defined(__GNUC__)
+#if defined(__GNUC__) && !defined(_WIN32)   /* on Windows only dllexport symbols leave the DLL */
 #define MUSCLE_INTERNAL __attribute__((visibility("hidden")))
 #else
 #define MUSCLE_INTERNAL

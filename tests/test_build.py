@@ -87,7 +87,7 @@ def test_guid_changes_with_any_source(tmp_path):
 
 
 def test_second_build_does_not_recompile(fmu_path):
-    lib = ROOT / "build" / "gen" / "muscle.so"
+    lib = ROOT / "build" / "gen" / "linux64" / "muscle.so"
     stamp = lib.stat().st_mtime_ns
     build.build()
     assert lib.stat().st_mtime_ns == stamp

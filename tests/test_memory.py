@@ -23,7 +23,7 @@ def compile_harness(out: Path, sources, flags=()):
 
 @pytest.fixture(scope="module")
 def harness(fmu_path, tmp_path_factory):
-    lib = ROOT / "build" / "gen" / "muscle.so"      # the library inside build/muscle.fmu
+    lib = ROOT / "build" / "gen" / "linux64" / "muscle.so"   # the library inside build/muscle.fmu
     d = tmp_path_factory.mktemp("harness")
     return compile_harness(d / "harness", [lib], [f"-Wl,-rpath,{lib.parent}"])
 

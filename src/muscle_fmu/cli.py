@@ -90,7 +90,13 @@ def cmd_reference(args) -> int:
 
 def cmd_build(args) -> int:
     from muscle_fmu.fmu.build import build
-    print(f"wrote {build(args.out)}")
+    print(f"wrote {build(args.out, _names(args.platform) if args.platform else None)}")
+    return 0
+
+
+def cmd_path(args) -> int:
+    from muscle_fmu.fmu.installed import fmu_path
+    print(fmu_path())
     return 0
 
 
@@ -157,7 +163,12 @@ def parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("build", help="build build/muscle.fmu from fmu_src/ and the variable table")
     b.add_argument("--out", default=None, help="FMU path (default build/muscle.fmu)")
+    b.add_argument("--platform", help="comma-separated binaries to build: linux64, win64 "
+                   "(default: linux64, and win64 when x86_64-w64-mingw32-gcc is installed)")
     b.set_defaults(func=cmd_build)
+
+    pa = sub.add_parser("path", help="print where the built FMU is (the one installed with the package)")
+    pa.set_defaults(func=cmd_path)
 
     v = sub.add_parser("validate", help="run every protocol through the FMU (fmpy) against the references")
     v.add_argument("--fmu", default=None, help="FMU to check (default: build it)")

@@ -1,17 +1,21 @@
 """`muscle-fmu build`: fmu_src/ + the variable table -> build/muscle.fmu.
 
 Steps: regenerate fmu_src/variables.{h,c}; hash the table and every source
-into the GUID; compile one shared library (only when an input changed);
-write modelDescription.xml and documentation/index.html; zip. The FMU is
-written to a temporary name and renamed, so a failed build leaves no half FMU.
+into the GUID; compile one shared library per platform (only when an input
+changed): linux64 with gcc, win64 with the mingw-w64 cross compiler when it is
+installed; write modelDescription.xml and documentation/index.html; zip. The
+FMU is written to a temporary name and renamed, so a failed build leaves no
+half FMU.
 """
 from __future__ import annotations
 
 import hashlib
+import shutil
 import subprocess
 import sys
 import uuid
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import fmpy
@@ -20,9 +24,29 @@ from muscle_fmu.fmu import codegen, docs_html, model_description
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.protocols import project_root
 
-CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC",
-          "-fvisibility=hidden", "-shared"]
-BINARY_DIR = "binaries/linux64"
+WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+
+@dataclass(frozen=True)
+class Platform:
+    name: str            # FMI binaries/ folder
+    compiler: str
+    suffix: str
+    flags: tuple[str, ...]
+
+    def available(self) -> bool:
+        return shutil.which(self.compiler) is not None
+
+
+PLATFORMS = {
+    # only the fmi2 symbols are exported: hidden visibility on Linux, dllexport on Windows
+    "linux64": Platform("linux64", "gcc", ".so", (*WARNINGS, "-fPIC", "-fvisibility=hidden", "-shared")),
+    "win64": Platform("win64", "x86_64-w64-mingw32-gcc", ".dll", (*WARNINGS, "-shared")),
+}
+DEFAULT_PLATFORMS = ("linux64", "win64")
+
+
+ICON = Path(__file__).with_name("model.png")     # the FMU's icon (make_icon.py draws it)
 
 
 def fmi_headers() -> Path:
@@ -48,38 +72,68 @@ def _write_if_changed(path: Path, text: str) -> None:
         path.write_text(text)
 
 
-def compile_library(files: list[Path], gen: Path, out: Path, extra_flags=()) -> None:
+def compile_library(platform: Platform, files: list[Path], gen: Path, out: Path) -> None:
     c_files = [str(f) for f in files if f.suffix == ".c"]
-    cmd = ["gcc", *CFLAGS, *extra_flags, f"-I{files[0].parent}", f"-I{gen}", f"-I{fmi_headers()}",
+    cmd = [platform.compiler, *platform.flags, f"-I{files[0].parent}", f"-I{gen}", f"-I{fmi_headers()}",
            "-o", str(out), *c_files, "-lm"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
-        raise ModelError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{done.stderr}")
+        raise ModelError(f"compiling the FMU for {platform.name} failed:\n{' '.join(cmd)}\n{done.stderr}")
 
 
-def build(out: str | Path | None = None) -> Path:
+def select_platforms(names: list[str] | None) -> list[Platform]:
+    """The named platforms (each compiler must be there), or by default linux64 and,
+    when its cross compiler is installed, win64 (saying so in one line when it is not)."""
+    if names is None:
+        chosen = [PLATFORMS[n] for n in DEFAULT_PLATFORMS]
+        for p in chosen:
+            if not p.available():
+                print(f"muscle-fmu build: {p.compiler} not found: building without binaries/{p.name} "
+                      f"(Debian package mingw-w64)", file=sys.stderr)
+        return [p for p in chosen if p.available()]
+    unknown = [n for n in names if n not in PLATFORMS]
+    if unknown or not names:
+        raise ModelError(f"--platform {','.join(names)}: expected a comma-separated list of "
+                         f"{', '.join(PLATFORMS)}")
+    missing = [PLATFORMS[n] for n in names if not PLATFORMS[n].available()]
+    if missing:
+        raise ModelError(f"--platform {missing[0].name}: compiler {missing[0].compiler} not found")
+    return [PLATFORMS[n] for n in names]
+
+
+def library(platform: Platform, files: list[Path], gen: Path, guid: str) -> Path:
+    """The platform's shared library, recompiled only when the GUID (table or sources) changed."""
+    lib = gen / platform.name / f"{model_description.MODEL_IDENTIFIER}{platform.suffix}"
+    stamp = lib.with_suffix(".guid")
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    if not lib.exists() or not stamp.exists() or stamp.read_text() != guid:
+        compile_library(platform, files, gen, lib)
+        stamp.write_text(guid)
+    return lib
+
+
+def build(out: str | Path | None = None, platforms: list[str] | None = None) -> Path:
     root = project_root()
     src, gen = root / "fmu_src", root / "build" / "gen"
     out = Path(out) if out else root / "build" / "muscle.fmu"
+    chosen = select_platforms(platforms)
     gen.mkdir(parents=True, exist_ok=True)
     codegen.write(src)
     files = sources(src)
     guid = guid_for(files)
     _write_if_changed(gen / "guid.h", f'/* Generated by muscle-fmu build. */\n#define MODEL_GUID "{guid}"\n')
-    lib = gen / f"{model_description.MODEL_IDENTIFIER}.so"
-    stamp = gen / "library.guid"
-    if not lib.exists() or not stamp.exists() or stamp.read_text() != guid:
-        compile_library(files, gen, lib)
-        stamp.write_text(guid)
+    libs = {p.name: library(p, files, gen, guid) for p in chosen}
     names = [f.name for f in files if f.suffix == ".c"]
     md = model_description.text(guid, names)
     tmp = out.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", md)
-        z.write(lib, f"{BINARY_DIR}/{lib.name}")
+        for name, lib in libs.items():
+            z.write(lib, f"binaries/{name}/{lib.name}")
         for f in files:
             z.write(f, f"sources/{f.name}")
         z.write(gen / "guid.h", "sources/guid.h")
+        z.write(ICON, "model.png")
         z.writestr("documentation/index.html", docs_html.text(root))
     tmp.replace(out)
     return out

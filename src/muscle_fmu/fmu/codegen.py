@@ -34,7 +34,7 @@ def c_double(x: float | None) -> str:
 def header_text() -> str:
     lines = [HEADER, "#ifndef MUSCLE_VARIABLES_H", "#define MUSCLE_VARIABLES_H", "",
              "/* Internal functions stay out of the shared library's exports. */",
-             "#if defined(__GNUC__)",
+             "#if defined(__GNUC__) && !defined(_WIN32)   /* on Windows only dllexport symbols leave the DLL */",
              '#define MUSCLE_INTERNAL __attribute__((visibility("hidden")))',
              "#else", "#define MUSCLE_INTERNAL", "#endif", ""]
     lines += [f"#define VR_{c_name(v.name)} {VALUE_REFERENCE[v.name]}" for v in VARIABLES]
