@@ -1,6 +1,6 @@
 """Builds the FMU into the package, so `pip install .` needs no C compiler afterwards:
-build_py runs `muscle-fmu build` into muscle_fmu/data/muscle.fmu. Everything else is
-in pyproject.toml."""
+build_py runs `muscle-fmu build` into muscle_fmu/data/ (muscle.fmu and, beside it, the
+batch library that fits and sweeps use). Everything else is in pyproject.toml."""
 import sys
 from pathlib import Path
 

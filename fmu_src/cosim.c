@@ -11,7 +11,14 @@ static int rhs(Model *m, const CaPiece *pc, double t, double x_ce, double *dx_ce
 {
     double ca, dca;
     ca_piece_eval(m, pc, t, &ca, &dca);
-    return model_ce_rate(m, ca, dca, x_ce, dx_ce);
+    return model_ce_rate(m, ca, dca, x_ce, dx_ce, NULL);
+}
+
+static int speed(Model *m, const CaPiece *pc, double t, double x_ce, double *u)
+{
+    double ca, dca, v;
+    ca_piece_eval(m, pc, t, &ca, &dca);
+    return model_ce_rate(m, ca, dca, x_ce, &v, u);
 }
 
 static double piece_x(Model *m, const CaPiece *pc, double t, double x_ce)
@@ -36,7 +43,7 @@ static const double E[7] = {71.0 / 57600, 0.0, -71.0 / 16695, 71.0 / 1920,
 
 static double atol_x(const Model *m)
 {
-    return model_x_scale(m, COSIM_ATOL_F);
+    return model_x_scale(m, COSIM_ATOL_PER_RTOL * m->rtol);
 }
 
 /* One step of size h from (t, y) with k[0] = f(t, y): y_new, k[6] = f(t+h, y_new), error norm. */
@@ -58,7 +65,7 @@ static int dopri_step(Model *m, const CaPiece *pc, double t, double y, double h,
     double e = 0.0;
     for (int j = 0; j < 7; j++)
         e += E[j] * k[j];
-    double sc = atol_x(m) + COSIM_RTOL * fmax(fabs(y), fabs(yt));
+    double sc = atol_x(m) + m->rtol * fmax(fabs(y), fabs(yt));
     *err = isfinite(yt) ? fabs(h * e / sc) : INFINITY;
     return 0;
 }
@@ -82,9 +89,92 @@ static int stretch_crossing(Model *m, const CaPiece *pc, double t, double y, dou
     return dopri_step(m, pc, t, y, hi, k, y_new, err);
 }
 
+/* Dense output of the step (t, y) -> (t + h, y1) at t + theta h: the continuous
+ * extension of Dormand and Prince (Hairer, Norsett, Wanner, Solving ODEs I, II.6). */
+static const double D[7] = {-12715105075.0 / 11282082432.0, 0.0, 87487479700.0 / 32700410799.0,
+                            -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+                            -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
+
+static double dense(double y, double y1, double h, const double k[7], double theta)
+{
+    double dy = y1 - y, b = h * k[0] - dy, c = dy - h * k[6] - b, d = 0.0;
+    for (int j = 0; j < 7; j++)
+        d += D[j] * k[j];
+    d *= h;
+    return y + theta * (dy + (1.0 - theta) * (b + theta * (c + (1.0 - theta) * d)));
+}
+
+/* Emit the samples in (t, t1] from the accepted step of size h; m is restored afterwards.
+ * On a piece the voltages are constant: the stages come from the piece's closed forms. */
+static int emit_samples(Model *m, Sampler *s, const CaPiece *pc, double t, double t1, double h, double y,
+                        double y1, const double k[7])
+{
+    double t_keep = m->time, x_keep = m->r[VR_x_ce];
+    int status = 0;
+    while (status == 0 && s->next < s->n && s->t[s->next] <= t1) {
+        double ts = s->t[s->next], theta = fmin((ts - t) / h, 1.0);
+        StageValues sv = {0.0, 0.0, 0.0, 0.0, 0};
+        if (s->charge) {
+            sv.q = model_charge_after(m, m->st.q, m->st.v_q, ts - m->st.t_q);
+            sv.q_d = model_charge_after(m, m->st.q_d, m->st.v_d, ts - m->st.t_d);
+        }
+        ca_piece_eval(m, pc, ts, &sv.ca, &sv.dca);
+        m->time = ts;
+        m->r[VR_x_ce] = theta >= 1.0 ? y1 : dense(y, y1, h, k, theta);
+        status = s->emit(s, m, &sv);
+        s->next++;
+    }
+    m->time = t_keep;
+    m->r[VR_x_ce] = x_keep;
+    return status;
+}
+
+/* With a_mc2 > 0 the viscosity c(|dx/dt|) has a kink where the muscle's speed dx/dt changes
+ * sign; a step across it is as accurate as its error estimate is blind to it. The step is
+ * cut just past the sign change, found on the dense output (regula falsi, Illinois). The
+ * kink changes c by about a_mc2 |dx/dt| relative, at most a_mc2 f_max / c_0: below the
+ * tolerance (a_mc2 = 1e-10 s/m by default: 3e-11) it is left to the step control. */
+static int kink_matters(const Model *m)
+{
+    return P(a_mc2) * P(f_max) / P(c_0) > m->rtol;
+}
+
+static int viscosity_kink(Model *m, const CaPiece *pc, double t, double y, double *h, double k[7],
+                          double *y_new, double *err)
+{
+    double u_lo, u_hi;
+    if (!kink_matters(m))
+        return 0;
+    if (speed(m, pc, t, y, &u_lo) || speed(m, pc, t + *h, *y_new, &u_hi))
+        return -1;
+    if (!(u_lo * u_hi < 0.0))
+        return 0;
+    double lo = 0.0, hi = 1.0, y1 = *y_new, floor = 1e-13 * fmax(1.0, fabs(t));
+    for (int it = 0, side = 0; it < 60 && (hi - lo) * *h > floor; it++) {
+        double theta = fmin(fmax(lo + (hi - lo) * u_lo / (u_lo - u_hi), lo + 1e-3 * (hi - lo)),
+                            hi - 1e-3 * (hi - lo)), u;
+        if (speed(m, pc, t + theta * *h, dense(y, y1, *h, k, theta), &u))
+            return -1;
+        if ((u < 0.0) == (u_lo < 0.0)) {
+            lo = theta; u_lo = u;
+            if (side == -1) u_hi *= 0.5;
+            side = -1;
+        } else {
+            hi = theta; u_hi = u;
+            if (side == 1) u_lo *= 0.5;
+            side = 1;
+        }
+    }
+    if (hi * *h <= floor)
+        return 0;       /* the sign changes at the step's start: nothing to cut */
+    *h *= hi;
+    return dopri_step(m, pc, t, y, *h, k, y_new, err);
+}
+
 /* Integrate x_ce across one smooth piece [m->time, t_b], or part of it
  * when *budget runs out (then the piece is shortened: *t_reached < t_b). */
-static int integrate_piece(Model *m, const CaPiece *pc, double t_b, long *budget, double *t_reached)
+static int integrate_piece(Model *m, const CaPiece *pc, double t_b, long *budget, double *t_reached,
+                           Sampler *sampler)
 {
     double t = m->time, y = P(x_ce), k[7], y_new, err;
     /* while calcium is released the force follows exp(-Ca(t)) with Ca(t) rising on the time
@@ -98,11 +188,14 @@ static int integrate_piece(Model *m, const CaPiece *pc, double t_b, long *budget
         int last = h >= t_b - t;
         double step = last ? t_b - t : h;
         if (dopri_step(m, pc, t, y, step, k, &y_new, &err)
-            || stretch_crossing(m, pc, t, y, &step, k, &y_new, &err))
+            || stretch_crossing(m, pc, t, y, &step, k, &y_new, &err)
+            || (err <= 1.0 && viscosity_kink(m, pc, t, y, &step, k, &y_new, &err)))
             return -1;
         if (step < t_b - t) last = 0;
         double fac = err > 0.0 ? 0.9 * pow(err, -0.2) : 5.0;
         if (err <= 1.0) {
+            if (sampler && emit_samples(m, sampler, pc, t, last ? t_b : t + step, step, y, y_new, k))
+                return -1;
             t = last ? t_b : t + step;
             y = y_new;
             k[0] = k[6];
@@ -131,7 +224,7 @@ static int history_full(Model *m)
     return -1;
 }
 
-int cosim_step(Model *m, double t_end)
+int cosim_step(Model *m, double t_end, Sampler *sampler)
 {
     long budget = COSIM_MAX_STEPS;
     for (;;) {
@@ -148,7 +241,7 @@ int cosim_step(Model *m, double t_end)
         CaPiece pc;
         ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, m->st.ca);
         double t_r;
-        if (integrate_piece(m, &pc, t_b, &budget, &t_r))
+        if (integrate_piece(m, &pc, t_b, &budget, &t_r, sampler))
             return -1;
         m->time = t_r;
         if (t_r < t_b)

@@ -213,13 +213,18 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_defined, fmi2Rea
                                fmi2Real start, fmi2Boolean stop_defined, fmi2Real stop)
 {
     ENTER("fmi2SetupExperiment", S_INSTANTIATED);
-    (void)tol_defined;
-    (void)tol;
+    if (tol_defined && !(tol > 0.0 && tol <= MODEL_MAX_RTOL))
+        return refuse(inst, "fmi2SetupExperiment: tolerance = %g; expected a relative tolerance in (0, %g]",
+                      tol, MODEL_MAX_RTOL);
     if (!isfinite(start))
         return refuse(inst, "fmi2SetupExperiment: startTime = %g; expected a finite time", start);
     if (stop_defined && !(stop >= start))
         return refuse(inst, "fmi2SetupExperiment: stopTime = %g must not be before startTime = %g", stop, start);
     inst->start_time = start;
+    /* Co-Simulation: the internal integrator works to a tenth of the host's tolerance, so
+     * the force's global error stays below tol x 1 N (floored at MODEL_MIN_RTOL); undefined
+     * keeps MODEL_DEFAULT_RTOL */
+    inst->m.rtol = tol_defined ? fmax(TOLERANCE_SAFETY * tol, MODEL_MIN_RTOL) : MODEL_DEFAULT_RTOL;
     return fmi2OK;
 }
 
@@ -678,7 +683,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_se
     double t_end = t + h;
     if (!isfinite(t_end) || !(t_end > m->time))
         return refuse(inst, "fmi2DoStep: step of %g s from %.17g s does not advance time", h, t);
-    int done = cosim_step(m, t_end);
+    int done = cosim_step(m, t_end, NULL);
     if (done == COSIM_BUDGET) {
         inst->state = S_STEP_FAILED;
         vlog_discard(inst, "fmi2DoStep: stopped at t = %.17g s after %d internal steps; the step to %.17g s "

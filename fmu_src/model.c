@@ -1,6 +1,7 @@
 /* Equations (1)-(16) as implemented; see docs/model.md for every reading. */
 #include <math.h>
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -30,25 +31,32 @@ static double sigmoid(double z)
 
 #define EXP_MAX 700.0   /* exp() arguments are capped here: only unphysical states get that far */
 
-static double f_ce(const Model *m, double ca)
+/* e^{-z} for z >= 0; below 1e-5 its Taylor polynomial, exact to double precision
+ * (the viscosity's a_mc2 |dx/dt| is ~1e-11 at the defaults: no exp per Newton step). */
+static double decay(double z)
 {
-    double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca);
-    if (d >= 0.0)
-        return P(f_max) * (1.0 - exp(-a * d)) * sigmoid(s * d);
-    double u = -d;   /* numerator and denominator scaled by e^{-s u}: no overflow */
-    double e_s = exp(-s * u), e_as = exp(fmin((a - s) * u, EXP_MAX));
-    return P(f_max) * (e_s - e_as) / (e_s + 1.0);
+    return z < 1e-5 ? 1.0 - z * (1.0 - z * (0.5 - z / 6.0)) : exp(-z);
 }
 
-static double df_ce_dca(const Model *m, double ca)
+/* f_ce of eq. (8) and its slope df_ce/dCa, from the same two exponentials. */
+static double f_ce_slope(const Model *m, double ca, double *slope)
 {
     double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca);
     if (d >= 0.0) {
-        double sg = sigmoid(s * d);
-        return P(f_max) * (a * exp(-a * d) * sg + (1.0 - exp(-a * d)) * s * sg * (1.0 - sg));
+        double e_a = exp(-a * d), sg = sigmoid(s * d);
+        *slope = P(f_max) * (a * e_a * sg + (1.0 - e_a) * s * sg * (1.0 - sg));
+        return P(f_max) * (1.0 - e_a) * sg;
     }
-    double u = -d, e_s = exp(-s * u), e_as = exp(fmin((a - s) * u, EXP_MAX));
-    return P(f_max) * (a * e_as / (1.0 + e_s) + s * (e_s - e_as) / ((1.0 + e_s) * (1.0 + e_s)));
+    double u = -d;   /* numerator and denominator scaled by e^{-s u}: no overflow */
+    double e_s = exp(-s * u), e_as = exp(fmin((a - s) * u, EXP_MAX));
+    *slope = P(f_max) * (a * e_as / (1.0 + e_s) + s * (e_s - e_as) / ((1.0 + e_s) * (1.0 + e_s)));
+    return P(f_max) * (e_s - e_as) / (e_s + 1.0);
+}
+
+static double f_ce(const Model *m, double ca)
+{
+    double slope;
+    return f_ce_slope(m, ca, &slope);
 }
 
 /* --- mechanical stage (eqs. 10-16) */
@@ -68,16 +76,18 @@ static double tension(const Model *m, double x_ce, double ks)
 
 static double k_p(const Model *m, double x)
 {
-    return P(k_p0) * sigmoid(-P(s_x) * x);   /* acts when stretched, x < 0 */
+    return P(k_p0) > 0.0 ? P(k_p0) * sigmoid(-P(s_x) * x) : 0.0;   /* acts when stretched, x < 0 */
 }
+
+#define E_MINUS_2 0.1353352832366127   /* e^-2 */
 
 /* c(u)(u - g) increasing in u = dx/dt, so the viscosity equation has one root. */
 static int check_viscosity(Model *m, double A, double kappa)
 {
     double c0 = P(c_0);
-    if (A > 0.0 && !(c0 > A * exp(kappa - 2.0)))
+    if (A > 0.0 && !(c0 > A * E_MINUS_2 / decay(kappa)))
         return fail(m, "viscosity not monotonic: c_0 = %g N.s/m must exceed "
-                    "a_mc1*f_ce*e^-2 = %g N.s/m", c0, A * exp(kappa - 2.0));
+                    "a_mc1*f_ce*e^-2 = %g N.s/m", c0, A * E_MINUS_2 / decay(kappa));
     if (A < 0.0 && !(c0 > -A * (1.0 + kappa)))
         return fail(m, "viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive: c_0 = %g N.s/m "
                     "must exceed |a_mc1*f_ce|*(1 + a_mc2*|g|) = %g N.s/m", c0, -A * (1.0 + kappa));
@@ -91,9 +101,9 @@ static int solve_u(Model *m, double A, double b, double g, double rhs, double *r
     double lo = g + rhs / (c0 + fmax(A, 0.0)), hi = g + rhs / (c0 + fmin(A, 0.0));
     if (lo > hi) { double t = lo; lo = hi; hi = t; }
     double tol = 8e-16 * fmax(fmax(fabs(lo), fabs(hi)), fabs(g));   /* a few ulps of u's scale */
-    double u = fmin(fmax(g + rhs / (A * exp(-b * fabs(g + rhs / (A + c0))) + c0), lo), hi);
+    double u = fmin(fmax(g + rhs / (A * decay(b * fabs(g + rhs / (A + c0))) + c0), lo), hi);
     for (int k = 0; k < 200; k++) {
-        double e = exp(-b * fabs(u)), h = (A * e + c0) * (u - g) - rhs;
+        double e = decay(b * fabs(u)), h = (A * e + c0) * (u - g) - rhs;
         if (h == 0.0) { *root = u; return 0; }
         if (h < 0.0) lo = u; else hi = u;
         double un = u - h / (c0 + A * e * (1.0 - b * copysign(1.0, u) * (u - g)));
@@ -122,16 +132,20 @@ static int ce_velocity(Model *m, double net, double fce, double g, double beta, 
     return 0;
 }
 
-int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce)
+int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce, double *speed)
 {
-    double fce = f_ce(m, ca), ks;
+    double slope, fce = f_ce_slope(m, ca, &slope), ks;
     if (k_s(m, fce, &ks))
         return -1;
     double f = tension(m, x_ce, ks), x = x_ce - f / ks;
     double net = fce - k_p(m, x) * x_ce - f;
     double s = ks + P(k_l);
-    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * df_ce_dca(m, ca) * dca / (s * s);
-    return ce_velocity(m, net, fce, g, ks / s, dx_ce);
+    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * slope * dca / (s * s);
+    if (ce_velocity(m, net, fce, g, ks / s, dx_ce))
+        return -1;
+    if (speed)
+        *speed = ks / s * *dx_ce + g;
+    return 0;
 }
 
 double model_x_scale(const Model *m, double force)
@@ -172,9 +186,11 @@ double model_threshold_time(const Model *m, double q0, double v, double dt)
 
 void model_defaults(Model *m)
 {
-    memset(m, 0, sizeof *m);
+    /* everything but the delay ring (256 KiB), whose entries past `count` are never read */
+    memset(m, 0, offsetof(Model, stim) + offsetof(Stimulus, ring));
     for (unsigned vr = 0; vr < NUM_VARS; vr++)
         m->r[vr] = var_info(vr)->start;
+    m->rtol = MODEL_DEFAULT_RTOL;
 }
 
 static int in_range(const VarInfo *v, double x)
@@ -256,14 +272,12 @@ int model_events(Model *m)
     return crossings;
 }
 
-int model_evaluate(Model *m)
+int model_outputs_from(Model *m, const StageValues *sv)
 {
-    StageValues sv;
-    stages_at(m, m->time, &sv);
-    P(q) = sv.q;
-    P(q_d) = sv.q_d;
-    P(Ca) = sv.ca;
-    double fce = f_ce(m, sv.ca), ks;
+    P(q) = sv->q;
+    P(q_d) = sv->q_d;
+    P(Ca) = sv->ca;
+    double fce = f_ce(m, sv->ca), ks;
     if (k_s(m, fce, &ks))
         return -1;
     double v = m->stim.v;
@@ -271,9 +285,25 @@ int model_evaluate(Model *m)
     P(f) = tension(m, P(x_ce), ks);
     P(x) = P(x_ce) - P(f) / ks;
     P(v) = v;
-    P(i) = (v - sv.q / P(C)) / P(R_in) + v / P(R_ex);
-    P(q_c) = fabs(sv.q);
-    return model_ce_rate(m, sv.ca, sv.dca, P(x_ce), &P(der_x_ce));
+    P(i) = (v - sv->q / P(C)) / P(R_in) + v / P(R_ex);
+    P(q_c) = fabs(sv->q);
+    return 0;
+}
+
+int model_outputs(Model *m)
+{
+    StageValues sv;
+    stages_at(m, m->time, &sv);
+    return model_outputs_from(m, &sv);
+}
+
+int model_evaluate(Model *m)
+{
+    StageValues sv;
+    stages_at(m, m->time, &sv);
+    if (model_outputs_from(m, &sv))
+        return -1;
+    return model_ce_rate(m, sv.ca, sv.dca, P(x_ce), &P(der_x_ce), NULL);
 }
 
 void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS])

@@ -8,14 +8,21 @@
 #include "variables.h"
 
 #define MODEL_MESSAGE_SIZE 512
+/* Relative tolerance of the co-simulation integrator when no host asks for one, and the
+ * range a request is held to (a looser one is refused; a tighter one is floored). */
+#define MODEL_DEFAULT_RTOL 1e-9
+#define MODEL_MIN_RTOL 1e-13
+#define MODEL_MAX_RTOL 1e-2
+#define TOLERANCE_SAFETY 0.1   /* internal rtol per unit of the requested tolerance */
 
 typedef struct Model {
     double r[NUM_VARS];   /* every variable by value reference; states included */
     double time;
     double h;             /* last step of the co-simulation integrator */
+    double rtol;          /* its relative tolerance (cosim.h: COSIM_RTOL unless a host asks) */
     Stages st;            /* charge, delayed charge and calcium at the last event */
-    Stimulus stim;
     char message[MODEL_MESSAGE_SIZE];   /* why the last call failed */
+    Stimulus stim;        /* last: its delay ring is most of the struct */
 } Model;
 
 /* Every function returning int gives 0 on success and -1 with m->message set. */
@@ -27,10 +34,13 @@ MUSCLE_INTERNAL int model_start(Model *m, double t);       /* resting equilibriu
  * Returns the number of threshold crossings passed since the last call, or -1 (history full). */
 MUSCLE_INTERNAL int model_events(Model *m);
 
-/* dx_ce/dt for calcium ca, its rate dca and the state x_ce (eqs. 10-16). */
-MUSCLE_INTERNAL int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce);
+/* dx_ce/dt for calcium ca, its rate dca and the state x_ce (eqs. 10-16); with speed not
+ * NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt| kink. */
+MUSCLE_INTERNAL int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce, double *speed);
 /* Stages at m->time, then every output and der(x_ce) into r[] (for the state x_ce in r[]). */
 MUSCLE_INTERNAL int model_evaluate(Model *m);
+MUSCLE_INTERNAL int model_outputs(Model *m);               /* the same without der(x_ce) */
+MUSCLE_INTERNAL int model_outputs_from(Model *m, const StageValues *sv);   /* ... for known stages */
 #define NUM_EVENT_INDICATORS 1
 MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS]);
 

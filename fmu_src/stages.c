@@ -10,12 +10,6 @@
 static double tau(const struct Model *m) { return P(R_in) * P(C); }
 static double k_rec(const struct Model *m) { return -log(P(alpha)); }
 
-/* (1 - e^{-k t}) / k for k > 0, t >= 0 */
-static double relax(double k, double t)
-{
-    return -expm1(-k * t) / k;
-}
-
 /* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
 static double decay_convolution(double k, double a, double t)
 {
@@ -31,6 +25,8 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     double sign = q_d > 0.0 ? 1.0 : q_d < 0.0 ? -1.0 : (q_inf >= 0.0 ? 1.0 : -1.0);
     p->t_a = t;
     p->ca_a = ca;
+    p->k = k_rec(m);
+    p->a = 1.0 / tau(m);
     p->d_0 = sign * q_d - P(q_th);
     p->d_inf = sign * q_inf - P(q_th);
     /* at a threshold (within what the charge moves in 1e-9 tau): on if it is rising */
@@ -42,15 +38,26 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
 
 void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca)
 {
-    double dt = fmax(t - p->t_a, 0.0), k = k_rec(m);
-    double c = p->ca_a * exp(-k * dt), release = 0.0;
-    if (p->on) {
-        double a = 1.0 / tau(m), b = p->d_0 - p->d_inf;
-        c += P(a_c1) * (p->d_inf * relax(k, dt) + b * decay_convolution(k, a, dt));
-        release = P(a_c1) * (p->d_inf + b * exp(-a * dt));
+    double dt = fmax(t - p->t_a, 0.0), k = p->k;
+    if (!p->on) {
+        *ca = p->ca_a * exp(-k * dt);
+        *dca = -k * *ca;
+        return;
     }
+    double a = p->a, b = p->d_0 - p->d_inf, x = a - k;
+    double em_k = expm1(-k * dt), e_k = 1.0 + em_k;
+    double conv, e_a;          /* the integral of e^{-k(dt - s)} e^{-a s}, and e^{-a dt} */
+    if (x >= 0.0) {
+        double em_x = expm1(-x * dt);
+        conv = e_k * (x == 0.0 ? dt : -em_x / x);
+        e_a = e_k * (1.0 + em_x);
+    } else {
+        conv = decay_convolution(k, a, dt);
+        e_a = exp(-a * dt);
+    }
+    double c = p->ca_a * e_k + P(a_c1) * (p->d_inf * (-em_k / k) + b * conv);
     *ca = c;
-    *dca = release - k * c;
+    *dca = P(a_c1) * (p->d_inf + b * e_a) - k * c;
 }
 
 /* The sigmoid zeta_q of eq. (5) smooths the switch over |d| ~ 1/s_q. With d crossing 0 at

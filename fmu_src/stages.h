@@ -18,6 +18,7 @@ typedef struct {
  * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
 typedef struct {
     double t_a, ca_a, d_inf, d_0;
+    double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
     int on;
 } CaPiece;
 

@@ -20,7 +20,7 @@ CASES = [
 def test_extreme_setting_agrees_with_reference(fmu_path, settings):
     t_stop = 0.6 + settings.get("t_0", 0.0)
     ref = reference.simulate(settings, t_stop)
-    fmu = simulate_fmu(fmu_path, settings, t_stop, "CoSimulation", 1e-3)
+    fmu = simulate_fmu(fmu_path, settings, t_stop, "CoSimulation", 1e-3, relative_tolerance=1e-8)
     assert np.isfinite(np.column_stack([fmu[c] for c in ("f", "x", "v", "i", "Ca")])).all()
     k = np.rint(fmu.time / 1e-4).astype(int)
     assert np.abs(fmu["f"] - ref["f"][k]).max() < 1e-8

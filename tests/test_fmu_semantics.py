@@ -19,11 +19,9 @@ def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
     assert len(rows) == n * (len(validate.ME_TOLERANCES) + len(validate.CS_STEPS))
     bad = [r.line() for r in rows if not r.ok]
     assert not bad, "\n".join(bad)
-    # CS is exact up to the integrator's tolerance; velocity_viscosity has the |dx/dt| kink
-    # of eq. (13) inside steps
+    # CS at fmpy's default, the DefaultExperiment tolerance 1e-6 (1e-7 inside): <= 1e-6 N
     cs = [r for r in rows if r.mode == "CS"]
-    assert max(r.df for r in cs if r.protocol != "velocity_viscosity") < 1e-8
-    assert max(r.df for r in cs) < 5e-8
+    assert max(r.df for r in cs) < 1e-6      # measured 1.6e-7 N
     me = [r for r in rows if r.mode == "ME" and r.setting == 1e-6]
     assert max(r.df for r in me) < 1e-5      # the goal at the DefaultExperiment tolerance
     assert len(list(tmp_path.glob("*.png"))) == n

@@ -39,7 +39,9 @@ def run_libcosim(fmu_path, settings, t_stop):
 def test_libcosim_equals_fmpy(fmu_path, name):
     proto = protocols.get(name)
     osp = run_libcosim(fmu_path, proto.settings, proto.stop_time)
-    fmpy_run = simulate_fmu(fmu_path, proto.settings, proto.stop_time, "CoSimulation", 1e-4)
+    # libcosim sets no tolerance: the FMU's own (1e-9); fmpy asks 1e-8, i.e. 1e-9 inside
+    fmpy_run = simulate_fmu(fmu_path, proto.settings, proto.stop_time, "CoSimulation", 1e-4,
+                            relative_tolerance=1e-8)
     k = np.rint(osp["time"] / 1e-4).astype(int)
     assert len(k) == 6000 and k[0] == 1 and k[-1] == 6000
     assert np.abs(osp["f"] - fmpy_run["f"][k]).max() <= 1e-9     # measured 4e-14 / 1e-13 N

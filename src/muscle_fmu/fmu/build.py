@@ -1,11 +1,13 @@
-"""`muscle-fmu build`: fmu_src/ + the variable table -> build/muscle.fmu.
+"""`muscle-fmu build`: fmu_src/ + the variable table -> build/muscle.fmu and, beside it,
+build/muscle_batch.so.
 
 Steps: regenerate fmu_src/variables.{h,c}; hash the table and every source
 into the GUID; compile one shared library per platform (only when an input
 changed): linux64 with gcc, win64 with the mingw-w64 cross compiler when it is
 installed; write modelDescription.xml and documentation/index.html; zip. The
 FMU is written to a temporary name and renamed, so a failed build leaves no
-half FMU.
+half FMU. The batch library (the same model core with fmu_src/batch.c instead
+of the FMI glue: one call runs a whole trial) is what fits and sweeps use.
 """
 from __future__ import annotations
 
@@ -54,8 +56,21 @@ def fmi_headers() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
+BATCH_SOURCES = ("batch.c", "batch.h")   # the batch entry: its own library, not the FMU's
+FMI_SOURCES = ("fmi2.c",)                 # the FMI glue: the FMU's library only
+BATCH_LIBRARY = "muscle_batch"
+
+
 def sources(src: Path) -> list[Path]:
-    return sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
+    """The FMU's sources: the model core and the FMI glue."""
+    files = sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
+    return [f for f in files if f.name not in BATCH_SOURCES]
+
+
+def batch_sources(src: Path) -> list[Path]:
+    """The batch library's sources: the same model core and the batch entry."""
+    files = sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
+    return [f for f in files if f.name not in FMI_SOURCES]
 
 
 def guid_for(files: list[Path]) -> str:
@@ -101,9 +116,10 @@ def select_platforms(names: list[str] | None) -> list[Platform]:
     return [PLATFORMS[n] for n in names]
 
 
-def library(platform: Platform, files: list[Path], gen: Path, guid: str) -> Path:
+def library(platform: Platform, files: list[Path], gen: Path, guid: str,
+            name: str = model_description.MODEL_IDENTIFIER) -> Path:
     """The platform's shared library, recompiled only when the GUID (table or sources) changed."""
-    lib = gen / platform.name / f"{model_description.MODEL_IDENTIFIER}{platform.suffix}"
+    lib = gen / platform.name / f"{name}{platform.suffix}"
     stamp = lib.with_suffix(".guid")
     lib.parent.mkdir(parents=True, exist_ok=True)
     if not lib.exists() or not stamp.exists() or stamp.read_text() != guid:
@@ -136,7 +152,14 @@ def build(out: str | Path | None = None, platforms: list[str] | None = None) -> 
         z.write(ICON, "model.png")
         z.writestr("documentation/index.html", docs_html.text(root))
     tmp.replace(out)
+    batch = library(PLATFORMS["linux64"], batch_sources(src), gen, guid_for(batch_sources(src)), BATCH_LIBRARY)
+    shutil.copyfile(batch, batch_library_beside(out))
     return out
+
+
+def batch_library_beside(fmu: Path) -> Path:
+    """Where the batch library of an FMU lives: next to it (build/, or the package's data/)."""
+    return Path(fmu).with_name(f"{BATCH_LIBRARY}{PLATFORMS['linux64'].suffix}")
 
 
 if __name__ == "__main__":

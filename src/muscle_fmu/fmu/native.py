@@ -1,89 +1,82 @@
-"""The FMU's shared library in-process, one instance reset between runs.
+"""The model core in-process through the batch library (fmu_src/batch.c): one call per run.
 
-For many short runs (identification, sensitivity): no re-extraction, no new
-instance per run; fmi2Reset brings the instance back to its defaults.
+For many short runs (identification, sensitivity, sweeps): the whole trial, with its
+v_ext steps and all its sample times, is integrated in C from the integrator's dense
+output; no Python per sample, no FMU instance to reset. The library lives beside the
+FMU (`muscle-fmu build` writes build/muscle_batch.so next to build/muscle.fmu).
 """
 from __future__ import annotations
 
-import tempfile
-from ctypes import byref, c_double, c_uint
+import ctypes
+from ctypes import POINTER, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
-import fmpy
 import numpy as np
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
-from fmpy.logging import addLoggerProxy
 
+from muscle_fmu.fmu.build import batch_library_beside
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
+MESSAGE_SIZE = 512
+_D, _U = POINTER(c_double), POINTER(c_uint)
 
-def _callbacks(owner):
-    """Keep the FMU's last log message (for the error) instead of printing it."""
-    def log(env, name, status, category, message):
-        owner.last_message = message.decode(errors="replace")
 
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(log)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))
-    return cb
+def _load(path: Path):
+    if not path.is_file():
+        raise ModelError(f"no batch library at {path}: run `muscle-fmu build`")
+    lib = ctypes.CDLL(str(path))
+    lib.muscle_batch_new.restype = c_void_p
+    lib.muscle_batch_free.argtypes = [c_void_p]
+    lib.muscle_batch_run.restype = c_int
+    lib.muscle_batch_run.argtypes = [c_void_p, _U, _D, c_size_t, _D, _D, c_size_t, _D, c_size_t, _U, c_size_t,
+                                     c_double, _D, c_char_p, c_size_t]
+    return lib
+
+
+def _doubles(values) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=np.float64)
+
+
+def _uints(values) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=np.uint32)
 
 
 class NativeModel:
-    def __init__(self, fmu: str | Path):
-        self._tmp = tempfile.TemporaryDirectory(prefix="muscle-native-")
-        unzipped = fmpy.extract(str(fmu), unzipdir=self._tmp.name)
-        md = fmpy.read_model_description(unzipped)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="muscle",
-                             instanceName="native")
-        self.last_message = ""
-        self.callbacks = _callbacks(self)
-        self.fmu.instantiate(callbacks=self.callbacks)
+    def __init__(self, fmu: str | Path, rtol: float = 0.0):
+        """fmu: the FMU whose batch library (beside it) runs the model; rtol: the
+        integrator's relative tolerance (0: the default, 1e-9)."""
+        self.lib = _load(batch_library_beside(Path(fmu)))
+        self.handle = self.lib.muscle_batch_new()
+        if not self.handle:
+            raise ModelError("muscle_batch_new: out of memory")
+        self.rtol = rtol
         self.runs = 0
+        self._message = ctypes.create_string_buffer(MESSAGE_SIZE)
 
-    def run(self, settings: dict, times: np.ndarray, v_ext_steps=(), outputs=("f",)) -> np.ndarray:
-        """Outputs at `times` (increasing, > 0); v_ext steps [(t, volts)] cut the steps exactly."""
-        resolve(settings)     # clear errors here, not an fmi2Error inside a fit
-        f = self.fmu
-        f.reset()
-        f.setupExperiment(startTime=0.0)
-        f.enterInitializationMode()
+    def run(self, settings: dict, times, v_ext_steps=(), outputs=("f",), rtol: float | None = None) -> np.ndarray:
+        """Outputs at `times` (increasing, >= 0); v_ext steps [(t, volts)] hold from t on."""
+        resolve(settings)     # clear errors here, not a failure inside a fit
         names = list(settings)
-        if names:
-            f.setReal([VR[n] for n in names], [float(settings[n]) for n in names])
-        f.exitInitializationMode()
-        cuts = sorted({float(t) for t, _ in v_ext_steps})
-        level = dict((float(t), float(v)) for t, v in v_ext_steps)
-        points = np.union1d(np.asarray(times, dtype=float), cuts)
-        keep = np.isin(points, times)
-        vr_out = (c_uint * len(outputs))(*[VR[o] for o in outputs])
-        vr_v = (c_uint * 1)(VR["v_ext"])
-        buf = (c_double * len(outputs))()
-        out = np.empty((len(times), len(outputs)))
-        t, row = 0.0, 0
-        try:
-            for k, tp in enumerate(points):
-                if t in level:
-                    f.fmi2SetReal(f.component, vr_v, 1, (c_double * 1)(level[t]))
-                if tp > t:
-                    f.fmi2DoStep(f.component, t, tp - t, 1)
-                    t = tp
-                if keep[k]:
-                    f.fmi2GetReal(f.component, vr_out, len(outputs), buf)
-                    out[row] = buf[:]
-                    row += 1
-        except FMICallException:           # the next run resets the instance
-            raise ModelError(f"the FMU failed at t = {t:g} s: {self.last_message}") from None
+        vr, values = _uints([VR[n] for n in names]), _doubles([settings[n] for n in names])
+        steps = sorted((float(t), float(v)) for t, v in v_ext_steps)
+        step_t, step_v = _doubles([t for t, _ in steps]), _doubles([v for _, v in steps])
+        t_out, vr_out = _doubles(times), _uints([VR[o] for o in outputs])
+        out = np.empty((len(t_out), len(outputs)))
+        status = self.lib.muscle_batch_run(
+            self.handle, _ptr(vr, _U), _ptr(values, _D), len(vr), _ptr(step_t, _D), _ptr(step_v, _D), len(steps),
+            _ptr(t_out, _D), len(t_out), _ptr(vr_out, _U), len(vr_out), self.rtol if rtol is None else rtol,
+            _ptr(out, _D), self._message, MESSAGE_SIZE)
+        if status != 0:
+            raise ModelError(f"the model failed: {self._message.value.decode(errors='replace')}")
         self.runs += 1
-        if not np.isfinite(out).all():
-            raise ModelError("the FMU returned a non-finite output")
         return out[:, 0] if len(outputs) == 1 else out
 
     def close(self):
-        self.fmu.freeInstance()
-        self._tmp.cleanup()
+        if self.handle:
+            self.lib.muscle_batch_free(self.handle)
+            self.handle = None
+
+
+def _ptr(a: np.ndarray, kind):
+    return a.ctypes.data_as(kind)

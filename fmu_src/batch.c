@@ -1,0 +1,119 @@
+/* Batch entry: one call runs a whole trial through the model core and returns the
+ * outputs at every sample time from the integrator's dense output, with no stop and
+ * no host call per sample. For fits and sweeps; built into its own library
+ * (muscle_batch), never into the FMU, whose library exports only fmi2 symbols. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "batch.h"
+#include "cosim.h"
+#include "model.h"
+
+struct MuscleBatch {
+    Model m;
+};
+
+typedef struct {
+    Sampler s;                       /* first: emit() casts back */
+    const unsigned int *vr_out;
+    size_t n_vr;
+    double *out;
+} Collect;
+
+MuscleBatch *muscle_batch_new(void)
+{
+    return calloc(1, sizeof(MuscleBatch));
+}
+
+void muscle_batch_free(MuscleBatch *b)
+{
+    free(b);
+}
+
+static int collect(Sampler *s, Model *m, const StageValues *sv)
+{
+    Collect *c = (Collect *)s;
+    if (sv ? model_outputs_from(m, sv) : model_outputs(m))
+        return -1;
+    double *row = c->out + s->next * c->n_vr;
+    for (size_t j = 0; j < c->n_vr; j++) {
+        row[j] = m->r[c->vr_out[j]];
+        if (!isfinite(row[j])) {
+            snprintf(m->message, MODEL_MESSAGE_SIZE, "%s = %g at t = %.17g s", var_info(c->vr_out[j])->name,
+                     row[j], m->time);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static int fail(MuscleBatch *b, char *message, size_t size, const char *text)
+{
+    if (message && size)
+        snprintf(message, size, "%s", text ? text : b->m.message);
+    return -1;
+}
+
+static const char *check_arguments(const MuscleBatch *b, const unsigned int *vr, size_t n_set,
+                                   const double *step_t, size_t n_steps, const double *t_out, size_t n_out,
+                                   const unsigned int *vr_out, size_t n_vr, double rtol)
+{
+    if (!b)
+        return "no batch handle (muscle_batch_new failed?)";
+    for (size_t k = 0; k < n_set; k++)
+        if (vr[k] >= FIRST_OUTPUT)
+            return "a setting's value reference is not a parameter or an input";
+    for (size_t k = 0; k < n_vr; k++)
+        if (vr_out[k] >= NUM_VARS)
+            return "an output value reference is unknown";
+    for (size_t k = 0; k < n_out; k++)
+        if (!(t_out[k] >= 0.0 && isfinite(t_out[k])) || (k > 0 && !(t_out[k] > t_out[k - 1])))
+            return "sample times must be finite, >= 0 and strictly increasing";
+    for (size_t k = 0; k < n_steps; k++)
+        if (!(step_t[k] >= 0.0 && isfinite(step_t[k])) || (k > 0 && !(step_t[k] > step_t[k - 1])))
+            return "v_ext step times must be finite, >= 0 and strictly increasing";
+    if (!(rtol >= 0.0 && rtol <= MODEL_MAX_RTOL))
+        return "rtol must be 0 (the default) or in (0, 1e-2]";
+    return NULL;
+}
+
+int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *values, size_t n_set,
+                     const double *step_t, const double *step_v, size_t n_steps,
+                     const double *t_out, size_t n_out, const unsigned int *vr_out, size_t n_vr,
+                     double rtol, double *out, char *message, size_t message_size)
+{
+    const char *bad = check_arguments(b, vr, n_set, step_t, n_steps, t_out, n_out, vr_out, n_vr, rtol);
+    if (bad)
+        return fail(b, message, message_size, bad);
+    Model *m = &b->m;
+    model_defaults(m);
+    m->rtol = rtol > 0.0 ? fmax(rtol, MODEL_MIN_RTOL) : MODEL_DEFAULT_RTOL;
+    for (size_t k = 0; k < n_set; k++)
+        m->r[vr[k]] = values[k];
+    if (model_check(m) || model_start(m, 0.0) || model_events(m) < 0)
+        return fail(b, message, message_size, NULL);
+    int charge = 0;
+    for (size_t j = 0; j < n_vr; j++)
+        charge |= vr_out[j] == VR_q || vr_out[j] == VR_q_d || vr_out[j] == VR_q_c || vr_out[j] == VR_i;
+    Collect c = {{t_out, n_out, 0, charge, collect}, vr_out, n_vr, out};
+    for (; c.s.next < n_out && t_out[c.s.next] <= 0.0; c.s.next++)   /* samples at t = 0 */
+        if (collect(&c.s, m, NULL))
+            return fail(b, message, message_size, NULL);
+    size_t k = 0;
+    double t_end = n_out ? t_out[n_out - 1] : 0.0;
+    while (m->time < t_end) {
+        while (k < n_steps && step_t[k] <= m->time)          /* v_ext from this time on */
+            if (stim_set_v_ext(&m->stim, m->r, (m->r[VR_v_ext] = step_v[k++]), m->time))
+                return fail(b, message, message_size, "delay history full");
+        double t_next = k < n_steps ? fmin(step_t[k], t_end) : t_end;
+        int status = cosim_step(m, t_next, &c.s);
+        if (status == COSIM_BUDGET)
+            return fail(b, message, message_size, "more than 500,000 internal steps between two v_ext "
+                        "steps (an extreme setting?)");
+        if (status)
+            return fail(b, message, message_size, NULL);
+    }
+    return 0;
+}

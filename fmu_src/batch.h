@@ -1,0 +1,32 @@
+/* The batch library's interface (not part of the FMU): a whole trial in one call.
+ * Used from Python by muscle_fmu.fmu.native through ctypes. */
+#ifndef MUSCLE_BATCH_H
+#define MUSCLE_BATCH_H
+
+#include <stddef.h>
+
+#if defined(_WIN32)
+#define MUSCLE_BATCH_EXPORT __declspec(dllexport)
+#elif defined(__GNUC__)
+#define MUSCLE_BATCH_EXPORT __attribute__((visibility("default")))
+#else
+#define MUSCLE_BATCH_EXPORT
+#endif
+
+typedef struct MuscleBatch MuscleBatch;   /* one model instance, reused between runs */
+
+MUSCLE_BATCH_EXPORT MuscleBatch *muscle_batch_new(void);
+MUSCLE_BATCH_EXPORT void muscle_batch_free(MuscleBatch *b);
+
+/* Run from rest at t = 0 with the table's defaults plus n_set settings (value
+ * references of parameters or inputs), v_ext = step_v[k] from step_t[k] on, to the
+ * last sample time; out[i * n_vr + j] is output vr_out[j] at t_out[i]. rtol: the
+ * integrator's relative tolerance, 0 for the default (1e-9). Returns 0, or -1 with
+ * the reason in message (nothing is written to out after the failing sample). */
+MUSCLE_BATCH_EXPORT int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *values, size_t n_set,
+                                         const double *step_t, const double *step_v, size_t n_steps,
+                                         const double *t_out, size_t n_out,
+                                         const unsigned int *vr_out, size_t n_vr, double rtol,
+                                         double *out, char *message, size_t message_size);
+
+#endif
