@@ -207,3 +207,51 @@ def test_recorded_voltage_and_current_drive_both_stages(fmu_path, tmp_path):
         assert res.parameters[n] == pytest.approx(truth[n], rel=0.01), n
     assert res.parameters["f_max"] == pytest.approx(0.6, rel=0.01)
     assert res.r2[0] > 0.999
+
+
+def test_result_does_not_depend_on_the_workers(fmu_path, synthetic):
+    """The same fit in one process, with its 2 starts on 2 worker processes, and with 1 start
+    and its gradient columns on 2 workers: bit-identical parameters and residuals."""
+    loaded = [trials.load(f) for f in synthetic[0]]
+
+    def run(workers, starts):
+        config = identify.FitConfig(fitted=["f_max", "c_0"], starts=starts, dt=DT, progress=False,
+                                    workers=workers)
+        return identify.identify(loaded, fmu_path, config)
+
+    for starts in (2, 1):
+        one, two = run(1, starts), run(2, starts)
+        assert one.parameters == two.parameters and one.rmse == two.rmse, starts
+        assert one.model_runs == two.model_runs
+
+
+def test_fit_tolerance_follows_the_noise_and_residuals_are_at_default_accuracy(fmu_path, synthetic):
+    loaded = [trials.load(f) for f in synthetic[0]]
+    res = identify.identify(loaded, fmu_path, identify.FitConfig(fitted=["f_max"], starts=1, dt=DT,
+                                                                 progress=False, workers=1))
+    assert res.fit_rtol == 1e-6           # 1 % noise allows the loosest tolerance
+    # the reported RMSE is that of the fitted parameters rerun at rtol 1e-9
+    from muscle_fmu.fmu.native import NativeModel
+    nm = NativeModel(fmu_path)
+    for tr, rmse, off in zip(loaded, res.rmse, res.offsets):
+        t, f = trials.resample(tr, DT)
+        m = nm.run({**res.parameters, **tr.settings}, t)
+        assert math.sqrt(np.mean((f - m - off) ** 2)) == pytest.approx(rmse, rel=1e-9)
+
+
+def test_identify_each_fits_every_recording_and_writes_a_summary(fmu_path, synthetic, tmp_path):
+    files = [str(f) for f in synthetic[0]]
+    bad = write_trial(tmp_path / "flat.csv", np.arange(1, 200) * DT, {"f": np.zeros(199)},
+                      {"amplitude": 6.6, "k_l": -1.0})        # a bad setting: its own row, an error
+    out = tmp_path / "fits"
+    code = cli.main(["identify", *files, str(bad), "--each", "--out-dir", str(out), "--fit", ",".join(TRUTH),
+                     "--starts", "1", "--workers", "2", "--fmu", str(fmu_path)])
+    assert code == 1                                        # one recording failed
+    rows = (out / "summary.csv").read_text().splitlines()
+    assert rows[0].split(",")[:4] == ["file", "error", "r2", "rmse"] and len(rows) == 4
+    for f, row in zip(files, rows[1:3]):
+        cells = row.split(",")
+        assert cells[0] == f and cells[1] == "" and float(cells[2]) > 0.99
+        fit = json.loads((out / f"{Path(f).stem}.json").read_text())
+        assert fit["trials"][0]["r2"] == pytest.approx(float(cells[2]), rel=1e-5)
+    assert "k_l" in rows[3] and not (out / "flat.json").exists()

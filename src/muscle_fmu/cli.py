@@ -110,10 +110,16 @@ def cmd_identify(args) -> int:
     from muscle_fmu.fmu.build import build
 
     outs = fit_report.check_outputs(args.out or [])
+    if args.each and (outs or args.plot):
+        raise ModelError("--each writes one FIT.json per recording into --out-dir; --out and --plot "
+                         "are for a joint fit")
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
     config = identify.FitConfig(
         fitted=_names(args.fit) or list(identify.DEFAULT_FITTED), per_trial=_names(args.per_trial),
-        bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt)
+        bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
+        rtol=args.rtol, workers=args.workers, scheduler=args.scheduler)
+    if args.each:
+        return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir))
     result = identify.identify(loaded, args.fmu or build(), config)
     print(fit_report.table(result, loaded))
     fit_report.write(result, loaded, outs)
@@ -122,6 +128,35 @@ def cmd_identify(args) -> int:
     for p in outs + ([Path(args.plot)] if args.plot else []):
         print(f"wrote {p}")
     return 0
+
+
+def _identify_each(loaded, fmu, config, out_dir: Path) -> int:
+    from muscle_fmu.fit import identify, report as fit_report
+    from muscle_fmu.fit.param_files import write_atomic
+
+    results = identify.identify_each(loaded, fmu, config)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for tr, res in zip(loaded, results):
+        if isinstance(res, str):
+            print(f"{tr.name}: not fitted: {res}")
+            continue
+        path = out_dir / f"{tr.name}.json"
+        fit_report.write(res, [tr], [path])
+        print(f"{tr.name}: R2 {res.r2[0]:.4f}, RMSE {res.rmse[0]:.4g} N -> {path}")
+    summary = out_dir / "summary.csv"
+    write_atomic(summary, fit_report.summary_csv(loaded, results))
+    print(f"wrote {summary}")
+    return 0 if not any(isinstance(r, str) for r in results) else 1
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{n}: expected 1 or more")
+    return n
 
 
 def cmd_sensitivity(args) -> int:
@@ -139,6 +174,12 @@ def cmd_sensitivity(args) -> int:
 def cmd_demo(args) -> int:
     from muscle_fmu.demo import main as demo_main
     return demo_main(args.out)
+
+
+def _parallel_options(p) -> None:
+    p.add_argument("--workers", type=_workers, help="worker processes (default: every core)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask distributed scheduler "
+                   "(tcp://HOST:PORT) instead of local processes")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -188,7 +229,13 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--starts", type=int, default=4, help="number of SLSQP starts")
     i.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
     i.add_argument("--plot", help="PNG of measured vs fitted force")
-    i.add_argument("--fmu", help="FMU whose native library runs the model (default: build it)")
+    i.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
+    i.add_argument("--rtol", type=float, help="integrator tolerance during the fit (default: from the "
+                   "data's noise, 1e-9..1e-6; the reported residuals are at the default 1e-9)")
+    i.add_argument("--each", action="store_true", help="fit every recording on its own (in parallel): "
+                   "one JSON per recording and summary.csv in --out-dir")
+    i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")
+    _parallel_options(i)
     i.set_defaults(func=cmd_identify)
 
     n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")

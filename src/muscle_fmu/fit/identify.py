@@ -4,13 +4,18 @@ Stage 1 fits R_in, C, R_ex to recorded current (closed-form RC model,
 scipy least_squares). Stage 2 takes t_0 from the measured lag between
 stimulus and force onset, then fits the remaining parameters by SLSQP on the
 summed squared force error, on scaled parameters (log where the lower bound
-is positive), from several starts. Every model run goes through the FMU's
-native library in-process (native.NativeModel). A per-trial force offset is
-eliminated in closed form (the recorded baseline is not the model's rest).
+is positive), from several starts. Every model run goes through the batch
+library (one C call per run, native.NativeModel), at a tolerance the data's
+noise allows; the final residuals are computed at the default accuracy. The
+starts, or with fewer starts than workers the finite-difference gradient
+columns, run in parallel (parallel.Pool: local processes or a Dask cluster);
+the result does not depend on the number of workers. A per-trial force offset
+is eliminated in closed form (the recorded baseline is not the model's rest).
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import sys
 import time
@@ -19,9 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares, minimize
 
+from muscle_fmu import parallel
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.fmu.native import NativeModel
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.stimulus import Charge
 from muscle_fmu.fit.trials import Trial, resample, stimulation
@@ -48,6 +53,9 @@ class FitConfig:
     dt: float = 5e-4
     seed: int = 0
     progress: bool = True
+    rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
+    workers: int | None = None     # None: every core
+    scheduler: str | None = None   # a Dask scheduler address instead of local processes
 
 
 @dataclass
@@ -149,11 +157,21 @@ class Progress:
 
 
 class Problem:
-    """Residuals of all trials as a function of the scaled vector z."""
+    """Residuals of all trials as a function of the scaled vector z. Picklable: it carries the
+    batch library's bytes, so a worker process (or a Dask worker elsewhere) can run it."""
 
-    def __init__(self, trials: list[Trial], params: dict, entries: list[Entry], native: NativeModel, dt: float):
-        self.trials, self.params, self.entries, self.native = trials, params, entries, native
+    def __init__(self, trials: list[Trial], params: dict, entries: list[Entry], library: bytes, dt: float):
+        self.trials, self.params, self.entries, self.library = trials, params, entries, library
         self.data = [resample(tr, dt) for tr in trials]
+        self.rtol = 0.0          # 0: the integrator's default accuracy
+        self.runs = 0
+
+    def sse(self, z) -> float | None:
+        """Summed squared residual, or None where the model refuses the parameters."""
+        try:
+            return float(np.sum(self.residuals(z)[0] ** 2))
+        except ModelError:
+            return None
 
     def values(self, z) -> tuple[dict, list[dict]]:
         shared, per = dict(self.params), [dict() for _ in self.trials]
@@ -166,7 +184,8 @@ class Problem:
         out = []
         for tr, (t, _), own in zip(self.trials, self.data, per):
             settings, steps = stimulation(tr, {**shared, **tr.settings, **own})
-            out.append(self.native.run(settings, t, steps))
+            out.append(parallel.native_for(self.library).run(settings, t, steps, rtol=self.rtol))
+            self.runs += 1
         return out
 
     def residuals(self, z) -> tuple[np.ndarray, list[float]]:
@@ -272,28 +291,39 @@ class FitResult:
     measured: list[np.ndarray]
     predicted: list[np.ndarray]
     t0_from_lag: float | None = None
+    fit_rtol: float = 0.0       # the integrator's tolerance during the fit
 
 
-def _solve(problem: Problem, z0, progress: Progress, start: int, starts: int):
+def _sse_task(problem: Problem, z):
+    return problem.sse(z)
+
+
+def _solve(problem: Problem, z0, progress: Progress, start: int, starts: int, pool=None):
     """SLSQP from z0. The cost is scaled so that its first gradient has norm STEP0: SLSQP's
-    first step is the negative gradient, and a long one lands where the model is flat."""
+    first step is the negative gradient, and a long one lands where the model is flat.
+    With a pool, the gradient's columns are evaluated in parallel."""
     h, scale = 1e-4, 1.0
 
-    def cost(z):
-        try:
-            sse = float(np.sum(problem.residuals(z)[0] ** 2))
-        except ModelError:      # outside what the model allows (e.g. non-monotonic viscosity):
+    def scaled(sse):
+        if sse is None:         # outside what the model allows (e.g. non-monotonic viscosity):
             return PENALTY      # SLSQP's line search backs off
         progress.update(sse, start, starts)
         return sse / scale
 
+    def cost(z):
+        return scaled(problem.sse(z))
+
     def jac(z):
-        c0, g = cost(z), np.empty(len(z))
+        points = [np.array(z, dtype=float)]
         for k in range(len(z)):
-            dz = np.array(z, dtype=float)
-            dz[k] += h
-            g[k] = (cost(dz) - c0) / h
-        return g
+            points.append(points[0].copy())
+            points[-1][k] += h
+        if pool is not None:
+            values = [scaled(s) for s in pool.map(_sse_task, points)]
+            problem.runs += len(points) * len(problem.trials)
+        else:
+            values = [cost(p) for p in points]
+        return np.array([(v - values[0]) / h for v in values[1:]])
 
     scale = cost(z0) or 1.0
     scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
@@ -353,8 +383,75 @@ def _stderr(problem: Problem, z, n_res) -> np.ndarray:
     return np.where(unconstrained, np.inf, np.sqrt(var))
 
 
+def _start_task(problem: Problem, item):
+    """One whole start, in a worker: (z, cost, model runs)."""
+    k, z0, starts = item
+    before = problem.runs
+    z, c = _solve(problem, z0, Progress(False), k, starts)
+    return z, c, problem.runs - before
+
+
+def noise_level(problem: Problem) -> float:
+    """The force noise, from the spread of successive differences (robust for smooth
+    signals: MAD / 0.6745 / sqrt 2), the smallest over the trials."""
+    levels = []
+    for _, f in problem.data:
+        d = np.diff(f)
+        levels.append(float(np.median(np.abs(d - np.median(d)))) / 0.6745 / math.sqrt(2.0))
+    return min(levels)
+
+
+def fit_tolerance(problem: Problem) -> float:
+    """The integrator's tolerance during the fit: model error (~10 rtol x the force range)
+    a hundredth of the noise, held to [1e-9, 1e-6]."""
+    span = max(float(np.ptp(f)) for _, f in problem.data) or 1.0
+    return float(min(1e-6, max(1e-9, 1e-3 * noise_level(problem) / span)))
+
+
+def _run_starts(problem: Problem, config: FitConfig, starts: list, pool: parallel.Pool):
+    """Each start in a worker when there are enough starts, else one after the other with the
+    gradient columns in parallel: (best z, its cost, model runs made in the workers)."""
+    progress = Progress(config.progress and not (pool.parallel and len(starts) >= pool.workers))
+    if pool.parallel and len(starts) >= pool.workers:
+        bar = parallel.Progress("fit: starts", len(starts), config.progress)
+        done = pool.map(_start_task, [(k, z0, len(starts)) for k, z0 in enumerate(starts)], bar)
+        bar.close()
+    else:
+        done = []
+        for k, z0 in enumerate(starts):
+            z, c = _solve(problem, z0, progress, k, len(starts), pool if pool.parallel else None)
+            done.append((z, c, 0))          # counted in problem.runs
+        progress.done()
+    best = min(range(len(done)), key=lambda k: (done[k][1], k))     # ties: the first start
+    return done[best][0], done[best][1], sum(d[2] for d in done)
+
+
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
+    """Fit the trials together through the FMU's batch library."""
+    return fit(trials, parallel.library_bytes(fmu), config or FitConfig())
+
+
+def _each_task(shared, trial: Trial) -> FitResult | str:
+    library, config = shared
+    try:
+        return fit([trial], library, config)
+    except ModelError as e:          # one bad recording does not stop the study
+        return f"{trial.file}: {e}"
+
+
+def identify_each(trials: list[Trial], fmu, config: FitConfig | None = None) -> list[FitResult | str]:
+    """Fit every trial on its own, the recordings spread over the workers (each fit then runs
+    on one): a FitResult per trial, or the error message of a trial that could not be fitted."""
     config = config or FitConfig()
+    inner = dataclasses.replace(config, workers=1, scheduler=None, progress=False)
+    with parallel.Pool((parallel.library_bytes(fmu), inner), config.workers, config.scheduler) as pool:
+        bar = parallel.Progress("fit each recording", len(trials), config.progress)
+        out = pool.map(_each_task, trials, bar)
+        bar.close()
+    return out
+
+
+def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     check_names(config.fitted, "--fit")
     check_names(config.per_trial, "--per-trial")
     check_names(config.base, "--set")
@@ -374,29 +471,22 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
                     if n == "amplitude" and tr.pulse_widths() else None
                 start = max(params[n], 1.5 * floor) if floor else params[n]   # short pulses need more
                 entries.append(make_entry(n, j, start, config.bounds, floor))
-    native = NativeModel(fmu)
-    try:
-        problem = Problem(trials, params, entries, native, config.dt)
-        lag = None if "t_0" in config.base else dead_time_from_lag(problem)
-        if lag is not None:
-            lag = max(lag, 0.0)
-            e = next((e for e in entries if e.name == "t_0"), None)
-            if e is None:
-                params["t_0"] = lag               # held at the lag; --fit t_0 refines it
-            else:
-                e.start = min(max(lag, e.lo), e.hi)
-        progress = Progress(config.progress)
-        best = None
-        for k, z0 in enumerate(_starts(entries, config.starts, config.seed)):
-            z, c = _solve(problem, z0, progress, k, config.starts)
-            if best is None or c < best[1]:
-                best = (z, c)
-        progress.done()
-        result = _result(problem, best[0], best[1], native.runs, time.perf_counter() - t_start)
-        result.t0_from_lag = lag
-        return result
-    finally:
-        native.close()
+    problem = Problem(trials, params, entries, library, config.dt)
+    lag = None if "t_0" in config.base else dead_time_from_lag(problem)
+    if lag is not None:
+        lag = max(lag, 0.0)
+        e = next((e for e in entries if e.name == "t_0"), None)
+        if e is None:
+            params["t_0"] = lag               # held at the lag; --fit t_0 refines it
+        else:
+            e.start = min(max(lag, e.lo), e.hi)
+    problem.rtol = config.rtol if config.rtol is not None else fit_tolerance(problem)
+    with parallel.Pool(problem, config.workers, config.scheduler) as pool:
+        z, cost, runs = _run_starts(problem, config, _starts(entries, config.starts, config.seed), pool)
+    fit_rtol, problem.rtol = problem.rtol, 0.0     # the reported residuals: at the default accuracy
+    result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
+    result.t0_from_lag, result.fit_rtol = lag, fit_rtol
+    return result
 
 
 def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:

@@ -28,6 +28,8 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
                    for tr, rmse, r2, off, own in zip(trials, res.rmse, res.r2, res.offsets, res.per_trial)],
         "model_runs": res.model_runs,
         "seconds": res.seconds,
+        "fit_rtol": res.fit_rtol,
+        "residuals_at": "the integrator's default accuracy (rtol 1e-9)",
     }
 
 
@@ -46,8 +48,38 @@ def table(res: FitResult, trials: list[Trial]) -> str:
     lines.append("")
     lines += [f"{tr.name:24s} RMSE {rmse:.4g} N  R2 {r2:.4f}  offset {off:.4g} N"
               for tr, rmse, r2, off in zip(trials, res.rmse, res.r2, res.offsets)]
-    lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s")
+    lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s (integrator rtol {res.fit_rtol:.2g} "
+                 "during the fit; RMSE and R2 at the default 1e-9)")
     return "\n".join(lines)
+
+
+SUMMARY_COLUMNS = ("file", "error", "r2", "rmse")
+
+
+def summary_csv(trials: list[Trial], results: list) -> str:
+    """One row per recording of `identify --each`: the fitted parameters, R2 and RMSE, or the
+    error that stopped the fit."""
+    names = sorted({n for r in results if not isinstance(r, str) for n in r.fitted})
+    lines = [",".join([*SUMMARY_COLUMNS, *names])]
+    for tr, r in zip(trials, results):
+        if isinstance(r, str):
+            lines.append(",".join([tr.file, _csv_text(r), "", "", *([""] * len(names))]))
+            continue
+        values = [_fitted_value(r, trials, n) for n in names]
+        lines.append(",".join([tr.file, "", f"{r.r2[0]:.6g}", f"{r.rmse[0]:.6g}", *values]))
+    return "\n".join(lines) + "\n"
+
+
+def _csv_text(s: str) -> str:
+    return '"' + s.replace('"', "'").replace("\n", " ") + '"'
+
+
+def _fitted_value(res, trials, label) -> str:
+    if label not in res.fitted:
+        return ""
+    name = label.split("[")[0]
+    value = res.parameters[name] if "[" not in label else res.per_trial[0][name]
+    return f"{value:.9g}"
 
 
 def plot(res: FitResult, trials: list[Trial], path: Path) -> None:

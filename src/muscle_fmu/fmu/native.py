@@ -43,10 +43,12 @@ def _uints(values) -> np.ndarray:
 
 
 class NativeModel:
-    def __init__(self, fmu: str | Path, rtol: float = 0.0):
-        """fmu: the FMU whose batch library (beside it) runs the model; rtol: the
-        integrator's relative tolerance (0: the default, 1e-9)."""
-        self.lib = _load(batch_library_beside(Path(fmu)))
+    def __init__(self, fmu: str | Path | None = None, rtol: float = 0.0, library: str | Path | None = None):
+        """fmu: the FMU whose batch library (beside it) runs the model, or the library itself;
+        rtol: the integrator's relative tolerance (0: the default, 1e-9)."""
+        if (fmu is None) == (library is None):
+            raise ModelError("NativeModel: give the FMU or its batch library")
+        self.lib = _load(Path(library) if library else batch_library_beside(Path(fmu)))
         self.handle = self.lib.muscle_batch_new()
         if not self.handle:
             raise ModelError("muscle_batch_new: out of memory")

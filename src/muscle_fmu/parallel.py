@@ -1,0 +1,137 @@
+"""Many model runs at once: in this process, on a local process pool, or on a Dask cluster.
+
+`Pool(shared, workers, scheduler).map(fn, items)` returns [fn(shared, item) for item in
+items] in order, whatever runs them: `shared` (the trials, the batch library's bytes, ...)
+reaches each worker once, `fn` must be a module-level function. Results do not depend on
+where they were computed: every task is a pure function of its inputs.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from muscle_fmu.model.equations import ModelError
+
+_SHARED = None          # in a pool worker: the shared object, installed once
+_NATIVE: dict = {}      # per process: batch library bytes' hash -> NativeModel
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def library_bytes(fmu) -> bytes:
+    """The batch library beside an FMU, as bytes a remote worker can load."""
+    from muscle_fmu.fmu.build import batch_library_beside
+    path = batch_library_beside(Path(fmu))
+    if not path.is_file():
+        raise ModelError(f"no batch library at {path}: run `muscle-fmu build`")
+    return path.read_bytes()
+
+
+def native_for(lib: bytes):
+    """This process's model instance for the batch library `lib` (written to a temporary
+    file once per process, so a worker on another machine needs no build)."""
+    key = hashlib.sha256(lib).hexdigest()
+    if key not in _NATIVE:
+        from muscle_fmu.fmu.native import NativeModel
+        path = Path(tempfile.gettempdir()) / f"muscle_batch_{key[:16]}_{os.getpid()}.so"
+        if not path.exists():
+            path.write_bytes(lib)
+        _NATIVE[key] = NativeModel(library=path)
+    return _NATIVE[key]
+
+
+def _install(shared):
+    global _SHARED
+    _SHARED = shared
+
+
+def _call(fn, item):
+    return fn(_SHARED, item)
+
+
+class Progress:
+    """A one-line progress bar on stderr, updated as tasks finish."""
+
+    def __init__(self, label: str, total: int, on: bool):
+        self.label, self.total, self.on, self.done, self.t0 = label, total, on, 0, time.perf_counter()
+
+    def step(self, n: int = 1):
+        self.done += n
+        if self.on:
+            k = int(30 * self.done / max(self.total, 1))
+            sys.stderr.write(f"\r{self.label} [{'#' * k}{'-' * (30 - k)}] {self.done}/{self.total}  "
+                             f"{time.perf_counter() - self.t0:.1f} s ")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.on:
+            sys.stderr.write("\n")
+
+
+class Pool:
+    def __init__(self, shared, workers: int | None = None, scheduler: str | None = None):
+        self.shared, self.scheduler = shared, scheduler
+        self.workers = default_workers() if workers is None else workers
+        if self.workers < 1:
+            raise ModelError(f"--workers {self.workers}: expected 1 or more")
+        self._executor = self._client = self._remote = None
+        if scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise ModelError("--scheduler needs dask: pip install 'dask[distributed]'") from None
+            try:
+                self._client = Client(scheduler, timeout=10)
+            except (OSError, TimeoutError, ValueError) as e:
+                raise ModelError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({e})") from None
+            self._remote = self._client.scatter(shared, broadcast=True)
+            self.workers = max(1, sum(self._client.nthreads().values()))
+        elif self.workers > 1:
+            self._executor = ProcessPoolExecutor(self.workers, initializer=_install, initargs=(shared,))
+
+    @property
+    def parallel(self) -> bool:
+        return self._client is not None or self._executor is not None
+
+    def map(self, fn, items, progress: Progress | None = None) -> list:
+        items = list(items)
+        if self._client is not None:
+            from distributed import as_completed as dask_completed
+            futures = self._client.map(fn, [self._remote] * len(items), items, pure=False)
+            index = {f.key: k for k, f in enumerate(futures)}
+            out = [None] * len(items)
+            for f in dask_completed(futures):
+                out[index[f.key]] = f.result()
+                progress and progress.step()
+            return out
+        if self._executor is None:
+            out = []
+            for item in items:
+                out.append(fn(self.shared, item))
+                progress and progress.step()
+            return out
+        futures = {self._executor.submit(_call, fn, item): k for k, item in enumerate(items)}
+        out = [None] * len(items)
+        for f in as_completed(futures):
+            out[futures[f]] = f.result()
+            progress and progress.step()
+        return out
+
+    def close(self):
+        if self._executor is not None:
+            self._executor.shutdown()
+        if self._client is not None:
+            self._client.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
