@@ -153,8 +153,18 @@ def build(out: str | Path | None = None, platforms: list[str] | None = None) -> 
         z.writestr("documentation/index.html", docs_html.text(root))
     tmp.replace(out)
     batch = library(PLATFORMS["linux64"], batch_sources(src), gen, guid_for(batch_sources(src)), BATCH_LIBRARY)
-    shutil.copyfile(batch, batch_library_beside(out))
+    _replace_file(batch, batch_library_beside(out))
     return out
+
+
+def _replace_file(src: Path, dst: Path) -> None:
+    """Copy by rename, never in place: a process that has the old library loaded keeps its
+    mapping of the old file (overwriting a loaded shared library crashes that process)."""
+    if dst.exists() and dst.read_bytes() == src.read_bytes():
+        return
+    tmp = dst.with_name(dst.name + ".tmp")
+    shutil.copyfile(src, tmp)
+    tmp.replace(dst)
 
 
 def batch_library_beside(fmu: Path) -> Path:
