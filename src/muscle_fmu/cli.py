@@ -1,4 +1,5 @@
-"""The `muscle-fmu` command: simulate, reference, build, validate."""
+"""The `muscle-fmu` command: simulate, reference, build, path, validate, identify, sweep,
+sensitivity, demo."""
 from __future__ import annotations
 
 import argparse
@@ -159,6 +160,28 @@ def _workers(text: str) -> int:
     return n
 
 
+def cmd_sweep(args) -> int:
+    from muscle_fmu import sweep
+    from muscle_fmu.fit import param_files
+    from muscle_fmu.fmu.build import build
+    from muscle_fmu.model import protocols
+
+    proto = protocols.get(args.protocol)
+    spec = sweep.make_spec(args.grid, args.random, args.samples, args.seed)   # checked before any run
+    out = Path(args.out)
+    if out.suffix != ".csv":
+        raise ModelError(f"--out {out}: expected a .csv file name")
+    params = param_files.read(args.params) if args.params else {}
+    settings, results = sweep.sweep(proto, spec, args.fmu or build(), params, args.workers, args.scheduler)
+    param_files.write_atomic(out, sweep.csv_text(spec, settings, results))
+    failed = sum(isinstance(r, str) for r in results)
+    print(f"{len(results)} runs, {failed} refused by the model; wrote {out}")
+    if args.plot:
+        sweep.plot(spec, settings, results, Path(args.plot), f"{proto.name}: {', '.join(spec.names)}")
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def cmd_sensitivity(args) -> int:
     from muscle_fmu.fit import sensitivity
     from muscle_fmu.fmu.build import build
@@ -237,6 +260,21 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")
     _parallel_options(i)
     i.set_defaults(func=cmd_identify)
+
+    w = sub.add_parser("sweep", help="run a protocol over a grid or random samples of settings")
+    w.add_argument("--protocol", default="tetanus", help="name in validation/protocols.toml")
+    w.add_argument("--grid", action="append", default=[], metavar="NAME=LO:HI:N",
+                   help="N evenly spaced values (repeatable: the cartesian product)")
+    w.add_argument("--random", action="append", default=[], metavar="NAME=LO:HI",
+                   help="uniform random values (with --samples)")
+    w.add_argument("--samples", type=int, help="number of random samples")
+    w.add_argument("--seed", type=int, default=0, help="seed of the random samples")
+    w.add_argument("--params", help="parameter set from `identify`: FIT.json or FIT.ssv")
+    w.add_argument("--out", required=True, help="CSV, one row per run")
+    w.add_argument("--plot", help="PNG: force against one swept setting, or a map of two")
+    w.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
+    _parallel_options(w)
+    w.set_defaults(func=cmd_sweep)
 
     n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")
     n.add_argument("--protocol", action="append", help="protocols (default tetanus, incomplete_tetanus)")
