@@ -49,6 +49,16 @@ static int collect(Sampler *s, Model *m, const StageValues *sv)
     return 0;
 }
 
+/* Samples at or before the model's time that the integrator's steps did not reach (t = 0, or
+ * a sample within rounding after the end of the last step). */
+static int flush(Collect *c, Model *m)
+{
+    for (; c->s.next < c->s.n && c->s.t[c->s.next] <= m->time; c->s.next++)
+        if (collect(&c->s, m, NULL))
+            return -1;
+    return 0;
+}
+
 static int fail(MuscleBatch *b, char *message, size_t size, const char *text)
 {
     if (message && size)
@@ -98,9 +108,8 @@ int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *value
     for (size_t j = 0; j < n_vr; j++)
         charge |= vr_out[j] == VR_q || vr_out[j] == VR_q_d || vr_out[j] == VR_q_c || vr_out[j] == VR_i;
     Collect c = {{t_out, n_out, 0, charge, collect}, vr_out, n_vr, out};
-    for (; c.s.next < n_out && t_out[c.s.next] <= 0.0; c.s.next++)   /* samples at t = 0 */
-        if (collect(&c.s, m, NULL))
-            return fail(b, message, message_size, NULL);
+    if (flush(&c, m))                                   /* samples at t = 0 */
+        return fail(b, message, message_size, NULL);
     size_t k = 0;
     double t_end = n_out ? t_out[n_out - 1] : 0.0;
     while (m->time < t_end) {
@@ -113,6 +122,9 @@ int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *value
             return fail(b, message, message_size, "more than 500,000 internal steps between two v_ext "
                         "steps (an extreme setting?)");
         if (status)
+            return fail(b, message, message_size, NULL);
+        m->time = t_next;        /* cosim_step may stop within rounding before it */
+        if (flush(&c, m))
             return fail(b, message, message_size, NULL);
     }
     return 0;

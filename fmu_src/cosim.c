@@ -228,10 +228,12 @@ int cosim_step(Model *m, double t_end, Sampler *sampler)
 {
     long budget = COSIM_MAX_STEPS;
     for (;;) {
+        /* events at t_end (within its rounding) are left to the next step, after the host
+         * has set its inputs: a pulse whose onset is at a communication point reads them */
+        if (!(m->time < t_end - 1e-13 * fmax(1.0, fabs(t_end))))
+            return 0;
         if (model_events(m) < 0)
             return history_full(m);
-        if (!(m->time < t_end))
-            return 0;
         double t_b = fmin(t_end, stim_next_event(&m->stim, m->r, m->time));
         double t_c = stages_next_crossing(m);
         if (t_c < t_b && t_c > m->time)   /* a crossing within rounding of now is now */

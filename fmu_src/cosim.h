@@ -32,8 +32,9 @@ struct Sampler {
 };
 
 /* Advance m from m->time to t_end (> m->time): 0, COSIM_BUDGET (m->time is where it
- * stopped), or -1 with m->message. With a sampler, every sample time in
- * (m->time, t_end] is emitted on the way. */
+ * stopped), or -1 with m->message. Events due at m->time happen first (with the inputs
+ * as they are now); events due at t_end are left for the next call. With a sampler,
+ * every sample time in (m->time, t_end] is emitted on the way. */
 MUSCLE_INTERNAL int cosim_step(Model *m, double t_end, Sampler *sampler);
 
 #endif

@@ -241,8 +241,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     Model *m = &inst->m;
     if (model_check(m) || model_start(m, inst->start_time))
         return error(inst, "fmi2ExitInitializationMode: %s", m->message);
-    if (model_events(m) < 0)
-        return error(inst, "fmi2ExitInitializationMode: delay history full");
+    /* the events at the start time (a pulse onset) happen in the first fmi2DoStep or
+     * fmi2NewDiscreteStates, with the inputs the host sets before it */
     inst->state = inst->type == fmi2ModelExchange ? S_EVENT : S_STEP_COMPLETE;
     return fmi2OK;
 }

@@ -154,3 +154,39 @@ def test_closed_form_calcium_matches_the_reference(unzipped, protos, ref_traces)
         tr = simulate_fmu(unzipped, p.settings, p.stop_time, "CoSimulation", 1e-4, p.v_ext)
         k = np.rint(tr.time / 1e-4).astype(int)
         assert np.abs(tr["Ca"] - ref_traces[name]["Ca"][k]).max() < 5e-9, name
+
+
+def test_an_input_set_before_a_step_holds_for_an_onset_at_its_start(unzipped):
+    """CS: amplitude set before fmi2DoStep(t, h) is what a pulse with its onset at t reads,
+    at t = 0 and at a later communication point on an onset (25 Hz: onsets every 0.04 s)."""
+    fmu = open_fmu(unzipped)
+    start(fmu, {"frequency": 25.0})
+    h, seen = 1e-4, {}
+    for k in range(1200):
+        t = k * h
+        if k == 0:
+            fmu.setReal([VR["amplitude"]], [0.0])      # silences the pulse at t = 0
+        if k == 400:
+            fmu.setReal([VR["amplitude"]], [3.0])      # the onset at 0.04 s reads it
+        fmu.doStep(t, h)
+        seen[k] = get(fmu, "v", "f")
+    assert seen[0][0] == 0.0 and seen[400][0] == 3.0 and seen[800][0] == 3.0
+    assert max(abs(f - seen[0][1]) for _, f in seen.values()) < 1e-12   # below threshold: at rest
+
+
+def test_an_input_set_in_event_mode_holds_for_the_onset_there(unzipped):
+    """ME: the same rule; inputs set in Event Mode before fmi2NewDiscreteStates at an onset."""
+    fmu = open_fmu(unzipped, kind="ME")
+    start(fmu, {"frequency": 25.0})
+    fmu.setReal([VR["amplitude"]], [0.0])
+    info = fmu.newDiscreteStates()
+    assert get(fmu, "v")[0] == 0.0
+    fmu.enterContinuousTimeMode()
+    while info[4] and info[5] < 0.04 + 1e-9:
+        fmu.setTime(info[5])
+        fmu.enterEventMode()
+        if abs(info[5] - 0.04) < 1e-9:
+            fmu.setReal([VR["amplitude"]], [3.0])
+        info = fmu.newDiscreteStates()
+        fmu.enterContinuousTimeMode()
+    assert get(fmu, "v")[0] == 3.0
