@@ -13,7 +13,6 @@ and how a model run's time divides between integration and overhead.
 from __future__ import annotations
 
 import json
-import statistics
 import sys
 import tempfile
 import time
@@ -23,6 +22,8 @@ import fmpy
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_fmu import timed  # noqa: E402
 from fmu_util import open_fmu  # noqa: E402
 
 from muscle_fmu import sweep  # noqa: E402
@@ -36,15 +37,6 @@ from muscle_fmu.model.variables import VALUE_REFERENCE as VR  # noqa: E402
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "workloopR"
 GATE = {"time": "time_s", "f": "force_N", "stim": "stim"}
 TRUTH = {"f_max": 0.704 * 1.3, "c_0": 2.37 * 0.7, "a_c2": 13.6 * 1.3, "alpha": 4.41e-32 ** 0.7}
-
-
-def timed(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), statistics.median(times)
 
 
 def sampled_run(fmu):

@@ -26,7 +26,7 @@ import numpy as np
 
 from muscle_fmu import parallel
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.model.params import resolve
+from muscle_fmu.model.params import parse_number, resolve
 from muscle_fmu.model.variables import BY_NAME, SETTABLE
 
 METRICS = ("peak_force", "time_of_peak", "force_at_end", "mean_force", "ripple")
@@ -52,23 +52,13 @@ def _name(name: str, option: str) -> str:
     return name
 
 
-def _number(text: str, option: str, spec: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise ModelError(f"{option} {spec}: '{text}' is not a number") from None
-    if not math.isfinite(x):
-        raise ModelError(f"{option} {spec}: {text} is not a finite number")
-    return x
-
-
 def parse_grid(spec: str) -> tuple[str, np.ndarray]:
     """NAME=LO:HI:N -> N evenly spaced values from LO to HI."""
     name, sep, rng = spec.partition("=")
     parts = rng.split(":")
     if not sep or len(parts) != 3:
         raise ModelError(f"--grid {spec}: expected NAME=LO:HI:N, e.g. frequency=5:100:20")
-    lo, hi = (_number(p, "--grid", spec) for p in parts[:2])
+    lo, hi = (parse_number(p, f"--grid {spec}") for p in parts[:2])
     try:
         n = int(parts[2])
     except ValueError:
@@ -84,7 +74,7 @@ def parse_random(spec: str) -> tuple[str, float, float]:
     parts = rng.split(":")
     if not sep or len(parts) != 2:
         raise ModelError(f"--random {spec}: expected NAME=LO:HI, e.g. amplitude=3:8")
-    lo, hi = (_number(p, "--random", spec) for p in parts)
+    lo, hi = (parse_number(p, f"--random {spec}") for p in parts)
     if not lo < hi:
         raise ModelError(f"--random {spec}: expected LO < HI")
     return _name(name.strip(), "--random"), lo, hi

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.params import parse_number
 from muscle_fmu.model.variables import SETTABLE
 
 COLUMNS = ("time", "f", "x", "v", "i", "stim")
@@ -49,16 +49,6 @@ class Trial:
         return [b[0] - a[0] for a, b in zip(self.v_ext_steps[::2], self.v_ext_steps[1::2])]
 
 
-def _number(text: str, where: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise ModelError(f"{where}: '{text}' is not a number") from None
-    if not math.isfinite(x):
-        raise ModelError(f"{where}: {text} is not a finite number")
-    return x
-
-
 def read_table(path: Path, columns: dict[str, str]) -> dict[str, np.ndarray]:
     """The mapped columns of a CSV, every value checked, errors naming line and column."""
     with open(path, newline="", encoding="utf-8") as fh:
@@ -82,7 +72,7 @@ def read_table(path: Path, columns: dict[str, str]) -> dict[str, np.ndarray]:
             where = f"{path}: line {line}, column '{header[col]}'"
             if col >= len(row):
                 raise ModelError(f"{where}: missing value")
-            out[key][k] = _number(row[col].strip(), where)
+            out[key][k] = parse_number(row[col].strip(), where)
         if k > 0 and not out["time"][k] > out["time"][k - 1]:
             raise ModelError(f"{path}: line {line}, column '{header[index['time']]}': time "
                              f"{out['time'][k]:g} s is not after the previous {out['time'][k - 1]:g} s; "

@@ -7,7 +7,18 @@ from muscle_fmu.model import equations as eq
 from muscle_fmu.model.variables import BY_NAME, SETTABLE, defaults
 from muscle_fmu.model.equations import ModelError
 
-__all__ = ["ModelError", "resolve", "check"]
+__all__ = ["ModelError", "resolve", "check", "parse_number"]
+
+
+def parse_number(text: str, where: str) -> float:
+    """A finite number from text, or an error naming where it came from."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise ModelError(f"{where}: '{text}' is not a number") from None
+    if not math.isfinite(x):
+        raise ModelError(f"{where}: {text} is not a finite number")
+    return x
 
 
 def resolve(overrides: dict | None = None) -> dict[str, float]:
