@@ -255,3 +255,59 @@ def test_identify_each_fits_every_recording_and_writes_a_summary(fmu_path, synth
         fit = json.loads((out / f"{Path(f).stem}.json").read_text())
         assert fit["trials"][0]["r2"] == pytest.approx(float(cells[2]), rel=1e-5)
     assert "k_l" in rows[3] and not (out / "flat.json").exists()
+
+
+def test_range_weights_let_a_small_trial_count(fmu_path, tmp_path):
+    """A twitch fitted with an incomplete tetanus of 5x the force (f_max 5x; more would leave
+    the viscosity invalid at rest): unweighted, the larger trial dominates the cost; weighted
+    by each trial's range, the twitch fits at least as well. Weights are recorded."""
+    rng = np.random.default_rng(3)
+    truth = {**TRUTH, "a_mc2": 0.0}          # a_mc2 = 0: a 5x f_max keeps the viscosity valid
+    files = []
+    for name, proto, scale in (("small", PROTOCOL["twitch"], 1.0), ("large", PROTOCOL["incomplete"], 5.0)):
+        tr = reference.simulate({**truth, **proto, "f_max": truth["f_max"] * scale}, 0.5, dt_out=DT)
+        f = tr["f"] + rng.normal(0.0, 0.01 * np.abs(tr["f"]).max(), len(tr.time))
+        files.append(write_trial(tmp_path / f"{name}.csv", tr.time, {"f": f}, proto))
+    loaded = [trials.load(f) for f in files]
+    loaded[0].settings["f_max"] = truth["f_max"]              # each trial's own f_max, held
+    loaded[1].settings["f_max"] = truth["f_max"] * 5.0
+
+    def fit(weights):
+        return identify.identify(loaded, fmu_path, identify.FitConfig(
+            fitted=["c_0", "a_c2", "alpha"], starts=1, dt=DT, progress=False, workers=1, weights=weights,
+            base={"a_mc2": 0.0}))
+    plain, weighted = fit("none"), fit("range")
+    assert weighted.weighting == "range" and plain.weights == [1.0, 1.0]
+    ranges = [np.ptp(trials.resample(tr, DT)[1]) for tr in loaded]
+    assert weighted.weights[0] / weighted.weights[1] == pytest.approx(ranges[1] / ranges[0], rel=1e-12)
+    assert weighted.r2[0] > 0.99 and weighted.r2[1] > 0.99
+    assert weighted.r2[0] >= plain.r2[0]
+    with pytest.raises(eq.ModelError, match="--weights sideways: expected one of range, noise, none"):
+        identify.identify(loaded, fmu_path, identify.FitConfig(fitted=["c_0"], starts=1, weights="sideways"))
+
+
+def test_predict_a_trial_the_fit_did_not_see(fmu_path, synthetic, tmp_path):
+    """Fit the twitch alone, predict the incomplete tetanus: the same truth made both, so the
+    prediction's RMSE is the noise (1.5 sigma at most) and R2 high; JSON and plot written."""
+    files, sigma = synthetic
+    out = tmp_path / "fit.json"
+    assert cli.main(["identify", str(files[0]), "--fit", ",".join(TRUTH), "--starts", "2", "--workers", "1",
+                     "--out", str(out), "--fmu", str(fmu_path)]) == 0
+    pred, png = tmp_path / "pred.json", tmp_path / "pred.png"
+    assert cli.main(["predict", str(out), str(files[1]), "--out", str(pred), "--plot", str(png),
+                     "--fmu", str(fmu_path)]) == 0
+    got = json.loads(pred.read_text())["trials"][0]
+    assert got["file"] == str(files[1]) and got["r2"] > 0.99
+    assert got["rmse"] <= 1.5 * sigma["incomplete"]
+    assert png.stat().st_size > 10_000
+
+
+def test_predict_says_what_is_missing(fmu_path, tmp_path, capsys):
+    fit = tmp_path / "fit.json"
+    fit.write_text(json.dumps({"parameters": {"f_max": 0.7}}))
+    gate = write_trial(tmp_path / "gate.csv", np.arange(1, 400) * 1e-3,
+                       {"f": np.zeros(399), "stim": (np.arange(399) % 100 == 0).astype(float)})
+    assert cli.main(["predict", str(fit), str(gate), "--fmu", str(fmu_path)]) == 2
+    assert "stim gate gives the pulse times, not their amplitude" in capsys.readouterr().err
+    assert cli.main(["predict", str(tmp_path / "nofit.json"), str(gate), "--fmu", str(fmu_path)]) == 2
+    assert "no such parameter file" in capsys.readouterr().err

@@ -118,7 +118,7 @@ def cmd_identify(args) -> int:
     config = identify.FitConfig(
         fitted=_names(args.fit) or list(identify.DEFAULT_FITTED), per_trial=_names(args.per_trial),
         bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
-        rtol=args.rtol, workers=args.workers, scheduler=args.scheduler)
+        rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir))
     result = identify.identify(loaded, args.fmu or build(), config)
@@ -128,6 +128,29 @@ def cmd_identify(args) -> int:
         fit_report.plot(result, loaded, Path(args.plot))
     for p in outs + ([Path(args.plot)] if args.plot else []):
         print(f"wrote {p}")
+    return 0
+
+
+def cmd_predict(args) -> int:
+    import json
+
+    from muscle_fmu.fit import param_files, predict, trials
+    from muscle_fmu.fmu.build import build
+
+    out = Path(args.out) if args.out else None
+    if out and out.suffix != ".json":
+        raise ModelError(f"--out {out}: expected a .json file name")
+    parameters = param_files.read(args.fit)
+    loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
+    preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt)
+    print(predict.table(preds))
+    if out:
+        param_files.write_atomic(out, json.dumps({"fit": str(args.fit), "trials": [p.as_json() for p in preds]},
+                                                 indent=1) + "\n")
+        print(f"wrote {out}")
+    if args.plot:
+        predict.plot(preds, Path(args.plot))
+        print(f"wrote {args.plot}")
     return 0
 
 
@@ -255,6 +278,9 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
     i.add_argument("--rtol", type=float, help="integrator tolerance during the fit (default: from the "
                    "data's noise, 1e-9..1e-6; the reported residuals are at the default 1e-9)")
+    i.add_argument("--weights", default="range", choices=["range", "noise", "none"],
+                   help="how the trials of a joint fit count: each by its own force range (default), "
+                   "by its noise level, or unweighted (summed squared error in N^2)")
     i.add_argument("--each", action="store_true", help="fit every recording on its own (in parallel): "
                    "one JSON per recording and summary.csv in --out-dir")
     i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")
@@ -275,6 +301,18 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
     _parallel_options(w)
     w.set_defaults(func=cmd_sweep)
+
+    pr = sub.add_parser("predict", help="run a fit on recordings it was not fitted to")
+    pr.add_argument("fit", metavar="FIT.json", help="parameters from `identify` (FIT.json or FIT.ssv)")
+    pr.add_argument("trials", nargs="+", metavar="TRIAL.csv")
+    pr.add_argument("--columns", help="column names, e.g. time=time_s,f=force_N,stim=stim")
+    pr.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a value for every trial (e.g. amplitude for a stim gate)")
+    pr.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
+    pr.add_argument("--out", help="JSON with R2, RMSE and offset per trial")
+    pr.add_argument("--plot", help="PNG of measured vs predicted force")
+    pr.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
+    pr.set_defaults(func=cmd_predict)
 
     n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")
     n.add_argument("--protocol", action="append", help="protocols (default tetanus, incomplete_tetanus)")

@@ -54,6 +54,7 @@ class FitConfig:
     seed: int = 0
     progress: bool = True
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
+    weights: str = "range"         # how trials count in a joint fit: range | noise | none
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
 
@@ -165,6 +166,7 @@ class Problem:
         self.data = [resample(tr, dt) for tr in trials]
         self.rtol = 0.0          # 0: the integrator's default accuracy
         self.runs = 0
+        self.weights = [1.0] * len(trials)   # each trial's residuals are multiplied by its weight
 
     def sse(self, z) -> float | None:
         """Summed squared residual, or None where the model refuses the parameters."""
@@ -189,12 +191,13 @@ class Problem:
         return out
 
     def residuals(self, z) -> tuple[np.ndarray, list[float]]:
-        """Force residuals with each trial's offset (mean residual) removed, and the offsets."""
+        """Weighted force residuals with each trial's offset (mean residual) removed, and the
+        offsets (the weight is constant per trial, so the offset is the plain mean)."""
         res, offsets = [], []
-        for (t, f), model in zip(self.data, self.predict(z)):
+        for (t, f), model, w in zip(self.data, self.predict(z), self.weights):
             r = f - model
             offsets.append(float(r.mean()))
-            res.append(r - offsets[-1])
+            res.append(w * (r - offsets[-1]))
         return np.concatenate(res), offsets
 
 
@@ -292,6 +295,8 @@ class FitResult:
     predicted: list[np.ndarray]
     t0_from_lag: float | None = None
     fit_rtol: float = 0.0       # the integrator's tolerance during the fit
+    weights: list[float] = field(default_factory=list)   # per trial, in the joint cost
+    weighting: str = "none"
 
 
 def _sse_task(problem: Problem, z):
@@ -401,6 +406,33 @@ def noise_level(problem: Problem) -> float:
     return min(levels)
 
 
+WEIGHTS = ("range", "noise", "none")
+
+
+def trial_weights(problem: Problem, how: str) -> list[float]:
+    """Weights that make every trial count alike in a joint fit: 1/(force range) ("range": a
+    twitch of 50 mN weighs as much as a 2.6 N tetanus), 1/(noise level) ("noise"), or 1
+    ("none": the summed squared error in N^2, where the largest force dominates). Scaled so
+    that the mean weight is 1."""
+    if how not in WEIGHTS:
+        raise ModelError(f"--weights {how}: expected one of {', '.join(WEIGHTS)}")
+    if how == "none":
+        return [1.0] * len(problem.data)
+    scales = []
+    for _, f in problem.data:
+        if how == "range":
+            scales.append(float(np.ptp(f)))
+        else:
+            d = np.diff(f)
+            scales.append(float(np.median(np.abs(d - np.median(d)))) / 0.6745 / math.sqrt(2.0))
+    if not all(s > 0.0 for s in scales):
+        raise ModelError(f"--weights {how}: a trial has no force {'range' if how == 'range' else 'noise'} "
+                         "to weigh it by; use --weights none")
+    w = [1.0 / s for s in scales]
+    mean = sum(w) / len(w)
+    return [x / mean for x in w]
+
+
 def fit_tolerance(problem: Problem) -> float:
     """The integrator's tolerance during the fit: model error (~10 rtol x the force range)
     a hundredth of the noise, held to [1e-9, 1e-6]."""
@@ -481,11 +513,13 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         else:
             e.start = min(max(lag, e.lo), e.hi)
     problem.rtol = config.rtol if config.rtol is not None else fit_tolerance(problem)
+    problem.weights = trial_weights(problem, config.weights)
     with parallel.Pool(problem, config.workers, config.scheduler) as pool:
         z, cost, runs = _run_starts(problem, config, _starts(entries, config.starts, config.seed), pool)
     fit_rtol, problem.rtol = problem.rtol, 0.0     # the reported residuals: at the default accuracy
     result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
     result.t0_from_lag, result.fit_rtol = lag, fit_rtol
+    result.weights, result.weighting = list(problem.weights), config.weights
     return result
 
 

@@ -29,6 +29,8 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "model_runs": res.model_runs,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
+        "weighting": res.weighting,
+        "weights": {tr.file: w for tr, w in zip(trials, res.weights)},
         "residuals_at": "the integrator's default accuracy (rtol 1e-9)",
     }
 
@@ -83,15 +85,22 @@ def _fitted_value(res, trials, label) -> str:
 
 
 def plot(res: FitResult, trials: list[Trial], path: Path) -> None:
-    n = len(trials)
+    plot_traces([(tr.name, t, f, m, f"fitted (R2 {r2:.3f})")
+                 for tr, t, f, m, r2 in zip(trials, res.times, res.measured, res.predicted, res.r2)], path)
+
+
+def plot_traces(panels, path: Path) -> None:
+    """One panel per (title, time, measured, model, model label), written whole or not at all."""
+    n = len(panels)
     fig, axes = plt.subplots(1, n, figsize=(4.5 * n, 3.5), squeeze=False)
-    for ax, tr, t, f, m, r2 in zip(axes[0], trials, res.times, res.measured, res.predicted, res.r2):
+    for ax, (title, t, f, m, label) in zip(axes[0], panels):
         ax.plot(t, f, color="0.5", lw=2, label="measured")
-        ax.plot(t, m, color="C3", lw=1, label=f"fitted (R2 {r2:.3f})")
-        ax.set_title(tr.name, fontsize=9)
+        ax.plot(t, m, color="C3", lw=1, label=label)
+        ax.set_title(title, fontsize=9)
         ax.set_xlabel("time [s]")
     axes[0][0].set_ylabel("force [N]")
-    axes[0][0].legend(fontsize=8)
+    for ax in axes[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     tmp = path.with_name(path.stem + ".tmp.png")
     fig.savefig(tmp, dpi=110)

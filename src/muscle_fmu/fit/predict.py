@@ -1,0 +1,62 @@
+"""`muscle-fmu predict`: a fit run on recordings it was not fitted to (cross-validation).
+
+The parameters come from FIT.json (or .ssv); each trial brings its stimulation and
+settings exactly as for `identify` (columns, gate, sidecar). Per trial the force offset
+is solved in closed form, as `identify` does (the recorded baseline is not the model's
+rest); nothing else is fitted. Every run is at the integrator's default accuracy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from muscle_fmu import parallel
+from muscle_fmu.fit.trials import Trial, resample, stimulation
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.params import resolve
+
+
+@dataclass
+class Prediction:
+    trial: Trial
+    time: np.ndarray
+    measured: np.ndarray
+    predicted: np.ndarray      # offset included
+    offset: float
+    rmse: float
+    r2: float
+
+    def as_json(self) -> dict:
+        return {"file": self.trial.file, "rmse": self.rmse, "r2": self.r2, "offset": self.offset}
+
+
+def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None, dt: float = 5e-4) -> list[Prediction]:
+    native = parallel.native_for(parallel.library_bytes(fmu))
+    out = []
+    for tr in trials:
+        settings = {**parameters, **(base or {}), **tr.settings}
+        if "stim" in tr.data and not tr.amplitude_known and "amplitude" not in settings:
+            raise ModelError(f"{tr.file}: a stim gate gives the pulse times, not their amplitude: put "
+                             "\"amplitude\" in its sidecar JSON or give --set amplitude=VOLTS")
+        resolve(settings)
+        t, f = resample(tr, dt)
+        run_settings, steps = stimulation(tr, settings)
+        m = native.run(run_settings, t, steps)
+        offset = float(np.mean(f - m))
+        sse = float(np.sum((f - m - offset) ** 2))
+        out.append(Prediction(tr, t, f, m + offset, offset, math.sqrt(sse / len(f)),
+                              1.0 - sse / float(np.sum((f - f.mean()) ** 2))))
+    return out
+
+
+def table(preds: list[Prediction]) -> str:
+    return "\n".join(f"{p.trial.name:24s} RMSE {p.rmse:.4g} N  R2 {p.r2:.4f}  offset {p.offset:.4g} N"
+                     for p in preds)
+
+
+def plot(preds: list[Prediction], path) -> None:
+    from muscle_fmu.fit import report
+    report.plot_traces([(p.trial.name, p.time, p.measured, p.predicted, f"predicted (R2 {p.r2:.3f})")
+                        for p in preds], path)
