@@ -32,9 +32,6 @@ struct Model;
 MUSCLE_INTERNAL void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d,
                                     double ca);
 MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca);
-/* Calcium the printed sigmoid switch releases less than a sharp one, at a crossing of
- * |q_d| = q_th under delayed voltage v_d (a jump applied at the crossing). */
-MUSCLE_INTERNAL double crossing_correction(const struct Model *m, double v_d);
 
 /* Values at time t (>= the anchor): walks the pending voltage changes and crossings. */
 MUSCLE_INTERNAL void stages_at(const struct Model *m, double t, StageValues *out);
