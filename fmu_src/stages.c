@@ -64,9 +64,8 @@ void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca
  * speed A/tau (A = |C v_d - q_th|, the distance to the asymptote), the integral of
  * a_c1 d (zeta_q - H(d)) dt is -a_c1 tau/A (pi^2/(6 s^2) + 7 pi^4/(60 s^4 A^2) + ...).
  * A is floored at 40/s_q: an asymptote inside the sigmoid's width is not a crossing
- * this expansion describes (docs/model.md). */
-/* Calcium the printed sigmoid switch releases less than a sharp one, at a crossing of
- * |q_d| = q_th under delayed voltage v_d (a jump applied at the crossing). */
+ * this expansion describes (docs/model.md). The result is the calcium the sigmoid releases
+ * less than a sharp switch, applied as a jump at the crossing. */
 static double crossing_correction(const struct Model *m, double v_d)
 {
     double s = P(s_q), A = fmax(fabs(fabs(P(C) * v_d) - P(q_th)), 40.0 / s), sA = s * A;
