@@ -21,7 +21,8 @@ class Log:
         addLoggerProxy(byref(self.callbacks))    # fmpy formats the printf-style message
 
     def _log(self, env, name, status, category, message):
-        self.records.append((status, category.decode(), message.decode()))
+        # some FMUs (pythonfmu's, for a Python exception) log with a NULL category
+        self.records.append((status, (category or b"").decode(), (message or b"").decode()))
 
     def text(self) -> str:
         return "\n".join(m for _, _, m in self.records)

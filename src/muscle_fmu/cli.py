@@ -91,7 +91,11 @@ def cmd_reference(args) -> int:
 
 def cmd_build(args) -> int:
     from muscle_fmu.fmu.build import build
-    print(f"wrote {build(args.out, _names(args.platform) if args.platform else None)}")
+    from muscle_fmu.system.ssp import build_system
+    fmu = build(args.out, _names(args.platform) if args.platform else None)
+    print(f"wrote {fmu}")
+    for path in build_system(fmu.parent, fmu):
+        print(f"wrote {path}")
     return 0
 
 
@@ -205,6 +209,29 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_closed_loop(args) -> int:
+    from muscle_fmu.fit import param_files
+    from muscle_fmu.fmu.build import build
+    from muscle_fmu.system import closed_loop as loop
+    from muscle_fmu.system.ssp import build_system, write_ssp
+
+    target = loop.parse_target(args.target)
+    fmu = build()
+    controller, ssp = build_system(fmu.parent, fmu)
+    if args.params:
+        ssp = write_ssp(fmu.parent / "closed_loop_fit.ssp", fmu, controller, param_files.read(args.params))
+    trace = loop.run(args.master, fmu, controller, ssp, args.stop_time, args.step, target,
+                     param_files.read(args.params) if args.params else None)
+    print(loop.report(trace, target, args.master))
+    if args.out:
+        loop.write_csv(trace, Path(args.out))
+        print(f"wrote {args.out}")
+    if args.plot:
+        loop.plot(trace, Path(args.plot), f"{args.target} ({args.master})")
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def cmd_sensitivity(args) -> int:
     from muscle_fmu.fit import sensitivity
     from muscle_fmu.fmu.build import build
@@ -313,6 +340,18 @@ def parser() -> argparse.ArgumentParser:
     pr.add_argument("--plot", help="PNG of measured vs predicted force")
     pr.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
     pr.set_defaults(func=cmd_predict)
+
+    cl = sub.add_parser("closed-loop", help="the muscle under PI force control (build/closed_loop.ssp)")
+    cl.add_argument("--target", default="step:0.35@0.1",
+                    help="step:LEVEL[@T0] | ramp:LEVEL:DURATION[@T0] | sine:MEAN:AMPLITUDE:FREQUENCY[@T0] | "
+                    "table:T=F,T=F,... (N, s, Hz)")
+    cl.add_argument("--master", choices=["plain", "fmpy", "libcosim"], default="fmpy")
+    cl.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    cl.add_argument("--stop-time", type=float, default=1.5)
+    cl.add_argument("--params", help="muscle parameters from `identify` (FIT.json or FIT.ssv)")
+    cl.add_argument("--out", help="CSV: time, force, target, amplitude, calcium")
+    cl.add_argument("--plot", help="PNG: target and force, amplitude, calcium")
+    cl.set_defaults(func=cmd_closed_loop)
 
     n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")
     n.add_argument("--protocol", action="append", help="protocols (default tetanus, incomplete_tetanus)")

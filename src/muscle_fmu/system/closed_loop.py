@@ -1,0 +1,255 @@
+"""The closed loop, muscle + controller, by three masters that use the same (Jacobi) scheme:
+every step, each FMU's inputs are the other's outputs after the previous step (0 before
+the first), then both step from t to t + h.
+
+- `plain`: a loop written here with fmpy's FMU classes;
+- `fmpy`: fmpy.ssp.simulation.simulate_ssp on build/closed_loop.ssp (it applies only the
+  parameter set it is given, so the SSD's own bindings are passed to it);
+- `libcosim`: libcosimpy's CosimExecution.from_ssp_file on the same SSP.
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass
+
+import fmpy
+import numpy as np
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+# the muscle's settings in the loop: pulses at 50 Hz for the whole run, amplitude from the controller
+MUSCLE_BINDINGS = {"frequency": 50.0, "train_duration": 1e3, "amplitude": 0.0}
+STEP = 1e-3
+STOP = 1.5
+
+
+@dataclass
+class LoopTrace:
+    time: np.ndarray        # the end of each step
+    force: np.ndarray       # muscle f
+    amplitude: np.ndarray   # controller output held over the step
+    target: np.ndarray
+    calcium: np.ndarray
+    seconds: float
+
+
+class _Slave:
+    def __init__(self, path, name, tmp, callbacks=None):
+        self.dir = fmpy.extract(str(path), unzipdir=f"{tmp}/{name}")
+        md = read_model_description(self.dir)
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=name)
+        self.fmu.instantiate(callbacks=callbacks, loggingOn=callbacks is not None)
+
+    def start(self, values: dict):
+        self.fmu.setupExperiment(startTime=0.0)
+        for name, value in values.items():
+            self.set(name, value)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def set(self, name, value):
+        if self.types[name] == "Integer":
+            self.fmu.setInteger([self.vr[name]], [int(value)])
+        elif self.types[name] == "String":
+            self.fmu.setString([self.vr[name]], [str(value)])
+        else:
+            self.fmu.setReal([self.vr[name]], [float(value)])
+
+    def get(self, *names):
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+
+def run_plain(muscle, controller, stop=STOP, h=STEP, muscle_values=None, controller_values=None) -> LoopTrace:
+    t0 = time.perf_counter()
+    n = int(round(stop / h))
+    out = np.zeros((n, 5))
+    with tempfile.TemporaryDirectory() as tmp:
+        m, c = _Slave(muscle, "muscle", tmp), _Slave(controller, "controller", tmp)
+        m.start({**MUSCLE_BINDINGS, **(muscle_values or {})})
+        c.start(controller_values or {})
+        f, u = 0.0, 0.0                      # connector values before the first step
+        for k in range(n):
+            t = k * h
+            m.set("amplitude", u)
+            c.set("f_measured", f)
+            m.fmu.doStep(t, h)
+            c.fmu.doStep(t, h)
+            f, ca = m.get("f", "Ca")
+            u, r = c.get("amplitude", "target")
+            out[k] = (t + h, f, u, r, ca)
+        for s in (m, c):
+            s.fmu.terminate()
+            s.fmu.freeInstance()
+    return LoopTrace(out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], time.perf_counter() - t0)
+
+
+def _parameter_set(values: dict):
+    """fmpy's simulate_ssp takes a parameter set object: names with the component's path."""
+    from types import SimpleNamespace
+    return SimpleNamespace(parameters=[SimpleNamespace(name=k, value=v) for k, v in values.items()])
+
+
+def run_fmpy(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
+    """fmpy.ssp: it ignores the SSD's own bindings, so they are passed as its parameter set;
+    its rows hold the values after each step under the step's start time."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    from muscle_fmu.system.ssp import bindings_of
+    values = {**bindings_of(ssp), **{f"controller.{k}": v for k, v in (controller_values or {}).items()}}
+    t0 = time.perf_counter()
+    r = simulate_ssp(str(ssp), stop_time=stop * (1 - 1e-12), step_size=h, parameter_set=_parameter_set(values))
+    n = int(round(stop / h))
+    return LoopTrace((np.arange(n) + 1) * h, r["muscle.f"][:n], r["controller.amplitude"][:n],
+                     r["controller.target"][:n], r["muscle.Ca"][:n], time.perf_counter() - t0)
+
+
+def run_libcosim(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    step_ns = int(round(h * 1e9))
+    n = int(round(stop / h))
+    t0 = time.perf_counter()
+    ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
+    with tempfile.TemporaryDirectory() as tmp:
+        vrs = {name: _Slave(_extracted(ssp, name, tmp), name, tmp).vr for name in ("muscle", "controller")}
+    idx = {name: ex.slave_index_from_instance_name(name) for name in vrs}
+    for name, value in (controller_values or {}).items():
+        if name == "profile":
+            ex.integer_initial_value(idx["controller"], vrs["controller"][name], int(value))
+        elif name == "table":
+            ex.string_initial_value(idx["controller"], vrs["controller"][name], str(value))
+        else:
+            ex.real_initial_value(idx["controller"], vrs["controller"][name], float(value))
+    obs = CosimObserver.create_time_series(buffer_size=n + 10)
+    ex.add_observer(obs)
+    watched = [("muscle", "f"), ("controller", "amplitude"), ("controller", "target"), ("muscle", "Ca")]
+    for comp, var in watched:
+        obs.start_time_series(idx[comp], vrs[comp][var], CosimVariableType.REAL)
+    if not ex.simulate_until(n * step_ns):
+        raise RuntimeError("libcosim: the simulation stopped early")
+    cols = []
+    for comp, var in watched:
+        times, _, values = obs.time_series_real_samples(idx[comp], vrs[comp][var], from_step=1, sample_count=n)
+        cols.append(np.array(values))
+    return LoopTrace(np.array(times) * 1e-9, *cols, time.perf_counter() - t0)
+
+
+def _extracted(ssp, component: str, tmp: str) -> str:
+    """The component's FMU, extracted from the SSP into tmp (to read its value references)."""
+    import zipfile
+    out = f"{tmp}/{component}.fmu"
+    with zipfile.ZipFile(ssp) as z, open(out, "wb") as fh:
+        fh.write(z.read(f"resources/{component}.fmu"))
+    return out
+
+
+def period_means(trace: LoopTrace, period: float, t_from: float) -> np.ndarray:
+    """The force averaged over each whole pulse period after t_from."""
+    k = np.floor((trace.time - 1e-12 - t_from) / period).astype(int)
+    keep = k >= 0
+    counts = np.bincount(k[keep])
+    sums = np.bincount(k[keep], weights=trace.force[keep])
+    full = counts == counts.max()
+    return sums[full] / counts[full]
+
+
+def metrics(trace: LoopTrace, level: float, t_step: float, window: float = 0.5, period: float = 0.02) -> dict:
+    """Rise time (10-90 % of the level), overshoot, and over the last `window`: mean and max
+    |f - target|, the largest deviation of a pulse period's mean force, and the raw ripple."""
+    after = trace.time >= t_step
+    t, f = trace.time[after], trace.force[after]
+    t10 = t[np.argmax(f >= 0.1 * level)] if (f >= 0.1 * level).any() else np.nan
+    t90 = t[np.argmax(f >= 0.9 * level)] if (f >= 0.9 * level).any() else np.nan
+    last = trace.time > trace.time[-1] - window
+    err = trace.force[last] - trace.target[last]
+    means = period_means(trace, period, trace.time[-1] - window)
+    return {"rise_time": float(t90 - t10), "overshoot": float(max(0.0, f.max() - level) / level),
+            "mean_error": float(err.mean()), "max_error": float(np.abs(err).max()),
+            "period_mean_deviation": float(np.abs(means - level).max() / level),
+            "ripple": float((trace.force[last].max() - trace.force[last].min()) / (2 * level)),
+            "amplitude_range": (float(trace.amplitude.min()), float(trace.amplitude.max()))}
+
+
+def parse_target(spec: str) -> dict:
+    """--target text -> the controller's profile parameters (errors name the spec)."""
+    from muscle_fmu.model.equations import ModelError
+    from muscle_fmu.model.params import parse_number
+    kind, _, rest = spec.partition(":")
+    body, _, start = rest.partition("@")
+    where = f"--target {spec}"
+    out = {"target_time": parse_number(start, where)} if start else {}
+    fields = body.split(":") if body else []
+    shapes = {"step": ("target_level",), "ramp": ("target_level", "ramp_duration"),
+              "sine": ("target_level", "sine_amplitude", "sine_frequency")}
+    if kind == "table":
+        points = [p.split("=") for p in body.split(",") if p]
+        if not points or any(len(p) != 2 for p in points):
+            raise ModelError(f"{where}: expected table:T=F,T=F,...")
+        return {"profile": 3, "table": ",".join(f"{parse_number(t, where)!r}:{parse_number(f, where)!r}"
+                                               for t, f in points)}
+    if kind not in shapes or len(fields) != len(shapes[kind]):
+        raise ModelError(f"{where}: expected step:LEVEL[@T0], ramp:LEVEL:DURATION[@T0], "
+                         "sine:MEAN:AMPLITUDE:FREQUENCY[@T0] or table:T=F,...")
+    out.update({name: parse_number(v, where) for name, v in zip(shapes[kind], fields)})
+    out["profile"] = {"step": 0, "ramp": 1, "sine": 2}[kind]
+    return out
+
+
+def run(master: str, muscle, controller, ssp, stop=STOP, h=STEP, controller_values=None,
+        muscle_values=None) -> LoopTrace:
+    if master == "plain":
+        return run_plain(muscle, controller, stop, h, muscle_values, controller_values)
+    if master == "fmpy":
+        return run_fmpy(ssp, stop, h, controller_values)
+    return run_libcosim(ssp, stop, h, controller_values)
+
+
+def report(trace: LoopTrace, target: dict, master: str) -> str:
+    m = metrics(trace, target.get("target_level", trace.target.max()), target.get("target_time", 0.1))
+    lines = [f"master {master}: {len(trace.time)} steps of {trace.time[0]:g} s in {trace.seconds:.2f} s",
+             f"  rise time (10-90 %)        {m['rise_time'] * 1e3:.1f} ms",
+             f"  overshoot                  {m['overshoot'] * 100:.1f} %",
+             f"  error over the last 0.5 s  mean {m['mean_error'] * 1e3:.3f} mN, max |f - target| "
+             f"{m['max_error'] * 1e3:.1f} mN",
+             f"  pulse-period means         within {m['period_mean_deviation'] * 100:.2f} % of the target",
+             f"  raw ripple                 +-{m['ripple'] * 100:.1f} %",
+             f"  amplitude                  {m['amplitude_range'][0]:.3f} .. {m['amplitude_range'][1]:.3f} V"]
+    if trace.target.max() > 1.02 * trace.force.max():
+        lines.append(f"  target out of reach: it asks {trace.target.max():.3g} N, the force peaks at "
+                     f"{trace.force.max():.3g} N with the amplitude at {trace.amplitude.max():.3g} V")
+    return "\n".join(lines)
+
+
+def write_csv(trace: LoopTrace, path) -> None:
+    from muscle_fmu.fit.param_files import write_atomic
+    rows = ["time,f,target,amplitude,Ca"] + [f"{t:.6g},{f:.10g},{r:.10g},{u:.10g},{c:.10g}" for t, f, r, u, c in
+                                            zip(trace.time, trace.force, trace.target, trace.amplitude, trace.calcium)]
+    write_atomic(path, "\n".join(rows) + "\n")
+
+
+def plot(trace: LoopTrace, path, title: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    axes[0].plot(trace.time, trace.force, lw=0.8, label="force f")
+    axes[0].plot(trace.time, trace.target, "k--", lw=1, label="target")
+    axes[0].set_ylabel("force [N]")
+    axes[0].legend(fontsize=8)
+    axes[1].plot(trace.time, trace.amplitude, color="C2")
+    axes[1].set_ylabel("amplitude [V]")
+    axes[2].plot(trace.time, trace.calcium, color="C3")
+    axes[2].set_ylabel("Ca [mol/L]")
+    axes[2].set_xlabel("time [s]")
+    axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
