@@ -311,3 +311,17 @@ def test_predict_says_what_is_missing(fmu_path, tmp_path, capsys):
     assert "stim gate gives the pulse times, not their amplitude" in capsys.readouterr().err
     assert cli.main(["predict", str(tmp_path / "nofit.json"), str(gate), "--fmu", str(fmu_path)]) == 2
     assert "no such parameter file" in capsys.readouterr().err
+
+
+def test_identify_on_a_dask_cluster_equals_one_process(fmu_path, synthetic):
+    distributed = pytest.importorskip("distributed")
+    loaded = [trials.load(f) for f in synthetic[0]]
+
+    def run(**where):
+        return identify.identify(loaded, fmu_path, identify.FitConfig(fitted=["f_max", "c_0"], starts=2, dt=DT,
+                                                                      progress=False, **where))
+    local = run(workers=1)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = run(scheduler=cluster.scheduler_address)
+    assert remote.parameters == local.parameters and remote.rmse == local.rmse

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares, minimize
+from threadpoolctl import threadpool_limits
 
 from muscle_fmu import parallel
 from muscle_fmu.model import equations as eq
@@ -333,8 +334,11 @@ def _solve(problem: Problem, z0, progress: Progress, start: int, starts: int, po
     scale = cost(z0) or 1.0
     scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
     bounds = [(e.to_z(e.lo), e.to_z(e.hi)) for e in problem.entries]
-    sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=_constraints(problem),
-                   options={"maxiter": 150, "ftol": 1e-9})
+    # one BLAS thread: a threaded BLAS rounds differently, and the result must not depend on
+    # where it ran (a Dask worker runs with one thread; the matrices here are tiny anyway)
+    with threadpool_limits(1):
+        sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=_constraints(problem),
+                       options={"maxiter": 150, "ftol": 1e-9})
     return sol.x, float(sol.fun) * scale
 
 
