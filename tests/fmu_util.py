@@ -11,8 +11,13 @@ from fmpy.logging import addLoggerProxy
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 
+_ALIVE = []   # fmpy's logger proxy keeps one global pointer to the last logger registered,
+              # which every FMU logging through the proxy calls: no Log may be freed
+
+
 class Log:
     def __init__(self):
+        _ALIVE.append(self)
         self.records = []
         self.callbacks = fmi2CallbackFunctions()
         self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)

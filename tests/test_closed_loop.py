@@ -76,28 +76,51 @@ def test_a_target_out_of_reach_saturates_without_windup(system):
     assert "target out of reach" in loop.report(tr, spec, "plain")
 
 
+CHILD = """
+import json, sys, tempfile
+sys.path.insert(0, {tests!r})
+from fmpy.fmi1 import FMICallException
+from fmu_util import Log
+from muscle_fmu.system.closed_loop import _Slave
+log = Log()
+slave = _Slave({fmu!r}, "controller", tempfile.mkdtemp(), log.callbacks)
+try:
+    slave.start(json.loads(sys.argv[1]))
+    slave.fmu.doStep(0.0, 1e-3)
+    status = "ok"
+except FMICallException:
+    status = "refused"
+print(json.dumps({{"status": status, "log": log.text()}}))
+"""
+
+
+def start_in_a_child(fmu, values) -> dict:
+    """pythonfmu's binary does not survive freeing an instance whose initialisation failed
+    (a segmentation fault in the next fmi2Instantiate), so each case runs in its own process."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    code = CHILD.format(tests=str(Path(__file__).parent), fmu=str(fmu))
+    done = subprocess.run([sys.executable, "-c", code, json.dumps(values)], capture_output=True, text=True,
+                          timeout=120)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.parametrize("values, message", [
     ({"kp": -1.0}, "kp = -1.0; expected a finite gain >= 0"),
     ({"ki": -2.0}, "ki = -2.0; expected a finite gain >= 0"),
     ({"u_min": 5.0}, "u_max = 4.5 V must exceed u_min = 5.0 V"),
     ({"profile": 3, "table": "0.2=1"}, "table: '0.2=1' is not TIME:FORCE"),
 ])
-def test_bad_controller_parameters_fail_at_initialisation(system, values, message, tmp_path):
-    from fmu_util import Log
-    log = Log()
-    slave = loop._Slave(system[1], "controller", str(tmp_path), log.callbacks)
-    with pytest.raises(FMICallException):
-        slave.start(values)
-    assert message in log.text()
+def test_bad_controller_parameters_fail_at_initialisation(system, values, message):
+    got = start_in_a_child(system[1], values)
+    assert got["status"] == "refused" and message in got["log"]
 
 
-def test_a_target_above_reach_is_warned_of(system, tmp_path):
-    from fmu_util import Log
-    log = Log()
-    slave = loop._Slave(system[1], "controller", str(tmp_path), log.callbacks)
-    slave.start({"target_level": 0.9})
-    assert "out of reach" in log.text()
-    slave.fmu.doStep(0.0, 1e-3)
+def test_a_target_above_reach_is_warned_of(system):
+    got = start_in_a_child(system[1], {"target_level": 0.9})
+    assert got["status"] == "ok" and "out of reach" in got["log"]
 
 
 def test_controller_and_ssp_as_described(system):
@@ -128,3 +151,37 @@ def test_closed_loop_command(fmu_path, tmp_path, capsys):
     assert rows[0] == "time,f,target,amplitude,Ca" and len(rows) == 1501 and png.stat().st_size > 10_000
     assert cli.main(["closed-loop", "--target", "wobble:1"]) == 2
     assert "--target wobble:1: expected step:LEVEL[@T0]" in capsys.readouterr().err
+
+
+NATIVE_TARGETS = ["step:0.35@0.1", "ramp:0.35:0.5@0.1", "sine:0.3:0.1:1@0.1",
+                  "table:0=0,0.1=1.0,0.6=1.0,0.6001=0.3,1.5=0.3"]
+
+
+@pytest.mark.parametrize("spec", NATIVE_TARGETS)
+def test_native_controller_equals_the_python_one(system, spec):
+    """The C twin (fmu_src/controller/) against the pythonfmu controller: the same force
+    within 1e-9 N (measured: bit-identical) for every profile."""
+    native = system[1].with_name("controller_native.fmu")
+    values = loop.parse_target(spec)
+    a = loop.run_plain(system[0], system[1], controller_values=values)
+    b = loop.run_plain(system[0], native, controller_values=values)
+    assert np.abs(a.force - b.force).max() <= 1e-9 and np.abs(a.amplitude - b.amplitude).max() <= 1e-9
+
+
+def test_native_controller_and_system_for_c_hosts(system, step_run, tmp_path):
+    from fmu_util import Log
+    native = system[1].with_name("controller_native.fmu")
+    assert validate_fmu(str(native)) == []
+    a, b = read_model_description(str(system[1])), read_model_description(str(native))
+    assert [(v.name, v.valueReference, v.type, v.unit, v.description) for v in a.modelVariables] == \
+           [(v.name, v.valueReference, v.type, v.unit, v.description) for v in b.modelVariables]
+    ssp = system[2].with_name("closed_loop_native.ssp")
+    for master in ("fmpy", "libcosim"):
+        tr = loop.run(master, system[0], native, ssp)
+        assert np.abs(tr.force - step_run.force).max() <= 1e-9, master
+    log = Log()
+    slave = loop._Slave(native, "native", str(tmp_path), log.callbacks)
+    with pytest.raises(FMICallException):
+        slave.start({"u_min": 5.0})
+    slave.close(terminate=False)
+    assert "u_max = 4.5 V must exceed u_min = 5 V" in log.text()

@@ -218,6 +218,8 @@ def cmd_closed_loop(args) -> int:
     target = loop.parse_target(args.target)
     fmu = build()
     controller, ssp = build_system(fmu.parent, fmu)
+    if args.controller == "native":
+        controller, ssp = fmu.parent / "controller_native.fmu", fmu.parent / "closed_loop_native.ssp"
     if args.params:
         ssp = write_ssp(fmu.parent / "closed_loop_fit.ssp", fmu, controller, param_files.read(args.params))
     trace = loop.run(args.master, fmu, controller, ssp, args.stop_time, args.step, target,
@@ -346,6 +348,8 @@ def parser() -> argparse.ArgumentParser:
                     help="step:LEVEL[@T0] | ramp:LEVEL:DURATION[@T0] | sine:MEAN:AMPLITUDE:FREQUENCY[@T0] | "
                     "table:T=F,T=F,... (N, s, Hz)")
     cl.add_argument("--master", choices=["plain", "fmpy", "libcosim"], default="fmpy")
+    cl.add_argument("--controller", choices=["python", "native"], default="python",
+                    help="the pythonfmu controller or its native C twin (no Python in the host)")
     cl.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     cl.add_argument("--stop-time", type=float, default=1.5)
     cl.add_argument("--params", help="muscle parameters from `identify` (FIT.json or FIT.ssv)")

@@ -62,6 +62,13 @@ class _Slave:
     def get(self, *names):
         return self.fmu.getReal([self.vr[n] for n in names])
 
+    def close(self, terminate: bool = True):
+        """Terminate (after a successful start) and free the instance; FMUs left to the
+        garbage collector can be unloaded while another is running."""
+        if terminate:
+            self.fmu.terminate()
+        self.fmu.freeInstance()
+
 
 def run_plain(muscle, controller, stop=STOP, h=STEP, muscle_values=None, controller_values=None) -> LoopTrace:
     t0 = time.perf_counter()
@@ -82,8 +89,7 @@ def run_plain(muscle, controller, stop=STOP, h=STEP, muscle_values=None, control
             u, r = c.get("amplitude", "target")
             out[k] = (t + h, f, u, r, ca)
         for s in (m, c):
-            s.fmu.terminate()
-            s.fmu.freeInstance()
+            s.close()
     return LoopTrace(out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], time.perf_counter() - t0)
 
 

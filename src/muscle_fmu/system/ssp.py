@@ -114,8 +114,12 @@ def write_ssp(out: Path, muscle: Path, controller: Path, muscle_params: dict | N
 
 
 def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
-    """build/controller.fmu and build/closed_loop.ssp beside the muscle's FMU."""
+    """build/controller.fmu and build/closed_loop.ssp beside the muscle's FMU, and their
+    native twins build/controller_native.fmu and build/closed_loop_native.ssp."""
+    from muscle_fmu.system.native_controller import build_native_controller
     controller = build_controller(build_dir / "controller.fmu")
+    native = build_native_controller(build_dir / "controller_native.fmu", controller)
+    write_ssp(build_dir / "closed_loop_native.ssp", muscle, native)
     return controller, write_ssp(build_dir / "closed_loop.ssp", muscle, controller)
 
 
