@@ -185,3 +185,25 @@ def test_native_controller_and_system_for_c_hosts(system, step_run, tmp_path):
         slave.start({"u_min": 5.0})
     slave.close(terminate=False)
     assert "u_max = 4.5 V must exceed u_min = 5 V" in log.text()
+
+
+def test_a_fit_parameterises_the_muscle_inside_the_system(system, tmp_path):
+    """An SSV from `identify` (here written by its writer, with a weaker muscle) goes into
+    the SSP's bindings: the three masters apply it alike, and the loop differs from the
+    default muscle's."""
+    from muscle_fmu.fit import param_files
+    from muscle_fmu.model.params import resolve
+    from muscle_fmu.model.variables import PARAMETERS
+    from muscle_fmu.system.ssp import write_ssp
+    ssv = tmp_path / "fit.ssv"
+    fitted = resolve({"f_max": 0.5, "c_0": 3.0})
+    ssv.write_text(param_files.ssv_text({v.name: fitted[v.name] for v in PARAMETERS}))   # as identify writes
+    fit = param_files.read(ssv)
+    ssp = write_ssp(tmp_path / "fit.ssp", system[0], system[1], fit)
+    assert bindings_of(ssp)["muscle.f_max"] == 0.5
+    plain = loop.run_plain(system[0], system[1], muscle_values=fit)
+    for master in ("fmpy", "libcosim"):
+        tr = loop.run(master, system[0], system[1], ssp)
+        assert np.abs(tr.force - plain.force).max() <= 1e-9, master
+    default = loop.run_plain(system[0], system[1])
+    assert np.abs(plain.amplitude - default.amplitude).max() > 0.05     # a weaker muscle needs more

@@ -76,7 +76,7 @@ def run_plain(muscle, controller, stop=STOP, h=STEP, muscle_values=None, control
     out = np.zeros((n, 5))
     with tempfile.TemporaryDirectory() as tmp:
         m, c = _Slave(muscle, "muscle", tmp), _Slave(controller, "controller", tmp)
-        m.start({**MUSCLE_BINDINGS, **(muscle_values or {})})
+        m.start({**(muscle_values or {}), **MUSCLE_BINDINGS})    # the loop's stimulation wins, as in the SSP
         c.start(controller_values or {})
         f, u = 0.0, 0.0                      # connector values before the first step
         for k in range(n):
