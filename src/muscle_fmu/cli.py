@@ -106,8 +106,9 @@ def cmd_path(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from muscle_fmu.fmu.validate import main as validate_main
-    return validate_main(args.fmu, args.protocol)
+    from muscle_fmu.fmu.validate import CS_STEPS, main as validate_main
+    steps = [float(s) for s in _names(args.steps)] if args.steps else CS_STEPS
+    return validate_main(args.fmu, args.protocol, steps)
 
 
 def cmd_identify(args) -> int:
@@ -289,6 +290,7 @@ def parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="run every protocol through the FMU (fmpy) against the references")
     v.add_argument("--fmu", default=None, help="FMU to check (default: build it)")
     v.add_argument("--protocol", action="append", help="only these protocols")
+    v.add_argument("--steps", help="CS communication steps, comma-separated (default 1e-5,1e-4,1e-3,1e-2)")
     v.set_defaults(func=cmd_validate)
 
     i = sub.add_parser("identify", help="fit the model to measured trials (CSV)")

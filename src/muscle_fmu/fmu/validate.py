@@ -7,6 +7,7 @@ plots to validation/report/, and returns non-zero on any failure.
 """
 from __future__ import annotations
 
+import math
 import tempfile
 import time
 from dataclasses import dataclass
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import fmpy
 import numpy as np
+from fmpy.fmi1 import FMICallException
 
 from muscle_fmu import plots
 
@@ -67,17 +69,20 @@ def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float]:
             float(np.abs(fmu["x"][on] - ref["x"][k]).max()))
 
 
-def runs():
-    for rtol, limit in ME_TOLERANCES.items():
-        yield "ME", rtol, limit
-    for step in CS_STEPS:
+def runs(model_exchange: bool = True, steps=CS_STEPS):
+    if model_exchange:
+        for rtol, limit in ME_TOLERANCES.items():
+            yield "ME", rtol, limit
+    for step in steps:
         yield "CS", step, LIMIT_F
 
 
-def validate(fmu: Path, names=None, report: Path | None = None) -> list[Row]:
+def validate(fmu: Path, names=None, report: Path | None = None, steps=CS_STEPS) -> list[Row]:
+    """Every protocol (or `names`) in ME (if the FMU has it) and CS at `steps`."""
     report = report or project_root() / "validation" / "report"
     report.mkdir(parents=True, exist_ok=True)
     rows = []
+    model_exchange = fmpy.read_model_description(str(fmu)).modelExchange is not None
     with tempfile.TemporaryDirectory() as tmp:
         unzipped = fmpy.extract(str(fmu), unzipdir=tmp)
         for proto in load_all().values():
@@ -85,12 +90,17 @@ def validate(fmu: Path, names=None, report: Path | None = None) -> list[Row]:
                 continue
             ref = Trace.read_csv(reference_files.path_for(proto.name))
             curves = {"reference": ref}
-            for mode, setting, limit in runs():
+            for mode, setting, limit in runs(model_exchange, steps):
                 me = mode == "ME"
                 t0 = time.perf_counter()
-                tr = simulate_fmu(unzipped, proto.settings, proto.stop_time,
-                                  "ModelExchange" if me else "CoSimulation", 1e-4 if me else setting,
-                                  proto.v_ext, relative_tolerance=setting if me else None)
+                try:
+                    tr = simulate_fmu(unzipped, proto.settings, proto.stop_time,
+                                      "ModelExchange" if me else "CoSimulation", 1e-4 if me else setting,
+                                      proto.v_ext, relative_tolerance=setting if me else None)
+                except FMICallException as e:      # a failing FMU is a failed row, not a crash
+                    rows.append(Row(proto.name, mode, setting, math.inf, math.inf, time.perf_counter() - t0, limit))
+                    print(rows[-1].line() + f"  ({e})", flush=True)
+                    continue
                 df, dx = compare(tr, ref, int(round(proto.stop_time / max(GRID if me else setting, GRID))) + 1)
                 rows.append(Row(proto.name, mode, setting, df, dx, time.perf_counter() - t0, limit))
                 print(rows[-1].line(), flush=True)
@@ -100,12 +110,12 @@ def validate(fmu: Path, names=None, report: Path | None = None) -> list[Row]:
     return rows
 
 
-def main(fmu: str | None = None, names=None) -> int:
+def main(fmu: str | None = None, names=None, steps=CS_STEPS) -> int:
     if fmu is None:
         from muscle_fmu.fmu.build import build
         fmu = build()
     print(HEADER, flush=True)
-    rows = validate(Path(fmu), names)
+    rows = validate(Path(fmu), names, steps=steps)
     failed = [r for r in rows if not r.ok]
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
     (project_root() / "validation" / "report" / "validation.txt").write_text(text)

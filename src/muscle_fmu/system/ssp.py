@@ -21,21 +21,27 @@ from muscle_fmu.model.equations import ModelError
 from muscle_fmu.system.closed_loop import MUSCLE_BINDINGS, STEP, STOP
 
 CONTROLLER_SOURCE = Path(__file__).with_name("controller_fmu.py")
+MUSCLE_PY_SOURCE = Path(__file__).with_name("muscle_py_fmu.py")
 NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
       'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
       'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
       'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"')
 
 
-def build_controller(out: Path) -> Path:
-    """pythonfmu builds the controller FMU from controller_fmu.py; written whole or not at all."""
+def build_python_fmu(source: Path, out: Path) -> Path:
+    """pythonfmu builds an FMU from a script; written whole or not at all."""
     from pythonfmu.builder import FmuBuilder
     with tempfile.TemporaryDirectory() as tmp:
-        built = FmuBuilder.build_FMU(CONTROLLER_SOURCE, dest=tmp)
+        built = FmuBuilder.build_FMU(source, dest=tmp)
         tmp_out = out.with_suffix(".fmu.tmp")
         shutil.copyfile(built, tmp_out)
         tmp_out.replace(out)
     return out
+
+
+def build_controller(out: Path) -> Path:
+    """build/controller.fmu from controller_fmu.py."""
+    return build_python_fmu(CONTROLLER_SOURCE, out)
 
 
 def _connector(name: str, kind: str, unit: str) -> str:
@@ -117,6 +123,7 @@ def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
     """build/controller.fmu and build/closed_loop.ssp beside the muscle's FMU, and their
     native twins build/controller_native.fmu and build/closed_loop_native.ssp."""
     from muscle_fmu.system.native_controller import build_native_controller
+    build_python_fmu(MUSCLE_PY_SOURCE, build_dir / "muscle_py.fmu")
     controller = build_controller(build_dir / "controller.fmu")
     native = build_native_controller(build_dir / "controller_native.fmu", controller)
     write_ssp(build_dir / "closed_loop_native.ssp", muscle, native)
