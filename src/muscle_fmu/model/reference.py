@@ -100,8 +100,9 @@ def _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events):
                             t_eval=t_eval, events=events)
         if sol.status < 0:
             raise eq.ModelError(f"reference solver failed at t = {sol.t[-1]:g} s: {sol.message}")
-        reached = min(sol.y.shape[1], len(idx))
-        y_out[idx[:reached]] = sol.y.T[:reached]
+        ys = np.asarray(sol.y).reshape(len(y), -1)       # no output point reached: an empty list
+        reached = min(ys.shape[1], len(idx))
+        y_out[idx[:reached]] = ys.T[:reached]
         if sol.status == 0:
             return sol.y[:, -1]
         # x crossed 0: restart there, watching for the crossing back
