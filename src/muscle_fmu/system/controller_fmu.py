@@ -109,6 +109,21 @@ UNITS = {"N": {"kg": 1, "m": 1, "s": -2}, "V": {"kg": 1, "m": 2, "s": -3, "A": -
          "Hz": {"s": -1}, "V/N": {"m": 1, "s": -1, "A": -1}, "V/(N.s)": {"m": 1, "s": -2, "A": -1}}
 
 
+def insert_unit_definitions(root: Element, units: dict) -> Element:
+    """modelDescription's UnitDefinitions (after CoSimulation) for {name: SI exponents (and "factor")};
+    pythonfmu writes none."""
+    node = Element("UnitDefinitions")
+    for name, exponents in units.items():
+        exponents = dict(exponents)
+        factor = exponents.pop("factor", None)
+        attrs = {k: str(v) for k, v in exponents.items()}
+        if factor is not None:
+            attrs["factor"] = repr(factor)
+        SubElement(SubElement(node, "Unit", name=name), "BaseUnit", attrs)
+    root.insert(list(root).index(root.find("CoSimulation")) + 1, node)
+    return root
+
+
 class RealWithUnit(Real):
     """pythonfmu's Real with the unit attribute it does not write itself."""
 
@@ -152,13 +167,7 @@ class Controller(Fmi2Slave):
         self.law = None
 
     def to_xml(self, model_options=dict()) -> Element:
-        root = super().to_xml(model_options)
-        units = Element("UnitDefinitions")
-        for name, exponents in UNITS.items():
-            SubElement(SubElement(units, "Unit", name=name), "BaseUnit", {k: str(v) for k, v in exponents.items()})
-        after = list(root).index(root.find("CoSimulation")) + 1
-        root.insert(after, units)
-        return root
+        return insert_unit_definitions(super().to_xml(model_options), UNITS)
 
     def exit_initialization_mode(self):
         p = {name: getattr(self, name) for name in DEFAULTS}

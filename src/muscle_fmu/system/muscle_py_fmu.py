@@ -12,25 +12,14 @@ host's Python.
 from __future__ import annotations
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model import reference
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.stimulus import Charge
 from muscle_fmu.model.variables import INPUTS, OUTPUTS, PARAMETERS
-
-
-class RealWithUnit(Real):
-    def __init__(self, name, unit: str = "", **kwargs):
-        super().__init__(name, **kwargs)
-        self.unit = unit
-
-    def to_xml(self):
-        node = super().to_xml()
-        if self.unit:
-            node.find("Real").set("unit", self.unit)
-        return node
+from muscle_fmu.system.controller_fmu import RealWithUnit, insert_unit_definitions
 
 
 def _rest_outputs() -> dict[str, float]:
@@ -60,19 +49,10 @@ class MusclePy(Fmi2Slave):
                                                 causality=Fmi2Causality.output, description=v.description))
 
     def to_xml(self, model_options=dict()):
-        from xml.etree.ElementTree import Element, SubElement
-
         from muscle_fmu.fmu.model_description import UNITS
-        root = super().to_xml(model_options)
-        units = Element("UnitDefinitions")
-        for name in sorted({v.unit for v in PARAMETERS + INPUTS + OUTPUTS}):
-            exponents, factor = UNITS[name]
-            attrs = {k: str(e) for k, e in exponents.items()}
-            if factor != 1.0:
-                attrs["factor"] = repr(factor)
-            SubElement(SubElement(units, "Unit", name=name), "BaseUnit", attrs)
-        root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
-        return root
+        used = sorted({v.unit for v in PARAMETERS + INPUTS + OUTPUTS})
+        units = {u: {**UNITS[u][0], **({"factor": UNITS[u][1]} if UNITS[u][1] != 1.0 else {})} for u in used}
+        return insert_unit_definitions(super().to_xml(model_options), units)
 
     def exit_initialization_mode(self):
         self.p = resolve({v.name: getattr(self, v.name) for v in PARAMETERS + INPUTS})
