@@ -10,21 +10,21 @@
 static int rhs(Model *m, const CaPiece *pc, double t, double x_ce, double *dx_ce)
 {
     double ca, dca;
-    ca_piece_eval(m, pc, t, &ca, &dca);
+    ca_piece_eval(m, pc, t, &ca, &dca, NULL);
     return model_ce_rate(m, ca, dca, x_ce, dx_ce, NULL);
 }
 
 static int speed(Model *m, const CaPiece *pc, double t, double x_ce, double *u)
 {
     double ca, dca, v;
-    ca_piece_eval(m, pc, t, &ca, &dca);
+    ca_piece_eval(m, pc, t, &ca, &dca, NULL);
     return model_ce_rate(m, ca, dca, x_ce, &v, u);
 }
 
 static double piece_x(Model *m, const CaPiece *pc, double t, double x_ce)
 {
     double ca, dca;
-    ca_piece_eval(m, pc, t, &ca, &dca);
+    ca_piece_eval(m, pc, t, &ca, &dca, NULL);
     return model_x(m, ca, x_ce);
 }
 
@@ -113,12 +113,12 @@ static int emit_samples(Model *m, Sampler *s, const CaPiece *pc, double t, doubl
     int status = 0;
     while (status == 0 && s->next < s->n && s->t[s->next] <= t1) {
         double ts = s->t[s->next], theta = fmin((ts - t) / h, 1.0);
-        StageValues sv = {0.0, 0.0, 0.0, 0.0, 0};
+        StageValues sv = {0.0, 0.0, 0.0, 0.0, 1.0, 0};
         if (s->charge) {
             sv.q = model_charge_after(m, m->st.q, m->st.v_q, ts - m->st.t_q);
             sv.q_d = model_charge_after(m, m->st.q_d, m->st.v_d, ts - m->st.t_d);
         }
-        ca_piece_eval(m, pc, ts, &sv.ca, &sv.dca);
+        ca_piece_eval(m, pc, ts, &sv.ca, &sv.dca, &sv.sr);
         m->time = ts;
         m->r[VR_x_ce] = theta >= 1.0 ? y1 : dense(y, y1, h, k, theta);
         status = s->emit(s, m, &sv);
@@ -241,7 +241,7 @@ int cosim_step(Model *m, double t_end, Sampler *sampler)
         if (budget-- <= 0)          /* every piece counts, so no pattern of pieces can spin */
             return COSIM_BUDGET;
         CaPiece pc;
-        ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, m->st.ca);
+        ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, m->st.ca, m->st.sr);
         double t_r;
         if (integrate_piece(m, &pc, t_b, &budget, &t_r, sampler))
             return -1;

@@ -257,8 +257,9 @@ int model_start(Model *m, double t)
     m->time = t;
     m->h = 0.0;
     P(q) = P(q_d) = P(Ca) = 0.0;
+    P(sr) = 1.0;
     P(x_ce) = x_ce;
-    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0};   /* at rest: no charge, no calcium */
+    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0};   /* rest: no charge, no calcium, store full */
     stim_start(&m->stim, m->r, t);
     return 0;
 }
@@ -277,6 +278,7 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(q) = sv->q;
     P(q_d) = sv->q_d;
     P(Ca) = sv->ca;
+    P(sr) = sv->sr;
     double fce = f_ce(m, sv->ca), ks;
     if (k_s(m, fce, &ks))
         return -1;

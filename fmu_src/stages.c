@@ -3,6 +3,7 @@
 
 #include "model.h"
 #include "stages.h"
+#include "store.h"
 
 #define P(name) (m->r[VR_##name])
 #define PI 3.14159265358979323846
@@ -10,8 +11,7 @@
 static double tau(const struct Model *m) { return P(R_in) * P(C); }
 static double k_rec(const struct Model *m) { return -log(P(alpha)); }
 
-/* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
-static double decay_convolution(double k, double a, double t)
+double decay_convolution(double k, double a, double t)
 {
     double x = a - k;
     if (x >= 0.0)
@@ -19,12 +19,15 @@ static double decay_convolution(double k, double a, double t)
     return exp(-a * t) * expm1(x * t) / x;
 }
 
-void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d, double ca)
+void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d, double ca, double sr)
 {
     double q_inf = P(C) * v_d;
     double sign = q_d > 0.0 ? 1.0 : q_d < 0.0 ? -1.0 : (q_inf >= 0.0 ? 1.0 : -1.0);
     p->t_a = t;
     p->ca_a = ca;
+    p->sr_a = sr;
+    p->g = P(k_sr) * P(a_c1);
+    p->r = 1.0 / P(tau_sr);
     p->k = k_rec(m);
     p->a = 1.0 / tau(m);
     p->d_0 = sign * q_d - P(q_th);
@@ -36,12 +39,22 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
         p->on = p->d_0 > 0.0;
 }
 
-void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca)
+void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca, double *sr)
 {
     double dt = fmax(t - p->t_a, 0.0), k = p->k;
+    if (sr)   /* off, or refilling: 1 - (1 - sr_a) e^{-dt/tau_sr}; replaced below while released */
+        *sr = p->g > 0.0 ? p->sr_a - (1.0 - p->sr_a) * expm1(-p->r * dt) : p->sr_a;
     if (!p->on) {
         *ca = p->ca_a * exp(-k * dt);
         *dca = -k * *ca;
+        return;
+    }
+    if (p->g > 0.0) {
+        double s;
+        store_release(p, P(a_c1), dt, ca, &s);
+        *dca = P(a_c1) * (p->d_inf + (p->d_0 - p->d_inf) * exp(-p->a * dt)) * s - k * *ca;
+        if (sr)
+            *sr = s;
         return;
     }
     double a = p->a, b = p->d_0 - p->d_inf, x = a - k;
@@ -106,17 +119,20 @@ static void advance(const struct Model *m, double v_d, double t_b, double *t_a, 
     double slack = 1e-13 * fmax(1.0, fabs(t_b));   /* a crossing at t_b within rounding is passed */
     for (;;) {
         CaPiece p;
-        ca_piece_start(m, &p, *t_a, x->q_d, v_d, x->ca);
+        ca_piece_start(m, &p, *t_a, x->q_d, v_d, x->ca, x->sr);
         double tc = model_threshold_time(m, x->q_d, v_d, INFINITY);
         int cross = *t_a + tc <= t_b + slack;
         double t_e = cross ? fmin(*t_a + tc, t_b) : t_b;
-        ca_piece_eval(m, &p, t_e, &x->ca, &x->dca);
+        ca_piece_eval(m, &p, t_e, &x->ca, &x->dca, &x->sr);
         x->q_d = model_charge_after(m, x->q_d, v_d, t_e - *t_a);
         *t_a = t_e;
         if (!cross)
             return;
         x->q_d = copysign(P(q_th), x->q_d);   /* exactly on the level: not found again */
-        x->ca += crossing_correction(m, v_d);
+        double dca = crossing_correction(m, v_d);
+        x->ca += dca * x->sr;
+        /* the store's depletion sees only the d > 0 half of the window: half the deficit */
+        x->sr = fmin(1.0, x->sr * (1.0 - 0.5 * P(k_sr) * dca));
         x->crossings++;
     }
 }
@@ -127,6 +143,7 @@ void stages_at(const struct Model *m, double t, StageValues *out)
     double t_a = m->st.t_d, v_d = m->st.v_d, t_0 = P(t_0);
     out->q_d = m->st.q_d;
     out->ca = m->st.ca;
+    out->sr = m->st.sr;
     out->crossings = 0;
     /* pending changes reach the delayed side in order; the anchor has applied all before t_d */
     for (int k = 0; k < s->count && change(s, k)->t + t_0 < t; k++) {
@@ -145,6 +162,7 @@ int stages_anchor(struct Model *m, double t)
     m->st.q = x.q;
     m->st.q_d = x.q_d;
     m->st.ca = x.ca;
+    m->st.sr = x.sr;
     return x.crossings;
 }
 

@@ -12,26 +12,33 @@ typedef struct {
     double t_q, q, v_q;         /* input side: charge at t_q, electrode voltage from t_q on */
     double t_d, q_d, v_d, ca;   /* delayed side: delayed charge and calcium at t_d,
                                    delayed voltage from t_d on */
+    double sr;                  /* the SR store at t_d (fatigue extension; 1 when it is off) */
 } Stages;
 
-/* Calcium on one piece of constant delayed voltage, with the release on or off throughout.
- * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
+/* Calcium (and the SR store) on one piece of constant delayed voltage, with the release on
+ * or off throughout. d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
 typedef struct {
-    double t_a, ca_a, d_inf, d_0;
+    double t_a, ca_a, sr_a, d_inf, d_0;
     double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
+    double g, r;         /* fatigue: k_sr a_c1 (0: off) and 1/tau_sr */
     int on;
 } CaPiece;
 
 typedef struct {
     double q, q_d, ca, dca;     /* dca: dCa/dt */
+    double sr;                  /* the SR store */
     int crossings;              /* threshold crossings passed since the anchor */
 } StageValues;
 
 struct Model;
 
 MUSCLE_INTERNAL void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d,
-                                    double ca);
-MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca);
+                                    double ca, double sr);
+/* Calcium, its rate and the store at time t of the piece (sr may be NULL). */
+MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca,
+                                   double *sr);
+/* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
+MUSCLE_INTERNAL double decay_convolution(double k, double a, double t);
 
 /* Values at time t (>= the anchor): walks the pending voltage changes and crossings. */
 MUSCLE_INTERNAL void stages_at(const struct Model *m, double t, StageValues *out);

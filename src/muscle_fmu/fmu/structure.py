@@ -2,7 +2,7 @@
 
 CONTINUOUS: dependencies of outputs and derivatives on the state x_ce and inputs at
 one time instant (Continuous-Time/Event Mode and communication points). Charge,
-delayed charge and calcium are functions of time between events (closed form), so
+delayed charge, calcium and the SR store are functions of time between events, so
 at one instant they depend on no state and no input: v_ext reaches them through
 the delay history only (the charge after the instant at which it is set).
 PARAMETERS: the parameters each expression reads. Initial unknowns are the
@@ -23,19 +23,20 @@ CONTINUOUS = {
     "q_c": [],
     "Ca": [],
     "f_ce": [],
+    "sr": [],
     "der(x_ce)": ["x_ce", "f_load"],
 }
 
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
-    "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"],
+    "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"], "sr": [],
     "der(x_ce)": MECH + ["a_mc1", "a_mc2", "c_0"],
 }
 
 # Initial values of the states: x_ce starts at the resting equilibrium.
 STATE_INITIAL = {"x_ce": MECH + ["f_load"]}
 
-OUTPUTS = ["f", "x", "v", "i", "q_c", "Ca", "f_ce"]
+OUTPUTS = ["f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr"]
 DERIVATIVES = ["der(x_ce)"]
 
 

@@ -54,8 +54,24 @@ def release_rate(q_delayed: float, p) -> float:
     return p["a_c1"] * dq * sigmoid(p["s_q"] * dq)
 
 
-def dCa_dt(q_delayed: float, ca: float, p) -> float:
-    return release_rate(q_delayed, p) - k_rec(p) * ca
+def dCa_dt(q_delayed: float, ca: float, p, sr: float = 1.0) -> float:
+    return release_rate(q_delayed, p) * sr - k_rec(p) * ca
+
+
+# --- fatigue extension (docs/model.md, section 4): the releasable SR store sr in [0, 1]
+
+def fatigue_on(p) -> bool:
+    return p["k_sr"] > 0.0
+
+
+def n_states(p) -> int:
+    """Continuous states of the reference: Ca and x_ce, and sr with the extension on."""
+    return 3 if fatigue_on(p) else 2
+
+
+def store_rate(release_full: float, sr: float, p) -> float:
+    """dsr/dt = -k_sr R sr + (1 - sr)/tau_sr, R the release from a full store (>= 0)."""
+    return -p["k_sr"] * max(release_full, 0.0) * sr + (1.0 - sr) / p["tau_sr"]
 
 
 EXP_MAX = 700.0   # exp() arguments are capped here: only unphysical states get that far

@@ -23,12 +23,16 @@ RTOL = 1e-12
 
 
 def rhs_factory(p, charge: Charge):
+    """y = [Ca, x_ce], with the fatigue extension on (k_sr > 0) [Ca, x_ce, sr]."""
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
 
     def rhs(t, y):
-        ca, x_ce = y
-        dca = eq.release_rate(charge.q(t - t0), p) - kr * ca
-        return [dca, ce_speed(ca, x_ce, dca, p, f_load)]
+        ca, x_ce = y[0], y[1]
+        release = eq.release_rate(charge.q(t - t0), p)
+        sr = y[2] if len(y) > 2 else 1.0
+        dca = release * sr - kr * ca
+        dx = ce_speed(ca, x_ce, dca, p, f_load)
+        return [dca, dx] if len(y) == 2 else [dca, dx, eq.store_rate(release, sr, p)]
     return rhs
 
 
@@ -80,14 +84,24 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
 
 def _integrate(p, charge, pts, t_out, rtol, method):
     rhs = rhs_factory(p, charge)
-    atol = [1e-13 * rtol / RTOL, 1e-14 * rtol / RTOL]
-    y = np.array([0.0, eq.rest_x_ce(p, p["f_load"])])
-    y_out = np.empty((len(t_out), 2))
+    atol = tolerances(p, rtol)
+    y = rest_state(p)
+    y_out = np.empty((len(t_out), len(y)))
     y_out[0] = y
     events = _stretch_event(p)
     for a, b in zip(pts[:-1], pts[1:]):
         y = _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events)
     return y_out
+
+
+def rest_state(p) -> np.ndarray:
+    """[Ca, x_ce] at rest, and the full store sr = 1 with the fatigue extension on."""
+    return np.array([0.0, eq.rest_x_ce(p, p["f_load"]), 1.0][:eq.n_states(p)])
+
+
+def tolerances(p, rtol: float = RTOL) -> list[float]:
+    """Absolute tolerances of [Ca, x_ce, sr], scaled with rtol."""
+    return [1e-13 * rtol / RTOL, 1e-14 * rtol / RTOL, 1e-13 * rtol / RTOL][:eq.n_states(p)]
 
 
 def _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events):
@@ -120,7 +134,7 @@ def _stretch_event(p):
         return None
 
     def x_event(t, y):
-        ca, x_ce = y
+        ca, x_ce = y[0], y[1]
         fce = eq.f_ce(ca, p)
         ks = eq.k_s(fce, p)
         return eq.displacement(x_ce, eq.tension(x_ce, ks, p, p["f_load"]), ks)
@@ -132,12 +146,15 @@ def _stretch_event(p):
 def _outputs(p, charge, t_out, y_out) -> Trace:
     q = [charge.q(t) for t in t_out]
     v = [charge.voltage(t) for t in t_out]
-    return outputs_trace(p, t_out, q, v, y_out[:, 0], y_out[:, 1])
+    return outputs_trace(p, t_out, q, v, y_out)
 
 
-def outputs_trace(p, t_out, q, v, ca, x_ce) -> Trace:
-    """All outputs from the states (charge, voltage, Ca, x_ce) at each output time."""
+def outputs_trace(p, t_out, q, v, y) -> Trace:
+    """All outputs from charge, voltage and the states y = [Ca, x_ce(, sr)] at each output time."""
+    y = np.atleast_2d(np.asarray(y, dtype=float))
+    ca, x_ce = y[:, 0], y[:, 1]
     cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
+    cols["sr"] = y[:, 2] if y.shape[1] > 2 else np.ones(len(t_out))
     for n in range(len(t_out)):
         fce = eq.f_ce(ca[n], p)
         ks = eq.k_s(fce, p)

@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from muscle_fmu.model import reference
+from muscle_fmu.model.equations import fatigue_on
 from muscle_fmu.model.protocols import Protocol, load_all, project_root
 from muscle_fmu.model.traces import Trace
 
@@ -15,7 +16,11 @@ def path_for(name: str) -> Path:
 
 
 def compute(proto: Protocol) -> Trace:
-    return reference.simulate(proto.settings, proto.stop_time, DT_OUT, proto.v_ext)
+    """The trace; sr only with the fatigue extension on (without it the store is 1 throughout)."""
+    trace = reference.simulate(proto.settings, proto.stop_time, DT_OUT, proto.v_ext)
+    if not fatigue_on(proto.params()):
+        del trace.data["sr"]
+    return trace
 
 
 def comment(proto: Protocol) -> str:

@@ -6,12 +6,14 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = ["time", "f", "x", "v", "i", "q_c", "Ca", "f_ce"]
+from muscle_fmu.model.variables import OUTPUT_NAMES
+
+COLUMNS = ["time", *OUTPUT_NAMES]
 
 
 @dataclass
 class Trace:
-    data: dict[str, np.ndarray]   # COLUMNS -> arrays of equal length
+    data: dict[str, np.ndarray]   # COLUMNS (or the ones a file has) -> arrays of equal length
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
@@ -21,26 +23,29 @@ class Trace:
         return self.data["time"]
 
     def write_csv(self, path: str | Path, comment: str) -> None:
-        table = np.column_stack([self.data[c] for c in COLUMNS])
-        lines = [f"# {line}" for line in comment.splitlines()] + [",".join(COLUMNS)]
+        names = [c for c in COLUMNS if c in self.data]
+        table = np.column_stack([self.data[c] for c in names])
+        lines = [f"# {line}" for line in comment.splitlines()] + [",".join(names)]
         lines += [",".join(f"{v:.12g}" for v in row) for row in table]
         Path(path).write_text("\n".join(lines) + "\n")
 
     @classmethod
     def read_csv(cls, path: str | Path) -> "Trace":
-        table = np.loadtxt(path, delimiter=",", ndmin=2, encoding="ascii", **_skip_header(path))
-        return cls({c: table[:, k] for k, c in enumerate(COLUMNS)})
+        """Every column the file names (traces written before the fatigue extension have no sr)."""
+        n, names = _header(path)
+        table = np.loadtxt(path, delimiter=",", ndmin=2, encoding="ascii", skiprows=n)
+        return cls({c: table[:, k] for k, c in enumerate(names)})
 
 
-def _skip_header(path) -> dict:
-    """np.loadtxt skips '#' lines itself; the column-name line follows them."""
+def _header(path) -> tuple[int, list[str]]:
+    """Lines up to and including the column-name line (after the '#' comments), and the names."""
     with open(path, encoding="ascii") as fh:
         n = 0
         for line in fh:
             n += 1
             if not line.startswith("#"):
-                break
-    return {"skiprows": n}
+                return n, line.strip().split(",")
+    raise ValueError(f"{path}: no column-name line")
 
 
 def output_times(t_stop: float, dt: float) -> np.ndarray:

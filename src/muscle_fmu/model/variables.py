@@ -13,6 +13,7 @@ INF = math.inf
 
 TABLE_I = "Table I"
 PROJECT = "project default"
+EXTENSION = "extension (fatigue; docs/model.md, section 4)"
 
 
 def reading(n: int) -> str:
@@ -90,6 +91,10 @@ PARAMETERS = [
     _p("s_q", "1/C", 1e11, "slope of the charge-threshold sigmoid, eq. (5)", reading(7), **POSITIVE),
     _p("s_Ca", "L/mol", 1e2, "slope of the calcium-threshold sigmoid, eq. (9)", reading(7), **POSITIVE),
     _p("s_x", "1/m", 1e11, "slope of the stretch sigmoid of k_p, eq. (12)", reading(7), **POSITIVE),
+    _p("k_sr", "L/mol", 0.0, "fatigue: SR store used per mol/L of calcium released "
+       "(0: off, the paper's model)", EXTENSION, low=0.0, high=1e6),
+    _p("tau_sr", "s", 1.0, "fatigue: refill time constant of the SR store", EXTENSION,
+       low=1e-4, high=1e4),
     _p("k_l", "N/m", 100.0, "stiffness of the external load spring", "paper, section III.A",
        tunable=True, **POSITIVE),
     _p("pulse_width", "s", 4e-4, "width of each generated pulse", "paper, section III.A",
@@ -114,6 +119,7 @@ OUTPUTS = [
     _out("q_c", "C", "DHPR charge |q|", nominal=1e-6),
     _out("Ca", "mol/L", "calcium concentration [Ca2+]", nominal=0.1),
     _out("f_ce", "N", "contractile-element force", nominal=0.1),
+    _out("sr", "1", "releasable SR calcium store, fraction full (1 with the extension off)", nominal=1.0),
 ]
 
 # The charge, the delayed charge and calcium are exact between events (closed form,

@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 
-from muscle_fmu.model import equations as eq
 from muscle_fmu.model import reference
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.stimulus import Charge
@@ -24,8 +23,7 @@ from muscle_fmu.system.controller_fmu import RealWithUnit, insert_unit_definitio
 
 def _rest_outputs() -> dict[str, float]:
     p = resolve({})
-    x_ce = eq.rest_x_ce(p, p["f_load"])
-    tr = reference.outputs_trace(p, [0.0], [0.0], [0.0], [0.0], [x_ce])
+    tr = reference.outputs_trace(p, [0.0], [0.0], [0.0], [reference.rest_state(p)])
     return {o.name: float(tr[o.name][0]) for o in OUTPUTS}
 
 
@@ -56,7 +54,7 @@ class MusclePy(Fmi2Slave):
 
     def exit_initialization_mode(self):
         self.p = resolve({v.name: getattr(self, v.name) for v in PARAMETERS + INPUTS})
-        self.y = np.array([0.0, eq.rest_x_ce(self.p, self.p["f_load"])])
+        self.y = reference.rest_state(self.p)
         self.history = []                 # (time, electrode voltage from then on)
         self.next_onset = self.p["train_start"] if self.p["frequency"] > 0.0 else np.inf
         self.onset_count = 0
@@ -64,7 +62,7 @@ class MusclePy(Fmi2Slave):
         self._set_outputs(0.0, 0.0, 0.0)             # at rest, for the parameters set
 
     def _set_outputs(self, t, q, v):
-        tr = reference.outputs_trace(self.p, [t], [q], [v], [self.y[0]], [self.y[1]])
+        tr = reference.outputs_trace(self.p, [t], [q], [v], [self.y])
         for var in OUTPUTS:
             setattr(self, var.name, float(tr[var.name][0]))
 
@@ -102,8 +100,8 @@ class MusclePy(Fmi2Slave):
         pts = [x for x in reference.breakpoints(p, charge, t + h) if t < x < t + h]
         pts = [t, *pts, t + h]
         rhs = reference.rhs_factory(p, charge)
-        atol = [1e-13, 1e-14]
-        out = np.empty((1, 2))
+        atol = reference.tolerances(p)
+        out = np.empty((1, len(self.y)))
         for a, b in zip(pts[:-1], pts[1:]):
             self.y = reference._piece(rhs, a, b, self.y, np.array([t + h]), out, reference.RTOL, atol,
                                       "DOP853", reference._stretch_event(p))
