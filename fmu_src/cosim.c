@@ -7,21 +7,21 @@
 #define P(name) (m->r[VR_##name])
 
 /* On one piece calcium is in closed form (stages.c); only x_ce is integrated. */
-static int rhs(Model *m, const CaPiece *pc, double t, double x_ce, double *dx_ce)
+static int rhs(Model *m, CaPiece *pc, double t, double x_ce, double *dx_ce)
 {
     double ca, dca;
     ca_piece_eval(m, pc, t, &ca, &dca, NULL);
     return model_ce_rate(m, ca, dca, x_ce, dx_ce, NULL);
 }
 
-static int speed(Model *m, const CaPiece *pc, double t, double x_ce, double *u)
+static int speed(Model *m, CaPiece *pc, double t, double x_ce, double *u)
 {
     double ca, dca, v;
     ca_piece_eval(m, pc, t, &ca, &dca, NULL);
     return model_ce_rate(m, ca, dca, x_ce, &v, u);
 }
 
-static double piece_x(Model *m, const CaPiece *pc, double t, double x_ce)
+static double piece_x(Model *m, CaPiece *pc, double t, double x_ce)
 {
     double ca, dca;
     ca_piece_eval(m, pc, t, &ca, &dca, NULL);
@@ -47,7 +47,7 @@ static double atol_x(const Model *m)
 }
 
 /* One step of size h from (t, y) with k[0] = f(t, y): y_new, k[6] = f(t+h, y_new), error norm. */
-static int dopri_step(Model *m, const CaPiece *pc, double t, double y, double h, double k[7],
+static int dopri_step(Model *m, CaPiece *pc, double t, double y, double h, double k[7],
                       double *y_new, double *err)
 {
     const double c[4] = {C2, C3, C4, C5};
@@ -72,7 +72,7 @@ static int dopri_step(Model *m, const CaPiece *pc, double t, double y, double h,
 
 /* With k_p0 > 0 the stretch switch x = 0 ends a step: the largest h' <= h whose
  * end lies just across the switch (bisection; the piece past it is < 1e-15 s). */
-static int stretch_crossing(Model *m, const CaPiece *pc, double t, double y, double *h,
+static int stretch_crossing(Model *m, CaPiece *pc, double t, double y, double *h,
                             double k[7], double *y_new, double *err)
 {
     double x0 = piece_x(m, pc, t, y);
@@ -106,7 +106,7 @@ static double dense(double y, double y1, double h, const double k[7], double the
 
 /* Emit the samples in (t, t1] from the accepted step of size h; m is restored afterwards.
  * On a piece the voltages are constant: the stages come from the piece's closed forms. */
-static int emit_samples(Model *m, Sampler *s, const CaPiece *pc, double t, double t1, double h, double y,
+static int emit_samples(Model *m, Sampler *s, CaPiece *pc, double t, double t1, double h, double y,
                         double y1, const double k[7])
 {
     double t_keep = m->time, x_keep = m->r[VR_x_ce];
@@ -139,7 +139,7 @@ static int kink_matters(const Model *m)
     return P(a_mc2) * P(f_max) / P(c_0) > m->rtol;
 }
 
-static int viscosity_kink(Model *m, const CaPiece *pc, double t, double y, double *h, double k[7],
+static int viscosity_kink(Model *m, CaPiece *pc, double t, double y, double *h, double k[7],
                           double *y_new, double *err)
 {
     double u_lo, u_hi;
@@ -173,7 +173,7 @@ static int viscosity_kink(Model *m, const CaPiece *pc, double t, double y, doubl
 
 /* Integrate x_ce across one smooth piece [m->time, t_b], or part of it
  * when *budget runs out (then the piece is shortened: *t_reached < t_b). */
-static int integrate_piece(Model *m, const CaPiece *pc, double t_b, long *budget, double *t_reached,
+static int integrate_piece(Model *m, CaPiece *pc, double t_b, long *budget, double *t_reached,
                            Sampler *sampler)
 {
     double t = m->time, y = P(x_ce), k[7], y_new, err;
@@ -216,14 +216,6 @@ static int integrate_piece(Model *m, const CaPiece *pc, double t_b, long *budget
     return 0;
 }
 
-static int history_full(Model *m)
-{
-    snprintf(m->message, MODEL_MESSAGE_SIZE,
-             "delay history full at t = %.17g s: more than %d pending voltage changes within t_0 = %g s",
-             m->time, HISTORY_CAPACITY, P(t_0));
-    return -1;
-}
-
 int cosim_step(Model *m, double t_end, Sampler *sampler)
 {
     long budget = COSIM_MAX_STEPS;
@@ -233,7 +225,7 @@ int cosim_step(Model *m, double t_end, Sampler *sampler)
         if (!(m->time < t_end - 1e-13 * fmax(1.0, fabs(t_end))))
             return 0;
         if (model_events(m) < 0)
-            return history_full(m);
+            return -1;           /* m->message says why */
         double t_b = fmin(t_end, stim_next_event(&m->stim, m->r, m->time));
         double t_c = stages_next_crossing(m);
         if (t_c < t_b && t_c > m->time)   /* a crossing within rounding of now is now */

@@ -554,7 +554,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
     double v_before = m->stim.v, vd_before = m->st.v_d;
     int crossings = model_events(m);
     if (crossings < 0)
-        return error(inst, "fmi2NewDiscreteStates: delay history full at t = %.17g s", m->time);
+        return error(inst, "fmi2NewDiscreteStates: %s", m->message);
     if (m->stim.v != v_before || m->st.v_d != vd_before || crossings)
         log_event(inst, "t = %.17g s: v = %g V, delayed v = %g V, %d threshold crossing(s)", m->time,
                   m->stim.v, m->st.v_d, crossings);

@@ -264,12 +264,32 @@ int model_start(Model *m, double t)
     return 0;
 }
 
+/* With the fatigue extension on, the store's depletion rate under the delayed voltage must
+ * stay within STORE_MAX_RATE_TAU/tau, where its Taylor panels (store.c) are short enough.
+ * Every piece's d lies between levels reached under voltages checked here. */
+static int check_store(Model *m)
+{
+    double tau = P(R_in) * P(C), d = fabs(P(C) * m->st.v_d) - P(q_th);
+    double rate = P(k_sr) * P(a_c1) * fmax(d, 0.0), limit = STORE_MAX_RATE_TAU / tau;
+    if (!(rate > limit))
+        return 0;
+    return fail(m, "fatigue extension: k_sr = %g L/mol under the delayed electrode voltage %g V depletes "
+                "the SR store at k_sr*a_c1*(C|v| - q_th) = %g 1/s, above the %g 1/s (%g/tau) its solver "
+                "resolves (it would empty in %g s); expected k_sr <= %g L/mol for this stimulation",
+                P(k_sr), m->st.v_d, rate, limit, STORE_MAX_RATE_TAU, 1.0 / rate, P(k_sr) * limit / rate);
+}
+
 int model_events(Model *m)
 {
     int crossings = stages_anchor(m, m->time);
-    if (stim_events(&m->stim, m->r, m->time))
+    if (stim_events(&m->stim, m->r, m->time)) {
+        snprintf(m->message, MODEL_MESSAGE_SIZE, "delay history full at t = %.17g s: more than %d pending "
+                 "voltage changes within t_0 = %g s", m->time, HISTORY_CAPACITY, P(t_0));
         return -1;
+    }
     stages_set_voltages(m);
+    if (P(k_sr) > 0.0 && check_store(m))
+        return -1;
     return crossings;
 }
 

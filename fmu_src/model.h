@@ -14,6 +14,7 @@
 #define MODEL_MIN_RTOL 1e-13
 #define MODEL_MAX_RTOL 1e-2
 #define TOLERANCE_SAFETY 0.1   /* internal rtol per unit of the requested tolerance */
+#define STORE_MAX_RATE_TAU 64.0   /* fatigue: the store's depletion rate times tau, at most */
 
 typedef struct Model {
     double r[NUM_VARS];   /* every variable by value reference; states included */
@@ -31,7 +32,8 @@ MUSCLE_INTERNAL void model_defaults(Model *m);
 MUSCLE_INTERNAL int model_check(Model *m);                 /* ranges and derived conditions */
 MUSCLE_INTERNAL int model_start(Model *m, double t);       /* resting equilibrium at time t */
 /* The events due at m->time: anchor the stages, apply pulse edges and delayed changes.
- * Returns the number of threshold crossings passed since the last call, or -1 (history full). */
+ * Returns the number of threshold crossings passed since the last call, or -1 with the
+ * message set (delay history full, or the SR store depleted faster than it is resolved). */
 MUSCLE_INTERNAL int model_events(Model *m);
 
 /* dx_ce/dt for calcium ca, its rate dca and the state x_ce (eqs. 10-16); with speed not

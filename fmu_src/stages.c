@@ -24,6 +24,7 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     double q_inf = P(C) * v_d;
     double sign = q_d > 0.0 ? 1.0 : q_d < 0.0 ? -1.0 : (q_inf >= 0.0 ? 1.0 : -1.0);
     p->t_a = t;
+    p->panels = 0;
     p->ca_a = ca;
     p->sr_a = sr;
     p->g = P(k_sr) * P(a_c1);
@@ -39,7 +40,7 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
         p->on = p->d_0 > 0.0;
 }
 
-void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca, double *sr)
+void ca_piece_eval(const struct Model *m, CaPiece *p, double t, double *ca, double *dca, double *sr)
 {
     double dt = fmax(t - p->t_a, 0.0), k = p->k;
     if (sr)   /* off, or refilling: 1 - (1 - sr_a) e^{-dt/tau_sr}; replaced below while released */

@@ -15,6 +15,8 @@ typedef struct {
     double sr;                  /* the SR store at t_d (fatigue extension; 1 when it is off) */
 } Stages;
 
+#define STORE_CACHE 512  /* panel ends of a release piece remembered (store.c) */
+
 /* Calcium (and the SR store) on one piece of constant delayed voltage, with the release on
  * or off throughout. d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
 typedef struct {
@@ -22,6 +24,10 @@ typedef struct {
     double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
     double g, r;         /* fatigue: k_sr a_c1 (0: off) and 1/tau_sr */
     int on;
+    /* fatigue on a release piece: Ca and sr at the ends of its first `panels` panels, so an
+     * evaluation continues from the last one before it (the same numbers as recomputing) */
+    int panels;
+    double panel_ca[STORE_CACHE], panel_sr[STORE_CACHE];
 } CaPiece;
 
 typedef struct {
@@ -34,8 +40,9 @@ struct Model;
 
 MUSCLE_INTERNAL void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d,
                                     double ca, double sr);
-/* Calcium, its rate and the store at time t of the piece (sr may be NULL). */
-MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, const CaPiece *p, double t, double *ca, double *dca,
+/* Calcium, its rate and the store at time t of the piece (sr may be NULL); may extend the
+ * piece's panel cache. */
+MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, CaPiece *p, double t, double *ca, double *dca,
                                    double *sr);
 /* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
 MUSCLE_INTERNAL double decay_convolution(double k, double a, double t);

@@ -7,6 +7,6 @@
 
 /* Calcium and the store dt after the start of a piece on which the release is on, for
  * release coefficient a_c1. */
-MUSCLE_INTERNAL void store_release(const CaPiece *p, double a_c1, double dt, double *ca, double *sr);
+MUSCLE_INTERNAL void store_release(CaPiece *p, double a_c1, double dt, double *ca, double *sr);
 
 #endif

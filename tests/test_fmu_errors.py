@@ -22,6 +22,8 @@ def assert_reset_works(fmu):
     ("R_in", -1.0, "R_in = -1 Ohm is outside its range (0, inf]"),
     ("alpha", 1.0, "alpha = 1 1 is outside its range (0, 1)"),
     ("t_0", -0.01, "t_0 = -0.01 s is outside its range [0, 10]"),
+    ("k_sr", -0.1, "k_sr = -0.1 L/mol is outside its range [0, 1e+06]"),
+    ("tau_sr", 0.0, "tau_sr = 0 s is outside its range [0.0001, 10000]"),
     ("pulse_width", 0.05, "pulse_width = 0.05 s must be shorter than the pulse period"),
 ])
 def test_bad_parameter_fails_exit_initialization(unzipped, name, value, message):
@@ -50,7 +52,7 @@ def test_unknown_value_reference(unzipped):
     assert f"unknown value reference 999; expected 0..{len(VARIABLES) - 1}" in fmu.log.text()
     with pytest.raises(FMICallException):
         fmu.setReal([VR["f"]], [1.0])
-    assert "f (value reference 27) is calculated by the model" in fmu.log.text()
+    assert f"f (value reference {VR['f']}) is calculated by the model" in fmu.log.text()
     with pytest.raises(FMICallException):
         fmu.getInteger([0])
     assert "no Integer variables" in fmu.log.text()

@@ -16,6 +16,8 @@ from muscle_fmu.model.params import ModelError, resolve
     ("alpha", 0.0, r"alpha = 0 1 is outside its range \(0, 1\)"),
     ("alpha", 1.0, r"alpha = 1 1 is outside its range \(0, 1\)"),
     ("t_0", -0.001, r"t_0 = -0.001 s is outside its range \[0, 10\]"),
+    ("k_sr", -1.0, r"k_sr = -1 L/mol is outside its range \[0, 1e\+06\]"),
+    ("tau_sr", 1e-5, r"tau_sr = 1e-05 s is outside its range \[0.0001, 10000\]"),
     ("pulse_width", 1 / 35, r"pulse_width = .* must be shorter than the pulse period"),
     ("f_max", math.nan, r"f_max = nan is not finite"),
     ("amplitude", math.inf, r"amplitude = inf is not finite"),

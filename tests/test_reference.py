@@ -103,6 +103,7 @@ def test_committed_references_equal_a_fresh_run(protos, ref_traces):
         committed = Trace.read_csv(reference_files.path_for(name))
         fresh = ref_traces[name]
         assert len(committed.time) == int(round(pr.stop_time / 1e-4)) + 1
-        for col in ("time", "f", "x", "v", "i", "q_c", "Ca", "f_ce"):
+        assert ("sr" in committed.data) == name.startswith("fatigue")   # sr only where it moves
+        for col in committed.data:
             scale = max(np.abs(fresh[col]).max(), 1e-300)
             assert np.abs(committed[col] - fresh[col]).max() <= 1e-10 * scale, (name, col)

@@ -123,7 +123,8 @@ def cmd_identify(args) -> int:
     config = identify.FitConfig(
         fitted=_names(args.fit) or list(identify.DEFAULT_FITTED), per_trial=_names(args.per_trial),
         bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
-        rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights)
+        rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
+        fatigue=args.fatigue)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir))
     result = identify.identify(loaded, args.fmu or build(), config)
@@ -312,6 +313,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--weights", default="range", choices=["range", "noise", "none"],
                    help="how the trials of a joint fit count: each by its own force range (default), "
                    "by its noise level, or unweighted (summed squared error in N^2)")
+    i.add_argument("--fatigue", action="store_true", help="switch the fatigue extension on and fit its SR "
+                   "store too (k_sr, tau_sr; docs/model.md, section 4)")
     i.add_argument("--each", action="store_true", help="fit every recording on its own (in parallel): "
                    "one JSON per recording and summary.csv in --out-dir")
     i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")

@@ -35,6 +35,8 @@ from muscle_fmu.model.variables import BY_NAME, PARAMETERS
 
 # t_0 is not fitted by default: it comes from the measured onset lag, as in the paper
 DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1"]
+FATIGUE = ["k_sr", "tau_sr"]     # --fatigue: the SR store of the extension (docs/model.md, section 4)
+FATIGUE_FIRST_PULSE = 0.1        # k_sr starts where the first pulse uses a tenth of the store
 ELECTRICAL = ["R_in", "C", "R_ex"]
 PARAMETER_NAMES = [v.name for v in PARAMETERS]
 LOG_SPAN = 1e3        # default bounds: start / 1e3 .. start * 1e3, within the table's range
@@ -56,6 +58,7 @@ class FitConfig:
     progress: bool = True
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
     weights: str = "range"         # how trials count in a joint fit: range | noise | none
+    fatigue: bool = False          # also fit the fatigue extension's k_sr and tau_sr
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
 
@@ -300,6 +303,37 @@ class FitResult:
     weighting: str = "none"
 
 
+def first_release(problem: Problem) -> float:
+    """Calcium released by the first pulse of the first trial at the start values, with
+    the extension off: the peak of Ca within 3 ms of the delayed first onset."""
+    shared, per = problem.values(np.zeros(len(problem.entries)))
+    trial = problem.trials[0]
+    settings, steps = stimulation(trial, {**shared, **trial.settings, **per[0], "k_sr": 0.0})
+    t_on = first_stimulus(trial, settings) + settings["t_0"]
+    t = t_on + np.linspace(0.0, 3e-3, 301)
+    ca = parallel.native_for(problem.library).run(settings, t, steps, outputs=("Ca",))
+    return float(np.max(ca))
+
+
+def add_fatigue(problem: Problem, config: FitConfig) -> None:
+    """Append k_sr and tau_sr to the fitted set. k_sr's table default, 0, is "off" and has no
+    scale to search from: unless --set gives one, it starts where the first pulse draws
+    FATIGUE_FIRST_PULSE of the store."""
+    have = {e.name for e in problem.entries}
+    for name in FATIGUE:
+        if name in have:
+            continue
+        start = problem.params[name]
+        if name == "k_sr" and not start > 0.0:
+            release = first_release(problem)
+            if not release > 0.0:
+                raise ModelError("--fatigue: the first pulse releases no calcium at the start values, "
+                                 "so the store has nothing to fit; raise amplitude or give k_sr with --set")
+            start = FATIGUE_FIRST_PULSE / release
+        problem.entries.append(make_entry(name, None, start, config.bounds))
+        problem.params[name] = start
+
+
 def _sse_task(problem: Problem, z):
     return problem.sse(z)
 
@@ -508,6 +542,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
                 start = max(params[n], 1.5 * floor) if floor else params[n]   # short pulses need more
                 entries.append(make_entry(n, j, start, config.bounds, floor))
     problem = Problem(trials, params, entries, library, config.dt)
+    if config.fatigue:
+        add_fatigue(problem, config)
     lag = None if "t_0" in config.base else dead_time_from_lag(problem)
     if lag is not None:
         lag = max(lag, 0.0)

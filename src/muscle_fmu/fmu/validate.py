@@ -49,11 +49,11 @@ class Row:
 
     def line(self) -> str:
         what = f"{'rtol' if self.mode == 'ME' else 'h'} {self.setting:g}"
-        return (f"{self.protocol:20s} {self.mode:4s} {what:>11s} {self.df:11.3e} {self.dx:11.3e} "
+        return (f"{self.protocol:24s} {self.mode:4s} {what:>11s} {self.df:11.3e} {self.dx:11.3e} "
                 f"{self.limit_f:9.0e} {self.seconds:7.2f}  {'pass' if self.ok else 'FAIL'}")
 
 
-HEADER = (f"{'protocol':20s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
+HEADER = (f"{'protocol':24s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
           f"{'limit N':>9s} {'time s':>7s}  result")
 
 
