@@ -1,0 +1,103 @@
+"""identify --fatigue: the store's parameters recovered from synthetic trains, and the real
+workloopR recordings fitted with and without the extension (R2 targets of the issue)."""
+import json
+
+import numpy as np
+import pytest
+
+from muscle_fmu import cli, parallel
+from muscle_fmu.fit import identify, trials
+from muscle_fmu.model import equations as eq, reference
+from muscle_fmu.model.params import resolve
+from test_identify import DATA, WORKLOOP_COLUMNS, write_trial
+
+STORE = {"k_sr": 0.05, "tau_sr": 1.0}
+TRAINS = {"long_tetanus": {"amplitude": 6.6, "frequency": 35.0, "train_duration": 2.0},
+          "fast_train": {"amplitude": 4.2, "frequency": 100.0, "train_duration": 0.5}}
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def fading(tmp_path_factory):
+    """Two trains from the reference solver with the store on, 1 % Gaussian noise."""
+    d = tmp_path_factory.mktemp("fading")
+    rng = np.random.default_rng(11)
+    files = []
+    for name, proto in TRAINS.items():
+        tr = reference.simulate({**proto, **STORE}, proto["train_duration"] + 0.5, dt_out=DT)
+        f = tr["f"] + rng.normal(0.0, 0.01 * np.abs(tr["f"]).max(), len(tr.time))
+        files.append(write_trial(d / f"{name}.csv", tr.time, {"f": f}, proto))
+    return files
+
+
+def test_recovers_the_store_from_starts_30_percent_off(fmu_path, fading):
+    loaded = [trials.load(f) for f in fading]
+    start = {"k_sr": 1.3 * STORE["k_sr"], "tau_sr": 0.7 * STORE["tau_sr"], "t_0": 0.0215}
+    config = identify.FitConfig(fitted=[], fatigue=True, base=start, starts=1, dt=DT, progress=False)
+    res = identify.identify(loaded, fmu_path, config)
+    assert res.fitted == ["k_sr", "tau_sr"]
+    for name, truth in STORE.items():
+        assert res.parameters[name] == pytest.approx(truth, rel=0.05), name
+        assert 0.0 < res.stderr[name] < 0.05 * truth, name      # and the data pin it down
+    assert min(res.r2) > 0.99
+
+
+def test_fatigue_start_comes_from_the_first_pulse(fmu_path, fading):
+    """k_sr = 0 (off) has no scale: the fit starts where the first pulse uses 1/10 of the store."""
+    loaded = [trials.load(fading[0])]
+    problem = identify.Problem(loaded, {**resolve({}), "t_0": 0.0215}, [],
+                               parallel.library_bytes(fmu_path), DT)
+    release = identify.first_release(problem)
+    # one 0.4 ms pulse at 6.6 V releases a_c1 times the area of (|q(t - t_0)| - q_th)+
+    p = resolve({})
+    tau, t = p["R_in"] * p["C"], np.linspace(0.0, 3e-3, 300001)
+    q = np.where(t < 4e-4, p["C"] * 6.6 * -np.expm1(-t / tau),
+                 p["C"] * 6.6 * -np.expm1(-4e-4 / tau) * np.exp(-(t - 4e-4) / tau))
+    area = np.trapezoid(np.clip(q - p["q_th"], 0.0, None), t)
+    decay = np.exp(-eq.k_rec(p) * 4e-4)        # calcium decays a little while it rises
+    assert release == pytest.approx(p["a_c1"] * area, rel=2 * (1 - decay))
+    identify.add_fatigue(problem, identify.FitConfig())
+    k = next(e for e in problem.entries if e.name == "k_sr")
+    assert k.start == pytest.approx(identify.FATIGUE_FIRST_PULSE / release)
+
+
+def test_cli_fatigue_writes_the_store_to_json(fmu_path, fading, tmp_path, capsys):
+    out = tmp_path / "fit.json"
+    assert cli.main(["identify", str(fading[1]), "--fatigue", "--fit", "f_max", "--starts", "1",
+                     "--set", "t_0=0.0215", "--fmu", str(fmu_path), "--out", str(out)]) == 0
+    fit = json.loads(out.read_text())
+    assert fit["fitted"] == ["f_max", "k_sr", "tau_sr"]
+    assert fit["parameters"]["k_sr"] > 0.0 and "k_sr" in fit["standard_error"]
+    assert "k_sr" in capsys.readouterr().out
+
+
+def _workloopr(names):
+    if not (DATA / "tetanus.csv").exists():
+        pytest.skip(f"workloopR recordings not found at {DATA} (set MUSCLE_FMU_WORKLOOPR_DIR)")
+    return [trials.load(DATA / f"{n}.csv", WORKLOOP_COLUMNS) for n in names]
+
+
+def test_real_fading_tetanus_alone(fmu_path):
+    """Without the extension R2 0.80 (a plateau under the fade); with it >= 0.95 (measured 0.996)."""
+    loaded = _workloopr(["tetanus"])
+    config = identify.FitConfig(base={"amplitude": 6.6}, fatigue=True, progress=False)
+    res = identify.identify(loaded, fmu_path, config)
+    assert res.r2[0] >= 0.95
+
+
+def test_real_twitch_and_tetanus_together(fmu_path):
+    """Range weights and a fitted amplitude per trial (the recordings give a gate, not volts):
+    measured 0.987 and 0.992 with the extension; without it the tetanus stays near 0.75."""
+    loaded = _workloopr(["twitch", "tetanus"])
+    res = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue=True, progress=False))
+    assert min(res.r2) >= 0.95, res.r2
+
+
+def test_real_twitch_series_as_good_with_the_extension(fmu_path):
+    """Single pulses hardly deplete the store: the extension must not cost the twitches fit
+    quality (measured without 0.972/0.997/0.990/0.988, with 0.988/0.997/0.994/0.993)."""
+    loaded = _workloopr(["twitch001", "twitch002", "twitch003", "twitch"])
+    without = identify.identify(loaded, fmu_path, identify.FitConfig(progress=False))
+    with_ext = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue=True, progress=False))
+    for a, b in zip(without.r2, with_ext.r2):
+        assert b >= a - 0.002, (without.r2, with_ext.r2)
