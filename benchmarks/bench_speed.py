@@ -8,6 +8,8 @@
    stimulation, amplitude fitted per trial), 4 starts
 5. the workloopR twitch and tetanus together
 6. a 10,000-run sweep of the tetanus (amplitude and frequency at random) on every core
+7. the fatigue extension's cost: each fatigue protocol with k_sr = 0 and as defined, and
+   the workloopR twitch and tetanus fitted with --fatigue
 and how a model run's time divides between integration and overhead.
 """
 from __future__ import annotations
@@ -128,6 +130,24 @@ def main():
     _, results = sweep.sweep(protocols.get("tetanus"), spec, fmu, progress=False)
     print(f"6. 10,000-run sweep of the tetanus on every core: {time.perf_counter() - t0:.2f} s, "
           f"{sum(isinstance(r, str) for r in results)} refused")
+    fatigue_cost(fmu)
+
+
+def fatigue_cost(fmu):
+    nm = NativeModel(fmu)
+    for name in ("tetanus", "fatigue_tetanus", "fatigue_high_frequency"):
+        p = protocols.get(name)
+        t = np.linspace(5e-4, p.stop_time, 1200)
+        on = {**p.settings, "k_sr": p.settings.get("k_sr") or 0.05, "tau_sr": p.settings.get("tau_sr", 1.0)}
+        off, _ = timed(lambda: nm.run({**on, "k_sr": 0.0}, t, p.v_ext), 100)
+        with_, _ = timed(lambda: nm.run(on, t, p.v_ext), 100)
+        print(f"7. {name} ({p.stop_time:g} s, 1200 samples): k_sr = 0 {off * 1e3:.3f} ms, "
+              f"k_sr = {on['k_sr']:g} {with_ * 1e3:.3f} ms ({with_ / off:.2f}x)")
+    nm.close()
+    if DATA.is_dir():
+        real = [trials.load(DATA / f"{n}.csv", GATE) for n in ("twitch", "tetanus")]
+        report_fit("7. workloopR twitch + tetanus, --fatigue",
+                   identify.identify(real, fmu, identify.FitConfig(progress=False, fatigue=True)), real)
 
 
 if __name__ == "__main__":

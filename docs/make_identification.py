@@ -53,6 +53,41 @@ def main():
     fit_report.plot(res, loaded, OUT / "tetanus_alone.png")
     print(row("tetanus alone", res))
     print("tetanus RMSE:", res.rmse, "seconds", res.seconds)
+    compare_fatigue()
+
+
+def side_by_side(without, with_, loaded, path):
+    """Each trial twice: the paper's model, then with the fatigue extension."""
+    panels = []
+    for k, tr in enumerate(loaded):
+        for label, res in (("paper model", without), ("with fatigue", with_)):
+            panels.append((f"{tr.name}, {label}", res.times[k], res.measured[k], res.predicted[k],
+                           f"fitted (R2 {res.r2[k]:.3f})"))
+    fit_report.plot_traces(panels, path)
+
+
+def compare_fatigue():
+    """The fits with and without the extension (identify --fatigue), side by side."""
+    cases = [("tetanus alone", ["tetanus"], {"amplitude": 6.6}, "range"),
+             ("twitch and tetanus", ["twitch", "tetanus"], {}, "range"),
+             ("twitch and tetanus, unweighted", ["twitch", "tetanus"], {}, "none"),
+             ("twitch series", TWITCHES, {}, "range")]
+    fmu = build()
+    print("| fit | trial | R2 paper model | R2 with fatigue | k_sr L/mol | tau_sr s | seconds (without, with) |")
+    print("|---|---|---|---|---|---|---|")
+    for label, names, base, weights in cases:
+        out = []
+        for fatigue in (False, True):
+            config = identify.FitConfig(base=base, weights=weights, fatigue=fatigue, progress=False)
+            loaded, res = fit(names, config, fmu)
+            out.append(res)
+        without, with_ = out
+        if weights == "range":
+            side_by_side(without, with_, loaded, OUT / f"fatigue_{'_'.join(names[:2])}.png")
+        store = " | ".join(f"{with_.parameters[n]:.4g} +- {with_.stderr[n]:.2g}" for n in identify.FATIGUE)
+        for k, tr in enumerate(loaded):
+            print(f"| {label} | {tr.name} | {without.r2[k]:.4f} | {with_.r2[k]:.4f} | {store} | "
+                  f"{without.seconds:.1f}, {with_.seconds:.1f} |")
 
 
 if __name__ == "__main__":
