@@ -36,20 +36,24 @@ def max_df(tr: Trace, ref: Trace) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--fmu")
+    ap.add_argument("--protocols", help="comma-separated protocol names (default: all)")
     args = ap.parse_args()
+    wanted = args.protocols.split(",") if args.protocols else None
     fmu = Path(args.fmu) if args.fmu else build()
-    print(f"{'protocol':20s} {'rtol':>6s} {'fmpy |df| N':>12s} {'fmusim |df| N':>13s} "
+    print(f"{'protocol':24s} {'rtol':>6s} {'fmpy |df| N':>12s} {'fmusim |df| N':>13s} "
           f"{'steps':>6s} {'rhs':>6s} {'fmpy steps':>10s} {'fmpy rhs':>8s}")
     with tempfile.TemporaryDirectory() as tmp:
         unzipped = fmpy.extract(str(fmu), unzipdir=tmp)
         for p in load_all().values():
+            if wanted and p.name not in wanted:
+                continue
             ref = Trace.read_csv(reference_files.path_for(p.name))
             for rtol in TOLERANCES:
                 a = simulate_fmu(unzipped, p.settings, p.stop_time, "ModelExchange", v_ext_steps=p.v_ext,
                                  relative_tolerance=rtol)
                 b, nb = simulate_me(unzipped, p.settings, p.stop_time, rtol, "fmusim", v_ext_steps=p.v_ext)
                 _, nc = simulate_me(unzipped, p.settings, p.stop_time, rtol, "fmpy", v_ext_steps=p.v_ext)
-                print(f"{p.name:20s} {rtol:6.0e} {max_df(a, ref):12.2e} {max_df(b, ref):13.2e} "
+                print(f"{p.name:24s} {rtol:6.0e} {max_df(a, ref):12.2e} {max_df(b, ref):13.2e} "
                       f"{nb['steps']:6d} {nb['rhs']:6d} {nc['steps']:10d} {nc['rhs']:8d}", flush=True)
 
 

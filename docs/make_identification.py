@@ -63,7 +63,7 @@ def side_by_side(without, with_, loaded, path):
         for label, res in (("paper model", without), ("with fatigue", with_)):
             panels.append((f"{tr.name}, {label}", res.times[k], res.measured[k], res.predicted[k],
                            f"fitted (R2 {res.r2[k]:.3f})"))
-    fit_report.plot_traces(panels, path)
+    fit_report.plot_traces(panels, path, per_row=2)
 
 
 def compare_fatigue():
@@ -83,7 +83,7 @@ def compare_fatigue():
             out.append(res)
         without, with_ = out
         if weights == "range":
-            side_by_side(without, with_, loaded, OUT / f"fatigue_{'_'.join(names[:2])}.png")
+            side_by_side(without, with_, loaded, OUT / f"fatigue_{label.replace(' ', '_')}.png")
         store = " | ".join(f"{with_.parameters[n]:.4g} +- {with_.stderr[n]:.2g}" for n in identify.FATIGUE)
         for k, tr in enumerate(loaded):
             print(f"| {label} | {tr.name} | {without.r2[k]:.4f} | {with_.r2[k]:.4f} | {store} | "

@@ -89,18 +89,21 @@ def plot(res: FitResult, trials: list[Trial], path: Path) -> None:
                  for tr, t, f, m, r2 in zip(trials, res.times, res.measured, res.predicted, res.r2)], path)
 
 
-def plot_traces(panels, path: Path) -> None:
-    """One panel per (title, time, measured, model, model label), written whole or not at all."""
-    n = len(panels)
-    fig, axes = plt.subplots(1, n, figsize=(4.5 * n, 3.5), squeeze=False)
-    for ax, (title, t, f, m, label) in zip(axes[0], panels):
+def plot_traces(panels, path: Path, per_row: int | None = None) -> None:
+    """One panel per (title, time, measured, model, model label), `per_row` to a row (default
+    all in one), written whole or not at all."""
+    cols = per_row or len(panels)
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3.2 * rows), squeeze=False)
+    for ax, (title, t, f, m, label) in zip(axes.flat, panels):
         ax.plot(t, f, color="0.5", lw=2, label="measured")
         ax.plot(t, m, color="C3", lw=1, label=label)
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("time [s]")
-    axes[0][0].set_ylabel("force [N]")
-    for ax in axes[0]:
         ax.legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("force [N]")
     fig.tight_layout()
     tmp = path.with_name(path.stem + ".tmp.png")
     fig.savefig(tmp, dpi=110)
