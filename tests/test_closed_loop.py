@@ -209,10 +209,12 @@ def test_a_fit_parameterises_the_muscle_inside_the_system(system, tmp_path):
     assert np.abs(plain.amplitude - default.amplitude).max() > 0.05     # a weaker muscle needs more
 
 
-@pytest.mark.parametrize("name", ["tetanus", "external_dc", "stiff_load", "preload_stretched"])
+@pytest.mark.parametrize("name", ["tetanus", "external_dc", "stiff_load", "preload_stretched",
+                                  "fatigue_high_frequency"])
 def test_python_muscle_fmu_matches_the_reference(system, name):
-    """build/muscle_py.fmu (pythonfmu, the reference model step by step) at 1e-3 s steps
-    (all 10 protocols at 1e-4, 1e-3 and 1e-2 s: `muscle-fmu validate --fmu build/muscle_py.fmu`)."""
+    """build/muscle_py.fmu (pythonfmu, the reference model step by step) at 1e-3 s steps, the
+    store too where the protocol has it (all 12 protocols at 1e-4, 1e-3 and 1e-2 s:
+    `muscle-fmu validate --fmu build/muscle_py.fmu`)."""
     from muscle_fmu.fmu import validate
     rows = validate.validate(system[0].with_name("muscle_py.fmu"), [name], steps=(1e-3,))
     assert [r.mode for r in rows] == ["CS"] and rows[0].ok and rows[0].df < 1e-8     # measured 4e-12 N

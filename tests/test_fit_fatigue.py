@@ -61,6 +61,16 @@ def test_fatigue_start_comes_from_the_first_pulse(fmu_path, fading):
     assert k.start == pytest.approx(identify.FATIGUE_FIRST_PULSE / release)
 
 
+def test_fit_k_sr_alone_starts_from_the_first_pulse_too(fmu_path, fading):
+    """--fit k_sr (tau_sr held at its default, here the truth) switches the store on as
+    --fatigue does, from the first-pulse start, and finds k_sr from there."""
+    loaded = [trials.load(f) for f in fading]
+    config = identify.FitConfig(fitted=["k_sr"], base={"t_0": 0.0215}, starts=1, dt=DT, progress=False)
+    res = identify.identify(loaded, fmu_path, config)
+    assert res.fitted == ["k_sr"]
+    assert res.parameters["k_sr"] == pytest.approx(STORE["k_sr"], rel=0.05)
+
+
 def test_cli_fatigue_writes_the_store_to_json(fmu_path, fading, tmp_path, capsys):
     out = tmp_path / "fit.json"
     assert cli.main(["identify", str(fading[1]), "--fatigue", "--fit", "f_max", "--starts", "1",

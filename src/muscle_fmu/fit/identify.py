@@ -315,12 +315,12 @@ def first_release(problem: Problem) -> float:
     return float(np.max(ca))
 
 
-def add_fatigue(problem: Problem, config: FitConfig) -> None:
-    """Append k_sr and tau_sr to the fitted set. k_sr's table default, 0, is "off" and has no
-    scale to search from: unless --set gives one, it starts where the first pulse draws
-    FATIGUE_FIRST_PULSE of the store."""
+def add_fatigue(problem: Problem, config: FitConfig, names=FATIGUE) -> None:
+    """Append the store's parameters (k_sr, tau_sr) to the fitted set. k_sr's table default, 0,
+    is "off" and has no scale to search from: unless --set gives one, it starts where the
+    first pulse draws FATIGUE_FIRST_PULSE of the store."""
     have = {e.name for e in problem.entries}
-    for name in FATIGUE:
+    for name in names:
         if name in have:
             continue
         start = problem.params[name]
@@ -533,7 +533,9 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     gate_only = any("stim" in tr.data and not tr.amplitude_known for tr in trials)
     if gate_only and "amplitude" not in per_trial and "amplitude" not in config.base:
         per_trial.append("amplitude")          # a gate gives timing, not amplitude: fit it per trial
-    entries = [make_entry(n, None, params[n], config.bounds) for n in config.fitted if n not in per_trial]
+    store = FATIGUE if config.fatigue else [n for n in FATIGUE if n in config.fitted]   # --fit k_sr too
+    entries = [make_entry(n, None, params[n], config.bounds) for n in config.fitted
+               if n not in per_trial and n not in store]
     for j, tr in enumerate(trials):
         for n in per_trial:
             if n not in tr.settings:
@@ -542,8 +544,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
                 start = max(params[n], 1.5 * floor) if floor else params[n]   # short pulses need more
                 entries.append(make_entry(n, j, start, config.bounds, floor))
     problem = Problem(trials, params, entries, library, config.dt)
-    if config.fatigue:
-        add_fatigue(problem, config)
+    if store:
+        add_fatigue(problem, config, store)
     lag = None if "t_0" in config.base else dead_time_from_lag(problem)
     if lag is not None:
         lag = max(lag, 0.0)

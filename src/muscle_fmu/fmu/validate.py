@@ -26,6 +26,7 @@ from muscle_fmu.model.traces import Trace
 
 LIMIT_F = 1e-4   # N: CS at every step, ME at the DefaultExperiment tolerance
 LIMIT_X = 1e-6   # m
+LIMIT_SR = 1e-6  # the SR store (fatigue protocols): exact between events in ME as in CS
 CS_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
 # ME: relative tolerance -> limit on max |df| [N]; at loose tolerances what is left is the
 # host's own integration error of x_ce (docs/hosts.md has the figures)
@@ -42,31 +43,35 @@ class Row:
     dx: float
     seconds: float
     limit_f: float = LIMIT_F
+    dsr: float | None = None   # where the reference has the store (fatigue extension on)
 
     @property
     def ok(self) -> bool:
-        return self.df <= self.limit_f and self.dx <= LIMIT_X * self.limit_f / LIMIT_F
+        store_ok = self.dsr is None or self.dsr <= LIMIT_SR
+        return self.df <= self.limit_f and self.dx <= LIMIT_X * self.limit_f / LIMIT_F and store_ok
 
     def line(self) -> str:
         what = f"{'rtol' if self.mode == 'ME' else 'h'} {self.setting:g}"
-        return (f"{self.protocol:24s} {self.mode:4s} {what:>11s} {self.df:11.3e} {self.dx:11.3e} "
+        store = f"{self.dsr:10.2e}" if self.dsr is not None else f"{'-':>10s}"
+        return (f"{self.protocol:24s} {self.mode:4s} {what:>11s} {self.df:11.3e} {self.dx:11.3e} {store} "
                 f"{self.limit_f:9.0e} {self.seconds:7.2f}  {'pass' if self.ok else 'FAIL'}")
 
 
 HEADER = (f"{'protocol':24s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
-          f"{'limit N':>9s} {'time s':>7s}  result")
+          f"{'max|dsr|':>10s} {'limit N':>9s} {'time s':>7s}  result")
 
 
-def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float]:
-    """Max deviations at the FMU's output times on the reference grid (ME adds event
-    instants between them); `expected` of them must be there."""
+def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float, float | None]:
+    """Max deviations of f, x and (where the reference has it) sr at the FMU's output times
+    on the reference grid (ME adds event instants between them); `expected` of them must be there."""
     k = np.rint(fmu.time / GRID).astype(int)
     on = (np.abs(fmu.time - k * GRID) < 1e-9) & (k < len(ref.time))
     if on.sum() < expected:
         raise ValueError(f"only {on.sum()} FMU output times on the reference grid; expected {expected}")
     k = k[on]
+    dsr = float(np.abs(fmu["sr"][on] - ref["sr"][k]).max()) if "sr" in ref.data else None
     return (float(np.abs(fmu["f"][on] - ref["f"][k]).max()),
-            float(np.abs(fmu["x"][on] - ref["x"][k]).max()))
+            float(np.abs(fmu["x"][on] - ref["x"][k]).max()), dsr)
 
 
 def runs(model_exchange: bool = True, steps=CS_STEPS):
@@ -101,8 +106,8 @@ def validate(fmu: Path, names=None, report: Path | None = None, steps=CS_STEPS) 
                     rows.append(Row(proto.name, mode, setting, math.inf, math.inf, time.perf_counter() - t0, limit))
                     print(rows[-1].line() + f"  ({e})", flush=True)
                     continue
-                df, dx = compare(tr, ref, int(round(proto.stop_time / max(GRID if me else setting, GRID))) + 1)
-                rows.append(Row(proto.name, mode, setting, df, dx, time.perf_counter() - t0, limit))
+                df, dx, dsr = compare(tr, ref, int(round(proto.stop_time / max(GRID if me else setting, GRID))) + 1)
+                rows.append(Row(proto.name, mode, setting, df, dx, time.perf_counter() - t0, limit, dsr))
                 print(rows[-1].line(), flush=True)
                 if (me and setting == 1e-6) or setting == 1e-3:
                     curves[f"FMU {mode} " + (f"rtol {setting:g}" if me else f"{setting:g} s")] = tr
@@ -119,6 +124,6 @@ def main(fmu: str | None = None, names=None, steps=CS_STEPS) -> int:
     failed = [r for r in rows if not r.ok]
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
     (project_root() / "validation" / "report" / "validation.txt").write_text(text)
-    print(f"{len(rows) - len(failed)}/{len(rows)} runs within their limits (|df| <= {LIMIT_F:g} N and "
-          f"|dx| <= {LIMIT_X:g} m; ME at looser tolerances as listed)")
+    print(f"{len(rows) - len(failed)}/{len(rows)} runs within their limits (|df| <= {LIMIT_F:g} N, "
+          f"|dx| <= {LIMIT_X:g} m and the store |dsr| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
     return 1 if failed else 0
