@@ -218,3 +218,23 @@ def test_python_muscle_fmu_matches_the_reference(system, name):
     from muscle_fmu.fmu import validate
     rows = validate.validate(system[0].with_name("muscle_py.fmu"), [name], steps=(1e-3,))
     assert [r.mode for r in rows] == ["CS"] and rows[0].ok and rows[0].df < 1e-8     # measured 4e-12 N
+
+
+def test_the_controller_holds_a_fading_muscle_until_it_runs_out_of_amplitude(system):
+    """The fatigue extension on: a mild store (k_sr 0.05 L/mol, tau_sr 1 s) is compensated by
+    a rising amplitude, the force held within 2 % of the 0.35 N target; a strong one (0.3 L/mol,
+    0.5 s) drives the amplitude to u_max = 4.5 V and the force falls short (measured: mean
+    amplitude 3.643 -> 3.683 V with the force 0.3447-0.3485 N; then 4.49 V and 0.293 N)."""
+    windows = [(0.5, 1.0), (2.0, 3.0)]
+
+    def means(values):
+        tr = loop.run_plain(system[0], system[1], stop=3.0, muscle_values=values)
+        sel = [(tr.time > a) & (tr.time <= b) for a, b in windows]
+        return [(tr.force[k].mean(), tr.amplitude[k].mean(), tr.amplitude[k].max()) for k in sel]
+
+    (f1, u1, _), (f2, u2, _) = means({"k_sr": 0.05, "tau_sr": 1.0})
+    assert u2 > u1 + 0.02                                   # the controller makes up for the fade
+    assert abs(f1 - 0.35) < 0.007 and abs(f2 - 0.35) < 0.007
+    _, (f3, u3, u3_max) = means({"k_sr": 0.3, "tau_sr": 0.5})
+    assert u3_max == pytest.approx(4.5, abs=1e-12) and u3 > 4.4
+    assert f3 < 0.35 * 0.9
