@@ -107,3 +107,16 @@ def test_committed_references_equal_a_fresh_run(protos, ref_traces):
         for col in committed.data:
             scale = max(np.abs(fresh[col]).max(), 1e-300)
             assert np.abs(committed[col] - fresh[col]).max() <= 1e-10 * scale, (name, col)
+
+
+def test_paper_scheme_with_the_store_converges_at_first_order():
+    """The store's Euler update in the fixed-step scheme against the reference's ODE state:
+    a 100 Hz train that takes the store to 0.18 (measured max abs(dsr) 1.30e-2, 6.3e-3, 3.2e-3)."""
+    base = {"amplitude": 6.6, "frequency": 100.0, "train_duration": 0.1, "k_sr": 0.05, "tau_sr": 0.3}
+    ref = reference.simulate(base, 0.15)
+    assert ref["sr"].min() < 0.5
+    err = [np.abs(paper_scheme.simulate(base, 0.15, dt=dt)["sr"] - ref["sr"]).max()
+           for dt in (1e-5, 5e-6, 2.5e-6)]
+    assert 1e-4 < err[0] < 1e-1
+    for coarse, fine in zip(err, err[1:]):
+        assert 1.8 < coarse / fine < 2.2
