@@ -13,13 +13,15 @@ STAGES = [  # (column, scale, axis label) per panel
     [("q_c", 1e6, "q_c [uC]"), ("Ca", 1.0, "Ca [mol/L]")],
     [("f", 1.0, "f [N]"), ("x", 1e3, "x [mm]")],
 ]
+STORE = [("sr", 1.0, "SR store sr [1]")]   # a fourth panel where the fatigue extension acts
 
 
 def plot_stages(trace: Trace, path, title: str = "") -> None:
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for ax, panel in zip(axes, STAGES):
-        twin = ax.twinx()
-        for a, (col, scale, label), color in zip((ax, twin), panel, ("C0", "C3")):
+    panels = STAGES + ([STORE] if "sr" in trace.data and (trace["sr"] != 1.0).any() else [])
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 8 * len(panels) / 3), sharex=True)
+    for ax, panel in zip(axes, panels):
+        sides = (ax, ax.twinx()) if len(panel) > 1 else (ax,)
+        for a, (col, scale, label), color in zip(sides, panel, ("C0", "C3")):
             a.plot(trace.time, trace[col] * scale, color=color, lw=1)
             a.set_ylabel(label, color=color)
     axes[0].set_title(title or "electrical / physiological / mechanical stage")
