@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from muscle_fmu.fit import report as fit_report, identify, trials
+from muscle_fmu.fit import report as fit_report, identify, initial, trials
 from muscle_fmu.fmu.build import build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,7 +84,7 @@ def compare_fatigue():
         without, with_ = out
         if weights == "range":
             side_by_side(without, with_, loaded, OUT / f"fatigue_{label.replace(' ', '_')}.png")
-        store = " | ".join(f"{with_.parameters[n]:.4g} +- {with_.stderr[n]:.2g}" for n in identify.FATIGUE)
+        store = " | ".join(f"{with_.parameters[n]:.4g} +- {with_.stderr[n]:.2g}" for n in initial.FATIGUE)
         for k, tr in enumerate(loaded):
             print(f"| {label} | {tr.name} | {without.r2[k]:.4f} | {with_.r2[k]:.4f} | {store} | "
                   f"{without.seconds:.1f}, {with_.seconds:.1f} |")

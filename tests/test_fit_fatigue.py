@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from muscle_fmu import cli, parallel
-from muscle_fmu.fit import identify, trials
+from muscle_fmu.fit import identify, initial, trials
+from muscle_fmu.fit.problem import Problem
 from muscle_fmu.model import equations as eq, reference
 from muscle_fmu.model.params import resolve
 from test_identify import DATA, WORKLOOP_COLUMNS, write_trial
@@ -45,9 +46,9 @@ def test_recovers_the_store_from_starts_30_percent_off(fmu_path, fading):
 def test_fatigue_start_comes_from_the_first_pulse(fmu_path, fading):
     """k_sr = 0 (off) has no scale: the fit starts where the first pulse uses 1/10 of the store."""
     loaded = [trials.load(fading[0])]
-    problem = identify.Problem(loaded, {**resolve({}), "t_0": 0.0215}, [],
+    problem = Problem(loaded, {**resolve({}), "t_0": 0.0215}, [],
                                parallel.library_bytes(fmu_path), DT)
-    release = identify.first_release(problem)
+    release = initial.first_release(problem)
     # one 0.4 ms pulse at 6.6 V releases a_c1 times the area of (|q(t - t_0)| - q_th)+
     p = resolve({})
     tau, t = p["R_in"] * p["C"], np.linspace(0.0, 3e-3, 300001)
@@ -56,9 +57,9 @@ def test_fatigue_start_comes_from_the_first_pulse(fmu_path, fading):
     area = np.trapezoid(np.clip(q - p["q_th"], 0.0, None), t)
     decay = np.exp(-eq.k_rec(p) * 4e-4)        # calcium decays a little while it rises
     assert release == pytest.approx(p["a_c1"] * area, rel=2 * (1 - decay))
-    identify.add_fatigue(problem, identify.FitConfig())
+    initial.add_fatigue(problem, {})
     k = next(e for e in problem.entries if e.name == "k_sr")
-    assert k.start == pytest.approx(identify.FATIGUE_FIRST_PULSE / release)
+    assert k.start == pytest.approx(initial.FATIGUE_FIRST_PULSE / release)
 
 
 def test_fit_k_sr_alone_starts_from_the_first_pulse_too(fmu_path, fading):

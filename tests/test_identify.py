@@ -13,7 +13,8 @@ from muscle_fmu import cli
 
 from muscle_fmu.model import equations as eq
 
-from muscle_fmu.fit import report as fit_report, identify, param_files
+from muscle_fmu.fit import report as fit_report, identify, initial, param_files
+from muscle_fmu.fit.entries import PARAMETER_NAMES
 
 from muscle_fmu.model import reference
 
@@ -85,7 +86,7 @@ def test_electrical_stage_recovers_R_in_C_R_ex():
     i_noisy = i + rng.normal(0.0, 0.01 * np.abs(i).max(), len(t))
     tr = trials.Trial("synthetic.csv", t, {"f": np.zeros(len(t)), "v": v, "i": i_noisy})
     tr.v_ext_steps = trials.voltage_steps(t, v)
-    fit = identify.fit_electrical([tr], resolve())
+    fit = initial.fit_electrical([tr], resolve())
     for n, want in truth.items():
         assert fit[n] == pytest.approx(want, rel=0.01), n
 
@@ -97,7 +98,7 @@ def test_cli_writes_json_and_ssv(fmu_path, synthetic, tmp_path):
                      "--out", str(out_json), "--out", str(out_ssv), "--fmu", str(fmu_path),
                      "--plot", str(tmp_path / "fit.png")]) == 0
     fit = json.loads(out_json.read_text())
-    assert set(fit["parameters"]) == set(identify.PARAMETER_NAMES)
+    assert set(fit["parameters"]) == set(PARAMETER_NAMES)
     assert fit["fitted"] == ["f_max", "c_0"] and 0.9 < fit["trials"][0]["r2"] <= 1.0
     ssv = {p.name: float(p.value) for p in read_ssv(str(out_ssv)).parameters}   # schema-validated
     assert ssv == fit["parameters"]
