@@ -54,10 +54,6 @@ def release_rate(q_delayed: float, p) -> float:
     return p["a_c1"] * dq * sigmoid(p["s_q"] * dq)
 
 
-def dCa_dt(q_delayed: float, ca: float, p, sr: float = 1.0) -> float:
-    return release_rate(q_delayed, p) * sr - k_rec(p) * ca
-
-
 # --- fatigue extension (docs/model.md, section 4): the releasable SR store sr in [0, 1]
 
 def fatigue_on(p) -> bool:
