@@ -53,7 +53,7 @@ def main():
     fit_report.plot(res, loaded, OUT / "tetanus_alone.png")
     print(row("tetanus alone", res))
     print("tetanus RMSE:", res.rmse, "seconds", res.seconds)
-    compare_fatigue()
+    compare_fatigue(fmu)
 
 
 def side_by_side(without, with_, loaded, path):
@@ -66,13 +66,12 @@ def side_by_side(without, with_, loaded, path):
     fit_report.plot_traces(panels, path, per_row=2)
 
 
-def compare_fatigue():
+def compare_fatigue(fmu):
     """The fits with and without the extension (identify --fatigue), side by side."""
     cases = [("tetanus alone", ["tetanus"], {"amplitude": 6.6}, "range"),
              ("twitch and tetanus", ["twitch", "tetanus"], {}, "range"),
              ("twitch and tetanus, unweighted", ["twitch", "tetanus"], {}, "none"),
              ("twitch series", TWITCHES, {}, "range")]
-    fmu = build()
     print("| fit | trial | R2 paper model | R2 with fatigue | k_sr L/mol | tau_sr s | seconds (without, with) |")
     print("|---|---|---|---|---|---|---|")
     for label, names, base, weights in cases:

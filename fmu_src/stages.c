@@ -43,11 +43,11 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
 void ca_piece_eval(const struct Model *m, CaPiece *p, double t, double *ca, double *dca, double *sr)
 {
     double dt = fmax(t - p->t_a, 0.0), k = p->k;
-    if (sr)   /* off, or refilling: 1 - (1 - sr_a) e^{-dt/tau_sr}; replaced below while released */
-        *sr = p->g > 0.0 ? p->sr_a - (1.0 - p->sr_a) * expm1(-p->r * dt) : p->sr_a;
     if (!p->on) {
         *ca = p->ca_a * exp(-k * dt);
         *dca = -k * *ca;
+        if (sr)   /* refilling: 1 - (1 - sr_a) e^{-dt/tau_sr} (sr_a = 1 with the extension off) */
+            *sr = p->g > 0.0 ? p->sr_a - (1.0 - p->sr_a) * expm1(-p->r * dt) : p->sr_a;
         return;
     }
     if (p->g > 0.0) {
@@ -58,6 +58,8 @@ void ca_piece_eval(const struct Model *m, CaPiece *p, double t, double *ca, doub
             *sr = s;
         return;
     }
+    if (sr)
+        *sr = p->sr_a;   /* 1: the extension is off */
     double a = p->a, b = p->d_0 - p->d_inf, x = a - k;
     double em_k = expm1(-k * dt), e_k = 1.0 + em_k;
     double conv, e_a;          /* the integral of e^{-k(dt - s)} e^{-a s}, and e^{-a dt} */
