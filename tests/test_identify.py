@@ -141,7 +141,7 @@ def test_bad_trial_files(tmp_path, content, sidecar, message, capsys):
     assert cli.main(["identify", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert message in err and "trial" in err
-    assert not out.exists() and not list(tmp_path.glob("*.tmp"))
+    assert not out.exists() and not list(tmp_path.glob(".*"))     # no temporaries left
 
 
 @pytest.mark.parametrize("args,message", [

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from muscle_fmu import files
 from muscle_fmu.model.equations import ModelError
 
 
@@ -124,7 +125,7 @@ def cmd_identify(args) -> int:
         fitted=_names(args.fit) or list(identify.DEFAULT_FITTED), per_trial=_names(args.per_trial),
         bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
-        fatigue=args.fatigue)
+        fatigue=args.fatigue, progress=not args.quiet)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir))
     result = identify.identify(loaded, args.fmu or build(), config)
@@ -151,8 +152,8 @@ def cmd_predict(args) -> int:
     preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt)
     print(predict.table(preds))
     if out:
-        param_files.write_atomic(out, json.dumps({"fit": str(args.fit), "trials": [p.as_json() for p in preds]},
-                                                 indent=1) + "\n")
+        files.write_text(out, json.dumps({"fit": str(args.fit), "trials": [p.as_json() for p in preds]},
+                                         indent=1) + "\n")
         print(f"wrote {out}")
     if args.plot:
         predict.plot(preds, Path(args.plot))
@@ -162,7 +163,6 @@ def cmd_predict(args) -> int:
 
 def _identify_each(loaded, fmu, config, out_dir: Path) -> int:
     from muscle_fmu.fit import identify, report as fit_report
-    from muscle_fmu.fit.param_files import write_atomic
 
     results = identify.identify_each(loaded, fmu, config)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -174,7 +174,7 @@ def _identify_each(loaded, fmu, config, out_dir: Path) -> int:
         fit_report.write(res, [tr], [path])
         print(f"{tr.name}: R2 {res.r2[0]:.4f}, RMSE {res.rmse[0]:.4g} N -> {path}")
     summary = out_dir / "summary.csv"
-    write_atomic(summary, fit_report.summary_csv(loaded, results))
+    files.write_text(summary, fit_report.summary_csv(loaded, results))
     print(f"wrote {summary}")
     return 0 if not any(isinstance(r, str) for r in results) else 1
 
@@ -201,8 +201,9 @@ def cmd_sweep(args) -> int:
     if out.suffix != ".csv":
         raise ModelError(f"--out {out}: expected a .csv file name")
     params = param_files.read(args.params) if args.params else {}
-    settings, results = sweep.sweep(proto, spec, args.fmu or build(), params, args.workers, args.scheduler)
-    param_files.write_atomic(out, sweep.csv_text(spec, settings, results))
+    settings, results = sweep.sweep(proto, spec, args.fmu or build(), params, args.workers, args.scheduler,
+                                    progress=not args.quiet)
+    files.write_text(out, sweep.csv_text(spec, settings, results))
     failed = sum(isinstance(r, str) for r in results)
     print(f"{len(results)} runs, {failed} refused by the model; wrote {out}")
     if args.plot:
@@ -224,8 +225,15 @@ def cmd_closed_loop(args) -> int:
         controller, ssp = fmu.parent / "controller_native.fmu", fmu.parent / "closed_loop_native.ssp"
     if args.params:
         ssp = write_ssp(fmu.parent / "closed_loop_fit.ssp", fmu, controller, param_files.read(args.params))
-    trace = loop.run(args.master, fmu, controller, ssp, args.stop_time, args.step, target,
-                     param_files.read(args.params) if args.params else None)
+    try:
+        trace = loop.run(args.master, fmu, controller, ssp, args.stop_time, args.step, target,
+                         param_files.read(args.params) if args.params else None)
+    except loop.LoopStopped as e:      # a component refused: keep what was computed, say why
+        print(f"muscle-fmu closed-loop: {e}", file=sys.stderr)
+        if args.out and e.trace is not None:
+            loop.write_csv(e.trace, Path(args.out))
+            print(f"wrote {args.out} (the steps before the stop)")
+        return 3
     print(loop.report(trace, target, args.master))
     if args.out:
         loop.write_csv(trace, Path(args.out))
@@ -254,6 +262,7 @@ def cmd_demo(args) -> int:
 
 
 def _parallel_options(p) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it is drawn only on a terminal anyway)")
     p.add_argument("--workers", type=_workers, help="worker processes (default: every core)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask distributed scheduler "
                    "(tcp://HOST:PORT) instead of local processes")

@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from muscle_fmu import files  # noqa: E402
 from muscle_fmu.model import protocols, reference_files  # noqa: E402
 from muscle_fmu.fmu.build import build  # noqa: E402
 from muscle_fmu.fmu.run import simulate_fmu  # noqa: E402
@@ -39,7 +40,6 @@ def main(out: str) -> int:
     axes[0].set_ylabel("force f [N]")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    files.save_figure(fig, out)
     print(f"wrote {out}")
     return 0

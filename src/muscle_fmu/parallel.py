@@ -11,10 +11,10 @@ import hashlib
 import os
 import sys
 import tempfile
-import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from muscle_fmu import files
 from muscle_fmu.model.equations import ModelError
 
 _SHARED = None          # in a pool worker: the shared object, installed once
@@ -42,7 +42,7 @@ def native_for(lib: bytes):
         from muscle_fmu.fmu.native import NativeModel
         path = Path(tempfile.gettempdir()) / f"muscle_batch_{key[:16]}_{os.getpid()}.so"
         if not path.exists():
-            path.write_bytes(lib)
+            files.write_bytes(path, lib)      # atomic: a crashed write leaves no broken library
         _NATIVE[key] = NativeModel(library=path)
     return _NATIVE[key]
 
@@ -57,22 +57,19 @@ def _call(fn, item):
 
 
 class Progress:
-    """A one-line progress bar on stderr, updated as tasks finish."""
+    """A progress bar on stderr, stepped as tasks finish (tqdm: it draws only on a
+    terminal, so a captured log gets no carriage-return bars)."""
 
     def __init__(self, label: str, total: int, on: bool):
-        self.label, self.total, self.on, self.done, self.t0 = label, total, on, 0, time.perf_counter()
+        from tqdm import tqdm
+        self.bar = tqdm(total=total, desc=label, file=sys.stderr, disable=None if on else True,
+                        leave=True, dynamic_ncols=True)
 
     def step(self, n: int = 1):
-        self.done += n
-        if self.on:
-            k = int(30 * self.done / max(self.total, 1))
-            sys.stderr.write(f"\r{self.label} [{'#' * k}{'-' * (30 - k)}] {self.done}/{self.total}  "
-                             f"{time.perf_counter() - self.t0:.1f} s ")
-            sys.stderr.flush()
+        self.bar.update(n)
 
     def close(self):
-        if self.on:
-            sys.stderr.write("\n")
+        self.bar.close()
 
 
 class Pool:

@@ -6,6 +6,7 @@ import matplotlib
 matplotlib.use("Agg")   # files only; no screen needed
 import matplotlib.pyplot as plt  # noqa: E402
 
+from muscle_fmu import files  # noqa: E402
 from muscle_fmu.model.traces import Trace  # noqa: E402
 
 STAGES = [  # (column, scale, axis label) per panel
@@ -27,8 +28,7 @@ def plot_stages(trace: Trace, path, title: str = "") -> None:
     axes[0].set_title(title or "electrical / physiological / mechanical stage")
     axes[-1].set_xlabel("time [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    files.save_figure(fig, path)
 
 
 def plot_overlay(curves: dict[str, Trace], path, column: str = "f", title: str = "") -> None:
@@ -41,5 +41,4 @@ def plot_overlay(curves: dict[str, Trace], path, column: str = "f", title: str =
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    files.save_figure(fig, path)

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from muscle_fmu import files
 from muscle_fmu import parallel
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import parse_number, resolve
@@ -194,5 +195,4 @@ def plot(spec: Spec, settings: list[dict], results: list, path: Path, title: str
         ax.legend()
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    files.save_figure(fig, path, dpi=120)

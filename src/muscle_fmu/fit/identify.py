@@ -57,21 +57,26 @@ class FitConfig:
 
 
 class Progress:
-    def __init__(self, on: bool):
-        self.on, self.n, self.best, self.t0 = on, 0, math.inf, time.perf_counter()
+    """The fit's progress on stderr: the start under way, the model runs so far and the
+    best cost (tqdm: drawn only on a terminal, never as carriage returns in a log)."""
+
+    def __init__(self, on: bool, starts: int = 1):
+        from tqdm import tqdm
+        self.n, self.best = 0, math.inf
+        self.bar = tqdm(total=starts, desc="fit: starts", unit="start", file=sys.stderr,
+                        disable=None if on else True, dynamic_ncols=True)
 
     def update(self, cost: float, start: int, starts: int):
         self.n += 1
         self.best = min(self.best, cost)
-        if self.on and self.n % 10 == 0:
-            bar = "#" * (start + 1) + "-" * (starts - start - 1)
-            sys.stderr.write(f"\rfit [{bar}] start {start + 1}/{starts}  model runs {self.n}  "
-                             f"best SSE {self.best:.4g} N^2  {time.perf_counter() - self.t0:.1f} s ")
-            sys.stderr.flush()
+        if self.n % 10 == 0 and not self.bar.disable:
+            self.bar.update(start - self.bar.n)
+            self.bar.set_postfix_str(f"model runs {self.n}, best SSE {self.best:.4g} N^2", refresh=True)
 
     def done(self):
-        if self.on:
-            sys.stderr.write("\n")
+        if not self.bar.disable:
+            self.bar.update(self.bar.total - self.bar.n)
+        self.bar.close()
 
 
 @dataclass
@@ -199,7 +204,7 @@ def _start_task(problem: Problem, item):
 def _run_starts(problem: Problem, config: FitConfig, starts: list, pool: parallel.Pool):
     """Each start in a worker when there are enough starts, else one after the other with the
     gradient columns in parallel: (best z, its cost, model runs made in the workers)."""
-    progress = Progress(config.progress and not (pool.parallel and len(starts) >= pool.workers))
+    progress = Progress(config.progress and not (pool.parallel and len(starts) >= pool.workers), len(starts))
     if pool.parallel and len(starts) >= pool.workers:
         bar = parallel.Progress("fit: starts", len(starts), config.progress)
         done = pool.map(_start_task, [(k, z0, len(starts)) for k, z0 in enumerate(starts)], bar)

@@ -33,12 +33,6 @@ def ssv_text(parameters: dict[str, float], name: str = "muscle-fmu fit") -> str:
     return "\n".join(lines)
 
 
-def write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-
-
 def read(path: str | Path) -> dict[str, float]:
     """Parameters from FIT.json ("parameters") or an .ssv file, checked like --set."""
     path = Path(path)

@@ -12,7 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from muscle_fmu.model.equations import ModelError  # noqa: E402
 from muscle_fmu.fit.identify import FitResult  # noqa: E402
-from muscle_fmu.fit.param_files import ssv_text, write_atomic  # noqa: E402
+from muscle_fmu import files  # noqa: E402
+from muscle_fmu.fit.param_files import ssv_text  # noqa: E402
 from muscle_fmu.fit.trials import Trial  # noqa: E402
 from muscle_fmu.model.variables import BY_NAME  # noqa: E402
 
@@ -105,10 +106,7 @@ def plot_traces(panels, path: Path, per_row: int | None = None) -> None:
     for ax in axes[:, 0]:
         ax.set_ylabel("force [N]")
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    files.save_figure(fig, path)
 
 
 def check_outputs(outs: list[str]) -> list[Path]:
@@ -125,4 +123,4 @@ def write(res: FitResult, trials: list[Trial], outs: list[Path]) -> None:
     for p in outs:
         text = json.dumps(as_json(res, trials), indent=1) + "\n" if p.suffix == ".json" \
             else ssv_text(res.parameters)
-        write_atomic(p, text)
+        files.write_text(p, text)

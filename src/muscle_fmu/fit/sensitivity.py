@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from muscle_fmu import files  # noqa: E402
 from muscle_fmu.model import protocols  # noqa: E402
 from muscle_fmu.fmu.native import NativeModel  # noqa: E402
 from muscle_fmu.model.variables import PARAMETERS  # noqa: E402
@@ -80,5 +81,4 @@ def plot(ranked, names, path) -> None:
     ax.set_title(f"local sensitivity of the force ({', '.join(names)})", fontsize=9)
     ax.tick_params(axis="x", rotation=60)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    files.save_figure(fig, path)

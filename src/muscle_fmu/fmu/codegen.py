@@ -9,6 +9,7 @@ import math
 import re
 from pathlib import Path
 
+from muscle_fmu import files
 from muscle_fmu.model.variables import (INPUTS, OUTPUTS, PARAMETERS, STATE_NAMES, VALUE_REFERENCE, VARIABLES,
                         nominal)
 
@@ -85,7 +86,5 @@ def generated() -> dict[str, str]:
 def write(fmu_src: Path) -> None:
     """Rewrite the generated files only when their text changes (keeps builds incremental)."""
     for name, text in generated().items():
-        path = fmu_src / name
-        if not path.exists() or path.read_text() != text:
-            path.write_text(text)
+        files.write_text(fmu_src / name, text)
 

@@ -17,6 +17,7 @@ import fmpy
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from muscle_fmu import files
 from muscle_fmu import plots
 
 from muscle_fmu.model import reference_files
@@ -123,7 +124,7 @@ def main(fmu: str | None = None, names=None, steps=CS_STEPS) -> int:
     rows = validate(Path(fmu), names, steps=steps)
     failed = [r for r in rows if not r.ok]
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
-    (project_root() / "validation" / "report" / "validation.txt").write_text(text)
+    files.write_text(project_root() / "validation" / "report" / "validation.txt", text)
     print(f"{len(rows) - len(failed)}/{len(rows)} runs within their limits (|df| <= {LIMIT_F:g} N, "
           f"|dx| <= {LIMIT_X:g} m and the store |dsr| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
     return 1 if failed else 0

@@ -36,8 +36,6 @@ def write_all() -> list[Path]:
     for proto in load_all().values():
         path = path_for(proto.name)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        compute(proto).write_csv(tmp, comment(proto))
-        tmp.replace(path)    # never a half-written reference
+        compute(proto).write_csv(path, comment(proto))    # atomic: never a half-written reference
         out.append(path)
     return out

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from muscle_fmu import files
 from muscle_fmu.model.variables import OUTPUT_NAMES
 
 COLUMNS = ["time", *OUTPUT_NAMES]
@@ -27,7 +28,7 @@ class Trace:
         table = np.column_stack([self.data[c] for c in names])
         lines = [f"# {line}" for line in comment.splitlines()] + [",".join(names)]
         lines += [",".join(f"{v:.12g}" for v in row) for row in table]
-        Path(path).write_text("\n".join(lines) + "\n")
+        files.write_text(path, "\n".join(lines) + "\n")
 
     @classmethod
     def read_csv(cls, path: str | Path) -> "Trace":

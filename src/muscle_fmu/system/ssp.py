@@ -10,12 +10,12 @@ ignore foreign annotations; OMSimulator will not import the system without it).
 """
 from __future__ import annotations
 
-import shutil
+import hashlib
 import tempfile
-import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from muscle_fmu import files as io
 from muscle_fmu.fmu.model_description import base_unit_attrs
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.system.closed_loop import MUSCLE_BINDINGS, STEP, STOP
@@ -29,13 +29,20 @@ NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
 
 
 def build_python_fmu(source: Path, out: Path) -> Path:
-    """pythonfmu builds an FMU from a script; written whole or not at all."""
+    """pythonfmu builds an FMU from a script; written whole or not at all, and not again
+    while the script and pythonfmu are the same (pythonfmu gives every build a new GUID and
+    date, so a rebuild would change the file for nothing)."""
+    import pythonfmu
     from pythonfmu.builder import FmuBuilder
+    key = hashlib.sha256(source.read_bytes() + pythonfmu.__version__.encode()).hexdigest()
+    stamp = out.parent / "gen" / f"{out.stem}.key"
+    if out.is_file() and stamp.is_file() and stamp.read_text() == key:
+        return out
     with tempfile.TemporaryDirectory() as tmp:
         built = FmuBuilder.build_FMU(source, dest=tmp)
-        tmp_out = out.with_suffix(".fmu.tmp")
-        shutil.copyfile(built, tmp_out)
-        tmp_out.replace(out)
+        io.write_bytes(out, io.normalised_zip(built))
+    stamp.parent.mkdir(parents=True, exist_ok=True)
+    io.write_text(stamp, key)
     return out
 
 
@@ -110,12 +117,9 @@ def write_ssp(out: Path, muscle: Path, controller: Path, muscle_params: dict | N
     for path in (muscle, controller):
         if not Path(path).is_file():
             raise ModelError(f"{path}: no such FMU for the system")
-    tmp = out.with_suffix(".ssp.tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd_text(bindings))
-        z.write(muscle, "resources/muscle.fmu")
-        z.write(controller, "resources/controller.fmu")
-    tmp.replace(out)
+    io.write_bytes(out, io.zip_bytes({"SystemStructure.ssd": ssd_text(bindings).encode(),
+                                      "resources/muscle.fmu": Path(muscle).read_bytes(),
+                                      "resources/controller.fmu": Path(controller).read_bytes()}))
     return out
 
 
@@ -123,11 +127,12 @@ def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
     """build/controller.fmu and build/closed_loop.ssp beside the muscle's FMU, and their
     native twins build/controller_native.fmu and build/closed_loop_native.ssp."""
     from muscle_fmu.system.native_controller import build_native_controller
-    build_python_fmu(MUSCLE_PY_SOURCE, build_dir / "muscle_py.fmu")
-    controller = build_controller(build_dir / "controller.fmu")
-    native = build_native_controller(build_dir / "controller_native.fmu", controller)
-    write_ssp(build_dir / "closed_loop_native.ssp", muscle, native)
-    return controller, write_ssp(build_dir / "closed_loop.ssp", muscle, controller)
+    with io.build_lock(build_dir):
+        build_python_fmu(MUSCLE_PY_SOURCE, build_dir / "muscle_py.fmu")
+        controller = build_controller(build_dir / "controller.fmu")
+        native = build_native_controller(build_dir / "controller_native.fmu", controller)
+        write_ssp(build_dir / "closed_loop_native.ssp", muscle, native)
+        return controller, write_ssp(build_dir / "closed_loop.ssp", muscle, controller)
 
 
 def bindings_of(ssp: Path) -> dict[str, float]:
