@@ -15,8 +15,12 @@ from dataclasses import dataclass
 
 import fmpy
 import numpy as np
+
 from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
+
+from muscle_fmu import files
 
 # the muscle's settings in the loop: pulses at 50 Hz for the whole run, amplitude from the controller
 MUSCLE_BINDINGS = {"frequency": 50.0, "train_duration": 1e3, "amplitude": 0.0}
@@ -32,6 +36,22 @@ class LoopTrace:
     target: np.ndarray
     calcium: np.ndarray
     seconds: float
+
+
+class LoopStopped(Exception):
+    """A master stopped before the stop time because a component refused a call (the muscle
+    refuses a non-finite or out-of-range amplitude with fmi2Error and logs why). `trace`
+    holds the steps completed until then, or None where the master keeps nothing
+    (fmpy.ssp returns no partial result)."""
+
+    def __init__(self, master: str, reason: str, trace: LoopTrace | None):
+        done = f"after {len(trace.time)} completed steps" if trace is not None else "with no partial result"
+        super().__init__(f"master {master} stopped {done}: {reason}")
+        self.trace = trace
+
+
+def _trace(rows: np.ndarray, t0: float) -> LoopTrace:
+    return LoopTrace(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4], time.perf_counter() - t0)
 
 
 class _Slave:
@@ -81,16 +101,21 @@ def run_plain(muscle, controller, stop=STOP, h=STEP, muscle_values=None, control
         f, u = 0.0, 0.0                      # connector values before the first step
         for k in range(n):
             t = k * h
-            m.set("amplitude", u)
-            c.set("f_measured", f)
-            m.fmu.doStep(t, h)
-            c.fmu.doStep(t, h)
+            try:
+                m.set("amplitude", u)
+                c.set("f_measured", f)
+                m.fmu.doStep(t, h)
+                c.fmu.doStep(t, h)
+            except FMICallException as e:    # after an error only freeing the instances is allowed
+                for s in (m, c):
+                    s.close(terminate=False)
+                raise LoopStopped("plain", f"at t = {t:g} s, amplitude {u!r} V: {e}", _trace(out[:k], t0)) from None
             f, ca = m.get("f", "Ca")
             u, r = c.get("amplitude", "target")
             out[k] = (t + h, f, u, r, ca)
         for s in (m, c):
             s.close()
-    return LoopTrace(out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], time.perf_counter() - t0)
+    return _trace(out, t0)
 
 
 def _parameter_set(values: dict):
@@ -107,7 +132,10 @@ def run_fmpy(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
     from muscle_fmu.system.ssp import bindings_of
     values = {**bindings_of(ssp), **{f"controller.{k}": v for k, v in (controller_values or {}).items()}}
     t0 = time.perf_counter()
-    r = simulate_ssp(str(ssp), stop_time=stop * (1 - 1e-12), step_size=h, parameter_set=_parameter_set(values))
+    try:
+        r = simulate_ssp(str(ssp), stop_time=stop * (1 - 1e-12), step_size=h, parameter_set=_parameter_set(values))
+    except FMICallException as e:
+        raise LoopStopped("fmpy", str(e), None) from None
     n = int(round(stop / h))
     return LoopTrace((np.arange(n) + 1) * h, r["muscle.f"][:n], r["controller.amplitude"][:n],
                      r["controller.target"][:n], r["muscle.Ca"][:n], time.perf_counter() - t0)
@@ -125,27 +153,34 @@ def run_libcosim(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
     t0 = time.perf_counter()
     ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
     with tempfile.TemporaryDirectory() as tmp:
-        vrs = {name: _Slave(_extracted(ssp, name, tmp), name, tmp).vr for name in ("muscle", "controller")}
+        slaves = {name: _Slave(_extracted(ssp, name, tmp), name, tmp) for name in ("muscle", "controller")}
+        vrs, types = {n: s.vr for n, s in slaves.items()}, slaves["controller"].types
+        for s in slaves.values():
+            s.close(terminate=False)
     idx = {name: ex.slave_index_from_instance_name(name) for name in vrs}
     for name, value in (controller_values or {}).items():
-        if name == "profile":
-            ex.integer_initial_value(idx["controller"], vrs["controller"][name], int(value))
-        elif name == "table":
-            ex.string_initial_value(idx["controller"], vrs["controller"][name], str(value))
+        vr = vrs["controller"][name]
+        if types[name] == "Integer":
+            ex.integer_initial_value(idx["controller"], vr, int(value))
+        elif types[name] == "String":
+            ex.string_initial_value(idx["controller"], vr, str(value))
         else:
-            ex.real_initial_value(idx["controller"], vrs["controller"][name], float(value))
+            ex.real_initial_value(idx["controller"], vr, float(value))
     obs = CosimObserver.create_time_series(buffer_size=n + 10)
     ex.add_observer(obs)
     watched = [("muscle", "f"), ("controller", "amplitude"), ("controller", "target"), ("muscle", "Ca")]
     for comp, var in watched:
         obs.start_time_series(idx[comp], vrs[comp][var], CosimVariableType.REAL)
-    if not ex.simulate_until(n * step_ns):
-        raise RuntimeError("libcosim: the simulation stopped early")
+    finished = ex.simulate_until(n * step_ns)
     cols = []
-    for comp, var in watched:
+    for comp, var in watched:         # the observer keeps every completed step, also after a failure
         times, _, values = obs.time_series_real_samples(idx[comp], vrs[comp][var], from_step=1, sample_count=n)
         cols.append(np.array(values))
-    return LoopTrace(np.array(times) * 1e-9, *cols, time.perf_counter() - t0)
+    k = min(len(times), *(len(c) for c in cols))
+    trace = LoopTrace(np.array(times[:k]) * 1e-9, *(c[:k] for c in cols), time.perf_counter() - t0)
+    if not finished:
+        raise LoopStopped("libcosim", "a component's step failed (libcosim's log says which call)", trace)
+    return trace
 
 
 def _extracted(ssp, component: str, tmp: str) -> str:
@@ -235,10 +270,9 @@ def report(trace: LoopTrace, target: dict, master: str) -> str:
 
 
 def write_csv(trace: LoopTrace, path) -> None:
-    from muscle_fmu.fit.param_files import write_atomic
     rows = ["time,f,target,amplitude,Ca"] + [f"{t:.6g},{f:.10g},{r:.10g},{u:.10g},{c:.10g}" for t, f, r, u, c in
                                             zip(trace.time, trace.force, trace.target, trace.amplitude, trace.calcium)]
-    write_atomic(path, "\n".join(rows) + "\n")
+    files.write_text(path, "\n".join(rows) + "\n")
 
 
 def plot(trace: LoopTrace, path, title: str) -> None:
@@ -257,5 +291,4 @@ def plot(trace: LoopTrace, path, title: str) -> None:
     axes[2].set_xlabel("time [s]")
     axes[0].set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    files.save_figure(fig, path)
