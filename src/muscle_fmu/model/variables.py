@@ -55,8 +55,8 @@ def _p(name, unit, start, description, provenance, low=-INF, high=INF,
                "tunable" if tunable else "fixed", low, high, low_open, high_open)
 
 
-def _in(name, unit, start, description):
-    return Var(name, "input", unit, start, description, PROJECT)
+def _in(name, unit, start, description, low, high):
+    return Var(name, "input", unit, start, description, PROJECT, low=low, high=high)
 
 
 def _out(name, unit, description, nominal=None):
@@ -104,11 +104,18 @@ PARAMETERS = [
        "paper, section III.A", tunable=True, **NONNEG),
 ]
 
+# The inputs' ranges: where the model is meant to be used, with a wide margin. Voltages: the
+# field stimulators of these preparations give at most about 100 V (the paper: 6.6 V), so
+# |v| <= 1 kV; pulse rates: FES and tetani use <= 300 Hz, the membrane (tau 85 us) still
+# follows 10 kHz; forces: measured muscles give 0.05-10 N, so |f_load| <= 10 kN. A value
+# outside is refused with the range in the message (the FMU and the Python model alike).
+INPUT_VOLTS = 1e3
 INPUTS = [
-    _in("amplitude", "V", 6.6, "pulse amplitude, read at each pulse onset"),
-    _in("frequency", "Hz", 35.0, "pulse frequency, read at each pulse onset (<= 0: no pulses)"),
-    _in("v_ext", "V", 0.0, "external voltage added to the generated pulses (delayed by t_0 like them)"),
-    _in("f_load", "N", 0.0, "external force on the free end of the muscle (positive stretches it)"),
+    _in("amplitude", "V", 6.6, "pulse amplitude, read at each pulse onset", -INPUT_VOLTS, INPUT_VOLTS),
+    _in("frequency", "Hz", 35.0, "pulse frequency, read at each pulse onset (<= 0: no pulses)", -INF, 1e4),
+    _in("v_ext", "V", 0.0, "external voltage added to the generated pulses (delayed by t_0 like them)",
+        -INPUT_VOLTS, INPUT_VOLTS),
+    _in("f_load", "N", 0.0, "external force on the free end of the muscle (positive stretches it)", -1e4, 1e4),
 ]
 
 OUTPUTS = [
