@@ -31,7 +31,9 @@ enum {
 /* Logging categories, as declared in modelDescription.xml. */
 static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
 #define N_CATEGORIES 4
-enum { LOG_EVENTS = 1, LOG_WARNING = 2, LOG_ERROR = 4, LOG_ALL = 8 };
+enum { LOG_EVENTS = 1, LOG_WARNING = 2, LOG_ERROR = 4, LOG_ALL = 8,
+       LOG_HOST = 16 /* a warning about the host's calls: logged as logStatusWarning, always */ };
+#define STALE_TIME_WARN 3     /* set-backs of an unused time before the host warning */
 
 typedef struct {
     Model m;
@@ -43,6 +45,11 @@ typedef struct {
     double reported_next;     /* ME: nextEventTime given at the last fmi2NewDiscreteStates */
     int rhs_changed;          /* ME: a value set in Event Mode changes der(x_ce) */
     int nominal_changed;      /* ME: k_l set in Event Mode changes the nominal of x_ce */
+    /* ME host check (docs/hosts.md): a time that is set and then set back before anything
+     * was evaluated at it means the host evaluates at a time other than its integrator's */
+    double time_set;          /* the last fmi2SetTime's time */
+    int time_unused;          /* 1: no evaluation since that fmi2SetTime */
+    int time_set_back;        /* how often the host did so; warned at STALE_TIME_WARN */
     char name[128];
 } Instance;
 
@@ -63,13 +70,13 @@ static void vlog(Instance *inst, fmi2Status status, unsigned category, const cha
 {
     if (!inst->cb.logger)
         return;
-    int always = status >= fmi2Discard;   /* discards and errors are always reported */
+    int always = status >= fmi2Discard || (category & LOG_HOST);   /* and discards and errors */
     if (!always && !(inst->log_mask & (category | LOG_ALL)))
         return;
     char msg[MODEL_MESSAGE_SIZE + 128];
     vsnprintf(msg, sizeof msg, fmt, ap);
     const char *cat = category == LOG_EVENTS ? "logEvents"
-                    : category == LOG_WARNING ? "logStatusWarning" : "logStatusError";
+                    : category & (LOG_WARNING | LOG_HOST) ? "logStatusWarning" : "logStatusError";
     inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, cat, "%s", msg);
 }
 
@@ -90,6 +97,14 @@ static fmi2Status error(Instance *inst, const char *fmt, ...)
     va_end(ap);
     inst->state = S_ERROR;
     return fmi2Error;
+}
+
+static void warn_host(Instance *inst, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(inst, fmi2Warning, LOG_HOST, fmt, ap);
+    va_end(ap);
 }
 
 static void vlog_discard(Instance *inst, const char *fmt, ...)
@@ -259,6 +274,7 @@ fmi2Status fmi2Reset(fmi2Component c)
     ENTER("fmi2Reset", S_ANY);
     model_defaults(&inst->m);
     inst->start_time = 0.0;
+    inst->time_unused = inst->time_set_back = 0;
     inst->state = S_INSTANTIATED;
     return fmi2OK;
 }
@@ -269,6 +285,7 @@ fmi2Status fmi2Reset(fmi2Component c)
 static int compute(Instance *inst)
 {
     Model *m = &inst->m;
+    inst->time_unused = 0;
     if (inst->state == S_INIT && (model_check(m) || model_start(m, inst->start_time)))
         return -1;    /* initialization mode: the rest state of the values set so far */
     if (model_evaluate(m))
@@ -598,6 +615,15 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
     ENTER("fmi2SetTime", S_EVENT | S_CONTINUOUS);
     if (!isfinite(time))
         return refuse(inst, "fmi2SetTime: time = %g; expected a finite time", time);
+    if (inst->state == S_CONTINUOUS && inst->time_unused && time < inst->time_set
+        && ++inst->time_set_back == STALE_TIME_WARN)
+        warn_host(inst, "fmi2SetTime: the host set t = %.17g s, then t = %.17g s before evaluating anything "
+                  "(%d times so far): the derivatives are evaluated at the time set last, not at its "
+                  "integrator's. OpenModelica's OMSimulator 2.1.3 does this in Model Exchange (a host defect, "
+                  "fixed after that release) and its results are then wrong: use Co-Simulation there "
+                  "(docs/hosts.md)", inst->time_set, time, STALE_TIME_WARN);
+    inst->time_set = time;
+    inst->time_unused = 1;
     inst->m.time = time;
     return fmi2OK;
 }

@@ -42,7 +42,7 @@ def _counter(solver, fn) -> int:
 
 def simulate_me(unzipped, settings: dict, t_stop: float, rtol: float, policy: str = "fmusim",
                 output_interval: float = 1e-4, v_ext_steps=()):
-    """Returns (Trace at the output points, {'steps', 'rhs', 'resets'})."""
+    """Returns (Trace at the output points, {'steps', 'rhs', 'resets', 'log'})."""
     if policy not in ("fmusim", "fmpy"):
         raise ValueError(f"policy '{policy}'; expected 'fmusim' or 'fmpy'")
     resolve(settings)
@@ -92,7 +92,7 @@ def simulate_me(unzipped, settings: dict, t_stop: float, rtol: float, policy: st
     fmu.freeInstance()
     table = np.array(rows)
     return Trace({c: table[:, k] for k, c in enumerate(COLUMNS)}), {"steps": steps, "rhs": rhs,
-                                                                    "resets": resets}
+                                                                    "resets": resets, "log": fmu.log.text()}
 
 
 def _event_iteration(fmu):

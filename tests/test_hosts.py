@@ -97,3 +97,63 @@ def test_derivative_past_unhandled_events_is_exact(unzipped):
     assert der[0][0] == pytest.approx(der[1][0], rel=1e-12)
     a, b = get(lazy, "Ca", "q_d"), get(careful, "Ca", "q_d")
     assert a[0] > 0.1 and a == pytest.approx(b, rel=1e-12)
+
+
+# ---- the host check: a time set and set back before anything was evaluated at it
+
+STALE = "OMSimulator 2.1.3 does this in Model Exchange"
+
+
+def _rhs_calls(fmu, n, stale: bool):
+    """n right-hand-side evaluations as a CVode host makes them; `stale`: as OMSimulator
+    2.1.3 does, setting the last communication point (0) again before asking."""
+    x, dx = (c_double * 1)(), (c_double * 1)()
+    fmu.getContinuousStates(x, 1)
+    for k in range(1, n + 1):
+        fmu.setTime(k * 1e-4)
+        fmu.setContinuousStates(x, 1)
+        if stale:
+            fmu.setTime(0.0)
+        fmu.getDerivatives(dx, 1)
+
+
+def test_a_host_that_sets_a_stale_time_is_warned_once(unzipped):
+    fmu = open_fmu(unzipped, "ME")
+    start(fmu)
+    fmu.enterContinuousTimeMode()
+    _rhs_calls(fmu, 2, stale=True)
+    assert STALE not in fmu.log.text()          # two set-backs: no verdict yet
+    _rhs_calls(fmu, 10, stale=True)
+    warnings = [r for r in fmu.log.records if STALE in r[2]]
+    assert len(warnings) == 1 and warnings[0][:2] == (1, "logStatusWarning")   # 1: fmi2Warning
+    assert "then t = 0 s" in warnings[0][2] and "use Co-Simulation" in warnings[0][2]
+
+
+def test_a_correct_host_is_not_warned(unzipped):
+    fmu = open_fmu(unzipped, "ME")
+    start(fmu)
+    fmu.enterContinuousTimeMode()
+    _rhs_calls(fmu, 50, stale=False)
+    fmu.setTime(2e-3)                           # set back once, then evaluated: a rejected step
+    fmu.getDerivatives((c_double * 1)(), 1)
+    assert STALE not in fmu.log.text()
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-3])
+@pytest.mark.parametrize("policy", ["fmusim", "fmpy"])
+def test_no_false_alarm_in_the_cvode_hosts(unzipped, rtol, policy):
+    """Every protocol, both event policies: CVode's own call sequences never trigger it."""
+    for p in PROTOCOLS.values():
+        _, counts = simulate_me(unzipped, p.settings, p.stop_time, rtol, policy, v_ext_steps=p.v_ext)
+        assert STALE not in counts["log"], p.name
+
+
+@pytest.mark.parametrize("name", ["tetanus", "twitch", "near_threshold"])
+def test_no_false_alarm_in_fmpy(unzipped, name):
+    import fmpy
+    from muscle_fmu.fmu.run import settings_for_fmu
+    p, messages = PROTOCOLS[name], []
+    fmpy.simulate_fmu(unzipped, fmi_type="ModelExchange", stop_time=p.stop_time, relative_tolerance=1e-4,
+                      start_values=settings_for_fmu(p.settings), debug_logging=True,
+                      logger=lambda c, n, status, cat, msg: messages.append((msg or b"").decode()))
+    assert messages and not any(STALE in m for m in messages)   # the log reached us: events are in it
