@@ -38,6 +38,43 @@ def test_one_hour_at_1ms_steps(unzipped):
     assert np.mean(seconds[-10:]) < 1.3 * np.mean(seconds[:10])   # linear in simulated time
 
 
+def _tetanus_plateau(fmu, t_start: float, h: float, steps: int) -> float:
+    """A 10 s tetanus from t_start (on the step grid) and the force at its end."""
+    fmu.setReal([VR["train_start"], VR["train_duration"]], [t_start, 10.0])
+    n0 = int(round(t_start / h))
+    for k in range(steps):
+        fmu.doStep((n0 + k) * h, h)
+    return get(fmu, "f")[0]
+
+
+def test_24_hours_at_1ms_steps(unzipped):
+    """The soak: 8.64e7 CS steps of a 0.3 s train every 2 s, then a 10 s tetanus. Memory is
+    flat and the final plateau equals a fresh instance's: a day of history leaves nothing."""
+    fmu = open_fmu(unzipped)
+    start(fmu)
+    h, minute, minutes = 1e-3, 60_000, 24 * 60
+    memory, t0 = [], time.perf_counter()
+    for m in range(minutes):
+        for k in range(minute):
+            n = m * minute + k
+            if n % 2000 == 1000:
+                fmu.setReal([VR["train_start"]], [(n + 1000) * h])
+            fmu.doStep(n * h, h)
+        if m in (0, minutes - 1):
+            memory.append(rss_kib())
+    seconds = time.perf_counter() - t0
+    end = _tetanus_plateau(fmu, minutes * minute * h + 1.0, h, 11_000)
+    fresh = open_fmu(unzipped, name="fresh")
+    start(fresh)
+    plateau = _tetanus_plateau(fresh, 1.0, h, 11_000)
+    print(f"24 h: {seconds:.0f} s wall, {seconds / minutes:.3f} s per simulated minute; RSS {memory[0]} -> "
+          f"{memory[-1]} KiB; plateau after the day {end!r} N, fresh {plateau!r} N")
+    assert memory[-1] - memory[0] < 1024
+    # the pulse onsets sit at ~8.6e4 s, where a double resolves 1.5e-11 s: 1e-8 N is the
+    # force's change over such a shift, with margin
+    assert end == pytest.approx(plateau, abs=1e-8)
+
+
 def test_unstimulated_muscle_stays_exactly_at_rest(unzipped):
     fmu = open_fmu(unzipped)
     start(fmu, {"amplitude": 0.0})
