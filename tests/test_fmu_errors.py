@@ -83,6 +83,38 @@ def test_bad_input_after_initialisation_is_refused_and_harmless(unzipped):
     assert peak == pytest.approx(0.703, abs=1e-3)
 
 
+# physically absurd but finite inputs: refused with the input's declared range in the message
+ABSURD = [("v_ext", 1e300, "v_ext = 1e+300 V is outside its range [-1000, 1000]"),
+          ("f_load", -1e30, "f_load = -1e+30 N is outside its range [-10000, 10000]"),
+          ("amplitude", -2e3, "amplitude = -2000 V is outside its range [-1000, 1000]"),
+          ("frequency", 2e4, "frequency = 20000 Hz is outside its range [-inf, 10000]")]
+
+
+@pytest.mark.parametrize("name,value,message", ABSURD)
+@pytest.mark.parametrize("when", ["initialization", "running"])
+def test_absurd_inputs_are_refused_with_their_range(unzipped, name, value, message, when):
+    fmu = open_fmu(unzipped)
+    if when == "running":
+        start(fmu)
+        with pytest.raises(FMICallException):
+            fmu.setReal([VR[name]], [value])
+    else:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([VR[name]], [value])
+        with pytest.raises(FMICallException):
+            fmu.exitInitializationMode()
+    assert message in fmu.log.text()
+    assert_reset_works(fmu)
+
+
+@pytest.mark.parametrize("name,value,message", ABSURD)
+def test_absurd_inputs_are_refused_by_the_python_model(name, value, message):
+    from muscle_fmu.model.params import ModelError, resolve
+    with pytest.raises(ModelError, match=message.replace("+", r"\+").replace("[", r"\[")):
+        resolve({name: value})
+
+
 def test_calls_out_of_sequence(unzipped):
     fmu = open_fmu(unzipped)
     with pytest.raises(FMICallException):
