@@ -146,7 +146,7 @@ def test_bad_trial_files(tmp_path, content, sidecar, message, capsys):
 
 @pytest.mark.parametrize("args,message", [
     (["--fit", "f_max,bogus"], "--fit: unknown parameter 'bogus'"),
-    (["--bounds", "f_max=1:2"], "bounds for f_max [1, 2] N exclude the start value 0.704"),
+    (["--bounds", "k_s0=1:2"], "bounds for k_s0 [1, 2] N/m exclude the start value 6.15e+06"),
     (["--bounds", "f_max=1"], "--bounds expects NAME=LOW:HIGH"),
     (["--out", "fit.txt"], "expected a .json or .ssv file name"),
 ])

@@ -38,11 +38,11 @@ def test_one_hour_at_1ms_steps(unzipped):
     assert np.mean(seconds[-10:]) < 1.3 * np.mean(seconds[:10])   # linear in simulated time
 
 
-def _tetanus_plateau(fmu, t_start: float, h: float, steps: int) -> float:
-    """A 10 s tetanus from t_start (on the step grid) and the force at its end."""
-    fmu.setReal([VR["train_start"], VR["train_duration"]], [t_start, 10.0])
-    n0 = int(round(t_start / h))
-    for k in range(steps):
+def _tetanus_plateau(fmu, t_now: float, h: float) -> float:
+    """From t_now (on the step grid): 1 s of rest, a 10 s tetanus, the force at its end."""
+    fmu.setReal([VR["train_start"], VR["train_duration"]], [t_now + 1.0, 10.0])
+    n0 = int(round(t_now / h))
+    for k in range(int(round(11.0 / h))):
         fmu.doStep((n0 + k) * h, h)
     return get(fmu, "f")[0]
 
@@ -63,10 +63,10 @@ def test_24_hours_at_1ms_steps(unzipped):
         if m in (0, minutes - 1):
             memory.append(rss_kib())
     seconds = time.perf_counter() - t0
-    end = _tetanus_plateau(fmu, minutes * minute * h + 1.0, h, 11_000)
+    end = _tetanus_plateau(fmu, minutes * minute * h, h)
     fresh = open_fmu(unzipped, name="fresh")
     start(fresh)
-    plateau = _tetanus_plateau(fresh, 1.0, h, 11_000)
+    plateau = _tetanus_plateau(fresh, 0.0, h)
     print(f"24 h: {seconds:.0f} s wall, {seconds / minutes:.3f} s per simulated minute; RSS {memory[0]} -> "
           f"{memory[-1]} KiB; plateau after the day {end!r} N, fresh {plateau!r} N")
     assert memory[-1] - memory[0] < 1024

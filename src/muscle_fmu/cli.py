@@ -125,7 +125,7 @@ def cmd_identify(args) -> int:
         fitted=_names(args.fit) or list(identify.DEFAULT_FITTED), per_trial=_names(args.per_trial),
         bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
-        fatigue=args.fatigue, progress=not args.quiet)
+        fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir))
     result = identify.identify(loaded, args.fmu or build(), config)
@@ -149,7 +149,8 @@ def cmd_predict(args) -> int:
         raise ModelError(f"--out {out}: expected a .json file name")
     parameters = param_files.read(args.fit)
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
-    preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt)
+    preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt,
+                            args.baseline, args.offset_margin)
     print(predict.table(preds))
     if out:
         files.write_text(out, json.dumps({"fit": str(args.fit), "trials": [p.as_json() for p in preds]},
@@ -261,6 +262,14 @@ def cmd_demo(args) -> int:
     return demo_main(args.out)
 
 
+def _baseline_options(p) -> None:
+    p.add_argument("--baseline", choices=["rest", "drift"], default="rest",
+                   help="each trial's baseline: its resting tension (the mean before the first stimulus; "
+                   "default), or that plus a linear drift over the recording")
+    p.add_argument("--offset-margin", type=float, metavar="NEWTONS",
+                   help="how far an offset may move from the resting tension (default: 3 noise levels)")
+
+
 def _parallel_options(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar (it is drawn only on a terminal anyway)")
     p.add_argument("--workers", type=_workers, help="worker processes (default: every core)")
@@ -329,6 +338,7 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--each", action="store_true", help="fit every recording on its own (in parallel): "
                    "one JSON per recording and summary.csv in --out-dir")
     i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")
+    _baseline_options(i)
     _parallel_options(i)
     i.set_defaults(func=cmd_identify)
 
@@ -357,6 +367,7 @@ def parser() -> argparse.ArgumentParser:
     pr.add_argument("--out", help="JSON with R2, RMSE and offset per trial")
     pr.add_argument("--plot", help="PNG of measured vs predicted force")
     pr.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
+    _baseline_options(pr)
     pr.set_defaults(func=cmd_predict)
 
     cl = sub.add_parser("closed-loop", help="the muscle under PI force control (build/closed_loop.ssp)")

@@ -27,6 +27,7 @@ from threadpoolctl import threadpool_limits
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, add_fatigue, dead_time_from_lag, fit_electrical
+from muscle_fmu.fit import scales
 from muscle_fmu.fit.problem import Problem, fit_tolerance, trial_weights
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model import equations as eq
@@ -52,6 +53,8 @@ class FitConfig:
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
     weights: str = "range"         # how trials count in a joint fit: range | noise | none
     fatigue: bool = False          # also fit the fatigue extension's k_sr and tau_sr
+    baseline: str = "rest"         # rest: the offset held to the resting tension; drift: + a linear drift
+    offset_margin: float | None = None   # N an offset may move from the resting tension (None: 3 noise levels)
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
 
@@ -99,6 +102,9 @@ class FitResult:
     fit_rtol: float = 0.0       # the integrator's tolerance during the fit
     weights: list[float] = field(default_factory=list)   # per trial, in the joint cost
     weighting: str = "none"
+    drifts: list[float] = field(default_factory=list)    # N/s per trial (baseline "drift")
+    baseline: str = "rest"
+    margins: list[float] = field(default_factory=list)   # N each offset could move
 
 
 def _sse_task(problem: Problem, z):
@@ -256,6 +262,10 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     gate_only = any("stim" in tr.data and not tr.amplitude_known for tr in trials)
     if gate_only and "amplitude" not in per_trial and "amplitude" not in config.base:
         per_trial.append("amplitude")          # a gate gives timing, not amplitude: fit it per trial
+    movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
+    for name, value in scales.from_data(trials, params, library, config.dt, movable).items():
+        lo, hi = config.bounds.get(name, (-math.inf, math.inf))
+        params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
     store = FATIGUE if config.fatigue else [n for n in FATIGUE if n in config.fitted]   # --fit k_sr too
     entries = [make_entry(n, None, params[n], config.bounds) for n in config.fitted
                if n not in per_trial and n not in store]
@@ -266,7 +276,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
                     if n == "amplitude" and tr.pulse_widths() else None
                 start = max(params[n], 1.5 * floor) if floor else params[n]   # short pulses need more
                 entries.append(make_entry(n, j, start, config.bounds, floor))
-    problem = Problem(trials, params, entries, library, config.dt)
+    problem = Problem(trials, params, entries, library, config.dt, config.baseline, config.offset_margin)
     if store:
         add_fatigue(problem, config.bounds, store)
     lag = None if "t_0" in config.base else dead_time_from_lag(problem)
@@ -285,13 +295,14 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
     result.t0_from_lag, result.fit_rtol = lag, fit_rtol
     result.weights, result.weighting = list(problem.weights), config.weights
+    result.baseline, result.margins = config.baseline, list(problem.margins)
     return result
 
 
 def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
-    res, offsets = problem.residuals(z)
+    res, baselines = problem.residuals(z)
     shared, per = problem.values(z)
-    predicted = [m + o for m, o in zip(problem.predict(z), offsets)]
+    predicted = [m + b.curve(t, s) for m, b, (t, _), s in zip(problem.predict(z), baselines, problem.data, problem.stims)]
     rmse, r2 = [], []
     for (t, f), m in zip(problem.data, predicted):
         sse = float(np.sum((f - m) ** 2))
@@ -306,5 +317,6 @@ def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
         if min(zi - e.to_z(e.lo), e.to_z(e.hi) - zi) < 1e-3 * span:
             at_bound.append(label)
     parameters = {n: float(shared[n]) for n in PARAMETER_NAMES}
-    return FitResult(parameters, labels, per, offsets, rmse, r2, stderr, at_bound, runs, seconds, cost,
-                     [t for t, _ in problem.data], [f for _, f in problem.data], predicted)
+    return FitResult(parameters, labels, per, [b.offset for b in baselines], rmse, r2, stderr, at_bound, runs,
+                     seconds, cost, [t for t, _ in problem.data], [f for _, f in problem.data], predicted,
+                     drifts=[b.drift for b in baselines])

@@ -11,7 +11,7 @@ from scipy.optimize import least_squares
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import make_entry
 from muscle_fmu.fit.problem import Problem
-from muscle_fmu.fit.trials import Trial, stimulation
+from muscle_fmu.fit.trials import Trial, first_stimulus, stimulation
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.stimulus import Charge
@@ -73,12 +73,6 @@ def onset(t: np.ndarray, f: np.ndarray, before: float, level: float) -> float | 
     if t1 is None or t2 is None:
         return None
     return max(before, 2.0 * t1 - t2)
-
-
-def first_stimulus(trial: Trial, settings: dict) -> float:
-    if trial.v_ext_steps:
-        return min(t for t, v in trial.v_ext_steps if v != 0.0)
-    return settings.get("train_start", 0.0)
 
 
 def dead_time_from_lag(problem: Problem) -> float | None:

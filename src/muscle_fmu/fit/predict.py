@@ -1,9 +1,10 @@
 """`muscle-fmu predict`: a fit run on recordings it was not fitted to (cross-validation).
 
 The parameters come from FIT.json (or .ssv); each trial brings its stimulation and
-settings exactly as for `identify` (columns, gate, sidecar). Per trial the force offset
-is solved in closed form, as `identify` does (the recorded baseline is not the model's
-rest); nothing else is fitted. Every run is at the integrator's default accuracy.
+settings exactly as for `identify` (columns, gate, sidecar). Per trial the baseline is
+solved as `identify` solves it (problem.py: the offset held to the resting tension, and
+with baseline "drift" a linear drift); nothing else is fitted. Every run is at the
+integrator's default accuracy.
 """
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from muscle_fmu import parallel
-from muscle_fmu.fit.trials import Trial, resample, stimulation
+from muscle_fmu.fit.problem import Problem, solve_baseline
+from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 
@@ -27,27 +29,30 @@ class Prediction:
     offset: float
     rmse: float
     r2: float
+    drift: float = 0.0
 
     def as_json(self) -> dict:
-        return {"file": self.trial.file, "rmse": self.rmse, "r2": self.r2, "offset": self.offset}
+        return {"file": self.trial.file, "rmse": self.rmse, "r2": self.r2, "offset": self.offset,
+                "drift": self.drift}
 
 
-def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None, dt: float = 5e-4) -> list[Prediction]:
-    native = parallel.native_for(parallel.library_bytes(fmu))
-    out = []
+def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None, dt: float = 5e-4,
+            baseline: str = "rest", offset_margin: float | None = None) -> list[Prediction]:
+    shared = {**parameters, **(base or {})}
     for tr in trials:
-        settings = {**parameters, **(base or {}), **tr.settings}
+        settings = {**shared, **tr.settings}
         if "stim" in tr.data and not tr.amplitude_known and "amplitude" not in settings:
             raise ModelError(f"{tr.file}: a stim gate gives the pulse times, not their amplitude: put "
                              "\"amplitude\" in its sidecar JSON or give --set amplitude=VOLTS")
         resolve(settings)
-        t, f = resample(tr, dt)
-        run_settings, steps = stimulation(tr, settings)
-        m = native.run(run_settings, t, steps)
-        offset = float(np.mean(f - m))
-        sse = float(np.sum((f - m - offset) ** 2))
-        out.append(Prediction(tr, t, f, m + offset, offset, math.sqrt(sse / len(f)),
-                              1.0 - sse / float(np.sum((f - f.mean()) ** 2))))
+    problem = Problem(trials, shared, [], parallel.library_bytes(fmu), dt, baseline, offset_margin)
+    out = []
+    for tr, (t, f), m, s, margin in zip(trials, problem.data, problem.predict([]), problem.stims, problem.margins):
+        b = solve_baseline(t, f - m, s, margin, problem.drift)
+        fit = m + b.curve(t, s)
+        sse = float(np.sum((f - fit) ** 2))
+        out.append(Prediction(tr, t, f, fit, b.offset, math.sqrt(sse / len(f)),
+                              1.0 - sse / float(np.sum((f - f.mean()) ** 2)), b.drift))
     return out
 
 

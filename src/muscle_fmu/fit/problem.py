@@ -1,17 +1,67 @@
 """The joint residuals of a fit: every trial resampled, run through the batch library and
-weighted so that each counts alike; the data's noise level and the tolerance it allows."""
+weighted so that each counts alike; the data's noise level and the tolerance it allows.
+
+Each trial's baseline (the force the model does not make) is solved in closed form: an
+offset that is the trial's resting tension (the mean before its first stimulus, less the
+model's own rest) and may move from it only by a margin (OFFSET_SIGMAS noise levels, or
+the user's), so that it can never absorb a contraction; with `baseline="drift"` also a
+linear drift of the resting tension over the recording.
+"""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import Entry
-from muscle_fmu.fit.trials import Trial, resample, stimulation
+from muscle_fmu.fit.trials import Trial, first_stimulus, resample, stimulation
 from muscle_fmu.model.equations import ModelError
 
 WEIGHTS = ("range", "noise", "none")
+BASELINES = ("rest", "drift")
+OFFSET_SIGMAS = 3.0      # noise levels an offset may move away from the resting tension
+MIN_REST_SAMPLES = 4     # fewer samples before the stimulus: no resting tension to hold to
+
+
+@dataclass
+class Baseline:
+    """f = model + offset + drift (t - t_stim): offset [N] at the first stimulus, drift [N/s]."""
+    offset: float
+    drift: float = 0.0
+    held: bool = True        # False: no samples before the stimulus, the offset was free
+
+    def curve(self, t: np.ndarray, t_stim: float) -> np.ndarray:
+        return self.offset + self.drift * (t - t_stim)
+
+
+def rest_level(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float]:
+    """The resting tension before the first stimulus and the noise of one sample."""
+    pre = f[t < t_stim]
+    if len(pre) < MIN_REST_SAMPLES:
+        return float(f[0]), trial_noise(f)
+    return float(pre.mean()), trial_noise(pre)
+
+
+def solve_baseline(t: np.ndarray, r: np.ndarray, t_stim: float, margin: float, drift: bool) -> Baseline:
+    """The baseline that best explains r = data - model, its offset held within `margin` of
+    the pre-stimulus mean of r (the least squares optimum of a convex quadratic on an
+    interval is the clipped free optimum)."""
+    pre = t < t_stim
+    held = int(pre.sum()) >= MIN_REST_SAMPLES
+    s = t - t_stim
+    if not drift:
+        o = float(r.mean())
+        return Baseline(float(np.clip(o, r[pre].mean() - margin, r[pre].mean() + margin)) if held else o,
+                        held=held)
+    (o, d), *_ = np.linalg.lstsq(np.column_stack([np.ones_like(s), s]), r, rcond=None)
+    if held:
+        c = float(np.mean(r[pre] - d * s[pre]))
+        if abs(o - c) > margin:
+            o = float(np.clip(o, c - margin, c + margin))
+            d = float(np.dot(s, r - o) / np.dot(s, s))
+    return Baseline(float(o), float(d), held)
 
 
 def trial_noise(f: np.ndarray) -> float:
@@ -25,12 +75,19 @@ class Problem:
     """Residuals of all trials as a function of the scaled vector z. Picklable: it carries the
     batch library's bytes, so a worker process (or a Dask worker elsewhere) can run it."""
 
-    def __init__(self, trials: list[Trial], params: dict, entries: list[Entry], library: bytes, dt: float):
+    def __init__(self, trials: list[Trial], params: dict, entries: list[Entry], library: bytes, dt: float,
+                 baseline: str = "rest", offset_margin: float | None = None):
+        if baseline not in BASELINES:
+            raise ModelError(f"--baseline {baseline}: expected one of {', '.join(BASELINES)}")
         self.trials, self.params, self.entries, self.library = trials, params, entries, library
         self.data = [resample(tr, dt) for tr in trials]
         self.rtol = 0.0          # 0: the integrator's default accuracy
         self.runs = 0
         self.weights = [1.0] * len(trials)   # each trial's residuals are multiplied by its weight
+        self.drift = baseline == "drift"
+        self.stims = [first_stimulus(tr, {**params, **tr.settings}) for tr in trials]
+        self.margins = [offset_margin if offset_margin is not None else OFFSET_SIGMAS * rest_level(t, f, s)[1]
+                        for (t, f), s in zip(self.data, self.stims)]
 
     def sse(self, z) -> float | None:
         """Summed squared residual, or None where the model refuses the parameters."""
@@ -54,15 +111,15 @@ class Problem:
             self.runs += 1
         return out
 
-    def residuals(self, z) -> tuple[np.ndarray, list[float]]:
-        """Weighted force residuals with each trial's offset (mean residual) removed, and the
-        offsets (the weight is constant per trial, so the offset is the plain mean)."""
-        res, offsets = [], []
-        for (t, f), model, w in zip(self.data, self.predict(z), self.weights):
+    def residuals(self, z) -> tuple[np.ndarray, list[Baseline]]:
+        """Weighted force residuals with each trial's baseline removed, and the baselines (the
+        weight is constant per trial, so it does not change the baseline)."""
+        res, baselines = [], []
+        for (t, f), model, w, s, margin in zip(self.data, self.predict(z), self.weights, self.stims, self.margins):
             r = f - model
-            offsets.append(float(r.mean()))
-            res.append(w * (r - offsets[-1]))
-        return np.concatenate(res), offsets
+            baselines.append(solve_baseline(t, r, s, margin, self.drift))
+            res.append(w * (r - baselines[-1].curve(t, s)))
+        return np.concatenate(res), baselines
 
 
 def noise_level(problem: Problem) -> float:

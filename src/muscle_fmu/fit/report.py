@@ -25,8 +25,11 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "standard_error": {k: (v if math.isfinite(v) else None) for k, v in res.stderr.items()},
         "at_bound": res.at_bound,
         "t_0_from_lag": res.t0_from_lag,
-        "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": off, "settings": {**tr.settings, **own}}
-                   for tr, rmse, r2, off, own in zip(trials, res.rmse, res.r2, res.offsets, res.per_trial)],
+        "baseline": res.baseline,
+        "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": off, "offset_margin": margin,
+                    **({"drift": drift} if res.baseline == "drift" else {}), "settings": {**tr.settings, **own}}
+                   for tr, rmse, r2, off, margin, drift, own in
+                   zip(trials, res.rmse, res.r2, res.offsets, res.margins, res.drifts, res.per_trial)],
         "model_runs": res.model_runs,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
@@ -49,8 +52,11 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         flag = "  (at bound)" if label in res.at_bound else ""
         lines.append(f"{label:24s} {value:13.6g} {res.stderr[label]:11.3g}  {BY_NAME[name].unit}{flag}")
     lines.append("")
-    lines += [f"{tr.name:24s} RMSE {rmse:.4g} N  R2 {r2:.4f}  offset {off:.4g} N"
-              for tr, rmse, r2, off in zip(trials, res.rmse, res.r2, res.offsets)]
+    drift = res.baseline == "drift"
+    lines += [f"{tr.name:24s} RMSE {rmse:.4g} N  R2 {r2:.4f}  offset {off:.4g} N" + (f"  drift {d:.3g} N/s" if drift else "")
+              for tr, rmse, r2, off, d in zip(trials, res.rmse, res.r2, res.offsets, res.drifts)]
+    lines.append("offsets held within " + ", ".join(f"{m:.2g}" for m in res.margins) + " N of each trial's resting "
+                 "tension" + ("; a linear drift of the baseline fitted per trial (--baseline drift)" if drift else ""))
     lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s (integrator rtol {res.fit_rtol:.2g} "
                  "during the fit; RMSE and R2 at the default 1e-9)")
     return "\n".join(lines)

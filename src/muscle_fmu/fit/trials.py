@@ -168,6 +168,13 @@ def stimulation(trial: Trial, settings: dict) -> tuple[dict[str, float], list[tu
     return dict(settings), []
 
 
+def first_stimulus(trial: Trial, settings: dict) -> float:
+    """The time of the trial's first stimulus (its gate, recorded voltage or protocol)."""
+    if trial.v_ext_steps:
+        return min(t for t, v in trial.v_ext_steps if v != 0.0)
+    return settings.get("train_start", 0.0)
+
+
 def resample(trial: Trial, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Block means of the force over blocks of about `dt` (never finer than the data),
     at the blocks' mean times (> 0): fine sampling costs nothing and averages noise."""

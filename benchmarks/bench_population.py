@@ -1,0 +1,63 @@
+"""The fit on a synthetic population (tests/population.py): for each muscle, fit the twitch
+and the first tetanus, predict the second tetanus (another frequency), beside the Ding
+2003 baseline. Prints one row per muscle and the summary.
+
+    .venv/bin/python benchmarks/bench_population.py [--muscles 20] [--workers 2] [--no-drift]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import population  # noqa: E402
+
+from muscle_fmu.fit import identify, predict, trials  # noqa: E402
+from muscle_fmu.fmu.build import build  # noqa: E402
+from muscle_fmu.fmu.native import NativeModel  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--muscles", type=int, default=20)
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--no-drift", action="store_true")
+    ap.add_argument("--only", help="comma-separated muscle names")
+    ap.add_argument("--baseline", default="drift", choices=["rest", "drift"])
+    args = ap.parse_args()
+    fmu = build()
+    native = NativeModel(fmu)
+    muscles = population.make(native, args.muscles)
+    rows = []
+    print(f"{'muscle':6s} {'f_max':>7s} {'ratio':>6s} {'fit s':>6s} {'R2 tw':>7s} {'R2 tet':>7s} {'pred':>7s} "
+          f"{'f_max fit/true':>14s} {'status':>7s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for m in muscles:
+            if args.only and m.name not in args.only.split(","):
+                continue
+            paths = population.write(native, m, Path(tmp), drift=not args.no_drift)
+            fit_trials = [trials.load(paths["twitch"]), trials.load(paths["tetanus_a"])]
+            config = identify.FitConfig(progress=False, workers=args.workers, baseline=args.baseline)
+            t0 = time.perf_counter()
+            res = identify.identify(fit_trials, fmu, config)
+            seconds = time.perf_counter() - t0
+            pred = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu, baseline=args.baseline)[0]
+            status = getattr(res, "status", "ok")
+            rows.append((m, res, pred, seconds))
+            print(f"{m.name:6s} {m.truth['f_max']:7.3f} {m.ratio:6.3f} {seconds:6.1f} {res.r2[0]:7.4f} "
+                  f"{res.r2[1]:7.4f} {pred.r2:7.4f} {res.parameters['f_max'] / m.truth['f_max']:14.4f} "
+                  f"{status:>7s}", flush=True)
+    r2 = np.array([p.r2 for _, _, p, _ in rows])
+    tw = np.array([r.r2[0] for _, r, _, _ in rows])
+    secs = np.array([s for *_, s in rows])
+    print(f"prediction R2: median {np.median(r2):.4f}, worst {r2.min():.4f}; twitch in the fit: median "
+          f"{np.median(tw):.4f}, worst {tw.min():.4f}; fit time median {np.median(secs):.1f} s, max {secs.max():.1f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,140 @@
+"""Start values from the scales the recordings reveal, so that a fit starts near the muscle
+it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
+
+- The twitch (a trial with one pulse) is fitted with the shape of the model's linear
+  regime on a stiff load: calcium released at once and recovered at rate k_rec, the
+  force following through the mechanics' time constant tau = c / k_eff, so
+  f = b + A (exp(-k_rec s) - exp(-s / tau)), s = t - onset. That gives the viscosity
+  c_0 = tau k_eff and the recovery alpha = exp(-k_rec).
+- a_mc1 keeps the paper's proportion: the viscosity doubles at f_max (a_mc1 f_max = c_0).
+- a_c2 and f_max: the model is run on a grid of a_c2 and the one whose twitch/tetanus
+  ratio is the data's is kept; f_max then scales the tetanus to the recorded rise. Without
+  both kinds of trial, f_max is 1.1 x the largest rise and a_c2 stays.
+Only names that are fitted and not fixed by --set are moved. Every estimate is checked
+against the table's range and dropped (the table's value kept) where it falls outside.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from muscle_fmu.fit.problem import Problem, rest_level
+from muscle_fmu.fit.trials import Trial, first_stimulus
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.variables import BY_NAME
+
+A_C2_GRID = np.geomspace(1e-3, 1e2, 26)    # L/mol: the ratio's scan
+TWITCH_WINDOW = 0.6                        # s after the stimulus that the twitch shape is fitted over
+
+
+def pulse_count(trial: Trial, settings: dict) -> int:
+    """How many pulses stimulate the trial (gate or recorded voltage: its rising edges)."""
+    if trial.v_ext_steps:
+        return sum(1 for (_, a), (_, b) in zip([(0.0, 0.0)] + trial.v_ext_steps, trial.v_ext_steps)
+                   if a == 0.0 and b != 0.0)
+    f, d = settings.get("frequency", 0.0), settings.get("train_duration", 0.0)
+    return 0 if f <= 0.0 or d <= 0.0 else int(math.ceil(d * f - 1e-9))
+
+
+def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float, float] | None:
+    """(k_rec, tau, onset) of f = b + A (exp(-k_rec s) - exp(-s/tau)) fitted to a twitch, or None
+    where it does not fit (no rise above the noise, or a shape that is not a twitch)."""
+    b, noise = rest_level(t, f, t_stim)
+    w = (t >= t_stim - 0.02) & (t <= t_stim + TWITCH_WINDOW)
+    tw, fw = t[w], f[w] - b
+    k = int(np.argmax(fw))
+    rise = fw[k]
+    if not rise > 5.0 * noise or k < 2:
+        return None
+    t_peak = tw[k] - t_stim
+    after = np.nonzero((tw > tw[k]) & (fw < rise / math.e))[0]
+    decay = (tw[after[0]] - tw[k]) if len(after) else TWITCH_WINDOW / 2
+
+    def shape(x):
+        k_rec, tau, onset, amp = math.exp(x[0]), math.exp(x[1]), x[2], x[3]
+        s = np.clip(tw - onset, 0.0, None)
+        return amp * (np.exp(-k_rec * s) - np.exp(-s / tau))
+
+    x0 = [math.log(1.0 / max(decay, 1e-3)), math.log(max(t_peak, 1e-3) / 3.0), t_stim, 2.0 * rise]
+    lo, hi = [math.log(0.1), math.log(1e-5), t_stim - 0.01, 0.0], [math.log(1e4), math.log(1.0), tw[k], 1e3 * rise]
+    x0 = np.clip(x0, lo, hi)
+    try:
+        sol = least_squares(lambda x: shape(x) - fw, x0, bounds=(lo, hi), x_scale="jac")
+    except ValueError:
+        return None
+    k_rec, tau = math.exp(sol.x[0]), math.exp(sol.x[1])
+    if k_rec * tau > 1.0:             # the two rates are interchangeable in the shape: the slower decays
+        k_rec, tau = 1.0 / tau, 1.0 / k_rec
+    unexplained = float(np.sum(sol.fun ** 2)) / float(np.sum((fw - fw.mean()) ** 2))
+    within_noise = math.sqrt(float(np.mean(sol.fun ** 2))) < 2.0 * noise
+    return (k_rec, tau, float(sol.x[2])) if unexplained < 0.2 or within_noise else None
+
+
+def k_eff(p: dict) -> float:
+    """The stiffness the contractile element works against at rest: series and load springs."""
+    return p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"]) + p["k_p0"]
+
+
+def _in_range(name: str, value: float) -> bool:
+    return math.isfinite(value) and BY_NAME[name].in_range(value)
+
+
+def _rises(problem: Problem, params: dict) -> list[float]:
+    problem.params = params
+    return [float(m.max() - m[0]) for m in problem.predict([])]
+
+
+def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, names: set[str]) -> dict[str, float]:
+    """Start values for `names` (fitted, not --set) from the trials; the others are left out."""
+    out: dict[str, float] = {}
+    probe = Problem(trials, dict(params), [], library, dt)
+    stims = [first_stimulus(tr, {**params, **tr.settings}) for tr in trials]
+    counts = [pulse_count(tr, {**params, **tr.settings}) for tr in trials]
+    rises = []
+    for (t, f), s in zip(probe.data, stims):
+        b, _ = rest_level(t, f, s)
+        rises.append(float(f.max() - b))
+    twitches = [k for k, n in enumerate(counts) if n == 1]
+    tetani = [k for k, n in enumerate(counts) if n > 1]
+    shape = None
+    if twitches:
+        k = twitches[0]
+        shape = twitch_shape(*probe.data[k], stims[k])
+    if shape is not None:
+        k_rec, tau, _ = shape
+        guesses = {"c_0": tau * k_eff({**params, **trials[twitches[0]].settings}), "alpha": math.exp(-k_rec)}
+        out.update({n: v for n, v in guesses.items() if n in names and _in_range(n, v)})
+    f_max_guess = 1.1 * max(rises)
+    if "f_max" in names and _in_range("f_max", f_max_guess):
+        out["f_max"] = f_max_guess
+    if twitches and tetani and {"a_c2", "f_max"} <= names:
+        out.update(_ratio_scan(probe, {**params, **out}, twitches[0], tetani[0], rises))
+    if "a_mc1" in names:
+        out["a_mc1"] = out.get("c_0", params["c_0"]) / out.get("f_max", params["f_max"])
+    return out
+
+
+def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: list[float]) -> dict:
+    """a_c2 (the grid point) whose twitch/tetanus ratio is nearest the data's, and f_max that
+    scales the model's tetanus to its recorded rise."""
+    want = rises[twitch] / rises[tetanus]
+    ratios = []
+    for a in A_C2_GRID:
+        try:
+            r = _rises(probe, {**params, "a_c2": float(a)})
+        except ModelError:
+            ratios.append(math.nan)
+            continue
+        ratios.append(r[twitch] / r[tetanus] if r[tetanus] > 0.0 else math.nan)
+    ratios = np.array(ratios)
+    ok = np.isfinite(ratios)
+    if ok.sum() < 2:
+        return {}
+    k = int(np.nanargmin(np.abs(np.log(np.where(ok, ratios, np.nan) / want))))
+    a_c2 = float(A_C2_GRID[k])
+    model = _rises(probe, {**params, "a_c2": a_c2})[tetanus]
+    if not model > 0.0:
+        return {"a_c2": a_c2}
+    return {"a_c2": a_c2, "f_max": params["f_max"] * rises[tetanus] / model}

@@ -1,0 +1,106 @@
+"""A synthetic population of isometric muscles, as a user's recordings would come: for each
+muscle a twitch and two tetani at different frequencies, 3 s at 1 kHz on a stiff
+transducer (k_l 1e5 N/m), with resting tension, baseline drift and 1-3 % noise, as CSV
+files with a sidecar JSON each.
+
+The muscles are drawn over the ranges real recordings span (issue 17): f_max 0.05-10 N,
+twitch/tetanus 0.01-0.3 (draws outside are redrawn), resting tension 0.03-1.7 N scaled
+with the muscle, drift -0.37..+0.01 N over 3 s scaled likewise, trains of 50-100 pulses
+at 53-100 Hz, white noise of 1-3 % of the twitch's rise (one transducer for all three
+trials, chosen to resolve the twitch). What varies is what the default fit can express (f_max, a_c2, the calcium
+recovery alpha, the viscosity c_0, the dead time t_0); the rest stays at the table's
+defaults. The traces come from the batch library at rtol 1e-10 (within 1e-8 N of the
+reference solver: test_batch.py), which makes 60 three-second traces in about 2 s.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+RATE = 1e3            # Hz, sampling
+DURATION = 3.0        # s, every trial
+K_L = 1e5             # N/m, the force transducer
+K_EFF = K_L * 6.15e6 / (K_L + 6.15e6)
+
+
+@dataclass
+class Muscle:
+    name: str
+    truth: dict          # the generating parameters
+    trials: dict         # kind -> (settings for the sidecar, rest, drift, noise)
+    ratio: float         # twitch / tetanus peak rise
+
+
+def _draw(rng) -> dict:
+    k_rec = math.exp(rng.uniform(math.log(5.0), math.log(40.0)))
+    tau_mech = rng.uniform(5e-3, 25e-3)
+    return {"f_max": math.exp(rng.uniform(math.log(0.05), math.log(10.0))),
+            "a_c2": math.exp(rng.uniform(math.log(0.005), math.log(0.5))),
+            "alpha": math.exp(-k_rec), "c_0": tau_mech * K_EFF, "t_0": rng.uniform(5e-3, 25e-3)}
+
+
+def _protocols(rng) -> dict:
+    out = {}
+    for kind in ("twitch", "tetanus_a", "tetanus_b"):
+        start = float(rng.uniform(0.3, 0.6))
+        if kind == "twitch":
+            out[kind] = {"amplitude": 6.6, "frequency": 1.0, "train_start": start, "train_duration": 1e-3}
+            continue
+        freq = float(rng.uniform(53.0, 100.0)) if kind == "tetanus_a" else None
+        out[kind] = {"amplitude": 6.6, "frequency": freq, "train_start": start, "pulses": int(rng.integers(50, 101))}
+    a = out["tetanus_a"]["frequency"]          # the second tetanus: another frequency, >= 15 Hz away
+    b = a + 25.0 if a < 76.5 else a - 25.0
+    out["tetanus_b"]["frequency"] = float(b)
+    for kind in ("tetanus_a", "tetanus_b"):
+        p = out[kind]
+        p["train_duration"] = (p.pop("pulses") - 0.5) / p["frequency"]
+    return out
+
+
+def _times() -> np.ndarray:
+    return np.arange(int(DURATION * RATE)) / RATE
+
+
+def make(native, n: int = 20, seed: int = 17) -> list[Muscle]:
+    """n muscles; `native` is a NativeModel (the batch library)."""
+    rng = np.random.default_rng(seed)
+    muscles, t = [], _times()
+    while len(muscles) < n:
+        truth, protocols = _draw(rng), _protocols(rng)
+        peaks = {}
+        for kind in ("twitch", "tetanus_a"):
+            f = native.run({**truth, "k_l": K_L, **protocols[kind]}, t, rtol=1e-10)
+            peaks[kind] = float(f.max() - f[0])
+        ratio = peaks["twitch"] / peaks["tetanus_a"]
+        if not 0.01 <= ratio <= 0.3 or peaks["tetanus_a"] < 0.3 * truth["f_max"]:
+            continue                      # outside what real muscles show: draw again
+        scale, noise = peaks["tetanus_a"], float(rng.uniform(0.01, 0.03)) * peaks["twitch"]
+        trials = {}
+        for kind, settings in protocols.items():
+            trials[kind] = (settings, float(rng.uniform(0.03, 1.7)) * scale / 2.6,
+                            float(rng.uniform(-0.37, 0.01)) * scale / 2.6 / DURATION, noise)
+        muscles.append(Muscle(f"m{len(muscles):02d}", truth, trials, ratio))
+    return muscles
+
+
+def write(native, muscle: Muscle, folder: Path, seed: int = 0, drift: bool = True) -> dict[str, Path]:
+    """The muscle's three trials as CSV + sidecar JSON in `folder`: kind -> CSV path. The
+    force is the model's plus the resting tension (minus the model's own rest), a linear
+    drift over the whole recording (zero at the first stimulus), and white noise."""
+    rng = np.random.default_rng(seed)
+    t, out = _times(), {}
+    folder.mkdir(parents=True, exist_ok=True)
+    for kind, (settings, rest, slope, noise) in muscle.trials.items():
+        f = native.run({**muscle.truth, "k_l": K_L, **settings}, t, rtol=1e-10)
+        f = f - f[0] + rest + noise * rng.standard_normal(len(t))
+        if drift:
+            f += slope * (t - settings["train_start"])
+        path = folder / f"{muscle.name}_{kind}.csv"
+        path.write_text("time,f\n" + "\n".join(f"{a:.4f},{b:.7g}" for a, b in zip(t, f)) + "\n")
+        path.with_suffix(".json").write_text(json.dumps({**settings, "k_l": K_L, "pulse_width": 4e-4}))
+        out[kind] = path
+    return out
