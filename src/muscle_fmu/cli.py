@@ -121,8 +121,13 @@ def cmd_identify(args) -> int:
         raise ModelError("--each writes one FIT.json per recording into --out-dir; --out and --plot "
                          "are for a joint fit")
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
+    fitted = _names(args.fit)
+    auto = "auto" in fitted
+    fitted = [n for n in fitted if n != "auto"]
+    if auto or not fitted:
+        fitted = list(dict.fromkeys(identify.DEFAULT_FITTED + fitted))
     config = identify.FitConfig(
-        fitted=_names(args.fit) or list(identify.DEFAULT_FITTED), per_trial=_names(args.per_trial),
+        fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
         fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
@@ -130,11 +135,16 @@ def cmd_identify(args) -> int:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir))
     result = identify.identify(loaded, args.fmu or build(), config)
     print(fit_report.table(result, loaded))
-    fit_report.write(result, loaded, outs)
+    written = fit_report.write(result, loaded, outs)
     if args.plot:
         fit_report.plot(result, loaded, Path(args.plot))
-    for p in outs + ([Path(args.plot)] if args.plot else []):
+        written.append(Path(args.plot))
+    for p in written:
         print(f"wrote {p}")
+    if result.verdict.status == "failed":
+        print(f"muscle-fmu identify: fit failed: {result.verdict.reason}"
+              + ("; no SSV written" if any(p.suffix == ".ssv" for p in outs) else ""), file=sys.stderr)
+        return 3
     return 0
 
 
@@ -173,11 +183,13 @@ def _identify_each(loaded, fmu, config, out_dir: Path) -> int:
             continue
         path = out_dir / f"{tr.name}.json"
         fit_report.write(res, [tr], [path])
-        print(f"{tr.name}: R2 {res.r2[0]:.4f}, RMSE {res.rmse[0]:.4g} N -> {path}")
+        failed = f" FIT FAILED: {res.verdict.reason}" if res.verdict.status == "failed" else ""
+        print(f"{tr.name}: R2 {res.r2[0]:.4f}, RMSE {res.rmse[0]:.4g} N -> {path}{failed}")
     summary = out_dir / "summary.csv"
     files.write_text(summary, fit_report.summary_csv(loaded, results))
     print(f"wrote {summary}")
-    return 0 if not any(isinstance(r, str) for r in results) else 1
+    bad = [r for r in results if isinstance(r, str) or r.verdict.status == "failed"]
+    return 0 if not bad else 1
 
 
 def _workers(text: str) -> int:
@@ -317,7 +329,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--out", action="append", help="FIT.json and/or FIT.ssv (repeatable)")
     i.add_argument("--columns", help="column names, e.g. time=time_s,f=force_N,stim=stim")
     i.add_argument("--fit", help="comma-separated parameters to fit (default f_max,c_0,k_s0,alpha,a_c2,a_mc1; "
-                   "t_0 comes from the onset lag unless listed here or set with --set)")
+                   "t_0 comes from the onset lag unless listed here or set with --set); 'auto' (alone or "
+                   "with names added to the default): fit, hold what the data do not determine, fit again")
     i.add_argument("--per-trial", help="parameters fitted separately for each trial, e.g. amplitude")
     i.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH")
     i.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",

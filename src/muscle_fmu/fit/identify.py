@@ -27,12 +27,13 @@ from threadpoolctl import threadpool_limits
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import scales
+from muscle_fmu.fit import scales, trust
 from muscle_fmu.fit.problem import Problem, fit_tolerance, trial_weights
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.model.params import resolve
+from muscle_fmu.model.params import check_values, resolve
+from muscle_fmu.model.variables import defaults
 
 # t_0 is not fitted by default: it comes from the measured onset lag, as in the paper
 DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1"]
@@ -55,6 +56,7 @@ class FitConfig:
     fatigue: bool = False          # also fit the fatigue extension's k_sr and tau_sr
     baseline: str = "rest"         # rest: the offset held to the resting tension; drift: + a linear drift
     offset_margin: float | None = None   # N an offset may move from the resting tension (None: 3 noise levels)
+    auto: bool = False             # --fit auto: hold what the data do not determine, and fit again
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
 
@@ -105,6 +107,9 @@ class FitResult:
     drifts: list[float] = field(default_factory=list)    # N/s per trial (baseline "drift")
     baseline: str = "rest"
     margins: list[float] = field(default_factory=list)   # N each offset could move
+    verdict: trust.Verdict = field(default_factory=trust.Verdict)
+    correlation: list[list[float]] = field(default_factory=list)   # of the fitted numbers, in `fitted` order
+    held: dict[str, float] = field(default_factory=dict)  # --fit auto: what it held, at what value
 
 
 def _sse_task(problem: Problem, z):
@@ -175,30 +180,6 @@ def _starts(entries, n, seed):
     return out
 
 
-def _stderr(problem: Problem, z, n_res) -> np.ndarray:
-    """Approximate standard errors of z from the residual Jacobian at the optimum."""
-    h = 1e-4
-    r0 = problem.residuals(z)[0]
-    J = np.empty((len(r0), len(z)))
-    for k in range(len(z)):
-        for step in (h, -h):          # backwards where a forward step leaves the allowed set
-            dz = np.array(z, dtype=float)
-            dz[k] += step
-            try:
-                J[:, k] = (problem.residuals(dz)[0] - r0) / step
-                break
-            except ModelError:
-                continue
-    dof = max(n_res - len(z), 1)
-    s2 = float(r0 @ r0) / dof
-    _, sv, vt = np.linalg.svd(J, full_matrices=False)
-    null = sv <= 1e-8 * sv.max() if sv.size and sv.max() > 0 else np.ones(len(z), bool)
-    var = (vt[~null].T ** 2) @ (s2 / sv[~null] ** 2)
-    # a direction the data do not constrain at all: infinite error for every parameter in it
-    unconstrained = (np.abs(vt[null]) > 0.1).any(axis=0) if null.any() else np.zeros(len(z), bool)
-    return np.where(unconstrained, np.inf, np.sqrt(var))
-
-
 def _start_task(problem: Problem, item):
     """One whole start, in a worker: (z, cost, model runs)."""
     k, z0, starts = item
@@ -227,13 +208,40 @@ def _run_starts(problem: Problem, config: FitConfig, starts: list, pool: paralle
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
     """Fit the trials together through the FMU's batch library."""
-    return fit(trials, parallel.library_bytes(fmu), config or FitConfig())
+    config = config or FitConfig()
+    library = parallel.library_bytes(fmu)
+    return fit_auto(trials, library, config) if config.auto else fit(trials, library, config)
+
+
+AUTO_ROUNDS = 4
+
+
+def fit_auto(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
+    """Fit; hold the shared parameter the data determine least (largest relative standard
+    error among those trust.judge calls undetermined) at its fitted value and fit the rest
+    again, one at a time, until all are determined (at most AUTO_ROUNDS): the others of a
+    correlated group often become determined once one is held."""
+    result, held, seconds, runs = fit(trials, library, config), {}, 0.0, 0
+    for _ in range(AUTO_ROUNDS):
+        seconds, runs = seconds + result.seconds, runs + result.model_runs
+        drop = [label for label in result.verdict.undetermined if "[" not in label]
+        if not drop or len(config.fitted) <= 1:
+            break
+        worst = max(drop, key=lambda n: result.stderr[n] / max(abs(result.parameters[n]), 1e-300))
+        held[worst] = result.parameters[worst]
+        config = dataclasses.replace(config, fitted=[n for n in config.fitted if n not in held],
+                                     base={**config.base, **held})
+        result = fit(trials, library, config)
+    else:
+        seconds, runs = seconds + result.seconds, runs + result.model_runs
+    result.held, result.seconds, result.model_runs = held, seconds, runs
+    return result
 
 
 def _each_task(shared, trial: Trial) -> FitResult | str:
     library, config = shared
     try:
-        return fit([trial], library, config)
+        return fit_auto([trial], library, config) if config.auto else fit([trial], library, config)
     except ModelError as e:          # one bad recording does not stop the study
         return f"{trial.file}: {e}"
 
@@ -256,7 +264,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     check_names(config.base, "--set")
     check_names(config.bounds, "--bounds")
     t_start = time.perf_counter()
-    params = resolve(config.base)
+    check_values(config.base)   # the combination is checked once the data's scales are in
+    params = {**defaults(), **config.base}
     params.update(fit_electrical(trials, params))
     per_trial = list(config.per_trial)
     gate_only = any("stim" in tr.data and not tr.amplitude_known for tr in trials)
@@ -266,6 +275,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     for name, value in scales.from_data(trials, params, library, config.dt, movable).items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
+    params = resolve(params)
     store = FATIGUE if config.fatigue else [n for n in FATIGUE if n in config.fitted]   # --fit k_sr too
     entries = [make_entry(n, None, params[n], config.bounds) for n in config.fitted
                if n not in per_trial and n not in store]
@@ -308,15 +318,18 @@ def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
         sse = float(np.sum((f - m) ** 2))
         rmse.append(math.sqrt(sse / len(f)))
         r2.append(1.0 - sse / float(np.sum((f - f.mean()) ** 2)))
-    se_z = _stderr(problem, z, len(res))
+    se_z, corr = trust.covariance(problem, z)
     labels = [e.label(problem.trials) for e in problem.entries]
-    stderr, at_bound = {}, []
+    stderr, at_bound, values = {}, [], {}
     for e, zi, s, label in zip(problem.entries, z, se_z, labels):
         stderr[label] = float(e.stderr(float(zi), s))
+        values[label] = float(e.to_p(float(zi)))
         span = e.to_z(e.hi) - e.to_z(e.lo)
         if min(zi - e.to_z(e.lo), e.to_z(e.hi) - zi) < 1e-3 * span:
             at_bound.append(label)
     parameters = {n: float(shared[n]) for n in PARAMETER_NAMES}
+    verdict = trust.judge(labels, values, stderr, corr, at_bound, [tr.name for tr in problem.trials], r2)
     return FitResult(parameters, labels, per, [b.offset for b in baselines], rmse, r2, stderr, at_bound, runs,
                      seconds, cost, [t for t, _ in problem.data], [f for _, f in problem.data], predicted,
-                     drifts=[b.drift for b in baselines])
+                     drifts=[b.drift for b in baselines], verdict=verdict,
+                     correlation=[[float(c) for c in row] for row in corr])

@@ -19,11 +19,19 @@ from muscle_fmu.model.variables import BY_NAME  # noqa: E402
 
 
 def as_json(res: FitResult, trials: list[Trial]) -> dict:
+    v = res.verdict
     return {
+        "status": v.status,
+        "reason": v.reason,
+        "warnings": v.warnings,
+        "undetermined": v.undetermined,
+        "held": res.held,
         "parameters": res.parameters,
         "fitted": res.fitted,
         "standard_error": {k: (v if math.isfinite(v) else None) for k, v in res.stderr.items()},
         "at_bound": res.at_bound,
+        "correlation": {"of": res.fitted,
+                        "matrix": [[c if math.isfinite(c) else None for c in row] for row in res.correlation]},
         "t_0_from_lag": res.t0_from_lag,
         "baseline": res.baseline,
         "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": off, "offset_margin": margin,
@@ -40,7 +48,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
 
 
 def table(res: FitResult, trials: list[Trial]) -> str:
-    lines = []
+    lines = [f"FIT FAILED: {res.verdict.reason}"] if res.verdict.status == "failed" else []
     if res.t0_from_lag is not None:
         lines.append(f"t_0 from the measured onset lag: {res.t0_from_lag:.6g} s"
                      + ("" if "t_0" in res.fitted else " (held)"))
@@ -59,23 +67,28 @@ def table(res: FitResult, trials: list[Trial]) -> str:
                  "tension" + ("; a linear drift of the baseline fitted per trial (--baseline drift)" if drift else ""))
     lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s (integrator rtol {res.fit_rtol:.2g} "
                  "during the fit; RMSE and R2 at the default 1e-9)")
+    if res.held:
+        lines.append("held by --fit auto (the data do not determine them): "
+                     + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))
+    lines += [f"warning: {w}" for w in res.verdict.warnings]
     return "\n".join(lines)
 
 
-SUMMARY_COLUMNS = ("file", "error", "r2", "rmse")
+SUMMARY_COLUMNS = ("file", "status", "error", "r2", "rmse")
 
 
 def summary_csv(trials: list[Trial], results: list) -> str:
     """One row per recording of `identify --each`: the fitted parameters, R2 and RMSE, or the
-    error that stopped the fit."""
+    error that stopped the fit (status "error"; "failed": fitted, but the fit failed)."""
     names = sorted({n for r in results if not isinstance(r, str) for n in r.fitted})
     lines = [",".join([*SUMMARY_COLUMNS, *names])]
     for tr, r in zip(trials, results):
         if isinstance(r, str):
-            lines.append(",".join([tr.file, _csv_text(r), "", "", *([""] * len(names))]))
+            lines.append(",".join([tr.file, "error", _csv_text(r), "", "", *([""] * len(names))]))
             continue
         values = [_fitted_value(r, trials, n) for n in names]
-        lines.append(",".join([tr.file, "", f"{r.r2[0]:.6g}", f"{r.rmse[0]:.6g}", *values]))
+        reason = _csv_text(r.verdict.reason) if r.verdict.reason else ""
+        lines.append(",".join([tr.file, r.verdict.status, reason, f"{r.r2[0]:.6g}", f"{r.rmse[0]:.6g}", *values]))
     return "\n".join(lines) + "\n"
 
 
@@ -123,10 +136,17 @@ def check_outputs(outs: list[str]) -> list[Path]:
     return paths
 
 
-def write(res: FitResult, trials: list[Trial], outs: list[Path]) -> None:
-    """All outputs at the end of a successful fit, each written whole or not at all.
-    A standard error of null (JSON) / inf (table) marks a parameter the data do not constrain."""
+def write(res: FitResult, trials: list[Trial], outs: list[Path]) -> list[Path]:
+    """The outputs at the end of a fit, each written whole or not at all; the paths written.
+    A standard error of null (JSON) / inf (table) marks a parameter the data do not constrain.
+    A failed fit writes its JSON (its "status" says so) but no SSV: an SSV is meant to be
+    loaded into the FMU as it is."""
+    written = []
     for p in outs:
+        if p.suffix == ".ssv" and res.verdict.status == "failed":
+            continue
         text = json.dumps(as_json(res, trials), indent=1) + "\n" if p.suffix == ".json" \
             else ssv_text(res.parameters)
         files.write_text(p, text)
+        written.append(p)
+    return written

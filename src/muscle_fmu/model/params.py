@@ -7,7 +7,7 @@ from muscle_fmu.model import equations as eq
 from muscle_fmu.model.variables import BY_NAME, SETTABLE, defaults
 from muscle_fmu.model.equations import ModelError
 
-__all__ = ["ModelError", "resolve", "check", "parse_number"]
+__all__ = ["ModelError", "resolve", "check", "check_values", "parse_number"]
 
 
 def parse_number(text: str, where: str) -> float:
@@ -35,13 +35,18 @@ def resolve(overrides: dict | None = None) -> dict[str, float]:
     return p
 
 
-def check(p: dict[str, float]) -> None:
-    for name in SETTABLE:
-        var, value = BY_NAME[name], p[name]
+def check_values(p: dict[str, float]) -> None:
+    """Each value on its own: finite and within its variable's range."""
+    for name, value in p.items():
+        var = BY_NAME[name]
         if not math.isfinite(value):
             raise ModelError(f"{name} = {value} is not finite; expected a number in {var.range_text()} {var.unit}")
         if not var.in_range(value):
             raise ModelError(f"{name} = {value:g} {var.unit} is outside its range {var.range_text()}")
+
+
+def check(p: dict[str, float]) -> None:
+    check_values({name: p[name] for name in SETTABLE})
     if p["frequency"] > 0.0 and not p["pulse_width"] < 1.0 / p["frequency"]:
         raise ModelError(f"pulse_width = {p['pulse_width']:g} s must be shorter than the pulse "
                          f"period 1/frequency = {1.0 / p['frequency']:g} s")
