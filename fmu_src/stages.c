@@ -124,7 +124,8 @@ static void advance(const struct Model *m, double v_d, double t_b, double *t_a, 
         CaPiece p;
         ca_piece_start(m, &p, *t_a, x->q_d, v_d, x->ca, x->sr);
         double tc = model_threshold_time(m, x->q_d, v_d, INFINITY);
-        int cross = *t_a + tc <= t_b + slack;
+        /* tc finite: near DBL_MAX, t_b + slack rounds to inf, and "no crossing" must stay one */
+        int cross = isfinite(tc) && *t_a + tc <= t_b + slack;
         double t_e = cross ? fmin(*t_a + tc, t_b) : t_b;
         ca_piece_eval(m, &p, t_e, &x->ca, &x->dca, &x->sr);
         x->q_d = model_charge_after(m, x->q_d, v_d, t_e - *t_a);

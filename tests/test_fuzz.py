@@ -106,3 +106,25 @@ def test_fuzz_fmi_calls(unzipped, kind):
         child.close()
     print(f"{kind}: {child.calls} FMI calls")
     assert child.calls >= 5_000      # two kinds: >= 10,000 calls per run
+
+
+# sequences the fuzzer found wrong once, replayed every run
+DBL_MAX = 1.7976931348623157e308
+REGRESSIONS = {
+    # 10^6 calls by hand (issue 18): the FMU hung in fmi2GetDerivatives at t = DBL_MAX, where
+    # t + slack rounded to inf and "no crossing" (tc = inf) passed for one, forever
+    "me_derivatives_at_dbl_max": ("ME", START + [["exitInit", []], ["setTime", [DBL_MAX]], ["getDerivatives", []],
+                                                 ["getEventIndicators", []], ["getReal", [0]]]),
+    "cs_step_to_dbl_max": ("CS", START + [["exitInit", []], ["doStep", [True, 0.0, DBL_MAX]]]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(REGRESSIONS))
+def test_regression_sequences(unzipped, name):
+    kind, calls = REGRESSIONS[name]
+    child = Child(unzipped)
+    try:
+        child.run(kind, calls)          # a hang fails after TIMEOUT, a problem is asserted inside
+    finally:
+        child.close()
+    assert child.calls == len(calls)
