@@ -29,29 +29,35 @@ def main() -> None:
     ap.add_argument("--no-drift", action="store_true")
     ap.add_argument("--only", help="comma-separated muscle names")
     ap.add_argument("--baseline", default="drift", choices=["rest", "drift"])
+    ap.add_argument("--fit", help="comma-separated parameters (default: identify's default set)")
+    ap.add_argument("--auto", action="store_true", help="as --fit auto")
     args = ap.parse_args()
     fmu = build()
     native = NativeModel(fmu)
     muscles = population.make(native, args.muscles)
     rows = []
     print(f"{'muscle':6s} {'f_max':>7s} {'ratio':>6s} {'fit s':>6s} {'R2 tw':>7s} {'R2 tet':>7s} {'pred':>7s} "
-          f"{'f_max fit/true':>14s} {'status':>7s}")
+          f"{'f_max fit/true':>14s} {'status':>7s}  z-scores (fit - true)/se: f_max a_c2 alpha")
     with tempfile.TemporaryDirectory() as tmp:
         for m in muscles:
             if args.only and m.name not in args.only.split(","):
                 continue
             paths = population.write(native, m, Path(tmp), drift=not args.no_drift)
             fit_trials = [trials.load(paths["twitch"]), trials.load(paths["tetanus_a"])]
-            config = identify.FitConfig(progress=False, workers=args.workers, baseline=args.baseline)
+            fitted = args.fit.split(",") if args.fit else list(identify.DEFAULT_FITTED)
+            config = identify.FitConfig(fitted=fitted, progress=False, workers=args.workers, baseline=args.baseline,
+                                        auto=args.auto)
             t0 = time.perf_counter()
             res = identify.identify(fit_trials, fmu, config)
             seconds = time.perf_counter() - t0
             pred = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu, baseline=args.baseline)[0]
-            status = getattr(res, "status", "ok")
+            status = res.verdict.status
             rows.append((m, res, pred, seconds))
+            z = [(res.parameters[n] - m.truth[n]) / res.stderr[n] if res.stderr.get(n) else float("nan")
+                 for n in ("f_max", "a_c2", "alpha")]
             print(f"{m.name:6s} {m.truth['f_max']:7.3f} {m.ratio:6.3f} {seconds:6.1f} {res.r2[0]:7.4f} "
                   f"{res.r2[1]:7.4f} {pred.r2:7.4f} {res.parameters['f_max'] / m.truth['f_max']:14.4f} "
-                  f"{status:>7s}", flush=True)
+                  f"{status:>7s}  " + " ".join(f"{v:6.1f}" for v in z), flush=True)
     r2 = np.array([p.r2 for _, _, p, _ in rows])
     tw = np.array([r.r2[0] for _, r, _, _ in rows])
     secs = np.array([s for *_, s in rows])

@@ -129,6 +129,7 @@ def cmd_identify(args) -> int:
     config = identify.FitConfig(
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
+        screen=args.screen, budget=args.budget,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
         fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
     if args.each:
@@ -328,14 +329,19 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("trials", nargs="+", metavar="TRIAL.csv")
     i.add_argument("--out", action="append", help="FIT.json and/or FIT.ssv (repeatable)")
     i.add_argument("--columns", help="column names, e.g. time=time_s,f=force_N,stim=stim")
-    i.add_argument("--fit", help="comma-separated parameters to fit (default f_max,c_0,k_s0,alpha,a_c2,a_mc1; "
-                   "t_0 comes from the onset lag unless listed here or set with --set); 'auto' (alone or "
+    i.add_argument("--fit", help="comma-separated parameters to fit (default f_max,c_0,k_s0,alpha,a_c2,a_mc1,t_0; "
+                   "t_0 starts at the measured onset lag; --set t_0=... holds it); 'auto' (alone or "
                    "with names added to the default): fit, hold what the data do not determine, fit again")
     i.add_argument("--per-trial", help="parameters fitted separately for each trial, e.g. amplitude")
     i.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH")
     i.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="fixed value for every trial (e.g. k_l, amplitude)")
-    i.add_argument("--starts", type=int, default=4, help="number of SLSQP starts")
+    i.add_argument("--starts", type=int, default=4, help="local searches (SLSQP): from the start values the "
+                   "data give and from the best points of the screen (default 4)")
+    i.add_argument("--screen", type=int, default=256, help="points of the Sobol screen over the box around the "
+                   "start values (default 256; 0: none)")
+    i.add_argument("--budget", type=float, metavar="SECONDS", help="no local search starts after this long "
+                   "(the first always runs)")
     i.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
     i.add_argument("--plot", help="PNG of measured vs fitted force")
     i.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")

@@ -1,44 +1,43 @@
 """Parameter identification, as in the paper: electrical stage from current, the rest from force.
 
-The start values come from the data (initial.py: R_in, C, R_ex fitted to recorded current,
+The start values come from the data: initial.py (R_in, C, R_ex fitted to recorded current,
 t_0 from the measured lag between stimulus and force onset, the SR store's k_sr from the
-first pulse). The remaining parameters are fitted by SLSQP on the joint, per-trial weighted
-squared force error (problem.py), on scaled parameters (entries.py: log where the lower
-bound is positive), from several starts. Every model run goes through the batch library
-(one C call per run, native.NativeModel), at a tolerance the data's noise allows; the final
-residuals are computed at the default accuracy. The starts, or with fewer starts than
-workers the finite-difference gradient columns, run in parallel (parallel.Pool: local
-processes or a Dask cluster); the result does not depend on the number of workers. A
-per-trial force offset is eliminated in closed form (the recorded baseline is not the
-model's rest).
+first pulse) and scales.py (f_max, the viscosity, the calcium recovery and a_c2 from the
+twitch and the tetanus), so a fit starts near the muscle it is given, whatever its size.
+The fitted parameters minimise the joint, per-trial weighted squared force error
+(problem.py, each trial's baseline held to its resting tension) on scaled parameters
+(entries.py: log where the lower bound is positive): search.py screens the box around the
+start, then runs local searches (SLSQP) from the best points within a time budget. Every
+model run goes through the batch library (one C call per run, native.NativeModel), at a
+tolerance the data's noise allows; the final residuals are computed at the default
+accuracy. The screen, the local searches, or with fewer searches than workers the
+finite-difference gradient columns, run in parallel (parallel.Pool: local processes or a
+Dask cluster); the result does not depend on the number of workers. trust.py judges the
+result.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
-from threadpoolctl import threadpool_limits
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import scales, trust
+from muscle_fmu.fit import scales, search, trust
 from muscle_fmu.fit.problem import Problem, fit_tolerance, trial_weights
 from muscle_fmu.fit.trials import Trial
-from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import check_values, resolve
 from muscle_fmu.model.variables import defaults
 
-# t_0 is not fitted by default: it comes from the measured onset lag, as in the paper
-DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1"]
-STEP0 = 0.3           # length of SLSQP's first step in scaled parameters
-PENALTY = 1e3         # scaled cost of a parameter set the model refuses (the start costs <= 1)
+# t_0 starts at the measured onset lag, as in the paper, and is refined: held at the lag, the
+# lag's 1-2 ms error biased f_max, a_c2 and alpha by 2-5 standard errors on the synthetic
+# population (benchmarks/bench_population.py), fitted they are within 2
+DEFAULT_FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0"]
 
 
 @dataclass
@@ -47,7 +46,9 @@ class FitConfig:
     per_trial: list[str] = field(default_factory=list)
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     base: dict[str, float] = field(default_factory=dict)   # settings for every trial (e.g. k_l)
-    starts: int = 4
+    starts: int = 4                # local searches: from the data's start and the best screened points
+    screen: int = 256              # points of the Sobol screen (0: none)
+    budget: float | None = None    # s: no local search starts after this
     dt: float = 5e-4
     seed: int = 0
     progress: bool = True
@@ -59,29 +60,6 @@ class FitConfig:
     auto: bool = False             # --fit auto: hold what the data do not determine, and fit again
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
-
-
-class Progress:
-    """The fit's progress on stderr: the start under way, the model runs so far and the
-    best cost (tqdm: drawn only on a terminal, never as carriage returns in a log)."""
-
-    def __init__(self, on: bool, starts: int = 1):
-        from tqdm import tqdm
-        self.n, self.best = 0, math.inf
-        self.bar = tqdm(total=starts, desc="fit: starts", unit="start", file=sys.stderr,
-                        disable=None if on else True, dynamic_ncols=True)
-
-    def update(self, cost: float, start: int, starts: int):
-        self.n += 1
-        self.best = min(self.best, cost)
-        if self.n % 10 == 0 and not self.bar.disable:
-            self.bar.update(start - self.bar.n)
-            self.bar.set_postfix_str(f"model runs {self.n}, best SSE {self.best:.4g} N^2", refresh=True)
-
-    def done(self):
-        if not self.bar.disable:
-            self.bar.update(self.bar.total - self.bar.n)
-        self.bar.close()
 
 
 @dataclass
@@ -110,100 +88,7 @@ class FitResult:
     verdict: trust.Verdict = field(default_factory=trust.Verdict)
     correlation: list[list[float]] = field(default_factory=list)   # of the fitted numbers, in `fitted` order
     held: dict[str, float] = field(default_factory=dict)  # --fit auto: what it held, at what value
-
-
-def _sse_task(problem: Problem, z):
-    return problem.sse(z)
-
-
-def _solve(problem: Problem, z0, progress: Progress, start: int, starts: int, pool=None):
-    """SLSQP from z0. The cost is scaled so that its first gradient has norm STEP0: SLSQP's
-    first step is the negative gradient, and a long one lands where the model is flat.
-    With a pool, the gradient's columns are evaluated in parallel."""
-    h, scale = 1e-4, 1.0
-
-    def scaled(sse):
-        if sse is None:         # outside what the model allows (e.g. non-monotonic viscosity):
-            return PENALTY      # SLSQP's line search backs off
-        progress.update(sse, start, starts)
-        return sse / scale
-
-    def cost(z):
-        return scaled(problem.sse(z))
-
-    def jac(z):
-        points = [np.array(z, dtype=float)]
-        for k in range(len(z)):
-            points.append(points[0].copy())
-            points[-1][k] += h
-        if pool is not None:
-            values = [scaled(s) for s in pool.map(_sse_task, points)]
-            problem.runs += len(points) * len(problem.trials)
-        else:
-            values = [cost(p) for p in points]
-        return np.array([(v - values[0]) / h for v in values[1:]])
-
-    scale = cost(z0) or 1.0
-    scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
-    bounds = [(e.to_z(e.lo), e.to_z(e.hi)) for e in problem.entries]
-    # one BLAS thread: a threaded BLAS rounds differently, and the result must not depend on
-    # where it ran (a Dask worker runs with one thread; the matrices here are tiny anyway)
-    with threadpool_limits(1):
-        sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=_constraints(problem),
-                       options={"maxiter": 150, "ftol": 1e-9})
-    return sol.x, float(sol.fun) * scale
-
-
-def _constraints(problem: Problem) -> list[dict]:
-    """Keep the viscosity valid (1 % margins): positive at the resting (most negative) f_ce,
-    c_0 > a_mc1 |f_ce(0)|, and with a_mc2 > 0 monotonic, c_0 > a_mc1 f_max e^-2."""
-    def positive(z):
-        p, _ = problem.values(z)
-        return math.log(p["c_0"]) - math.log(max(p["a_mc1"] * abs(eq.f_ce(0.0, p)), 1e-300)) - 0.01
-
-    def monotonic(z):
-        p, _ = problem.values(z)
-        if not p["a_mc2"] > 0.0:
-            return 1.0
-        return math.log(p["c_0"]) - math.log(max(p["a_mc1"] * p["f_max"], 1e-300)) + 2.0 - 0.01
-    return [{"type": "ineq", "fun": positive}, {"type": "ineq", "fun": monotonic}]
-
-
-def _starts(entries, n, seed):
-    rng = np.random.default_rng(seed)
-    out = [np.zeros(len(entries))]
-    for _ in range(n - 1):
-        z = rng.normal(0.0, 1.0, len(entries))
-        lo = np.array([e.to_z(e.lo) for e in entries])
-        hi = np.array([e.to_z(e.hi) for e in entries])
-        out.append(np.clip(z, lo, hi))
-    return out
-
-
-def _start_task(problem: Problem, item):
-    """One whole start, in a worker: (z, cost, model runs)."""
-    k, z0, starts = item
-    before = problem.runs
-    z, c = _solve(problem, z0, Progress(False), k, starts)
-    return z, c, problem.runs - before
-
-
-def _run_starts(problem: Problem, config: FitConfig, starts: list, pool: parallel.Pool):
-    """Each start in a worker when there are enough starts, else one after the other with the
-    gradient columns in parallel: (best z, its cost, model runs made in the workers)."""
-    progress = Progress(config.progress and not (pool.parallel and len(starts) >= pool.workers), len(starts))
-    if pool.parallel and len(starts) >= pool.workers:
-        bar = parallel.Progress("fit: starts", len(starts), config.progress)
-        done = pool.map(_start_task, [(k, z0, len(starts)) for k, z0 in enumerate(starts)], bar)
-        bar.close()
-    else:
-        done = []
-        for k, z0 in enumerate(starts):
-            z, c = _solve(problem, z0, progress, k, len(starts), pool if pool.parallel else None)
-            done.append((z, c, 0))          # counted in problem.runs
-        progress.done()
-    best = min(range(len(done)), key=lambda k: (done[k][1], k))     # ties: the first start
-    return done[best][0], done[best][1], sum(d[2] for d in done)
+    search: search.SearchReport = field(default_factory=search.SearchReport)
 
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
@@ -299,13 +184,18 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
             e.start = min(max(lag, e.lo), e.hi)
     problem.rtol = config.rtol if config.rtol is not None else fit_tolerance(problem)
     problem.weights = trial_weights(problem, config.weights)
+    deadline = t_start + (config.budget if config.budget is not None else math.inf)
     with parallel.Pool(problem, config.workers, config.scheduler) as pool:
-        z, cost, runs = _run_starts(problem, config, _starts(entries, config.starts, config.seed), pool)
+        screened = search.screen(problem, config.screen, config.seed, pool)
+        starts = [np.zeros(len(problem.entries))] + [z for _, z in screened[:max(config.starts - 1, 0)]]
+        z, cost, runs, report = search.run_starts(problem, config, starts, pool, deadline)
+    report.screened = len(screened)
     fit_rtol, problem.rtol = problem.rtol, 0.0     # the reported residuals: at the default accuracy
     result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
     result.t0_from_lag, result.fit_rtol = lag, fit_rtol
     result.weights, result.weighting = list(problem.weights), config.weights
     result.baseline, result.margins = config.baseline, list(problem.margins)
+    result.search = report
     return result
 
 

@@ -1,6 +1,7 @@
 """What `muscle-fmu identify` writes: FIT.json, FIT.ssv, a table and the measured-vs-fitted plot."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -39,6 +40,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
                    for tr, rmse, r2, off, margin, drift, own in
                    zip(trials, res.rmse, res.r2, res.offsets, res.margins, res.drifts, res.per_trial)],
         "model_runs": res.model_runs,
+        "search": dataclasses.asdict(res.search),
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
         "weighting": res.weighting,
@@ -67,6 +69,7 @@ def table(res: FitResult, trials: list[Trial]) -> str:
                  "tension" + ("; a linear drift of the baseline fitted per trial (--baseline drift)" if drift else ""))
     lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s (integrator rtol {res.fit_rtol:.2g} "
                  "during the fit; RMSE and R2 at the default 1e-9)")
+    lines.append(res.search.text())
     if res.held:
         lines.append("held by --fit auto (the data do not determine them): "
                      + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))

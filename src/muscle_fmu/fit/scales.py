@@ -4,8 +4,8 @@ it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
 - The twitch (a trial with one pulse) is fitted with the shape of the model's linear
   regime on a stiff load: calcium released at once and recovered at rate k_rec, the
   force following through the mechanics' time constant tau = c / k_eff, so
-  f = b + A (exp(-k_rec s) - exp(-s / tau)), s = t - onset. That gives the viscosity
-  c_0 = tau k_eff and the recovery alpha = exp(-k_rec).
+  f = b + A (exp(-k_rec s) - exp(-s / tau)), s = t - onset (and a drifting baseline).
+  That gives the viscosity c_0 = tau k_eff and the recovery alpha = exp(-k_rec).
 - a_mc1 keeps the paper's proportion: the viscosity doubles at f_max (a_mc1 f_max = c_0).
 - a_c2 and f_max: the model is run on a grid of a_c2 and the one whose twitch/tetanus
   ratio is the data's is kept; f_max then scales the tetanus to the recorded rise. Without
@@ -39,8 +39,10 @@ def pulse_count(trial: Trial, settings: dict) -> int:
 
 
 def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float, float] | None:
-    """(k_rec, tau, onset) of f = b + A (exp(-k_rec s) - exp(-s/tau)) fitted to a twitch, or None
-    where it does not fit (no rise above the noise, or a shape that is not a twitch)."""
+    """(k_rec, tau, onset) of f = b + d (t - t_stim) + A (exp(-k_rec s) - exp(-s/tau)),
+    s = t - onset, fitted to a twitch (d: a drifting baseline). Where that shape does not fit,
+    the raw features: tau a third of the time to peak, 1/k_rec the time from the peak to 1/e
+    of it. None without a rise above the noise."""
     b, noise = rest_level(t, f, t_stim)
     w = (t >= t_stim - 0.02) & (t <= t_stim + TWITCH_WINDOW)
     tw, fw = t[w], f[w] - b
@@ -48,28 +50,30 @@ def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, fl
     rise = fw[k]
     if not rise > 5.0 * noise or k < 2:
         return None
-    t_peak = tw[k] - t_stim
+    t_peak = max(tw[k] - t_stim, 1e-3)
     after = np.nonzero((tw > tw[k]) & (fw < rise / math.e))[0]
-    decay = (tw[after[0]] - tw[k]) if len(after) else TWITCH_WINDOW / 2
+    decay = max((tw[after[0]] - tw[k]) if len(after) else TWITCH_WINDOW / 2, 1e-3)
+    raw = (1.0 / decay, t_peak / 3.0, t_stim)
 
     def shape(x):
-        k_rec, tau, onset, amp = math.exp(x[0]), math.exp(x[1]), x[2], x[3]
+        k_rec, tau, onset, amp, drift = math.exp(x[0]), math.exp(x[1]), x[2], x[3], x[4]
         s = np.clip(tw - onset, 0.0, None)
-        return amp * (np.exp(-k_rec * s) - np.exp(-s / tau))
+        return amp * (np.exp(-k_rec * s) - np.exp(-s / tau)) + drift * (tw - t_stim)
 
-    x0 = [math.log(1.0 / max(decay, 1e-3)), math.log(max(t_peak, 1e-3) / 3.0), t_stim, 2.0 * rise]
-    lo, hi = [math.log(0.1), math.log(1e-5), t_stim - 0.01, 0.0], [math.log(1e4), math.log(1.0), tw[k], 1e3 * rise]
-    x0 = np.clip(x0, lo, hi)
+    slope = rise / TWITCH_WINDOW
+    x0 = [math.log(raw[0]), math.log(raw[1]), t_stim, 2.0 * rise, 0.0]
+    lo = [math.log(0.1), math.log(1e-5), t_stim - 0.01, 0.0, -slope]
+    hi = [math.log(1e4), math.log(1.0), tw[k], 1e3 * rise, slope]
     try:
-        sol = least_squares(lambda x: shape(x) - fw, x0, bounds=(lo, hi), x_scale="jac")
+        sol = least_squares(lambda x: shape(x) - fw, np.clip(x0, lo, hi), bounds=(lo, hi), x_scale="jac")
     except ValueError:
-        return None
+        return raw
     k_rec, tau = math.exp(sol.x[0]), math.exp(sol.x[1])
     if k_rec * tau > 1.0:             # the two rates are interchangeable in the shape: the slower decays
         k_rec, tau = 1.0 / tau, 1.0 / k_rec
     unexplained = float(np.sum(sol.fun ** 2)) / float(np.sum((fw - fw.mean()) ** 2))
     within_noise = math.sqrt(float(np.mean(sol.fun ** 2))) < 2.0 * noise
-    return (k_rec, tau, float(sol.x[2])) if unexplained < 0.2 or within_noise else None
+    return (k_rec, tau, float(sol.x[2])) if unexplained < 0.2 or within_noise else raw
 
 
 def k_eff(p: dict) -> float:

@@ -1,0 +1,198 @@
+"""The search for the optimum: a screen of the scaled box, then local searches from the best.
+
+1. Screen: a scrambled Sobol design (scipy.stats.qmc) of SCREEN points over the box
+   |z| <= SCREEN_SPAN around the start values from the data (scaled coordinates: a factor
+   e^2 = 7.4 either way for log parameters), cut to each parameter's bounds; each point is
+   one cost evaluation (the model refuses some: they drop out).
+2. Local searches (SLSQP, viscosity constraints) from the data's start and the best
+   screened points, `starts` in all, while the time budget lasts (the first always runs).
+3. How many distinct minima the local searches found, and how far apart their costs are.
+The result depends on neither the number of workers nor where they run: the design is
+seeded, every task a pure function of its inputs.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.stats import qmc
+from threadpoolctl import threadpool_limits
+
+from muscle_fmu import parallel
+from muscle_fmu.fit.problem import Problem
+from muscle_fmu.model import equations as eq
+
+STEP0 = 0.3           # length of SLSQP's first step in scaled parameters
+PENALTY = 1e3         # scaled cost of a parameter set the model refuses (the start costs <= 1)
+SCREEN_SPAN = 2.0     # half-width of the screened box in scaled coordinates
+SAME_MINIMUM = 0.05   # two local searches ending closer than this (max over z) found one minimum
+SAME_COST = 1e-6      # ... or with costs this close (relative)
+WELL_INSIDE = math.log(2.0)   # screened points: the viscosity constraints' margin (log c_0 units)
+
+
+@dataclass
+class SearchReport:
+    screened: int = 0          # cost evaluations in the screen
+    local: int = 0             # local searches run
+    skipped: int = 0           # local searches the budget left out
+    minima: int = 0            # distinct minima they found
+    costs: tuple[float, float] = (math.nan, math.nan)   # the best and the worst minimum's cost [N^2]
+
+    def text(self) -> str:
+        spread = (self.costs[1] / self.costs[0] - 1.0) * 100.0 if self.costs[0] > 0 else 0.0
+        skipped = f", {self.skipped} left out by the budget" if self.skipped else ""
+        return (f"search: {self.screened} points screened, {self.local} local searches{skipped}: "
+                f"{self.minima} distinct minim{'um' if self.minima == 1 else 'a'}, costs "
+                f"{self.costs[0]:.4g} .. {self.costs[1]:.4g} N^2 (+{spread:.2g} %)")
+
+
+class Progress:
+    """The fit's progress on stderr: the start under way, the model runs so far and the
+    best cost (tqdm: drawn only on a terminal, never as carriage returns in a log)."""
+
+    def __init__(self, on: bool, starts: int = 1):
+        from tqdm import tqdm
+        self.n, self.best = 0, math.inf
+        self.bar = tqdm(total=starts, desc="fit: starts", unit="start", file=sys.stderr,
+                        disable=None if on else True, dynamic_ncols=True)
+
+    def update(self, cost: float, start: int, starts: int):
+        self.n += 1
+        self.best = min(self.best, cost)
+        if self.n % 10 == 0 and not self.bar.disable:
+            self.bar.update(start - self.bar.n)
+            self.bar.set_postfix_str(f"model runs {self.n}, best SSE {self.best:.4g} N^2", refresh=True)
+
+    def done(self):
+        if not self.bar.disable:
+            self.bar.update(self.bar.total - self.bar.n)
+        self.bar.close()
+
+
+def _sse_task(problem: Problem, z):
+    return problem.sse(z)
+
+
+def solve(problem: Problem, z0, progress: Progress, start: int, starts: int, pool=None):
+    """SLSQP from z0. The cost is scaled so that its first gradient has norm STEP0: SLSQP's
+    first step is the negative gradient, and a long one lands where the model is flat.
+    With a pool, the gradient's columns are evaluated in parallel."""
+    h, scale = 1e-4, 1.0
+
+    def scaled(sse):
+        if sse is None:         # outside what the model allows (e.g. non-monotonic viscosity):
+            return PENALTY      # SLSQP's line search backs off
+        progress.update(sse, start, starts)
+        return sse / scale
+
+    def cost(z):
+        return scaled(problem.sse(z))
+
+    def jac(z):
+        points = [np.array(z, dtype=float)]
+        for k in range(len(z)):
+            points.append(points[0].copy())
+            points[-1][k] += h
+        if pool is not None:
+            values = [scaled(s) for s in pool.map(_sse_task, points)]
+            problem.runs += len(points) * len(problem.trials)
+        else:
+            values = [cost(p) for p in points]
+        return np.array([(v - values[0]) / h for v in values[1:]])
+
+    scale = cost(z0) or 1.0
+    scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
+    bounds = [(e.to_z(e.lo), e.to_z(e.hi)) for e in problem.entries]
+    # one BLAS thread: a threaded BLAS rounds differently, and the result must not depend on
+    # where it ran (a Dask worker runs with one thread; the matrices here are tiny anyway)
+    with threadpool_limits(1):
+        sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=constraints(problem),
+                       options={"maxiter": 150, "ftol": 1e-9})
+    return sol.x, float(sol.fun) * scale
+
+
+def constraints(problem: Problem) -> list[dict]:
+    """Keep the viscosity valid (1 % margins): positive at the resting (most negative) f_ce,
+    c_0 > a_mc1 |f_ce(0)|, and with a_mc2 > 0 monotonic, c_0 > a_mc1 f_max e^-2."""
+    def positive(z):
+        p, _ = problem.values(z)
+        return math.log(p["c_0"]) - math.log(max(p["a_mc1"] * abs(eq.f_ce(0.0, p)), 1e-300)) - 0.01
+
+    def monotonic(z):
+        p, _ = problem.values(z)
+        if not p["a_mc2"] > 0.0:
+            return 1.0
+        return math.log(p["c_0"]) - math.log(max(p["a_mc1"] * p["f_max"], 1e-300)) + 2.0 - 0.01
+    return [{"type": "ineq", "fun": positive}, {"type": "ineq", "fun": monotonic}]
+
+
+def screen(problem: Problem, n: int, seed: int, pool: parallel.Pool) -> list[tuple[float, np.ndarray]]:
+    """(cost, z) of a Sobol design of n points (rounded up to a power of 2) over the box,
+    best first; points the model refuses are left out."""
+    if n <= 0 or not problem.entries:
+        return []
+    lo = np.array([max(-SCREEN_SPAN, e.to_z(e.lo)) for e in problem.entries])
+    hi = np.array([min(SCREEN_SPAN, e.to_z(e.hi)) for e in problem.entries])
+    sobol = qmc.Sobol(len(lo), scramble=True, seed=seed)
+    points = list(qmc.scale(sobol.random_base2(max(1, math.ceil(math.log2(n)))), lo, hi))
+    # a start near the edge where the viscosity at rest vanishes makes the mechanics stiff
+    # and every model run slow (100x): start only where it is at least half of c_0
+    away = [all(g["fun"](z) >= WELL_INSIDE for g in constraints(problem)) for z in points]
+    points = [z for z, ok in zip(points, away) if ok]
+    costs = pool.map(_sse_task, points) if pool.parallel else [problem.sse(z) for z in points]
+    if pool.parallel:
+        problem.runs += len(points) * len(problem.trials)
+    done = [(c, z) for c, z in zip(costs, points) if c is not None and math.isfinite(c)]
+    return sorted(done, key=lambda cz: cz[0])
+
+
+def distinct(found: list[tuple[np.ndarray, float]]) -> list[float]:
+    """The costs of the distinct minima among local searches' (z, cost), best first."""
+    minima: list[tuple[np.ndarray, float]] = []
+    for z, c in sorted(found, key=lambda zc: zc[1]):
+        if not any(np.max(np.abs(z - mz)) < SAME_MINIMUM or abs(c - mc) <= SAME_COST * max(abs(mc), 1e-300)
+                   for mz, mc in minima):
+            minima.append((z, c))
+    return [c for _, c in minima]
+
+
+def _start_task(problem: Problem, item):
+    """One whole start, in a worker: (z, cost, model runs)."""
+    k, z0, starts = item
+    before = problem.runs
+    z, c = solve(problem, z0, Progress(False), k, starts)
+    return z, c, problem.runs - before
+
+
+def run_starts(problem: Problem, config, starts: list, pool: parallel.Pool, deadline: float):
+    """Local searches from `starts`: each in a worker when there are enough starts (in
+    batches of one per worker), else one after the other with the gradient columns in
+    parallel; no new search (batch) begins after `deadline` (time.perf_counter), the first
+    always runs. Returns (best z, its cost, model runs made in the workers, SearchReport)."""
+    in_workers = pool.parallel and len(starts) >= pool.workers
+    progress = Progress(config.progress and not in_workers, len(starts))
+    done = []
+    if in_workers:
+        bar = parallel.Progress("fit: starts", len(starts), config.progress)
+        for b in range(0, len(starts), pool.workers):
+            if done and time.perf_counter() > deadline:
+                break
+            batch = [(k, starts[k], len(starts)) for k in range(b, min(b + pool.workers, len(starts)))]
+            done += pool.map(_start_task, batch, bar)
+        bar.close()
+    else:
+        for k, z0 in enumerate(starts):
+            if done and time.perf_counter() > deadline:
+                break
+            z, c = solve(problem, z0, progress, k, len(starts), pool if pool.parallel else None)
+            done.append((z, c, 0))          # counted in problem.runs
+        progress.done()
+    best = min(range(len(done)), key=lambda k: (done[k][1], k))     # ties: the first start
+    minima = distinct([(d[0], d[1]) for d in done])
+    report = SearchReport(local=len(done), skipped=len(starts) - len(done), minima=len(minima),
+                          costs=(minima[0], minima[-1]))
+    return done[best][0], done[best][1], sum(d[2] for d in done), report
