@@ -37,6 +37,7 @@ def main() -> None:
     muscles = population.make(native, args.muscles)
     rows = []
     print(f"{'muscle':6s} {'f_max':>7s} {'ratio':>6s} {'fit s':>6s} {'R2 tw':>7s} {'R2 tet':>7s} {'pred':>7s} "
+          f"{'Ding tw':>7s} {'Ding tet':>8s} {'Ding pr':>7s} {'Ding s':>6s} "
           f"{'f_max fit/true':>14s} {'status':>7s}  z-scores (fit - true)/se: f_max a_c2 alpha")
     with tempfile.TemporaryDirectory() as tmp:
         for m in muscles:
@@ -50,17 +51,22 @@ def main() -> None:
             t0 = time.perf_counter()
             res = identify.identify(fit_trials, fmu, config)
             seconds = time.perf_counter() - t0
-            pred = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu, baseline=args.baseline)[0]
+            pred = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu, baseline=args.baseline,
+                                   ding_parameters=res.ding.parameters)[0]
             status = res.verdict.status
             rows.append((m, res, pred, seconds))
             z = [(res.parameters[n] - m.truth[n]) / res.stderr[n] if res.stderr.get(n) else float("nan")
                  for n in ("f_max", "a_c2", "alpha")]
             print(f"{m.name:6s} {m.truth['f_max']:7.3f} {m.ratio:6.3f} {seconds:6.1f} {res.r2[0]:7.4f} "
-                  f"{res.r2[1]:7.4f} {pred.r2:7.4f} {res.parameters['f_max'] / m.truth['f_max']:14.4f} "
+                  f"{res.r2[1]:7.4f} {pred.r2:7.4f} {res.ding.r2[0]:7.4f} {res.ding.r2[1]:8.4f} {pred.ding_r2:7.4f} "
+                  f"{res.ding.seconds:6.2f} {res.parameters['f_max'] / m.truth['f_max']:14.4f} "
                   f"{status:>7s}  " + " ".join(f"{v:6.1f}" for v in z), flush=True)
     r2 = np.array([p.r2 for _, _, p, _ in rows])
     tw = np.array([r.r2[0] for _, r, _, _ in rows])
     secs = np.array([s for *_, s in rows])
+    d = np.array([p.ding_r2 for _, _, p, _ in rows])
+    print(f"Ding 2003 prediction R2: median {np.median(d):.4f}, worst {d.min():.4f}; the paper's model at least "
+          f"as good on {int(np.sum(r2 >= d))}/{len(r2)}")
     print(f"prediction R2: median {np.median(r2):.4f}, worst {r2.min():.4f}; twitch in the fit: median "
           f"{np.median(tw):.4f}, worst {tw.min():.4f}; fit time median {np.median(secs):.1f} s, max {secs.max():.1f} s")
 

@@ -129,7 +129,7 @@ def cmd_identify(args) -> int:
     config = identify.FitConfig(
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
-        screen=args.screen, budget=args.budget,
+        screen=args.screen, budget=args.budget, ding=not args.no_baseline,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
         fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
     if args.each:
@@ -161,7 +161,7 @@ def cmd_predict(args) -> int:
     parameters = param_files.read(args.fit)
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
     preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt,
-                            args.baseline, args.offset_margin)
+                            args.baseline, args.offset_margin, param_files.ding_parameters(args.fit))
     print(predict.table(preds))
     if out:
         files.write_text(out, json.dumps({"fit": str(args.fit), "trials": [p.as_json() for p in preds]},
@@ -357,6 +357,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--each", action="store_true", help="fit every recording on its own (in parallel): "
                    "one JSON per recording and summary.csv in --out-dir")
     i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")
+    i.add_argument("--no-baseline", action="store_true", help="skip the Ding 2003 force model that is fitted "
+                   "beside the paper's as a yardstick (fit/ding.py)")
     _baseline_options(i)
     _parallel_options(i)
     i.set_defaults(func=cmd_identify)

@@ -27,7 +27,7 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import scales, search, trust
+from muscle_fmu.fit import ding, scales, search, trust
 from muscle_fmu.fit.problem import Problem, fit_tolerance, trial_weights
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model.equations import ModelError
@@ -58,6 +58,7 @@ class FitConfig:
     baseline: str = "rest"         # rest: the offset held to the resting tension; drift: + a linear drift
     offset_margin: float | None = None   # N an offset may move from the resting tension (None: 3 noise levels)
     auto: bool = False             # --fit auto: hold what the data do not determine, and fit again
+    ding: bool = True              # also fit the Ding 2003 force model to the same trials (ding.py)
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
 
@@ -89,6 +90,7 @@ class FitResult:
     correlation: list[list[float]] = field(default_factory=list)   # of the fitted numbers, in `fitted` order
     held: dict[str, float] = field(default_factory=dict)  # --fit auto: what it held, at what value
     search: search.SearchReport = field(default_factory=search.SearchReport)
+    ding: ding.DingFit | None = None      # the Ding 2003 baseline fitted to the same trials
 
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
@@ -196,6 +198,9 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     result.weights, result.weighting = list(problem.weights), config.weights
     result.baseline, result.margins = config.baseline, list(problem.margins)
     result.search = report
+    if config.ding:
+        result.ding = ding.fit(problem)
+        result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, result.ding.r2)
     return result
 
 

@@ -58,3 +58,13 @@ def read(path: str | Path) -> dict[str, float]:
             raise ModelError(f"{path}: parameter '{n}' = {v!r} is not a finite number")
     resolve(values)
     return {n: float(v) for n, v in values.items()}
+
+
+def ding_parameters(path: str | Path) -> dict[str, float] | None:
+    """The Ding 2003 baseline's parameters from FIT.json, where identify fitted it."""
+    path = Path(path)
+    if path.suffix != ".json":
+        return None
+    block = (json.loads(path.read_text(encoding="utf-8")) or {}).get("ding2003") or {}
+    params = block.get("parameters")
+    return {k: float(v) for k, v in params.items()} if isinstance(params, dict) else None

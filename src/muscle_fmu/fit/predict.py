@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from muscle_fmu import parallel
+from muscle_fmu.fit import ding, trust
 from muscle_fmu.fit.problem import Problem, solve_baseline
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model.equations import ModelError
@@ -30,14 +31,16 @@ class Prediction:
     rmse: float
     r2: float
     drift: float = 0.0
+    ding_r2: float | None = None      # the Ding 2003 baseline's, where the fit carries it
 
     def as_json(self) -> dict:
         return {"file": self.trial.file, "rmse": self.rmse, "r2": self.r2, "offset": self.offset,
-                "drift": self.drift}
+                "drift": self.drift, "ding2003_r2": self.ding_r2}
 
 
 def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None, dt: float = 5e-4,
-            baseline: str = "rest", offset_margin: float | None = None) -> list[Prediction]:
+            baseline: str = "rest", offset_margin: float | None = None, ding_parameters: dict | None = None
+            ) -> list[Prediction]:
     shared = {**parameters, **(base or {})}
     for tr in trials:
         settings = {**shared, **tr.settings}
@@ -53,12 +56,21 @@ def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None
         sse = float(np.sum((f - fit) ** 2))
         out.append(Prediction(tr, t, f, fit, b.offset, math.sqrt(sse / len(f)),
                               1.0 - sse / float(np.sum((f - f.mean()) ** 2)), b.drift))
+    if ding_parameters:
+        for p, r2 in zip(out, ding.predict(problem, ding_parameters).r2):
+            p.ding_r2 = r2
     return out
 
 
 def table(preds: list[Prediction]) -> str:
-    return "\n".join(f"{p.trial.name:24s} RMSE {p.rmse:.4g} N  R2 {p.r2:.4f}  offset {p.offset:.4g} N"
-                     for p in preds)
+    lines = [f"{p.trial.name:24s} RMSE {p.rmse:.4g} N  R2 {p.r2:.4f}"
+             + (f" (Ding 2003: {p.ding_r2:.4f})" if p.ding_r2 is not None else "") + f"  offset {p.offset:.4g} N"
+             for p in preds]
+    with_ding = [p for p in preds if p.ding_r2 is not None]
+    lines += [f"warning: {w}" for w in trust.against_baseline([p.trial.name for p in with_ding],
+                                                              [p.r2 for p in with_ding],
+                                                              [p.ding_r2 for p in with_ding], "predicts")]
+    return "\n".join(lines)
 
 
 def plot(preds: list[Prediction], path) -> None:

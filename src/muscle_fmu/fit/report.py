@@ -41,6 +41,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
                    zip(trials, res.rmse, res.r2, res.offsets, res.margins, res.drifts, res.per_trial)],
         "model_runs": res.model_runs,
         "search": dataclasses.asdict(res.search),
+        "ding2003": res.ding.as_json() if res.ding else None,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
         "weighting": res.weighting,
@@ -63,13 +64,19 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         lines.append(f"{label:24s} {value:13.6g} {res.stderr[label]:11.3g}  {BY_NAME[name].unit}{flag}")
     lines.append("")
     drift = res.baseline == "drift"
-    lines += [f"{tr.name:24s} RMSE {rmse:.4g} N  R2 {r2:.4f}  offset {off:.4g} N" + (f"  drift {d:.3g} N/s" if drift else "")
-              for tr, rmse, r2, off, d in zip(trials, res.rmse, res.r2, res.offsets, res.drifts)]
+    ding_r2 = res.ding.r2 if res.ding else [None] * len(trials)
+    lines += [f"{tr.name:24s} RMSE {rmse:.4g} N  R2 {r2:.4f}" + (f" (Ding 2003: {dr:.4f})" if dr is not None else "")
+              + f"  offset {off:.4g} N" + (f"  drift {d:.3g} N/s" if drift else "")
+              for tr, rmse, r2, off, d, dr in zip(trials, res.rmse, res.r2, res.offsets, res.drifts, ding_r2)]
     lines.append("offsets held within " + ", ".join(f"{m:.2g}" for m in res.margins) + " N of each trial's resting "
                  "tension" + ("; a linear drift of the baseline fitted per trial (--baseline drift)" if drift else ""))
     lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s (integrator rtol {res.fit_rtol:.2g} "
                  "during the fit; RMSE and R2 at the default 1e-9)")
     lines.append(res.search.text())
+    if res.ding:
+        lines.append("Ding 2003 baseline (the same trials, weights and baselines): "
+                     + ", ".join(f"{k} {v:.4g}" for k, v in res.ding.parameters.items())
+                     + f"; fitted in {res.ding.seconds:.1f} s")
     if res.held:
         lines.append("held by --fit auto (the data do not determine them): "
                      + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))

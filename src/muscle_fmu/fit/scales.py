@@ -21,21 +21,12 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from muscle_fmu.fit.problem import Problem, rest_level
-from muscle_fmu.fit.trials import Trial, first_stimulus
+from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.variables import BY_NAME
 
 A_C2_GRID = np.geomspace(1e-3, 1e2, 26)    # L/mol: the ratio's scan
 TWITCH_WINDOW = 0.6                        # s after the stimulus that the twitch shape is fitted over
-
-
-def pulse_count(trial: Trial, settings: dict) -> int:
-    """How many pulses stimulate the trial (gate or recorded voltage: its rising edges)."""
-    if trial.v_ext_steps:
-        return sum(1 for (_, a), (_, b) in zip([(0.0, 0.0)] + trial.v_ext_steps, trial.v_ext_steps)
-                   if a == 0.0 and b != 0.0)
-    f, d = settings.get("frequency", 0.0), settings.get("train_duration", 0.0)
-    return 0 if f <= 0.0 or d <= 0.0 else int(math.ceil(d * f - 1e-9))
 
 
 def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float, float] | None:
@@ -95,7 +86,7 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
     out: dict[str, float] = {}
     probe = Problem(trials, dict(params), [], library, dt)
     stims = [first_stimulus(tr, {**params, **tr.settings}) for tr in trials]
-    counts = [pulse_count(tr, {**params, **tr.settings}) for tr in trials]
+    counts = [len(pulse_onsets(tr, {**params, **tr.settings})) for tr in trials]
     rises = []
     for (t, f), s in zip(probe.data, stims):
         b, _ = rest_level(t, f, s)

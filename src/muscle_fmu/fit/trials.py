@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -166,6 +167,18 @@ def stimulation(trial: Trial, settings: dict) -> tuple[dict[str, float], list[tu
         amp = settings["amplitude"]
         return {**settings, "amplitude": 0.0}, [(t, v * amp) for t, v in trial.v_ext_steps]
     return dict(settings), []
+
+
+def pulse_onsets(trial: Trial, settings: dict) -> list[float]:
+    """The times the trial's pulses begin: its gate's or recorded voltage's rising edges, or
+    the generator's train_start + k/frequency while earlier than the train's end."""
+    if trial.v_ext_steps:
+        return [t for (_, a), (t, b) in zip([(0.0, 0.0)] + trial.v_ext_steps, trial.v_ext_steps)
+                if a == 0.0 and b != 0.0]
+    f, d, t0 = settings.get("frequency", 0.0), settings.get("train_duration", 0.0), settings.get("train_start", 0.0)
+    if f <= 0.0 or d <= 0.0 or settings.get("amplitude", 1.0) == 0.0:
+        return []
+    return [t0 + k / f for k in range(int(math.ceil(d * f - 1e-9)))]
 
 
 def first_stimulus(trial: Trial, settings: dict) -> float:

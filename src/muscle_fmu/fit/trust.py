@@ -106,3 +106,9 @@ def judge(labels: list[str], values: dict[str, float], stderr: dict[str, float],
 
 def _relative(stderr, values, label) -> float:
     return stderr[label] / abs(values[label]) if values[label] else math.inf
+
+
+def against_baseline(names: list[str], r2: list[float], baseline: list[float], what: str = "fits") -> list[str]:
+    """Where the paper's model does worse than the Ding 2003 baseline on the same trial."""
+    return [f"{n}: the paper's model {what} it worse than the Ding 2003 baseline (R2 {a:.4f} < {b:.4f})"
+            for n, a, b in zip(names, r2, baseline) if a < b]
