@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from muscle_fmu.fit.problem import Problem, rest_level, solve_baseline
-from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets
+from muscle_fmu.fit.trials import first_stimulus, pulse_onsets
 
 TAU_C = 0.020                 # s, fixed in the published model
 GRID = 5e-4                   # s, the integration grid (F within 6e-5 of its converged value, relative)

@@ -16,13 +16,16 @@ import numpy as np
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import Entry
-from muscle_fmu.fit.trials import Trial, first_stimulus, resample, stimulation
+from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, resample, stimulation
 from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.params import check_values
 
 WEIGHTS = ("range", "noise", "none")
 BASELINES = ("rest", "drift")
 OFFSET_SIGMAS = 3.0      # noise levels an offset may move away from the resting tension
 MIN_REST_SAMPLES = 4     # fewer samples before the stimulus: no resting tension to hold to
+MIN_AFTER = 0.1          # s of recording after the first stimulus: a twitch's rise and most of its fall
+MIN_RISE = 5.0           # noise levels the force must rise after the stimulus to be a contraction
 
 
 @dataclass
@@ -34,6 +37,26 @@ class Baseline:
 
     def curve(self, t: np.ndarray, t_stim: float) -> np.ndarray:
         return self.offset + self.drift * (t - t_stim)
+
+
+def check_fittable(trial: Trial, settings: dict, t: np.ndarray, f: np.ndarray, t_stim: float) -> None:
+    """Refuse, with the reason, a trial that no fit can use: no stimulus, too short a
+    recording after it, or no contraction above the noise (its own settings first)."""
+    try:
+        check_values(trial.settings)
+    except ModelError as e:
+        raise ModelError(f"{trial.file}: {e}") from None
+    if not pulse_onsets(trial, settings) and not any(v != 0.0 for _, v in trial.v_ext_steps):
+        raise ModelError(f"{trial.file}: no stimulus (no pulse in its protocol, gate or voltage): nothing to fit")
+    after = float(t[-1] - t_stim)
+    if after < MIN_AFTER:
+        raise ModelError(f"{trial.file}: the recording ends {after * 1e3:.3g} ms after the first stimulus; "
+                         f"expected at least {MIN_AFTER * 1e3:g} ms (one twitch)")
+    base, noise = rest_level(t, f, t_stim)
+    rise = float(np.max(np.abs(f[t >= t_stim] - base)))
+    if not rise > MIN_RISE * noise:
+        raise ModelError(f"{trial.file}: the force moves at most {rise:.3g} N from its resting tension after the "
+                         f"stimulus, within {MIN_RISE:g} noise levels ({noise:.3g} N): a flat trial, nothing to fit")
 
 
 def rest_level(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float]:
@@ -86,6 +109,8 @@ class Problem:
         self.weights = [1.0] * len(trials)   # each trial's residuals are multiplied by its weight
         self.drift = baseline == "drift"
         self.stims = [first_stimulus(tr, {**params, **tr.settings}) for tr in trials]
+        for tr, (t, f), s in zip(trials, self.data, self.stims):
+            check_fittable(tr, {**params, **tr.settings}, t, f, s)
         self.margins = [offset_margin if offset_margin is not None else OFFSET_SIGMAS * rest_level(t, f, s)[1]
                         for (t, f), s in zip(self.data, self.stims)]
 
