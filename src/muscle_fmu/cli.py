@@ -121,14 +121,14 @@ def cmd_identify(args) -> int:
         raise ModelError("--each writes one FIT.json per recording into --out-dir; --out and --plot "
                          "are for a joint fit")
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
-    fitted = _names(args.fit)
+    fitted, base = _names(args.fit), _settings(args.set)
     auto = "auto" in fitted
     fitted = [n for n in fitted if n != "auto"]
-    if auto or not fitted:
-        fitted = list(dict.fromkeys(identify.DEFAULT_FITTED + fitted))
+    if auto or not fitted:        # the default set, less what --set holds (a name in --fit is fitted from it)
+        fitted = [n for n in identify.DEFAULT_FITTED if n not in base] + fitted
     config = identify.FitConfig(
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
-        bounds=_bounds(args.bounds), base=_settings(args.set), starts=args.starts, dt=args.dt,
+        bounds=_bounds(args.bounds), base=base, starts=args.starts, dt=args.dt,
         screen=args.screen, budget=args.budget, ding=not args.no_baseline,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
         fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
@@ -335,7 +335,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--per-trial", help="parameters fitted separately for each trial, e.g. amplitude")
     i.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH")
     i.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="fixed value for every trial (e.g. k_l, amplitude)")
+                   help="fixed value for every trial (e.g. k_l, amplitude); a parameter of the default set "
+                   "given here is held, one named in --fit starts from it")
     i.add_argument("--starts", type=int, default=4, help="local searches (SLSQP): from the start values the "
                    "data give and from the best points of the screen (default 4)")
     i.add_argument("--screen", type=int, default=256, help="points of the Sobol screen over the box around the "
