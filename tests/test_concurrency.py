@@ -128,3 +128,19 @@ def test_zips_of_the_same_members_are_the_same_bytes():
     a = files.zip_bytes({"m.xml": b"<a/>", "b/c.so": b"\0\1"})
     b = files.zip_bytes({"m.xml": b"<a/>", "b/c.so": b"\0\1"})
     assert a == b and a != files.zip_bytes({"m.xml": b"<b/>", "b/c.so": b"\0\1"})
+
+
+def test_progress_in_a_captured_log_is_not_a_line_of_bars(tmp_path):
+    """identify and sweep with their progress on, stderr a pipe (a log): no carriage returns,
+    no bars; --quiet is accepted by both."""
+    root = ROOT
+    _twitch_trial(tmp_path / "twitch.csv")
+    cli = [sys.executable, "-m", "muscle_fmu.cli"]
+    runs = [cli + ["identify", str(tmp_path / "twitch.csv"), "--fit", "f_max,c_0", "--starts", "2",
+                   "--workers", "1", "--no-baseline"],
+            cli + ["sweep", "--protocol", "twitch", "--grid", "amplitude=4:7:3", "--workers", "2",
+                   "--out", str(tmp_path / "s.csv")]]
+    for cmd in runs:
+        done = subprocess.run(cmd, cwd=root, env=_env(root), capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert "\r" not in done.stderr and "fit: starts" not in done.stderr and "#" not in done.stderr
