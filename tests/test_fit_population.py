@@ -212,3 +212,40 @@ def test_ding_fit_recovers_its_own_parameters(tmp_path, fmu_path):
     res = identify.identify(paths, fmu_path, identify.FitConfig(progress=False, starts=1, screen=0))
     for n, v in truth.items():
         assert res.ding.parameters[n] == pytest.approx(v, rel=0.05), n
+
+
+def test_predict_writes_a_population_summary_with_the_repeat_ceiling(muscles, native, fmu_path, tmp_path, capsys):
+    """predict on a tetanus and its repeat (the same stimulation, new noise; and a muscle that
+    lost 10 % between the trials): per trial R2, RMSE, peak and time-to-peak error, the Ding
+    2003 R2 and the repeat's R2 in a CSV, a figure per trial and the population figure. The
+    repeat of an unchanged muscle is the noise ceiling: R2 1 - var(noise difference)/var(f)."""
+    m = muscles[2]
+    paths = population.write(native, m, tmp_path / "a", seed=1)
+    again = population.write(native, population.Muscle("again", m.truth, m.trials, m.ratio), tmp_path / "b", seed=2)
+    tired = population.Muscle("tired", {**m.truth, "f_max": 0.9 * m.truth["f_max"]}, m.trials, m.ratio)
+    tired_paths = population.write(native, tired, tmp_path / "c", seed=3)
+    fit = tmp_path / "fit.json"
+    assert cli.main(["identify", str(paths["twitch"]), str(paths["tetanus_a"]), "--baseline", "drift", "--quiet",
+                     "--out", str(fit)]) == 0
+    summary, figures = tmp_path / "summary.csv", tmp_path / "figures"
+    targets = [paths["tetanus_b"], again["tetanus_b"], tired_paths["tetanus_b"]]
+    assert cli.main(["predict", str(fit), *map(str, targets), "--baseline", "drift", "--out", str(summary),
+                     "--plot", str(figures)]) == 0
+    import csv
+    with open(summary, newline="") as fh:
+        table = list(csv.DictReader(fh))
+    assert list(table[0]) == ["file", "r2", "rmse", "peak_error", "time_to_peak_error", "ding2003_r2",
+                              "repeat", "repeat_r2"]
+    rows = {k: np.array([float(r[k]) for r in table]) for k in table[0] if k not in ("file", "repeat")}
+    rows["repeat"] = [r["repeat"] for r in table]
+    noise = m.trials["tetanus_b"][3]
+    for k in (0, 1):              # the measured peak is the plateau's plus its noise's largest excursion
+        assert rows["r2"][k] > 0.999 and abs(rows["peak_error"][k]) < 5.0 * noise
+        assert abs(rows["time_to_peak_error"][k]) < 0.05       # on a plateau: where the noise peaks
+        assert rows["ding2003_r2"][k] < rows["r2"][k]
+    data = [np.loadtxt(p, delimiter=",", skiprows=1)[:, 1] for p in targets[:2]]
+    ceiling = 1.0 - 2.0 * noise ** 2 / np.var(data[0])
+    assert rows["repeat"][0].endswith("tetanus_b") and rows["repeat_r2"][0] == pytest.approx(ceiling, abs=2e-3)
+    assert rows["r2"][2] < rows["r2"][0] - 0.01            # the tired muscle is predicted worse...
+    assert rows["repeat_r2"][2] < ceiling - 0.01           # ...and is no repeat of the others either
+    assert sorted(p.name for p in figures.iterdir()) == sorted([*(p.stem + ".png" for p in targets), "summary.png"])

@@ -156,20 +156,20 @@ def cmd_predict(args) -> int:
     from muscle_fmu.fmu.build import build
 
     out = Path(args.out) if args.out else None
-    if out and out.suffix != ".json":
-        raise ModelError(f"--out {out}: expected a .json file name")
+    if out and out.suffix not in (".json", ".csv"):
+        raise ModelError(f"--out {out}: expected a .json or .csv file name")
     parameters = param_files.read(args.fit)
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
     preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt,
                             args.baseline, args.offset_margin, param_files.ding_parameters(args.fit))
     print(predict.table(preds))
     if out:
-        files.write_text(out, json.dumps({"fit": str(args.fit), "trials": [p.as_json() for p in preds]},
-                                         indent=1) + "\n")
+        files.write_text(out, predict.summary_csv(preds) if out.suffix == ".csv" else
+                         json.dumps({"fit": str(args.fit), "trials": [p.as_json() for p in preds]}, indent=1) + "\n")
         print(f"wrote {out}")
     if args.plot:
-        predict.plot(preds, Path(args.plot))
-        print(f"wrote {args.plot}")
+        for path in predict.plot(preds, Path(args.plot)):
+            print(f"wrote {path}")
     return 0
 
 
@@ -386,8 +386,10 @@ def parser() -> argparse.ArgumentParser:
     pr.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a value for every trial (e.g. amplitude for a stim gate)")
     pr.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
-    pr.add_argument("--out", help="JSON with R2, RMSE and offset per trial")
-    pr.add_argument("--plot", help="PNG of measured vs predicted force")
+    pr.add_argument("--out", help="per trial R2, RMSE, peak and time-to-peak error, the Ding 2003 baseline's "
+                    "and a repeat's R2: a .csv table or .json")
+    pr.add_argument("--plot", help="a .png with every trial, or a folder: one figure per trial and summary.png "
+                    "(R2 per trial and their distribution)")
     pr.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
     _baseline_options(pr)
     pr.set_defaults(func=cmd_predict)

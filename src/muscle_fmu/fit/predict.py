@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from muscle_fmu import parallel
-from muscle_fmu.fit import ding, trust
+from muscle_fmu.fit import ding, repeats, trust
 from muscle_fmu.fit.problem import Problem, solve_baseline
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model.equations import ModelError
@@ -32,10 +32,23 @@ class Prediction:
     r2: float
     drift: float = 0.0
     ding_r2: float | None = None      # the Ding 2003 baseline's, where the fit carries it
+    repeat: str | None = None         # the recording with the same stimulation used as the ceiling
+    repeat_r2: float | None = None    # its R2 as a "prediction" (repeats.py)
+
+    @property
+    def peak_error(self) -> float:
+        """N: the predicted peak less the measured one."""
+        return float(self.predicted.max() - self.measured.max())
+
+    @property
+    def time_to_peak_error(self) -> float:
+        """s: when the prediction peaks less when the recording does."""
+        return float(self.time[np.argmax(self.predicted)] - self.time[np.argmax(self.measured)])
 
     def as_json(self) -> dict:
         return {"file": self.trial.file, "rmse": self.rmse, "r2": self.r2, "offset": self.offset,
-                "drift": self.drift, "ding2003_r2": self.ding_r2}
+                "drift": self.drift, "peak_error": self.peak_error, "time_to_peak_error": self.time_to_peak_error,
+                "ding2003_r2": self.ding_r2, "repeat": self.repeat, "repeat_r2": self.repeat_r2}
 
 
 def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None, dt: float = 5e-4,
@@ -59,13 +72,37 @@ def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None
     if ding_parameters:
         for p, r2 in zip(out, ding.predict(problem, ding_parameters).r2):
             p.ding_r2 = r2
+    signatures = [repeats.signature(tr, {**shared, **tr.settings}) for tr in trials]
+    for p, found in zip(out, repeats.best_repeats(signatures, problem.data, problem.stims, problem.margins,
+                                                  problem.drift)):
+        if found is not None:
+            p.repeat, p.repeat_r2 = trials[found[0]].name, found[1]
     return out
+
+
+SUMMARY_COLUMNS = ("file", "r2", "rmse", "peak_error", "time_to_peak_error", "ding2003_r2", "repeat", "repeat_r2")
+
+
+def summary_csv(preds: list[Prediction]) -> str:
+    """One row per trial: the prediction's R2 [1], RMSE [N], peak error [N], time-to-peak error
+    [s], the Ding 2003 baseline's R2 and the repeat's (empty where there is none)."""
+    def cell(v):
+        return "" if v is None else (v if isinstance(v, str) else f"{v:.6g}")
+    rows = [",".join(SUMMARY_COLUMNS)]
+    rows += [",".join(cell(v) for v in (p.trial.file, p.r2, p.rmse, p.peak_error, p.time_to_peak_error,
+                                        p.ding_r2, p.repeat, p.repeat_r2)) for p in preds]
+    return "\n".join(rows) + "\n"
 
 
 def table(preds: list[Prediction]) -> str:
     lines = [f"{p.trial.name:24s} RMSE {p.rmse:.4g} N  R2 {p.r2:.4f}"
-             + (f" (Ding 2003: {p.ding_r2:.4f})" if p.ding_r2 is not None else "") + f"  offset {p.offset:.4g} N"
+             + (f" (Ding 2003: {p.ding_r2:.4f})" if p.ding_r2 is not None else "")
+             + (f" (repeat {p.repeat}: {p.repeat_r2:.4f})" if p.repeat is not None else "")
+             + f"  peak {p.peak_error:+.3g} N at {p.time_to_peak_error * 1e3:+.3g} ms  offset {p.offset:.4g} N"
              for p in preds]
+    if len(preds) > 1:
+        r2 = np.array([p.r2 for p in preds])
+        lines.append(f"{len(preds)} trials: R2 median {np.median(r2):.4f}, worst {r2.min():.4f}")
     with_ding = [p for p in preds if p.ding_r2 is not None]
     lines += [f"warning: {w}" for w in trust.against_baseline([p.trial.name for p in with_ding],
                                                               [p.r2 for p in with_ding],
@@ -73,7 +110,48 @@ def table(preds: list[Prediction]) -> str:
     return "\n".join(lines)
 
 
-def plot(preds: list[Prediction], path) -> None:
+def plot(preds: list[Prediction], path) -> list:
+    """`path` a .png: every trial in one figure; otherwise a folder: one figure per trial and
+    summary.png, the R2 of every trial (the model's, Ding 2003's, the repeat's) and their
+    distribution. The paths written."""
+    from pathlib import Path
+
     from muscle_fmu.fit import report
-    report.plot_traces([(p.trial.name, p.time, p.measured, p.predicted, f"predicted (R2 {p.r2:.3f})")
-                        for p in preds], path)
+    path = Path(path)
+    panels = [(p.trial.name, p.time, p.measured, p.predicted, f"predicted (R2 {p.r2:.3f})") for p in preds]
+    if path.suffix == ".png":
+        report.plot_traces(panels, path)
+        return [path]
+    path.mkdir(parents=True, exist_ok=True)
+    written = []
+    for p, panel in zip(preds, panels):
+        written.append(path / f"{p.trial.name}.png")
+        report.plot_traces([panel], written[-1])
+    written.append(path / "summary.png")
+    _plot_summary(preds, written[-1])
+    return written
+
+
+def _plot_summary(preds: list[Prediction], path) -> None:
+    import matplotlib.pyplot as plt
+
+    from muscle_fmu import files
+    order = np.argsort([p.r2 for p in preds])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw={"width_ratios": [3, 1]})
+    x = np.arange(len(preds))
+    series = [("this model", [preds[k].r2 for k in order], "o", "C3"),
+              ("Ding 2003", [preds[k].ding_r2 for k in order], "s", "C0"),
+              ("repeat (ceiling)", [preds[k].repeat_r2 for k in order], "^", "0.4")]
+    for label, values, marker, color in series:
+        v = np.array([np.nan if y is None else y for y in values], dtype=float)
+        if np.isfinite(v).any():
+            a.plot(x, v, marker, color=color, label=label, ms=5)
+    a.set_xticks(x, [preds[k].trial.name for k in order], rotation=70, fontsize=7)
+    a.set_ylabel("R2 of the prediction")
+    a.legend(fontsize=8)
+    r2 = np.array([p.r2 for p in preds])
+    b.hist(r2, bins=min(20, max(5, len(r2))), color="C3", orientation="horizontal")
+    b.set_xlabel("trials")
+    b.set_title(f"median {np.median(r2):.4f}, worst {r2.min():.4f}", fontsize=9)
+    fig.tight_layout()
+    files.save_figure(fig, path)
