@@ -14,6 +14,7 @@ and how a model run's time divides between integration and overhead.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import tempfile
@@ -89,11 +90,11 @@ def paper_pair(d: Path):
 
 
 def long_pair(d: Path):
-    """3 s at 1 kHz: a twitch at 0.5 s and a 93-pulse train at 50 Hz from 0.5 s, gate-stimulated."""
+    """3 s at 1 kHz: a twitch at 0.5 s and a 100-pulse train at 50 Hz from 0.5 s, gate-stimulated."""
     rng = np.random.default_rng(2)
     out = []
     t = np.arange(0, 3000) * 1e-3
-    for name, pulses in (("long_twitch", 1), ("long_tetanus", 93)):
+    for name, pulses in (("long_twitch", 1), ("long_tetanus", 100)):
         onsets = 0.5 + np.arange(pulses) / 50.0
         steps = [(float(a), 6.6) for a in onsets] + [(float(a) + 1e-3, 0.0) for a in onsets]
         tr = reference.simulate({**TRUTH, "amplitude": 0.0, "train_duration": 0.0}, 3.0, dt_out=1e-3,
@@ -118,10 +119,13 @@ def main():
     config = identify.FitConfig(progress=False)
     with tempfile.TemporaryDirectory() as tmp:
         pair = paper_pair(Path(tmp))
-        report_fit("3. two-trial synthetic fit, 6 parameters, 4 starts", identify.identify(pair, fmu, config), pair)
+        report_fit("3. two-trial synthetic fit, 7 parameters, 256-point screen, 4 local searches, Ding baseline",
+                   identify.identify(pair, fmu, config), pair)
         long = long_pair(Path(tmp))
-        report_fit("4. synthetic 3 s twitch + 93-pulse tetanus pair, 4 starts",
+        report_fit("4. synthetic 3 s twitch + 100-pulse tetanus pair at 1 kHz, the same search",
                    identify.identify(long, fmu, config), long)
+        report_fit("4b. the same pair with --fatigue", identify.identify(long, fmu, dataclasses.replace(
+            config, fatigue=True)), long)
     if DATA.is_dir():
         real = [trials.load(DATA / f"{n}.csv", GATE) for n in ("twitch", "tetanus")]
         report_fit("5. workloopR twitch + tetanus", identify.identify(real, fmu, config), real)

@@ -11,7 +11,9 @@
 
 static int due(double t_event, double t)
 {
-    return t_event <= t + TIME_EPS * fmax(1.0, fabs(t));
+    /* an event at infinity is never due: near DBL_MAX, t + eps rounds to inf (a hang found
+     * by the fuzz: an idle train's next onset "due" forever) */
+    return isfinite(t_event) && t_event <= t + TIME_EPS * fmax(1.0, fabs(t));
 }
 
 static VoltageChange *from_end(Stimulus *s, int k)

@@ -116,6 +116,10 @@ REGRESSIONS = {
     "me_derivatives_at_dbl_max": ("ME", START + [["exitInit", []], ["setTime", [DBL_MAX]], ["getDerivatives", []],
                                                  ["getEventIndicators", []], ["getReal", [0]]]),
     "cs_step_to_dbl_max": ("CS", START + [["exitInit", []], ["doStep", [True, 0.0, DBL_MAX]]]),
+    # the same run, after the fix above: fmi2NewDiscreteStates at DBL_MAX fired an idle train's
+    # onset at infinity forever (t + eps rounded to inf, so infinity was "due")
+    "me_events_at_dbl_max": ("ME", START + [["exitInit", []], ["setTime", [DBL_MAX]], ["newDiscreteStates", []],
+                                            ["getReal", [0]]]),
 }
 
 
