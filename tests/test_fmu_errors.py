@@ -28,13 +28,17 @@ def assert_reset_works(fmu):
 ])
 def test_bad_parameter_fails_exit_initialization(unzipped, name, value, message):
     fmu = open_fmu(unzipped)
+    set_at_initialization_and_fail(fmu, name, value)
+    assert message in fmu.log.text()
+    assert_reset_works(fmu)
+
+
+def set_at_initialization_and_fail(fmu, name, value):
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.setReal([VR[name]], [value])
     with pytest.raises(FMICallException):
         fmu.exitInitializationMode()
-    assert message in fmu.log.text()
-    assert_reset_works(fmu)
 
 
 def test_wrong_guid_is_refused(unzipped):
@@ -99,11 +103,7 @@ def test_absurd_inputs_are_refused_with_their_range(unzipped, name, value, messa
         with pytest.raises(FMICallException):
             fmu.setReal([VR[name]], [value])
     else:
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.setReal([VR[name]], [value])
-        with pytest.raises(FMICallException):
-            fmu.exitInitializationMode()
+        set_at_initialization_and_fail(fmu, name, value)
     assert message in fmu.log.text()
     assert_reset_works(fmu)
 
