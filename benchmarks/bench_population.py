@@ -31,6 +31,7 @@ def main() -> None:
     ap.add_argument("--baseline", default="drift", choices=["rest", "drift"])
     ap.add_argument("--fit", help="comma-separated parameters (default: identify's default set)")
     ap.add_argument("--auto", action="store_true", help="as --fit auto")
+    ap.add_argument("--method", default="slsqp", choices=["slsqp", "trf"])
     args = ap.parse_args()
     fmu = build()
     native = NativeModel(fmu)
@@ -47,7 +48,7 @@ def main() -> None:
             fit_trials = [trials.load(paths["twitch"]), trials.load(paths["tetanus_a"])]
             fitted = args.fit.split(",") if args.fit else list(identify.DEFAULT_FITTED)
             config = identify.FitConfig(fitted=fitted, progress=False, workers=args.workers, baseline=args.baseline,
-                                        auto=args.auto)
+                                        auto=args.auto, method=args.method)
             t0 = time.perf_counter()
             res = identify.identify(fit_trials, fmu, config)
             seconds = time.perf_counter() - t0

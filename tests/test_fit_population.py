@@ -249,3 +249,14 @@ def test_predict_writes_a_population_summary_with_the_repeat_ceiling(muscles, na
     assert rows["r2"][2] < rows["r2"][0] - 0.01            # the tired muscle is predicted worse...
     assert rows["repeat_r2"][2] < ceiling - 0.01           # ...and is no repeat of the others either
     assert sorted(p.name for p in figures.iterdir()) == sorted([*(p.stem + ".png" for p in targets), "summary.png"])
+
+
+def test_both_local_methods_find_the_same_optimum(muscles, native, fmu_path, tmp_path):
+    """SLSQP (the default) and least_squares' TRF from the same screen: the same cost within
+    1e-4 relative and the same identified parameters within a standard error."""
+    paths = population.write(native, muscles[4], tmp_path)
+    a = _fit(paths, fmu_path, ding=False)
+    b = _fit(paths, fmu_path, ding=False, method="trf")
+    assert b.cost == pytest.approx(a.cost, rel=1e-4)
+    for n in IDENTIFIED:
+        assert abs(a.parameters[n] - b.parameters[n]) < a.stderr[n], n

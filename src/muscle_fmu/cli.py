@@ -129,7 +129,7 @@ def cmd_identify(args) -> int:
     config = identify.FitConfig(
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=base, starts=args.starts, dt=args.dt,
-        screen=args.screen, budget=args.budget, ding=not args.no_baseline,
+        screen=args.screen, budget=args.budget, ding=not args.no_baseline, method=args.method,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
         fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
     if args.each:
@@ -343,6 +343,9 @@ def parser() -> argparse.ArgumentParser:
                    "start values (default 256; 0: none)")
     i.add_argument("--budget", type=float, metavar="SECONDS", help="no local search starts after this long "
                    "(the first always runs)")
+    i.add_argument("--method", choices=["slsqp", "trf"], default="slsqp", help="the local search: SLSQP with the "
+                   "viscosity constraints (default), or least_squares' trust-region reflective method (2x faster "
+                   "where the model fits, 2-4x slower where it does not: docs/identification.md)")
     i.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
     i.add_argument("--plot", help="PNG of measured vs fitted force")
     i.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")

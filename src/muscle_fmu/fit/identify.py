@@ -49,6 +49,7 @@ class FitConfig:
     starts: int = 4                # local searches: from the data's start and the best screened points
     screen: int = 256              # points of the Sobol screen (0: none)
     budget: float | None = None    # s: no local search starts after this
+    method: str = "slsqp"          # the local search: slsqp | trf (search.METHODS; slsqp by measurement)
     dt: float = 5e-4
     seed: int = 0
     progress: bool = True

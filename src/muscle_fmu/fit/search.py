@@ -18,13 +18,14 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import least_squares, minimize
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.problem import Problem
 from muscle_fmu.model import equations as eq
+from muscle_fmu.model.equations import ModelError
 
 STEP0 = 0.3           # length of SLSQP's first step in scaled parameters
 PENALTY = 1e3         # scaled cost of a parameter set the model refuses (the start costs <= 1)
@@ -160,11 +161,36 @@ def distinct(found: list[tuple[np.ndarray, float]]) -> list[float]:
     return [c for _, c in minima]
 
 
+def solve_trf(problem: Problem, z0, progress: Progress, start: int, starts: int, pool=None):
+    """least_squares' trust-region reflective method from z0, on the residual vector (it uses
+    the residuals' structure, the Gauss-Newton model). It knows bounds but no constraints:
+    a parameter set the model refuses gets residuals of PENALTY, and its steps back off."""
+    r0 = problem.residuals(z0)[0]
+
+    def residuals(z):
+        try:
+            r = problem.residuals(z)[0]
+        except ModelError:
+            return np.full_like(r0, math.sqrt(PENALTY / len(r0)) * max(float(np.linalg.norm(r0)), 1e-300))
+        progress.update(float(r @ r), start, starts)
+        return r
+
+    lo = [e.to_z(e.lo) for e in problem.entries]
+    hi = [e.to_z(e.hi) for e in problem.entries]
+    with threadpool_limits(1):
+        sol = least_squares(residuals, np.clip(z0, lo, hi), bounds=(lo, hi), method="trf", x_scale=1.0,
+                            diff_step=1e-4, max_nfev=100 * len(z0))
+    return sol.x, float(sol.fun @ sol.fun)
+
+
+METHODS = {"slsqp": solve, "trf": solve_trf}
+
+
 def _start_task(problem: Problem, item):
     """One whole start, in a worker: (z, cost, model runs)."""
-    k, z0, starts = item
+    k, z0, starts, method = item
     before = problem.runs
-    z, c = solve(problem, z0, Progress(False), k, starts)
+    z, c = METHODS[method](problem, z0, Progress(False), k, starts)
     return z, c, problem.runs - before
 
 
@@ -181,14 +207,15 @@ def run_starts(problem: Problem, config, starts: list, pool: parallel.Pool, dead
         for b in range(0, len(starts), pool.workers):
             if done and time.perf_counter() > deadline:
                 break
-            batch = [(k, starts[k], len(starts)) for k in range(b, min(b + pool.workers, len(starts)))]
+            batch = [(k, starts[k], len(starts), config.method) for k in range(b, min(b + pool.workers, len(starts)))]
             done += pool.map(_start_task, batch, bar)
         bar.close()
     else:
         for k, z0 in enumerate(starts):
             if done and time.perf_counter() > deadline:
                 break
-            z, c = solve(problem, z0, progress, k, len(starts), pool if pool.parallel else None)
+            z, c = (solve(problem, z0, progress, k, len(starts), pool if pool.parallel else None)
+                    if config.method == "slsqp" else solve_trf(problem, z0, progress, k, len(starts)))
             done.append((z, c, 0))          # counted in problem.runs
         progress.done()
     best = min(range(len(done)), key=lambda k: (done[k][1], k))     # ties: the first start
