@@ -87,7 +87,8 @@ def make(native, n: int = 20, seed: int = 17) -> list[Muscle]:
     return muscles
 
 
-def write(native, muscle: Muscle, folder: Path, seed: int = 0, drift: bool = True) -> dict[str, Path]:
+def write(native, muscle: Muscle, folder: Path, seed: int = 0, drift: bool = True,
+          metadata: dict | None = None) -> dict[str, Path]:
     """The muscle's three trials as CSV + sidecar JSON in `folder`: kind -> CSV path. The
     force is the model's plus the resting tension (minus the model's own rest), a linear
     drift over the whole recording (zero at the first stimulus), and white noise."""
@@ -101,6 +102,7 @@ def write(native, muscle: Muscle, folder: Path, seed: int = 0, drift: bool = Tru
             f += slope * (t - settings["train_start"])
         path = folder / f"{muscle.name}_{kind}.csv"
         path.write_text("time,f\n" + "\n".join(f"{a:.4f},{b:.7g}" for a, b in zip(t, f)) + "\n")
-        path.with_suffix(".json").write_text(json.dumps({**settings, "k_l": K_L, "pulse_width": 4e-4}))
+        path.with_suffix(".json").write_text(json.dumps({**settings, "k_l": K_L, "pulse_width": 4e-4,
+                                                         **(metadata or {})}))
         out[kind] = path
     return out

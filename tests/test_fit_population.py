@@ -260,3 +260,30 @@ def test_both_local_methods_find_the_same_optimum(muscles, native, fmu_path, tmp
     assert b.cost == pytest.approx(a.cost, rel=1e-4)
     for n in IDENTIFIED:
         assert abs(a.parameters[n] - b.parameters[n]) < a.stderr[n], n
+
+
+def test_one_fit_per_animal_then_predict_the_rest(muscles, native, fmu_path, tmp_path, capsys):
+    """identify --each --group-by animal: the twitch and first tetanus of each of two animals
+    fitted together (one JSON per animal, a summary row per recording), then each animal's
+    fit predicts its second tetanus."""
+    files, held_out = [], {}
+    for name, m in (("rat1", muscles[5]), ("rat2", muscles[6])):
+        paths = population.write(native, m, tmp_path / name, metadata={"animal": name, "day": 3})
+        files += [str(paths["twitch"]), str(paths["tetanus_a"])]
+        held_out[name] = paths["tetanus_b"]
+    out = tmp_path / "fits"
+    assert cli.main(["identify", *files, "--each", "--group-by", "animal", "--baseline", "drift", "--quiet",
+                     "--no-baseline", "--out-dir", str(out)]) == 0
+    rows = (out / "summary.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ['"rat1"', '"rat1"', '"rat2"', '"rat2"']
+    for name in held_out:
+        fit = json.loads((out / f"{name}.json").read_text())
+        assert len(fit["trials"]) == 2 and fit["status"] == "ok"
+        assert cli.main(["predict", str(out / f"{name}.json"), str(held_out[name]), "--baseline", "drift",
+                         "--out", str(tmp_path / f"{name}.csv")]) == 0
+        r2 = float((tmp_path / f"{name}.csv").read_text().splitlines()[1].split(",")[1])
+        assert r2 > 0.99
+    with pytest.raises(SystemExit):
+        cli.parser().parse_args(["identify", files[0], "--group-by"])
+    assert cli.main(["identify", files[0], "--group-by", "animal"]) == 2      # only with --each
+    assert "--group-by goes with --each" in capsys.readouterr().err

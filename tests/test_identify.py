@@ -249,13 +249,13 @@ def test_identify_each_fits_every_recording_and_writes_a_summary(fmu_path, synth
                      "--starts", "1", "--workers", "2", "--fmu", str(fmu_path)])
     assert code == 1                                        # one recording failed
     rows = (out / "summary.csv").read_text().splitlines()
-    assert rows[0].split(",")[:5] == ["file", "status", "error", "r2", "rmse"] and len(rows) == 4
+    assert rows[0].split(",")[:6] == ["group", "file", "status", "error", "r2", "rmse"] and len(rows) == 4
     for f, row in zip(files, rows[1:3]):
         cells = row.split(",")
-        assert cells[0] == f and cells[1:3] == ["ok", ""] and float(cells[3]) > 0.99
+        assert cells[:2] == ['"' + Path(f).stem + '"', f] and cells[2:4] == ["ok", ""] and float(cells[4]) > 0.99
         fit = json.loads((out / f"{Path(f).stem}.json").read_text())
-        assert fit["trials"][0]["r2"] == pytest.approx(float(cells[3]), rel=1e-5)
-    assert rows[3].split(",")[1] == "error" and "k_l" in rows[3] and not (out / "flat.json").exists()
+        assert fit["trials"][0]["r2"] == pytest.approx(float(cells[4]), rel=1e-5)
+    assert rows[3].split(",")[2] == "error" and "k_l" in rows[3] and not (out / "flat.json").exists()
 
 
 def test_range_weights_let_a_small_trial_count(fmu_path, tmp_path):

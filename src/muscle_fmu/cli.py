@@ -117,6 +117,8 @@ def cmd_identify(args) -> int:
     from muscle_fmu.fmu.build import build
 
     outs = fit_report.check_outputs(args.out or [])
+    if args.group_by and not args.each:
+        raise ModelError("--group-by goes with --each: one fit per group, in --out-dir")
     if args.each and (outs or args.plot):
         raise ModelError("--each writes one FIT.json per recording into --out-dir; --out and --plot "
                          "are for a joint fit")
@@ -133,7 +135,7 @@ def cmd_identify(args) -> int:
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
         fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
     if args.each:
-        return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir))
+        return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
     result = identify.identify(loaded, args.fmu or build(), config)
     print(fit_report.table(result, loaded))
     written = fit_report.write(result, loaded, outs)
@@ -173,21 +175,23 @@ def cmd_predict(args) -> int:
     return 0
 
 
-def _identify_each(loaded, fmu, config, out_dir: Path) -> int:
-    from muscle_fmu.fit import identify, report as fit_report
+def _identify_each(loaded, fmu, config, out_dir: Path, key: str | None) -> int:
+    from muscle_fmu.fit import identify, report as fit_report, trials
 
-    results = identify.identify_each(loaded, fmu, config)
+    groups = trials.group_by(loaded, key)
+    results = identify.identify_each([members for _, members in groups], fmu, config)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for tr, res in zip(loaded, results):
+    for (name, members), res in zip(groups, results):
         if isinstance(res, str):
-            print(f"{tr.name}: not fitted: {res}")
+            print(f"{name}: not fitted: {res}")
             continue
-        path = out_dir / f"{tr.name}.json"
-        fit_report.write(res, [tr], [path])
+        path = out_dir / f"{name}.json"
+        fit_report.write(res, members, [path])
         failed = f" FIT FAILED: {res.verdict.reason}" if res.verdict.status == "failed" else ""
-        print(f"{tr.name}: R2 {res.r2[0]:.4f}, RMSE {res.rmse[0]:.4g} N -> {path}{failed}")
+        r2 = ", ".join(f"{r:.4f}" for r in res.r2)
+        print(f"{name}: {len(members)} trial{'s' if len(members) > 1 else ''}, R2 {r2} -> {path}{failed}")
     summary = out_dir / "summary.csv"
-    files.write_text(summary, fit_report.summary_csv(loaded, results))
+    files.write_text(summary, fit_report.summary_csv(groups, results))
     print(f"wrote {summary}")
     bad = [r for r in results if isinstance(r, str) or r.verdict.status == "failed"]
     return 0 if not bad else 1
@@ -361,6 +365,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--each", action="store_true", help="fit every recording on its own (in parallel): "
                    "one JSON per recording and summary.csv in --out-dir")
     i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")
+    i.add_argument("--group-by", metavar="KEY", help="with --each: fit the trials whose sidecars give KEY the same "
+                   "value together (one fit per animal or day: GROUP.json), then `predict` the rest")
     i.add_argument("--no-baseline", action="store_true", help="skip the Ding 2003 force model that is fitted "
                    "beside the paper's as a yardstick (fit/ding.py)")
     _baseline_options(i)

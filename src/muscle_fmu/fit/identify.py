@@ -126,22 +126,23 @@ def fit_auto(trials: list[Trial], library: bytes, config: FitConfig) -> FitResul
     return result
 
 
-def _each_task(shared, trial: Trial) -> FitResult | str:
+def _each_task(shared, group: list[Trial]) -> FitResult | str:
     library, config = shared
     try:
-        return fit_auto([trial], library, config) if config.auto else fit([trial], library, config)
+        return fit_auto(group, library, config) if config.auto else fit(group, library, config)
     except ModelError as e:          # one bad recording does not stop the study
-        return f"{trial.file}: {e}"
+        return f"{group[0].file if len(group) == 1 else 'group'}: {e}"
 
 
-def identify_each(trials: list[Trial], fmu, config: FitConfig | None = None) -> list[FitResult | str]:
-    """Fit every trial on its own, the recordings spread over the workers (each fit then runs
-    on one): a FitResult per trial, or the error message of a trial that could not be fitted."""
+def identify_each(groups: list[list[Trial]], fmu, config: FitConfig | None = None) -> list[FitResult | str]:
+    """Fit every group of trials (a recording, or an animal's recordings) on its own, the
+    groups spread over the workers (each fit then runs on one): a FitResult per group, or
+    the error message of a group that could not be fitted."""
     config = config or FitConfig()
     inner = dataclasses.replace(config, workers=1, scheduler=None, progress=False)
     with parallel.Pool((parallel.library_bytes(fmu), inner), config.workers, config.scheduler) as pool:
-        bar = parallel.Progress("fit each recording", len(trials), config.progress)
-        out = pool.map(_each_task, trials, bar)
+        bar = parallel.Progress("fit each group", len(groups), config.progress)
+        out = pool.map(_each_task, groups, bar)
         bar.close()
     return out
 

@@ -84,21 +84,24 @@ def table(res: FitResult, trials: list[Trial]) -> str:
     return "\n".join(lines)
 
 
-SUMMARY_COLUMNS = ("file", "status", "error", "r2", "rmse")
+SUMMARY_COLUMNS = ("group", "file", "status", "error", "r2", "rmse")
 
 
-def summary_csv(trials: list[Trial], results: list) -> str:
-    """One row per recording of `identify --each`: the fitted parameters, R2 and RMSE, or the
-    error that stopped the fit (status "error"; "failed": fitted, but the fit failed)."""
+def summary_csv(groups: list[tuple[str, list[Trial]]], results: list) -> str:
+    """One row per recording of `identify --each`: its group, the group's fitted parameters,
+    its R2 and RMSE, or the error that stopped the group's fit (status "error"; "failed":
+    fitted, but the fit failed)."""
     names = sorted({n for r in results if not isinstance(r, str) for n in r.fitted})
     lines = [",".join([*SUMMARY_COLUMNS, *names])]
-    for tr, r in zip(trials, results):
-        if isinstance(r, str):
-            lines.append(",".join([tr.file, "error", _csv_text(r), "", "", *([""] * len(names))]))
-            continue
-        values = [_fitted_value(r, trials, n) for n in names]
-        reason = _csv_text(r.verdict.reason) if r.verdict.reason else ""
-        lines.append(",".join([tr.file, r.verdict.status, reason, f"{r.r2[0]:.6g}", f"{r.rmse[0]:.6g}", *values]))
+    for (group, members), r in zip(groups, results):
+        for k, tr in enumerate(members):
+            if isinstance(r, str):
+                lines.append(",".join([_csv_text(group), tr.file, "error", _csv_text(r), "", "", *([""] * len(names))]))
+                continue
+            values = [_fitted_value(r, members, n) for n in names]
+            reason = _csv_text(r.verdict.reason) if r.verdict.reason else ""
+            lines.append(",".join([_csv_text(group), tr.file, r.verdict.status, reason, f"{r.r2[k]:.6g}",
+                                   f"{r.rmse[k]:.6g}", *values]))
     return "\n".join(lines) + "\n"
 
 
@@ -110,8 +113,10 @@ def _fitted_value(res, trials, label) -> str:
     if label not in res.fitted:
         return ""
     name = label.split("[")[0]
-    value = res.parameters[name] if "[" not in label else res.per_trial[0][name]
-    return f"{value:.9g}"
+    if "[" not in label:
+        return f"{res.parameters[name]:.9g}"
+    owner = [tr.name for tr in trials].index(label[len(name) + 1:-1])
+    return f"{res.per_trial[owner][name]:.9g}"
 
 
 def plot(res: FitResult, trials: list[Trial], path: Path) -> None:

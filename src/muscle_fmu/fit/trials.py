@@ -37,6 +37,7 @@ class Trial:
     settings: dict[str, float] = field(default_factory=dict)   # from the sidecar
     v_ext_steps: list[tuple[float, float]] = field(default_factory=list)
     ignored_keys: list[str] = field(default_factory=list)
+    metadata: dict = field(default_factory=dict)       # the sidecar's other keys, as recorded
     amplitude_known: bool = True
 
     @property
@@ -83,15 +84,16 @@ def read_table(path: Path, columns: dict[str, str]) -> dict[str, np.ndarray]:
     return out
 
 
-def read_sidecar(path: Path) -> tuple[dict[str, float], list[str]]:
+def read_sidecar(path: Path) -> tuple[dict[str, float], list[str], dict]:
     side = path.with_suffix(".json")
     if not side.exists():
-        return {}, []
+        return {}, [], {}
     try:
         data = json.loads(side.read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
         raise ModelError(f"{side}: line {e.lineno}, column {e.colno}: {e.msg}") from None
     settings, ignored = {}, []
+    metadata = {k: v for k, v in data.items() if k != "settings" and k not in SETTABLE}
     strict = data.get("settings", {})
     for name in strict:
         if name not in SETTABLE:
@@ -102,7 +104,7 @@ def read_sidecar(path: Path) -> tuple[dict[str, float], list[str]]:
             settings[name] = float(value)
         else:
             ignored.append(name)
-    return settings, ignored
+    return settings, ignored, metadata
 
 
 def gate_pulses(time: np.ndarray, stim: np.ndarray) -> list[tuple[float, float]]:
@@ -141,9 +143,9 @@ def load(path: str | Path, columns: dict[str, str] | None = None) -> Trial:
     if not path.exists():
         raise ModelError(f"{path}: no such file")
     table = read_table(path, columns or {})
-    settings, ignored = read_sidecar(path)
+    settings, ignored, metadata = read_sidecar(path)
     time = table.pop("time")
-    trial = Trial(str(path), time, table, settings, ignored_keys=ignored)
+    trial = Trial(str(path), time, table, settings, ignored_keys=ignored, metadata=metadata)
     if "v" in table:
         trial.v_ext_steps = voltage_steps(time, table["v"])   # the recorded voltage is all the stimulation
     elif "stim" in table:
@@ -156,6 +158,20 @@ def load(path: str | Path, columns: dict[str, str] | None = None) -> Trial:
         raise ModelError(f"{path}: no stimulation information: expected a 'v' or 'stim' column, or "
                          f"protocol fields ({', '.join(PROTOCOL_KEYS)}) in {path.with_suffix('.json').name}")
     return trial
+
+
+def group_by(trials: list[Trial], key: str | None) -> list[tuple[str, list[Trial]]]:
+    """(name, trials) of each group: the trials whose sidecars give `key` the same value (an
+    animal, a day), in order of first appearance; without a key, every trial on its own."""
+    if key is None:
+        return [(tr.name, [tr]) for tr in trials]
+    groups: dict[str, list[Trial]] = {}
+    for tr in trials:
+        if key not in tr.metadata:
+            raise ModelError(f"{tr.file}: its sidecar {Path(tr.file).with_suffix('.json').name} has no "
+                             f"\"{key}\"; expected it in every trial's sidecar with --group-by {key}")
+        groups.setdefault(str(tr.metadata[key]), []).append(tr)
+    return list(groups.items())
 
 
 def stimulation(trial: Trial, settings: dict) -> tuple[dict[str, float], list[tuple[float, float]]]:
