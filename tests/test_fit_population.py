@@ -81,7 +81,8 @@ def test_the_collapse_of_the_issue_is_a_failure_not_a_table(native, fmu_path, tm
     """A 7.5 N tetanus beside a 0.06 N twitch (ratio 0.008: a calcium threshold just below one
     pulse's calcium), as in the population that showed the collapse. The default fit cannot
     follow the twitch: it must say so (exit 3, FIT FAILED, the trial named), never an ordinary
-    table (before: exit 0, f_max 0.07 N and the offset absorbing the contraction)."""
+    table (before: exit 0, f_max 0.07 N and the offset absorbing the contraction), and name
+    the remedy, which then works (R2 >= 0.95 on both)."""
     truth = {"f_max": 8.0, "a_c2": 0.05, "alpha": math.exp(-6.0), "c_0": 0.02 * population.K_EFF, "Ca_th": 3.95}
     pulse = {"amplitude": 6.6, "train_start": 0.5}
     m = population.Muscle("big", truth, {
@@ -98,6 +99,12 @@ def test_the_collapse_of_the_issue_is_a_failure_not_a_table(native, fmu_path, tm
         return
     assert code == 3 and fit["status"] == "failed" and "big_twitch" in fit["reason"]
     assert captured.out.startswith("FIT FAILED")
+    assert any("fit Ca_th too (--fit auto,Ca_th)" in w for w in fit["warnings"])     # and says what would do
+    # and what it says works: with Ca_th fitted from its start at one pulse's calcium
+    code = cli.main(["identify", str(paths["twitch"]), str(paths["tetanus_a"]), "--baseline", "drift", "--quiet",
+                     "--no-baseline", "--fit", "f_max,c_0,k_s0,alpha,a_c2,a_mc1,t_0,Ca_th", "--out", str(out)])
+    fit = json.loads(out.read_text())
+    assert code == 0 and min(t["r2"] for t in fit["trials"]) >= 0.95
 
 
 def test_an_offset_cannot_absorb_a_contraction():

@@ -161,7 +161,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     if gate_only and "amplitude" not in per_trial and "amplitude" not in config.base:
         per_trial.append("amplitude")          # a gate gives timing, not amplitude: fit it per trial
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
-    for name, value in scales.from_data(trials, params, library, config.dt, movable).items():
+    starts, notes = scales.from_data(trials, params, library, config.dt, movable)
+    for name, value in starts.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
     params = resolve(params)
@@ -200,6 +201,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     result.weights, result.weighting = list(problem.weights), config.weights
     result.baseline, result.margins = config.baseline, list(problem.margins)
     result.search = report
+    result.verdict.warnings += notes
     if config.ding:
         result.ding = ding.fit(problem)
         result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, result.ding.r2)

@@ -27,6 +27,7 @@ from muscle_fmu.model.variables import BY_NAME
 
 A_C2_GRID = np.geomspace(1e-3, 1e2, 26)    # L/mol: the ratio's scan
 TWITCH_WINDOW = 0.6                        # s after the stimulus that the twitch shape is fitted over
+RATIO_MISS = 1.5                           # the nearest ratio this far above the data's: move Ca_th too
 
 
 def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float, float] | None:
@@ -81,9 +82,12 @@ def _rises(problem: Problem, params: dict) -> list[float]:
     return [float(m.max() - m[0]) for m in problem.predict([])]
 
 
-def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, names: set[str]) -> dict[str, float]:
-    """Start values for `names` (fitted, not --set) from the trials; the others are left out."""
+def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, names: set[str]
+              ) -> tuple[dict[str, float], list[str]]:
+    """Start values for `names` (fitted, not --set) from the trials, the others left out; and
+    notes on what the data suggest fitting too."""
     out: dict[str, float] = {}
+    notes: list[str] = []
     probe = Problem(trials, dict(params), [], library, dt)
     stims = [first_stimulus(tr, {**params, **tr.settings}) for tr in trials]
     counts = [len(pulse_onsets(tr, {**params, **tr.settings})) for tr in trials]
@@ -105,31 +109,60 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
     if "f_max" in names and _in_range("f_max", f_max_guess):
         out["f_max"] = f_max_guess
     if twitches and tetani and {"a_c2", "f_max"} <= names:
-        out.update(_ratio_scan(probe, {**params, **out}, twitches[0], tetani[0], rises))
+        out.update(_ratio_scan(probe, {**params, **out}, twitches[0], tetani[0], rises, names, notes))
     if "a_mc1" in names:
         out["a_mc1"] = out.get("c_0", params["c_0"]) / out.get("f_max", params["f_max"])
-    return out
+    return out, notes
 
 
-def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: list[float]) -> dict:
-    """a_c2 (the grid point) whose twitch/tetanus ratio is nearest the data's, and f_max that
-    scales the model's tetanus to its recorded rise."""
-    want = rises[twitch] / rises[tetanus]
+def _nearest(probe: Problem, params: dict, name: str, grid, twitch: int, tetanus: int, want: float):
+    """The grid value of `name` whose model twitch/tetanus ratio is nearest `want` (in log),
+    and that ratio; None where fewer than two grid points run."""
     ratios = []
-    for a in A_C2_GRID:
+    for value in grid:
         try:
-            r = _rises(probe, {**params, "a_c2": float(a)})
+            r = _rises(probe, {**params, name: float(value)})
         except ModelError:
             ratios.append(math.nan)
             continue
-        ratios.append(r[twitch] / r[tetanus] if r[tetanus] > 0.0 else math.nan)
+        ratios.append(r[twitch] / r[tetanus] if r[tetanus] > 0.0 and r[twitch] > 0.0 else math.nan)
     ratios = np.array(ratios)
-    ok = np.isfinite(ratios)
-    if ok.sum() < 2:
+    if np.isfinite(ratios).sum() < 2:
+        return None
+    k = int(np.nanargmin(np.abs(np.log(ratios / want))))
+    return float(grid[k]), float(ratios[k])
+
+
+def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: list[float],
+                names: set[str], notes: list[str]) -> dict:
+    """a_c2 (the grid point) whose twitch/tetanus ratio is nearest the data's, and f_max that
+    scales the model's tetanus to its recorded rise. A ratio below what any a_c2 gives (one
+    pulse's calcium only just above the threshold) moves the threshold Ca_th instead, where
+    it is fitted: a grid up to the calcium of one pulse."""
+    want = rises[twitch] / rises[tetanus]
+    found = _nearest(probe, params, "a_c2", A_C2_GRID, twitch, tetanus, want)
+    if found is None:
         return {}
-    k = int(np.nanargmin(np.abs(np.log(np.where(ok, ratios, np.nan) / want))))
-    a_c2 = float(A_C2_GRID[k])
-    model = _rises(probe, {**params, "a_c2": a_c2})[tetanus]
-    if not model > 0.0:
-        return {"a_c2": a_c2}
-    return {"a_c2": a_c2, "f_max": params["f_max"] * rises[tetanus] / model}
+    out = {"a_c2": found[0]}
+    if found[1] > RATIO_MISS * want and "Ca_th" not in names:
+        notes.append(f"the twitch/tetanus ratio {want:.3g} is below what a_c2 alone gives ({found[1]:.3g}): "
+                     "one pulse's calcium is near the threshold; fit Ca_th too (--fit auto,Ca_th)")
+    if found[1] > RATIO_MISS * want and "Ca_th" in names:
+        one_pulse = _calcium_peak(probe, {**params, **out}, twitch)
+        grid = params["Ca_th"] + (one_pulse - params["Ca_th"]) * (1.0 - np.geomspace(1.0, 1e-3, 16))
+        moved = _nearest(probe, {**params, **out}, "Ca_th", grid, twitch, tetanus, want)
+        if moved is not None and moved[1] < found[1]:
+            out["Ca_th"] = moved[0]
+    model = _rises(probe, {**params, **out})[tetanus]
+    if model > 0.0:
+        out["f_max"] = params["f_max"] * rises[tetanus] / model
+    return out
+
+
+def _calcium_peak(probe: Problem, params: dict, k: int) -> float:
+    probe.params = params
+    from muscle_fmu import parallel
+    from muscle_fmu.fit.trials import stimulation
+    tr, (t, _) = probe.trials[k], probe.data[k]
+    settings, steps = stimulation(tr, {**params, **tr.settings})
+    return float(np.max(parallel.native_for(probe.library).run(settings, t, steps, outputs=("Ca",))))
