@@ -8,8 +8,11 @@ it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
   That gives the viscosity c_0 = tau k_eff and the recovery alpha = exp(-k_rec).
 - a_mc1 keeps the paper's proportion: the viscosity doubles at f_max (a_mc1 f_max = c_0).
 - a_c2 and f_max: the model is run on a grid of a_c2 and the one whose twitch/tetanus
-  ratio is the data's is kept; f_max then scales the tetanus to the recorded rise. Without
-  both kinds of trial, f_max is 1.1 x the largest rise and a_c2 stays.
+  ratio is nearest the data's is kept; f_max then scales the tetanus to the recorded rise.
+  Without both kinds of trial, f_max is 1.1 x the largest rise and a_c2 stays. A ratio far
+  below what any a_c2 gives means one pulse's calcium is just above the threshold: with
+  Ca_th fitted, a grid of Ca_th up to one pulse's calcium is scanned too; without, a note
+  says to fit it.
 Only names that are fitted and not fixed by --set are moved. Every estimate is checked
 against the table's range and dropped (the table's value kept) where it falls outside.
 """
@@ -20,8 +23,9 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
+from muscle_fmu import parallel
 from muscle_fmu.fit.problem import Problem, rest_level
-from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets
+from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.variables import BY_NAME
 
@@ -160,9 +164,7 @@ def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: 
 
 
 def _calcium_peak(probe: Problem, params: dict, k: int) -> float:
-    probe.params = params
-    from muscle_fmu import parallel
-    from muscle_fmu.fit.trials import stimulation
+    """The largest calcium of trial k under `params` (for a twitch: one pulse's calcium)."""
     tr, (t, _) = probe.trials[k], probe.data[k]
     settings, steps = stimulation(tr, {**params, **tr.settings})
     return float(np.max(parallel.native_for(probe.library).run(settings, t, steps, outputs=("Ca",))))
