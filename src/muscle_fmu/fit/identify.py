@@ -147,26 +147,30 @@ def identify_each(groups: list[list[Trial]], fmu, config: FitConfig | None = Non
     return out
 
 
-def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
-    check_names(config.fitted, "--fit")
-    check_names(config.per_trial, "--per-trial")
-    check_names(config.base, "--set")
-    check_names(config.bounds, "--bounds")
-    t_start = time.perf_counter()
-    check_values(config.base)   # the combination is checked once the data's scales are in
-    params = {**defaults(), **config.base}
-    params.update(fit_electrical(trials, params))
+def _per_trial(trials: list[Trial], config: FitConfig) -> list[str]:
     per_trial = list(config.per_trial)
     gate_only = any("stim" in tr.data and not tr.amplitude_known for tr in trials)
     if gate_only and "amplitude" not in per_trial and "amplitude" not in config.base:
         per_trial.append("amplitude")          # a gate gives timing, not amplitude: fit it per trial
+    return per_trial
+
+
+def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_trial: list[str]
+                  ) -> tuple[dict, list[str]]:
+    """Every parameter's start: the table's, --set, the electrical stage and the data's scales
+    (within the user's bounds), checked as a whole; and the notes of scales.py."""
+    check_values(config.base)   # the combination is checked once the data's scales are in
+    params = {**defaults(), **config.base}
+    params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
-    starts, notes = scales.from_data(trials, params, library, config.dt, movable)
-    for name, value in starts.items():
+    estimates, notes = scales.from_data(trials, params, library, config.dt, movable)
+    for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
-    params = resolve(params)
-    store = FATIGUE if config.fatigue else [n for n in FATIGUE if n in config.fitted]   # --fit k_sr too
+    return resolve(params), notes
+
+
+def _entries(trials: list[Trial], params: dict, config: FitConfig, per_trial: list[str], store: list[str]):
     entries = [make_entry(n, None, params[n], config.bounds) for n in config.fitted
                if n not in per_trial and n not in store]
     for j, tr in enumerate(trials):
@@ -176,17 +180,35 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
                     if n == "amplitude" and tr.pulse_widths() else None
                 start = max(params[n], 1.5 * floor) if floor else params[n]   # short pulses need more
                 entries.append(make_entry(n, j, start, config.bounds, floor))
-    problem = Problem(trials, params, entries, library, config.dt, config.baseline, config.offset_margin)
-    if store:
-        add_fatigue(problem, config.bounds, store)
+    return entries
+
+
+def _dead_time(problem: Problem, config: FitConfig) -> float | None:
+    """t_0 from the onset lag: the start of a fitted t_0, or the value it is held at."""
     lag = None if "t_0" in config.base else dead_time_from_lag(problem)
     if lag is not None:
         lag = max(lag, 0.0)
-        e = next((e for e in entries if e.name == "t_0"), None)
+        e = next((e for e in problem.entries if e.name == "t_0"), None)
         if e is None:
-            params["t_0"] = lag               # held at the lag; --fit t_0 refines it
+            problem.params["t_0"] = lag       # held at the lag
         else:
             e.start = min(max(lag, e.lo), e.hi)
+    return lag
+
+
+def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
+    for names, what in ((config.fitted, "--fit"), (config.per_trial, "--per-trial"), (config.base, "--set"),
+                        (config.bounds, "--bounds")):
+        check_names(names, what)
+    t_start = time.perf_counter()
+    per_trial = _per_trial(trials, config)
+    params, notes = _start_values(trials, library, config, per_trial)
+    store = FATIGUE if config.fatigue else [n for n in FATIGUE if n in config.fitted]   # --fit k_sr too
+    problem = Problem(trials, params, _entries(trials, params, config, per_trial, store), library, config.dt,
+                      config.baseline, config.offset_margin)
+    if store:
+        add_fatigue(problem, config.bounds, store)
+    lag = _dead_time(problem, config)
     problem.rtol = config.rtol if config.rtol is not None else fit_tolerance(problem)
     problem.weights = trial_weights(problem, config.weights)
     deadline = t_start + (config.budget if config.budget is not None else math.inf)
@@ -199,8 +221,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
     result.t0_from_lag, result.fit_rtol = lag, fit_rtol
     result.weights, result.weighting = list(problem.weights), config.weights
-    result.baseline, result.margins = config.baseline, list(problem.margins)
-    result.search = report
+    result.baseline, result.margins, result.search = config.baseline, list(problem.margins), report
     result.verdict.warnings += notes
     if config.ding:
         result.ding = ding.fit(problem)
