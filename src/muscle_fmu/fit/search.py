@@ -140,8 +140,9 @@ def screen(problem: Problem, n: int, seed: int, pool: parallel.Pool) -> list[tup
     hi = np.array([min(SCREEN_SPAN, e.to_z(e.hi)) for e in problem.entries])
     sobol = qmc.Sobol(len(lo), scramble=True, seed=seed)
     points = list(qmc.scale(sobol.random_base2(max(1, math.ceil(math.log2(n)))), lo, hi))
-    # a start near the edge where the viscosity at rest vanishes makes the mechanics stiff
-    # and every model run slow (100x): start only where it is at least half of c_0
+    # near the edge where the viscosity at rest vanishes the mechanics are stiff and model
+    # runs slow (a stiff start, c/k_eff ~ 25 us, took 34-181 ms a run instead of 1.5 ms):
+    # start only where the viscosity at rest is at least half of c_0
     away = [all(g["fun"](z) >= WELL_INSIDE for g in constraints(problem)) for z in points]
     points = [z for z, ok in zip(points, away) if ok]
     costs = pool.map(_sse_task, points) if pool.parallel else [problem.sse(z) for z in points]
