@@ -18,14 +18,13 @@ parameters.
 """
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from muscle_fmu.fit.problem import Problem, rest_level, solve_baseline
+from muscle_fmu.fit.problem import Problem, rest_level, score
 from muscle_fmu.fit.trials import first_stimulus, pulse_onsets
 
 TAU_C = 0.020                 # s, fixed in the published model
@@ -83,7 +82,6 @@ class DingFit:
     r2: list[float]
     rmse: list[float]
     seconds: float
-    predicted: list[np.ndarray] = field(default_factory=list)
 
     def as_json(self) -> dict:
         return {"model": "Ding, Wexler & Binder-Macleod 2003 (J. Electromyogr. Kinesiol. 13:575)",
@@ -91,21 +89,12 @@ class DingFit:
                 "seconds": self.seconds}
 
 
-def _r2(f: np.ndarray, m: np.ndarray) -> tuple[float, float]:
-    sse = float(np.sum((f - m) ** 2))
-    return 1.0 - sse / float(np.sum((f - f.mean()) ** 2)), math.sqrt(sse / len(f))
-
-
 def evaluate(problem: Problem, p: dict) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Per trial: the weighted residuals and the model with its baseline."""
-    res, fits = [], []
-    for tr, (t, f), s, margin, w in zip(problem.trials, problem.data, problem.stims, problem.margins,
-                                        problem.weights):
-        m = force(t, pulse_onsets(tr, {**problem.params, **tr.settings}), p)
-        b = solve_baseline(t, f - m, s, margin, problem.drift)
-        fits.append(m + b.curve(t, s))
-        res.append(w * (f - fits[-1]))
-    return res, fits
+    models = [force(t, pulse_onsets(tr, {**problem.params, **tr.settings}), p)
+              for tr, (t, _) in zip(problem.trials, problem.data)]
+    fits, _ = problem.fitted(None, models)
+    return [w * (f - m) for (_, f), m, w in zip(problem.data, fits, problem.weights)], fits
 
 
 def start_values(problem: Problem) -> dict[str, float]:
@@ -133,8 +122,8 @@ def fit(problem: Problem, p0: dict | None = None) -> DingFit:
 
 def _scores(problem: Problem, p: dict, seconds: float) -> DingFit:
     _, fits = evaluate(problem, p)
-    scores = [_r2(f, m) for (_, f), m in zip(problem.data, fits)]
-    return DingFit(p, [s[0] for s in scores], [s[1] for s in scores], seconds, fits)
+    scores = [score(f, m) for (_, f), m in zip(problem.data, fits)]
+    return DingFit(p, [s[1] for s in scores], [s[0] for s in scores], seconds)
 
 
 def predict(problem: Problem, p: dict) -> DingFit:

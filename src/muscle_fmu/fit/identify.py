@@ -28,7 +28,7 @@ from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, add_fatigue, dead_time_from_lag, fit_electrical
 from muscle_fmu.fit import ding, scales, search, trust
-from muscle_fmu.fit.problem import Problem, fit_tolerance, trial_weights
+from muscle_fmu.fit.problem import Problem, fit_tolerance, score, trial_weights
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import check_values, resolve
@@ -230,14 +230,9 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
 
 
 def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
-    res, baselines = problem.residuals(z)
+    predicted, baselines = problem.fitted(z)
     shared, per = problem.values(z)
-    predicted = [m + b.curve(t, s) for m, b, (t, _), s in zip(problem.predict(z), baselines, problem.data, problem.stims)]
-    rmse, r2 = [], []
-    for (t, f), m in zip(problem.data, predicted):
-        sse = float(np.sum((f - m) ** 2))
-        rmse.append(math.sqrt(sse / len(f)))
-        r2.append(1.0 - sse / float(np.sum((f - f.mean()) ** 2)))
+    rmse, r2 = map(list, zip(*(score(f, m) for (_, f), m in zip(problem.data, predicted))))
     se_z, corr = trust.covariance(problem, z)
     labels = [e.label(problem.trials) for e in problem.entries]
     stderr, at_bound, values = {}, [], {}

@@ -8,14 +8,13 @@ integrator's default accuracy.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from muscle_fmu import parallel
 from muscle_fmu.fit import ding, repeats, trust
-from muscle_fmu.fit.problem import Problem, solve_baseline
+from muscle_fmu.fit.problem import Problem, score
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
@@ -63,12 +62,9 @@ def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None
         resolve(settings)
     problem = Problem(trials, shared, [], parallel.library_bytes(fmu), dt, baseline, offset_margin)
     out = []
-    for tr, (t, f), m, s, margin in zip(trials, problem.data, problem.predict([]), problem.stims, problem.margins):
-        b = solve_baseline(t, f - m, s, margin, problem.drift)
-        fit = m + b.curve(t, s)
-        sse = float(np.sum((f - fit) ** 2))
-        out.append(Prediction(tr, t, f, fit, b.offset, math.sqrt(sse / len(f)),
-                              1.0 - sse / float(np.sum((f - f.mean()) ** 2)), b.drift))
+    fits, baselines = problem.fitted([])
+    for tr, (t, f), fit, b in zip(trials, problem.data, fits, baselines):
+        out.append(Prediction(tr, t, f, fit, b.offset, *score(f, fit), b.drift))
     if ding_parameters:
         for p, r2 in zip(out, ding.predict(problem, ding_parameters).r2):
             p.ding_r2 = r2

@@ -33,7 +33,6 @@ class Baseline:
     """f = model + offset + drift (t - t_stim): offset [N] at the first stimulus, drift [N/s]."""
     offset: float
     drift: float = 0.0
-    held: bool = True        # False: no samples before the stimulus, the offset was free
 
     def curve(self, t: np.ndarray, t_stim: float) -> np.ndarray:
         return self.offset + self.drift * (t - t_stim)
@@ -76,15 +75,14 @@ def solve_baseline(t: np.ndarray, r: np.ndarray, t_stim: float, margin: float, d
     s = t - t_stim
     if not drift:
         o = float(r.mean())
-        return Baseline(float(np.clip(o, r[pre].mean() - margin, r[pre].mean() + margin)) if held else o,
-                        held=held)
+        return Baseline(float(np.clip(o, r[pre].mean() - margin, r[pre].mean() + margin)) if held else o)
     (o, d), *_ = np.linalg.lstsq(np.column_stack([np.ones_like(s), s]), r, rcond=None)
     if held:
         c = float(np.mean(r[pre] - d * s[pre]))
         if abs(o - c) > margin:
             o = float(np.clip(o, c - margin, c + margin))
             d = float(np.dot(s, r - o) / np.dot(s, s))
-    return Baseline(float(o), float(d), held)
+    return Baseline(float(o), float(d))
 
 
 def trial_noise(f: np.ndarray) -> float:
@@ -136,15 +134,26 @@ class Problem:
             self.runs += 1
         return out
 
+    def fitted(self, z, models: list[np.ndarray] | None = None) -> tuple[list[np.ndarray], list[Baseline]]:
+        """Per trial the model's force (from `models`, or run at z) with its baseline, and the
+        baselines."""
+        fits, baselines = [], []
+        for (t, f), m, s, margin in zip(self.data, models or self.predict(z), self.stims, self.margins):
+            baselines.append(solve_baseline(t, f - m, s, margin, self.drift))
+            fits.append(m + baselines[-1].curve(t, s))
+        return fits, baselines
+
     def residuals(self, z) -> tuple[np.ndarray, list[Baseline]]:
         """Weighted force residuals with each trial's baseline removed, and the baselines (the
         weight is constant per trial, so it does not change the baseline)."""
-        res, baselines = [], []
-        for (t, f), model, w, s, margin in zip(self.data, self.predict(z), self.weights, self.stims, self.margins):
-            r = f - model
-            baselines.append(solve_baseline(t, r, s, margin, self.drift))
-            res.append(w * (r - baselines[-1].curve(t, s)))
-        return np.concatenate(res), baselines
+        fits, baselines = self.fitted(z)
+        return np.concatenate([w * (f - m) for (_, f), m, w in zip(self.data, fits, self.weights)]), baselines
+
+
+def score(f: np.ndarray, fit: np.ndarray) -> tuple[float, float]:
+    """(RMSE [N], R2) of a fitted or predicted force against the recorded one."""
+    sse = float(np.sum((f - fit) ** 2))
+    return math.sqrt(sse / len(f)), 1.0 - sse / float(np.sum((f - f.mean()) ** 2))
 
 
 def noise_level(problem: Problem) -> float:

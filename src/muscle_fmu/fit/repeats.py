@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from muscle_fmu.fit.problem import solve_baseline
+from muscle_fmu.fit.problem import score, solve_baseline
 from muscle_fmu.fit.trials import Trial, pulse_onsets
 
 DIGITS = 5       # pulse times compared to 10 us
@@ -36,8 +36,7 @@ def repeat_r2(t: np.ndarray, f: np.ndarray, s: float, margin: float, drift: bool
     tk, fk = t[keep], f[keep]
     guess = np.interp(shifted[keep], t_r, f_r)
     b = solve_baseline(tk, fk - guess, s, margin, drift)
-    sse = float(np.sum((fk - guess - b.curve(tk, s)) ** 2))
-    return 1.0 - sse / float(np.sum((fk - fk.mean()) ** 2))
+    return score(fk, guess + b.curve(tk, s))[1]
 
 
 def best_repeats(signatures: list, data: list, stims: list[float], margins: list[float], drift: bool
