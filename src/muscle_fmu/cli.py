@@ -341,7 +341,7 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="fixed value for every trial (e.g. k_l, amplitude); a parameter of the default set "
                    "given here is held, one named in --fit starts from it")
-    i.add_argument("--starts", type=int, default=4, help="local searches (SLSQP): from the start values the "
+    i.add_argument("--starts", type=int, default=4, help="local searches (--method): from the start values the "
                    "data give and from the best points of the screen (default 4)")
     i.add_argument("--screen", type=int, default=256, help="points of the Sobol screen over the box around the "
                    "start values (default 256; 0: none)")
