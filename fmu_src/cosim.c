@@ -9,23 +9,24 @@
 /* On one piece calcium is in closed form (stages.c); only x_ce is integrated. */
 static int rhs(Model *m, CaPiece *pc, double t, double x_ce, double *dx_ce)
 {
-    double ca, dca;
-    ca_piece_eval(m, pc, t, &ca, &dca, NULL);
-    return model_ce_rate(m, ca, dca, x_ce, dx_ce, NULL);
+    PieceValues c;
+    ca_piece_eval(m, pc, t, &c);
+    return model_ce_rate(m, &c, x_ce, dx_ce, NULL);
 }
 
 static int speed(Model *m, CaPiece *pc, double t, double x_ce, double *u)
 {
-    double ca, dca, v;
-    ca_piece_eval(m, pc, t, &ca, &dca, NULL);
-    return model_ce_rate(m, ca, dca, x_ce, &v, u);
+    PieceValues c;
+    double v;
+    ca_piece_eval(m, pc, t, &c);
+    return model_ce_rate(m, &c, x_ce, &v, u);
 }
 
 static double piece_x(Model *m, CaPiece *pc, double t, double x_ce)
 {
-    double ca, dca;
-    ca_piece_eval(m, pc, t, &ca, &dca, NULL);
-    return model_x(m, ca, x_ce);
+    PieceValues c;
+    ca_piece_eval(m, pc, t, &c);
+    return model_x(m, c.ca, c.fc, x_ce);
 }
 
 /* Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner, Solving ODEs I). */
@@ -113,12 +114,12 @@ static int emit_samples(Model *m, Sampler *s, CaPiece *pc, double t, double t1, 
     int status = 0;
     while (status == 0 && s->next < s->n && s->t[s->next] <= t1) {
         double ts = s->t[s->next], theta = fmin((ts - t) / h, 1.0);
-        StageValues sv = {0.0, 0.0, 0.0, 0.0, 1.0, 0};
+        StageValues sv = {0.0, 0.0, {0.0, 0.0, 1.0, 1.0, 0.0}, 0};
         if (s->charge) {
             sv.q = model_charge_after(m, m->st.q, m->st.v_q, ts - m->st.t_q);
             sv.q_d = model_charge_after(m, m->st.q_d, m->st.v_d, ts - m->st.t_d);
         }
-        ca_piece_eval(m, pc, ts, &sv.ca, &sv.dca, &sv.sr);
+        ca_piece_eval(m, pc, ts, &sv.c);
         m->time = ts;
         m->r[VR_x_ce] = theta >= 1.0 ? y1 : dense(y, y1, h, k, theta);
         status = s->emit(s, m, &sv);
@@ -233,7 +234,8 @@ int cosim_step(Model *m, double t_end, Sampler *sampler)
         if (budget-- <= 0)          /* every piece counts, so no pattern of pieces can spin */
             return COSIM_BUDGET;
         CaPiece pc;
-        ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, m->st.ca, m->st.sr);
+        PieceValues at = {m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0};
+        ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, &at);
         double t_r;
         if (integrate_piece(m, &pc, t_b, &budget, &t_r, sampler))
             return -1;

@@ -132,15 +132,19 @@ static int ce_velocity(Model *m, double net, double fce, double g, double beta, 
     return 0;
 }
 
-int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce, double *speed)
+int model_ce_rate(Model *m, const PieceValues *c, double x_ce, double *dx_ce, double *speed)
 {
-    double slope, fce = f_ce_slope(m, ca, &slope), ks;
+    double slope, fresh = f_ce_slope(m, c->ca, &slope), ks;
+    double fce = fresh * c->fc;    /* the force capacity scales f_max (exact when it is 1) */
+    slope *= c->fc;
     if (k_s(m, fce, &ks))
         return -1;
     double f = tension(m, x_ce, ks), x = x_ce - f / ks;
     double net = fce - k_p(m, x) * x_ce - f;
     double s = ks + P(k_l);
-    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * slope * dca / (s * s);
+    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * slope * c->dca / (s * s);
+    if (P(k_fc) > 0.0)   /* k_s also moves with the capacity: d f_ce/dt = fc f' dCa/dt + f dfc/dt */
+        g += (P(k_l) * x_ce + P(f_load)) * P(a_ms) * fresh * c->dfc / (s * s);
     if (ce_velocity(m, net, fce, g, ks / s, dx_ce))
         return -1;
     if (speed)
@@ -154,9 +158,9 @@ double model_x_scale(const Model *m, double force)
     return force / k_eff;
 }
 
-double model_x(const Model *m, double ca, double x_ce)
+double model_x(const Model *m, double ca, double fc, double x_ce)
 {
-    double ks = P(a_ms) * f_ce(m, ca) + P(k_s0);
+    double ks = P(a_ms) * f_ce(m, ca) * fc + P(k_s0);
     return x_ce - tension(m, x_ce, ks) / ks;
 }
 
@@ -257,26 +261,28 @@ int model_start(Model *m, double t)
     m->time = t;
     m->h = 0.0;
     P(q) = P(q_d) = P(Ca) = 0.0;
-    P(sr) = 1.0;
+    P(sr) = P(fc) = 1.0;
     P(x_ce) = x_ce;
-    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0};   /* rest: no charge, no calcium, store full */
+    /* rest: no charge, no calcium, the store full, the capacity whole */
+    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0};
     stim_start(&m->stim, m->r, t);
     return 0;
 }
 
-/* With the fatigue extension on, the store's depletion rate under the delayed voltage must
- * stay within STORE_MAX_RATE_TAU/tau, where its Taylor panels (store.c) are short enough.
- * Every piece's d lies between levels reached under voltages checked here. */
-static int check_store(Model *m)
+/* With a fatigue extension on, the depletion rate of the store (or of the capacity) under
+ * the delayed voltage must stay within STORE_MAX_RATE_TAU/tau, where the Taylor panels
+ * (fatigue.c) are short enough. Every piece's d lies between levels reached under voltages
+ * checked here. `name` is k_sr or k_fc, `what` the state it drains. */
+static int check_drain(Model *m, const char *name, double k, const char *what)
 {
     double tau = P(R_in) * P(C), d = fabs(P(C) * m->st.v_d) - P(q_th);
-    double rate = P(k_sr) * P(a_c1) * fmax(d, 0.0), limit = STORE_MAX_RATE_TAU / tau;
+    double rate = k * P(a_c1) * fmax(d, 0.0), limit = STORE_MAX_RATE_TAU / tau;
     if (!(rate > limit))
         return 0;
-    return fail(m, "fatigue extension: k_sr = %g L/mol under the delayed electrode voltage %g V depletes "
-                "the SR store at k_sr*a_c1*(C|v| - q_th) = %g 1/s, above the %g 1/s (%g/tau) its solver "
-                "resolves (it would empty in %g s); expected k_sr <= %g L/mol for this stimulation",
-                P(k_sr), m->st.v_d, rate, limit, STORE_MAX_RATE_TAU, 1.0 / rate, P(k_sr) * limit / rate);
+    return fail(m, "fatigue extension: %s = %g L/mol under the delayed electrode voltage %g V depletes "
+                "%s at %s*a_c1*(C|v| - q_th) = %g 1/s, above the %g 1/s (%g/tau) its solver "
+                "resolves (it would empty in %g s); expected %s <= %g L/mol for this stimulation",
+                name, k, m->st.v_d, what, name, rate, limit, STORE_MAX_RATE_TAU, 1.0 / rate, name, k * limit / rate);
 }
 
 int model_events(Model *m)
@@ -288,7 +294,9 @@ int model_events(Model *m)
         return -1;
     }
     stages_set_voltages(m);
-    if (P(k_sr) > 0.0 && check_store(m))
+    if (P(k_sr) > 0.0 && check_drain(m, "k_sr", P(k_sr), "the SR store"))
+        return -1;
+    if (P(k_fc) > 0.0 && check_drain(m, "k_fc", P(k_fc), "the force capacity"))
         return -1;
     return crossings;
 }
@@ -297,9 +305,10 @@ int model_outputs_from(Model *m, const StageValues *sv)
 {
     P(q) = sv->q;
     P(q_d) = sv->q_d;
-    P(Ca) = sv->ca;
-    P(sr) = sv->sr;
-    double fce = f_ce(m, sv->ca), ks;
+    P(Ca) = sv->c.ca;
+    P(sr) = sv->c.sr;
+    P(fc) = sv->c.fc;
+    double fce = f_ce(m, sv->c.ca) * sv->c.fc, ks;
     if (k_s(m, fce, &ks))
         return -1;
     double v = m->stim.v;
@@ -325,10 +334,10 @@ int model_evaluate(Model *m)
     stages_at(m, m->time, &sv);
     if (model_outputs_from(m, &sv))
         return -1;
-    return model_ce_rate(m, sv.ca, sv.dca, P(x_ce), &P(der_x_ce), NULL);
+    return model_ce_rate(m, &sv.c, P(x_ce), &P(der_x_ce), NULL);
 }
 
 void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS])
 {
-    z[0] = P(k_p0) > 0.0 ? model_x(m, P(Ca), P(x_ce)) : 1.0;   /* the stretch switch x = 0 */
+    z[0] = P(k_p0) > 0.0 ? model_x(m, P(Ca), P(fc), P(x_ce)) : 1.0;   /* the stretch switch x = 0 */
 }

@@ -38,7 +38,7 @@ MUSCLE_INTERNAL int model_events(Model *m);
 
 /* dx_ce/dt for calcium ca, its rate dca and the state x_ce (eqs. 10-16); with speed not
  * NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt| kink. */
-MUSCLE_INTERNAL int model_ce_rate(Model *m, double ca, double dca, double x_ce, double *dx_ce, double *speed);
+MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double x_ce, double *dx_ce, double *speed);
 /* Stages at m->time, then every output and der(x_ce) into r[] (for the state x_ce in r[]). */
 MUSCLE_INTERNAL int model_evaluate(Model *m);
 MUSCLE_INTERNAL int model_outputs(Model *m);               /* the same without der(x_ce) */
@@ -50,7 +50,7 @@ MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[NUM_EVENT_I
 MUSCLE_INTERNAL double model_charge_after(const Model *m, double q0, double v, double dt);
 /* First time in (0, dt) at which |charge| crosses q_th, or INFINITY. */
 MUSCLE_INTERNAL double model_threshold_time(const Model *m, double q0, double v, double dt);
-MUSCLE_INTERNAL double model_x(const Model *m, double ca, double x_ce);   /* displacement */
+MUSCLE_INTERNAL double model_x(const Model *m, double ca, double fc, double x_ce);   /* displacement */
 /* The shortening x_ce that makes `force` in the springs at rest (scale of x_ce). */
 MUSCLE_INTERNAL double model_x_scale(const Model *m, double force);
 #define FORCE_NOMINAL 0.1   /* N: x_ce's nominal is model_x_scale(FORCE_NOMINAL) */

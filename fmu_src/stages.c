@@ -3,7 +3,7 @@
 
 #include "model.h"
 #include "stages.h"
-#include "store.h"
+#include "fatigue.h"
 
 #define P(name) (m->r[VR_##name])
 #define PI 3.14159265358979323846
@@ -19,16 +19,19 @@ double decay_convolution(double k, double a, double t)
     return exp(-a * t) * expm1(x * t) / x;
 }
 
-void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d, double ca, double sr)
+void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d, const PieceValues *c)
 {
     double q_inf = P(C) * v_d;
     double sign = q_d > 0.0 ? 1.0 : q_d < 0.0 ? -1.0 : (q_inf >= 0.0 ? 1.0 : -1.0);
     p->t_a = t;
     p->panels = 0;
-    p->ca_a = ca;
-    p->sr_a = sr;
+    p->ca_a = c->ca;
+    p->sr_a = c->sr;
+    p->fc_a = c->fc;
     p->g = P(k_sr) * P(a_c1);
     p->r = 1.0 / P(tau_sr);
+    p->gf = P(k_fc) * P(a_c1);
+    p->rf = 1.0 / P(tau_fc);
     p->k = k_rec(m);
     p->a = 1.0 / tau(m);
     p->d_0 = sign * q_d - P(q_th);
@@ -40,27 +43,21 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
         p->on = p->d_0 > 0.0;
 }
 
-void ca_piece_eval(const struct Model *m, CaPiece *p, double t, double *ca, double *dca, double *sr)
+/* Release off: calcium decays; the store and the capacity refill towards 1 as
+ * 1 - (1 - y_a) e^{-dt/tau} (y_a = 1 with their extension off). */
+static void off_piece(const CaPiece *p, double dt, PieceValues *out)
 {
-    double dt = fmax(t - p->t_a, 0.0), k = p->k;
-    if (!p->on) {
-        *ca = p->ca_a * exp(-k * dt);
-        *dca = -k * *ca;
-        if (sr)   /* refilling: 1 - (1 - sr_a) e^{-dt/tau_sr} (sr_a = 1 with the extension off) */
-            *sr = p->g > 0.0 ? p->sr_a - (1.0 - p->sr_a) * expm1(-p->r * dt) : p->sr_a;
-        return;
-    }
-    if (p->g > 0.0) {
-        double s;
-        store_release(p, P(a_c1), dt, ca, &s);
-        *dca = P(a_c1) * (p->d_inf + (p->d_0 - p->d_inf) * exp(-p->a * dt)) * s - k * *ca;
-        if (sr)
-            *sr = s;
-        return;
-    }
-    if (sr)
-        *sr = p->sr_a;   /* 1: the extension is off */
-    double a = p->a, b = p->d_0 - p->d_inf, x = a - k;
+    out->ca = p->ca_a * exp(-p->k * dt);
+    out->dca = -p->k * out->ca;
+    out->sr = p->g > 0.0 ? p->sr_a - (1.0 - p->sr_a) * expm1(-p->r * dt) : p->sr_a;
+    out->fc = p->gf > 0.0 ? p->fc_a - (1.0 - p->fc_a) * expm1(-p->rf * dt) : p->fc_a;
+    out->dfc = p->gf > 0.0 ? p->rf * (1.0 - out->fc) : 0.0;
+}
+
+/* Release on, the fatigue extensions off: calcium in closed form. */
+static void release_piece(const struct Model *m, const CaPiece *p, double dt, PieceValues *out)
+{
+    double a = p->a, k = p->k, b = p->d_0 - p->d_inf, x = a - k;
     double em_k = expm1(-k * dt), e_k = 1.0 + em_k;
     double conv, e_a;          /* the integral of e^{-k(dt - s)} e^{-a s}, and e^{-a dt} */
     if (x >= 0.0) {
@@ -72,8 +69,28 @@ void ca_piece_eval(const struct Model *m, CaPiece *p, double t, double *ca, doub
         e_a = exp(-a * dt);
     }
     double c = p->ca_a * e_k + P(a_c1) * (p->d_inf * (-em_k / k) + b * conv);
-    *ca = c;
-    *dca = P(a_c1) * (p->d_inf + b * e_a) - k * c;
+    out->ca = c;
+    out->dca = P(a_c1) * (p->d_inf + b * e_a) - k * c;
+    out->sr = p->sr_a;   /* 1: the extensions are off */
+    out->fc = p->fc_a;
+    out->dfc = 0.0;
+}
+
+void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out)
+{
+    double dt = fmax(t - p->t_a, 0.0);
+    if (!p->on) {
+        off_piece(p, dt, out);
+        return;
+    }
+    if (!(p->g > 0.0 || p->gf > 0.0)) {
+        release_piece(m, p, dt, out);
+        return;
+    }
+    fatigue_release(p, P(a_c1), dt, &out->ca, &out->sr, &out->fc);
+    double d = p->d_inf + (p->d_0 - p->d_inf) * exp(-p->a * dt);
+    out->dca = P(a_c1) * d * out->sr - p->k * out->ca;
+    out->dfc = p->gf > 0.0 ? -p->gf * d * out->fc + p->rf * (1.0 - out->fc) : 0.0;
 }
 
 /* The sigmoid zeta_q of eq. (5) smooths the switch over |d| ~ 1/s_q. With d crossing 0 at
@@ -122,21 +139,24 @@ static void advance(const struct Model *m, double v_d, double t_b, double *t_a, 
     double slack = 1e-13 * fmax(1.0, fabs(t_b));   /* a crossing at t_b within rounding is passed */
     for (;;) {
         CaPiece p;
-        ca_piece_start(m, &p, *t_a, x->q_d, v_d, x->ca, x->sr);
+        ca_piece_start(m, &p, *t_a, x->q_d, v_d, &x->c);
         double tc = model_threshold_time(m, x->q_d, v_d, INFINITY);
         /* tc finite: near DBL_MAX, t_b + slack rounds to inf, and "no crossing" must stay one */
         int cross = isfinite(tc) && *t_a + tc <= t_b + slack;
         double t_e = cross ? fmin(*t_a + tc, t_b) : t_b;
-        ca_piece_eval(m, &p, t_e, &x->ca, &x->dca, &x->sr);
+        ca_piece_eval(m, &p, t_e, &x->c);
         x->q_d = model_charge_after(m, x->q_d, v_d, t_e - *t_a);
         *t_a = t_e;
         if (!cross)
             return;
         x->q_d = copysign(P(q_th), x->q_d);   /* exactly on the level: not found again */
         double dca = crossing_correction(m, v_d);
-        x->ca += dca * x->sr;
-        /* the store's depletion sees only the d > 0 half of the window: half the deficit */
-        x->sr = fmin(1.0, x->sr * (1.0 - 0.5 * P(k_sr) * dca));
+        x->c.ca += dca * x->c.sr;
+        /* the store's depletion sees only the d > 0 half of the window: half the deficit;
+         * the capacity's, driven by the same release, likewise */
+        x->c.sr = fmin(1.0, x->c.sr * (1.0 - 0.5 * P(k_sr) * dca));
+        if (P(k_fc) > 0.0)
+            x->c.fc = fmin(1.0, x->c.fc * (1.0 - 0.5 * P(k_fc) * dca));
         x->crossings++;
     }
 }
@@ -146,8 +166,7 @@ void stages_at(const struct Model *m, double t, StageValues *out)
     const Stimulus *s = &m->stim;
     double t_a = m->st.t_d, v_d = m->st.v_d, t_0 = P(t_0);
     out->q_d = m->st.q_d;
-    out->ca = m->st.ca;
-    out->sr = m->st.sr;
+    out->c = (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0};
     out->crossings = 0;
     /* pending changes reach the delayed side in order; the anchor has applied all before t_d */
     for (int k = 0; k < s->count && change(s, k)->t + t_0 < t; k++) {
@@ -165,8 +184,9 @@ int stages_anchor(struct Model *m, double t)
     m->st.t_q = m->st.t_d = t;
     m->st.q = x.q;
     m->st.q_d = x.q_d;
-    m->st.ca = x.ca;
-    m->st.sr = x.sr;
+    m->st.ca = x.c.ca;
+    m->st.sr = x.c.sr;
+    m->st.fc = x.c.fc;
     return x.crossings;
 }
 

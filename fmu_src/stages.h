@@ -13,37 +13,46 @@ typedef struct {
     double t_d, q_d, v_d, ca;   /* delayed side: delayed charge and calcium at t_d,
                                    delayed voltage from t_d on */
     double sr;                  /* the SR store at t_d (fatigue extension; 1 when it is off) */
+    double fc;                  /* the force capacity at t_d (1 when it is off) */
 } Stages;
 
-#define STORE_CACHE 512  /* panel ends of a release piece remembered (store.c) */
+#define STORE_CACHE 512  /* panel ends of a release piece remembered (fatigue.c) */
 
-/* Calcium (and the SR store) on one piece of constant delayed voltage, with the release on
- * or off throughout. d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
+/* Calcium, the SR store and the force capacity on one piece of constant delayed voltage,
+ * with the release on or off throughout.
+ * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
 typedef struct {
-    double t_a, ca_a, sr_a, d_inf, d_0;
+    double t_a, ca_a, sr_a, fc_a, d_inf, d_0;
     double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
-    double g, r;         /* fatigue: k_sr a_c1 (0: off) and 1/tau_sr */
+    double g, r;         /* the store: k_sr a_c1 (0: off) and 1/tau_sr */
+    double gf, rf;       /* the force capacity: k_fc a_c1 (0: off) and 1/tau_fc */
     int on;
-    /* fatigue on a release piece: Ca and sr at the ends of its first `panels` panels, so an
-     * evaluation continues from the last one before it (the same numbers as recomputing) */
+    /* fatigue on a release piece: Ca, sr and fc at the ends of its first `panels` panels, so
+     * an evaluation continues from the last one before it (the same numbers as recomputing) */
     int panels;
-    double panel_ca[STORE_CACHE], panel_sr[STORE_CACHE];
+    double panel_ca[STORE_CACHE], panel_sr[STORE_CACHE], panel_fc[STORE_CACHE];
 } CaPiece;
 
+/* The stages' values at one time of a piece. */
 typedef struct {
-    double q, q_d, ca, dca;     /* dca: dCa/dt */
+    double ca, dca;             /* calcium and dCa/dt */
     double sr;                  /* the SR store */
+    double fc, dfc;             /* the force capacity and dfc/dt */
+} PieceValues;
+
+typedef struct {
+    double q, q_d;
+    PieceValues c;
     int crossings;              /* threshold crossings passed since the anchor */
 } StageValues;
 
 struct Model;
 
+/* A piece from time t, delayed charge q_d and delayed voltage v_d, with the values c at t. */
 MUSCLE_INTERNAL void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d,
-                                    double ca, double sr);
-/* Calcium, its rate and the store at time t of the piece (sr may be NULL); may extend the
- * piece's panel cache. */
-MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, CaPiece *p, double t, double *ca, double *dca,
-                                   double *sr);
+                                    const PieceValues *c);
+/* The values at time t of the piece; may extend the piece's panel cache. */
+MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out);
 /* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
 MUSCLE_INTERNAL double decay_convolution(double k, double a, double t);
 

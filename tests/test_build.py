@@ -55,9 +55,9 @@ def test_model_description_matches_the_table(fmu_path):
     ohm = units["Ohm"].baseUnit
     assert (ohm.kg, ohm.m, ohm.s, ohm.A) == (1, 2, -3, -2)
     assert units["mol/L"].baseUnit.factor == 1000.0
-    assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr"]
+    assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr", "fc"]
     assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATE_NAMES]
-    assert {u.variable.name for u in md.initialUnknowns} == {"f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr",
+    assert {u.variable.name for u in md.initialUnknowns} == {"f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr", "fc",
                                                              "x_ce", "der(x_ce)"}
     fixed = {v.name for v in md.modelVariables if v.variability == "tunable"}
     assert fixed == {"k_l", "pulse_width", "train_start", "train_duration"}

@@ -22,7 +22,7 @@ from muscle_fmu.model.traces import Trace
 # The FMU's f and Ca on the 10 paper protocols, written by tests/data/make_fmu_before_fatigue.py
 # with build/muscle.fmu of commit 7764891, before the extension existed.
 BEFORE = Path(__file__).parent / "data" / "fmu_before_fatigue.npz"
-FATIGUE_PROTOCOLS = ["fatigue_tetanus", "fatigue_high_frequency"]
+FATIGUE_PROTOCOLS = ["fatigue_tetanus", "fatigue_high_frequency", "capacity_tetanus", "fatigue_both"]
 TRAIN = {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.3}
 TIMES = np.arange(1, 6001) * 1e-4
 
@@ -45,7 +45,7 @@ def test_fmu_without_the_extension_is_the_fmu_before_it(unzipped, protos, mode):
         assert np.array_equal(tr["time"][::10], before[f"{name}/{mode}/time"]), name
         assert np.abs(tr["f"][::10] - before[f"{name}/{mode}/f"]).max() <= 1e-12, name
         assert np.abs(tr["Ca"][::10] - before[f"{name}/{mode}/Ca"]).max() <= 1e-12, name
-        assert np.all(tr["sr"] == 1.0), name
+        assert np.all(tr["sr"] == 1.0) and np.all(tr["fc"] == 1.0), name
 
 
 def test_reference_without_the_extension_is_the_committed_trace(protos, ref_traces):
@@ -55,11 +55,12 @@ def test_reference_without_the_extension_is_the_committed_trace(protos, ref_trac
             continue
         committed = Trace.read_csv(reference_files.path_for(name))
         assert "sr" not in committed.data and np.all(ref_traces[name]["sr"] == 1.0)
+        assert "fc" not in committed.data and np.all(ref_traces[name]["fc"] == 1.0)
         # 12 significant digits in the file: rounding <= 5e-13 N at |f| < 1 N
         assert np.abs(ref_traces[name]["f"] - committed["f"]).max() <= 1e-12, name
 
 
-@pytest.mark.parametrize("name", FATIGUE_PROTOCOLS)
+@pytest.mark.parametrize("name", ["fatigue_tetanus", "fatigue_high_frequency"])
 def test_batch_store_and_calcium_match_the_reference(native, protos, name):
     """Measured: |df| <= 4.8e-9 N, |dCa| <= 3.1e-9 mol/L, |dsr| <= 1.0e-9; the reference itself
     moves by 2.4e-9 mol/L and 1.2e-9 in sr when its rtol goes from 1e-12 to 1e-13."""

@@ -14,11 +14,17 @@ STAGES = [  # (column, scale, axis label) per panel
     [("q_c", 1e6, "q_c [uC]"), ("Ca", 1.0, "Ca [mol/L]")],
     [("f", 1.0, "f [N]"), ("x", 1e3, "x [mm]")],
 ]
-STORE = [("sr", 1.0, "SR store sr [1]")]   # a fourth panel where the fatigue extension acts
+FATIGUE = [("sr", 1.0, "SR store sr [1]"), ("fc", 1.0, "force capacity fc [1]")]
+
+
+def _acting(trace: Trace) -> list:
+    """A fourth panel with the fatigue states that move (where an extension is on)."""
+    panel = [c for c in FATIGUE if c[0] in trace.data and (trace[c[0]] != 1.0).any()]
+    return [panel] if panel else []
 
 
 def plot_stages(trace: Trace, path, title: str = "") -> None:
-    panels = STAGES + ([STORE] if "sr" in trace.data and (trace["sr"] != 1.0).any() else [])
+    panels = STAGES + _acting(trace)
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 8 * len(panels) / 3), sharex=True)
     for ax, panel in zip(axes, panels):
         sides = (ax, ax.twinx()) if len(panel) > 1 else (ax,)

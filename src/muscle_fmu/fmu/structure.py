@@ -2,7 +2,7 @@
 
 CONTINUOUS: dependencies of outputs and derivatives on the state x_ce and inputs at
 one time instant (Continuous-Time/Event Mode and communication points). Charge,
-delayed charge, calcium and the SR store are functions of time between events, so
+delayed charge, calcium, the SR store and the force capacity are functions of time between events, so
 at one instant they depend on no state and no input: v_ext reaches them through
 the delay history only (the charge after the instant at which it is set).
 PARAMETERS: the parameters each expression reads. Initial unknowns are the
@@ -11,6 +11,8 @@ parameters and, through each state it reads, on that state's initial dependencie
 A test perturbs every known in the FMU and checks these lists are complete.
 """
 from __future__ import annotations
+
+from muscle_fmu.model.variables import OUTPUT_NAMES
 
 MECH = ["Ca_th", "a_c2", "f_max", "s_Ca", "k_s0", "a_ms", "k_l", "k_p0", "s_x"]
 PULSES = ["amplitude", "frequency", "train_start", "train_duration"]   # a pulse at the start time
@@ -24,19 +26,20 @@ CONTINUOUS = {
     "Ca": [],
     "f_ce": [],
     "sr": [],
+    "fc": [],
     "der(x_ce)": ["x_ce", "f_load"],
 }
 
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
-    "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"], "sr": [],
+    "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"], "sr": [], "fc": [],
     "der(x_ce)": MECH + ["a_mc1", "a_mc2", "c_0"],
 }
 
 # Initial values of the states: x_ce starts at the resting equilibrium.
 STATE_INITIAL = {"x_ce": MECH + ["f_load"]}
 
-OUTPUTS = ["f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr"]
+OUTPUTS = OUTPUT_NAMES
 DERIVATIVES = ["der(x_ce)"]
 
 

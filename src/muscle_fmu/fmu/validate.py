@@ -27,7 +27,8 @@ from muscle_fmu.model.traces import Trace
 
 LIMIT_F = 1e-4   # N: CS at every step, ME at the DefaultExperiment tolerance
 LIMIT_X = 1e-6   # m
-LIMIT_SR = 1e-6  # the SR store (fatigue protocols): exact between events in ME as in CS
+LIMIT_SR = 1e-6  # the fatigue states sr, fc (where on): exact between events in ME as in CS
+FATIGUE_STATES = ("sr", "fc")
 CS_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
 # ME: relative tolerance -> limit on max |df| [N]; at loose tolerances what is left is the
 # host's own integration error of x_ce (docs/hosts.md has the figures)
@@ -44,7 +45,7 @@ class Row:
     dx: float
     seconds: float
     limit_f: float = LIMIT_F
-    dsr: float | None = None   # where the reference has the store (fatigue extension on)
+    dsr: float | None = None   # max |dsr|, |dfc| where the reference has them (fatigue on)
 
     @property
     def ok(self) -> bool:
@@ -59,18 +60,19 @@ class Row:
 
 
 HEADER = (f"{'protocol':24s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
-          f"{'max|dsr|':>10s} {'limit N':>9s} {'time s':>7s}  result")
+          f"{'max|dsr,fc|':>10s} {'limit N':>9s} {'time s':>7s}  result")
 
 
 def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float, float | None]:
-    """Max deviations of f, x and (where the reference has it) sr at the FMU's output times
+    """Max deviations of f, x and (where the reference has them) sr and fc at the FMU's output times
     on the reference grid (ME adds event instants between them); `expected` of them must be there."""
     k = np.rint(fmu.time / GRID).astype(int)
     on = (np.abs(fmu.time - k * GRID) < 1e-9) & (k < len(ref.time))
     if on.sum() < expected:
         raise ValueError(f"only {on.sum()} FMU output times on the reference grid; expected {expected}")
     k = k[on]
-    dsr = float(np.abs(fmu["sr"][on] - ref["sr"][k]).max()) if "sr" in ref.data else None
+    fatigue = [float(np.abs(fmu[n][on] - ref[n][k]).max()) for n in FATIGUE_STATES if n in ref.data]
+    dsr = max(fatigue) if fatigue else None
     return (float(np.abs(fmu["f"][on] - ref["f"][k]).max()),
             float(np.abs(fmu["x"][on] - ref["x"][k]).max()), dsr)
 
@@ -126,5 +128,5 @@ def main(fmu: str | None = None, names=None, steps=CS_STEPS) -> int:
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
     files.write_text(project_root() / "validation" / "report" / "validation.txt", text)
     print(f"{len(rows) - len(failed)}/{len(rows)} runs within their limits (|df| <= {LIMIT_F:g} N, "
-          f"|dx| <= {LIMIT_X:g} m and the store |dsr| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
+          f"|dx| <= {LIMIT_X:g} m and the fatigue states |dsr|, |dfc| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
     return 1 if failed else 0

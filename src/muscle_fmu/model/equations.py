@@ -54,20 +54,30 @@ def release_rate(q_delayed: float, p) -> float:
     return p["a_c1"] * dq * sigmoid(p["s_q"] * dq)
 
 
-# --- fatigue extension (docs/model.md, section 4): the releasable SR store sr in [0, 1]
+# --- fatigue extensions (docs/model.md, sections 4-5): the releasable SR store sr and the
+# force capacity fc, both in [0, 1], both driven by the release from a full store
 
-def fatigue_on(p) -> bool:
+def store_on(p) -> bool:
     return p["k_sr"] > 0.0
 
 
-def n_states(p) -> int:
-    """Continuous states of the reference: Ca and x_ce, and sr with the extension on."""
-    return 3 if fatigue_on(p) else 2
+def capacity_on(p) -> bool:
+    return p["k_fc"] > 0.0
+
+
+def state_names(p) -> list[str]:
+    """Continuous states of the reference: Ca and x_ce, then sr and fc where they are on."""
+    return ["Ca", "x_ce"] + (["sr"] if store_on(p) else []) + (["fc"] if capacity_on(p) else [])
 
 
 def store_rate(release_full: float, sr: float, p) -> float:
     """dsr/dt = -k_sr R sr + (1 - sr)/tau_sr, R the release from a full store (>= 0)."""
     return -p["k_sr"] * max(release_full, 0.0) * sr + (1.0 - sr) / p["tau_sr"]
+
+
+def capacity_rate(release_full: float, fc: float, p) -> float:
+    """dfc/dt = -k_fc R fc + (1 - fc)/tau_fc: the same drive as the store, acting on f_max."""
+    return -p["k_fc"] * max(release_full, 0.0) * fc + (1.0 - fc) / p["tau_fc"]
 
 
 EXP_MAX = 700.0   # exp() arguments are capped here: only unphysical states get that far

@@ -27,24 +27,27 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
     lag = int(round(p["t_0"] / dt))
     decay = p["alpha"] ** dt
     q = np.zeros(n + 1)
-    ca, x_ce, sr = np.zeros(n + 1), np.zeros(n + 1), np.ones(n + 1)
+    ca, x_ce, sr, fc = np.zeros(n + 1), np.zeros(n + 1), np.ones(n + 1), np.ones(n + 1)
     x_ce[0] = eq.rest_x_ce(p, p["f_load"])
     for k in range(1, n + 1):
         v = volts((k - 1) * dt)
         q[k] = q[k - 1] + dt * (v - q[k - 1] / p["C"]) / p["R_in"]
         q_d = q[k - lag] if k >= lag else 0.0
         rate = eq.release_rate(q_d, p)
-        if eq.fatigue_on(p):     # the extension (not in the paper), Euler like the mechanics
+        if eq.store_on(p):       # the extensions (not in the paper), Euler like the mechanics
             sr[k] = sr[k - 1] + dt * eq.store_rate(rate, sr[k - 1], p)
+        dfc = eq.capacity_rate(rate, fc[k - 1], p) if eq.capacity_on(p) else 0.0
+        fc[k] = fc[k - 1] + dt * dfc
         ca[k] = rate * sr[k - 1] * dt + decay * ca[k - 1]
         dca = (ca[k] - ca[k - 1]) / dt
-        x_ce[k] = x_ce[k - 1] + dt * ce_speed(ca[k], x_ce[k - 1], dca, p, p["f_load"])
-    return _sampled(p, volts, q, ca, x_ce, sr, output_times(t_stop, dt_out), dt)
+        x_ce[k] = x_ce[k - 1] + dt * ce_speed(ca[k], x_ce[k - 1], dca, p, p["f_load"], fc[k], dfc)
+    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc}
+    return _sampled(p, volts, q, states, output_times(t_stop, dt_out), dt)
 
 
-def _sampled(p, volts, q, ca, x_ce, sr, t_out, dt) -> Trace:
+def _sampled(p, volts, q, states, t_out, dt) -> Trace:
     idx = np.minimum(np.rint(t_out / dt).astype(int), len(q) - 1)
-    y = np.column_stack([ca[idx], x_ce[idx], sr[idx]])
+    y = np.column_stack([states[n][idx] for n in eq.state_names(p)])
     trace = outputs_trace(p, t_out, q[idx], [volts(t) for t in t_out], y)
     if not all(np.isfinite(trace[c]).all() for c in COLUMNS):
         raise eq.ModelError("the paper's fixed-step scheme diverged; use the reference solver")

@@ -23,27 +23,38 @@ RTOL = 1e-12
 
 
 def rhs_factory(p, charge: Charge):
-    """y = [Ca, x_ce], with the fatigue extension on (k_sr > 0) [Ca, x_ce, sr]."""
+    """y = [Ca, x_ce], then sr (store on, k_sr > 0) and fc (capacity on, k_fc > 0)."""
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
+    store, capacity = eq.store_on(p), eq.capacity_on(p)
 
     def rhs(t, y):
         ca, x_ce = y[0], y[1]
         release = eq.release_rate(charge.q(t - t0), p)
-        sr = y[2] if len(y) > 2 else 1.0
+        sr = y[2] if store else 1.0
+        fc = y[-1] if capacity else 1.0
         dca = release * sr - kr * ca
-        dx = ce_speed(ca, x_ce, dca, p, f_load)
-        return [dca, dx] if len(y) == 2 else [dca, dx, eq.store_rate(release, sr, p)]
+        dfc = eq.capacity_rate(release, fc, p) if capacity else 0.0
+        out = [dca, ce_speed(ca, x_ce, dca, p, f_load, fc, dfc)]
+        if store:
+            out.append(eq.store_rate(release, sr, p))
+        if capacity:
+            out.append(dfc)
+        return out
     return rhs
 
 
-def ce_speed(ca, x_ce, dca, p, f_load):
-    """dx_ce/dt from the force balance, eq. (14), with c from eq. (13)."""
-    fce = eq.f_ce(ca, p)
+def ce_speed(ca, x_ce, dca, p, f_load, fc=1.0, dfc=0.0):
+    """dx_ce/dt from the force balance, eq. (14), with c from eq. (13); the force capacity fc
+    scales f_ce (and so k_s, whose rate gets the term of dfc/dt)."""
+    fresh = eq.f_ce(ca, p)
+    fce = fresh * fc
     ks = eq.k_s(fce, p)
     f = eq.tension(x_ce, ks, p, f_load)
     x = eq.displacement(x_ce, f, ks)
     net = eq.net_force(x_ce, fce, f, x, p)
-    dks = p["a_ms"] * eq.df_ce_dCa(ca, p) * dca
+    dks = p["a_ms"] * eq.df_ce_dCa(ca, p) * dca * fc       # the paper's, exactly, with fc = 1
+    if dfc:
+        dks += p["a_ms"] * fresh * dfc
     s = ks + p["k_l"]
     g = (p["k_l"] * x_ce + f_load) * dks / (s * s)     # dx/dt = beta*v_ce + g
     return eq.ce_velocity(net, fce, g, ks / s, p)
@@ -95,13 +106,17 @@ def _integrate(p, charge, pts, t_out, rtol, method):
 
 
 def rest_state(p) -> np.ndarray:
-    """[Ca, x_ce] at rest, and the full store sr = 1 with the fatigue extension on."""
-    return np.array([0.0, eq.rest_x_ce(p, p["f_load"]), 1.0][:eq.n_states(p)])
+    """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole."""
+    rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"]), "sr": 1.0, "fc": 1.0}
+    return np.array([rest[n] for n in eq.state_names(p)])
+
+
+ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13}   # at rtol = RTOL
 
 
 def tolerances(p, rtol: float = RTOL) -> list[float]:
-    """Absolute tolerances of [Ca, x_ce, sr], scaled with rtol."""
-    return [1e-13 * rtol / RTOL, 1e-14 * rtol / RTOL, 1e-13 * rtol / RTOL][:eq.n_states(p)]
+    """Absolute tolerances of the states, scaled with rtol."""
+    return [ATOL[n] * rtol / RTOL for n in eq.state_names(p)]
 
 
 def _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events):
@@ -150,13 +165,16 @@ def _outputs(p, charge, t_out, y_out) -> Trace:
 
 
 def outputs_trace(p, t_out, q, v, y) -> Trace:
-    """All outputs from charge, voltage and the states y = [Ca, x_ce(, sr)] at each output time."""
+    """All outputs from charge, voltage and the states y (columns eq.state_names(p)) at each
+    output time."""
     y = np.atleast_2d(np.asarray(y, dtype=float))
-    ca, x_ce = y[:, 0], y[:, 1]
+    states = dict(zip(eq.state_names(p), y.T))
+    ca, x_ce = states["Ca"], states["x_ce"]
     cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
-    cols["sr"] = y[:, 2] if y.shape[1] > 2 else np.ones(len(t_out))
+    for name in ("sr", "fc"):
+        cols[name] = states[name] if name in states else np.ones(len(t_out))
     for n in range(len(t_out)):
-        fce = eq.f_ce(ca[n], p)
+        fce = eq.f_ce(ca[n], p) * cols["fc"][n]
         ks = eq.k_s(fce, p)
         f = eq.tension(x_ce[n], ks, p, p["f_load"])
         cols["f"][n], cols["x"][n] = f, eq.displacement(x_ce[n], f, ks)

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from muscle_fmu.model import reference
-from muscle_fmu.model.equations import fatigue_on
+from muscle_fmu.model.equations import capacity_on, store_on
 from muscle_fmu.model.protocols import Protocol, load_all, project_root
 from muscle_fmu.model.traces import Trace
 
@@ -16,10 +16,12 @@ def path_for(name: str) -> Path:
 
 
 def compute(proto: Protocol) -> Trace:
-    """The trace; sr only with the fatigue extension on (without it the store is 1 throughout)."""
+    """The trace; sr and fc only where their extension is on (otherwise they are 1 throughout)."""
     trace = reference.simulate(proto.settings, proto.stop_time, DT_OUT, proto.v_ext)
-    if not fatigue_on(proto.params()):
-        del trace.data["sr"]
+    p = proto.params()
+    for name, on in (("sr", store_on(p)), ("fc", capacity_on(p))):
+        if not on:
+            del trace.data[name]
     return trace
 
 

@@ -14,6 +14,7 @@ INF = math.inf
 TABLE_I = "Table I"
 PROJECT = "project default"
 EXTENSION = "extension (fatigue; docs/model.md, section 4)"
+CAPACITY = "extension (force-capacity fatigue; docs/model.md, section 5)"
 
 
 def reading(n: int) -> str:
@@ -95,6 +96,10 @@ PARAMETERS = [
        "(0: off, the paper's model)", EXTENSION, low=0.0, high=1e6),
     _p("tau_sr", "s", 1.0, "fatigue: refill time constant of the SR store", EXTENSION,
        low=1e-4, high=1e4),
+    _p("k_fc", "L/mol", 0.0, "fatigue: force capacity lost per mol/L of calcium a full store would release "
+       "(0: off, the paper's model)", CAPACITY, low=0.0, high=1e6),
+    _p("tau_fc", "s", 10.0, "fatigue: recovery time constant of the force capacity", CAPACITY,
+       low=1e-3, high=1e5),
     _p("k_l", "N/m", 100.0, "stiffness of the external load spring", "paper, section III.A",
        tunable=True, **POSITIVE),
     _p("pulse_width", "s", 4e-4, "width of each generated pulse", "paper, section III.A",
@@ -127,6 +132,7 @@ OUTPUTS = [
     _out("Ca", "mol/L", "calcium concentration [Ca2+]", nominal=0.1),
     _out("f_ce", "N", "contractile-element force", nominal=0.1),
     _out("sr", "1", "releasable SR calcium store, fraction full (1 with the extension off)", nominal=1.0),
+    _out("fc", "1", "force capacity: the fraction of f_max the muscle can give (1 with k_fc = 0)", nominal=1.0),
 ]
 
 # The charge, the delayed charge and calcium are exact between events (closed form,

@@ -30,11 +30,14 @@ NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
 
 def build_python_fmu(source: Path, out: Path) -> Path:
     """pythonfmu builds an FMU from a script; written whole or not at all, and not again
-    while the script and pythonfmu are the same (pythonfmu gives every build a new GUID and
-    date, so a rebuild would change the file for nothing)."""
+    while the script, the variable table its modelDescription is made from and pythonfmu are
+    the same (pythonfmu gives every build a new GUID and date, so a rebuild would change the
+    file for nothing)."""
     import pythonfmu
     from pythonfmu.builder import FmuBuilder
-    key = hashlib.sha256(source.read_bytes() + pythonfmu.__version__.encode()).hexdigest()
+    from muscle_fmu.model import variables
+    key = hashlib.sha256(source.read_bytes() + Path(variables.__file__).read_bytes()
+                         + pythonfmu.__version__.encode()).hexdigest()
     stamp = out.parent / "gen" / f"{out.stem}.key"
     if out.is_file() and stamp.is_file() and stamp.read_text() == key:
         return out
