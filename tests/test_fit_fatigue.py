@@ -34,7 +34,7 @@ def fading(tmp_path_factory):
 def test_recovers_the_store_from_starts_30_percent_off(fmu_path, fading):
     loaded = [trials.load(f) for f in fading]
     start = {"k_sr": 1.3 * STORE["k_sr"], "tau_sr": 0.7 * STORE["tau_sr"], "t_0": 0.0215}
-    config = identify.FitConfig(fitted=[], fatigue=True, base=start, starts=1, dt=DT, progress=False)
+    config = identify.FitConfig(fitted=[], fatigue="store", base=start, starts=1, dt=DT, progress=False)
     res = identify.identify(loaded, fmu_path, config)
     assert res.fitted == ["k_sr", "tau_sr"]
     for name, truth in STORE.items():
@@ -74,7 +74,7 @@ def test_fit_k_sr_alone_starts_from_the_first_pulse_too(fmu_path, fading):
 
 def test_cli_fatigue_writes_the_store_to_json(fmu_path, fading, tmp_path, capsys):
     out = tmp_path / "fit.json"
-    assert cli.main(["identify", str(fading[1]), "--fatigue", "--fit", "f_max", "--starts", "1",
+    assert cli.main(["identify", str(fading[1]), "--fatigue", "store", "--fit", "f_max", "--starts", "1",
                      "--set", "t_0=0.0215", "--fmu", str(fmu_path), "--out", str(out)]) == 0
     fit = json.loads(out.read_text())
     assert fit["fitted"] == ["f_max", "k_sr", "tau_sr"]
@@ -87,7 +87,7 @@ def test_a_fatigue_fit_predicts_the_other_train(fmu_path, fading, tmp_path):
     2 s is what the 0.5 s train could only hint at; the same truth made both (measured R2
     0.9992; the same parameters with the store off: 0.922)."""
     fit = tmp_path / "fit.json"
-    assert cli.main(["identify", str(fading[1]), "--fatigue", "--fit", "f_max", "--starts", "1",
+    assert cli.main(["identify", str(fading[1]), "--fatigue", "store", "--fit", "f_max", "--starts", "1",
                      "--set", "t_0=0.0215", "--set", "k_sr=0.065", "--set", "tau_sr=0.7",
                      "--fmu", str(fmu_path), "--out", str(fit)]) == 0
     pred = tmp_path / "pred.json"
@@ -112,7 +112,7 @@ def _workloopr(names):
 def test_real_fading_tetanus_alone(fmu_path):
     """Without the extension R2 0.80 (a plateau under the fade); with it >= 0.95 (measured 0.996)."""
     loaded = _workloopr(["tetanus"])
-    config = identify.FitConfig(base={"amplitude": 6.6}, fatigue=True, progress=False)
+    config = identify.FitConfig(base={"amplitude": 6.6}, fatigue="store", progress=False)
     res = identify.identify(loaded, fmu_path, config)
     assert res.r2[0] >= 0.95
 
@@ -121,7 +121,7 @@ def test_real_twitch_and_tetanus_together(fmu_path):
     """Range weights and a fitted amplitude per trial (the recordings give a gate, not volts):
     measured 0.987 and 0.992 with the extension; without it the tetanus stays near 0.75."""
     loaded = _workloopr(["twitch", "tetanus"])
-    res = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue=True, progress=False))
+    res = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue="store", progress=False))
     assert min(res.r2) >= 0.95, res.r2
 
 
@@ -130,6 +130,6 @@ def test_real_twitch_series_as_good_with_the_extension(fmu_path):
     quality (measured without 0.972/0.997/0.990/0.988, with 0.988/0.997/0.994/0.993)."""
     loaded = _workloopr(["twitch001", "twitch002", "twitch003", "twitch"])
     without = identify.identify(loaded, fmu_path, identify.FitConfig(progress=False))
-    with_ext = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue=True, progress=False))
+    with_ext = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue="store", progress=False))
     for a, b in zip(without.r2, with_ext.r2):
         assert b >= a - 0.002, (without.r2, with_ext.r2)

@@ -358,10 +358,12 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--weights", default="range", choices=["range", "noise", "none"],
                    help="how the trials of a joint fit count: each by its own force range (default), "
                    "by its noise level, or unweighted (summed squared error in N^2)")
-    i.add_argument("--fatigue", action="store_true", help="switch the fatigue extension on and fit its SR "
-                   "store too (k_sr, tau_sr; docs/model.md, section 4); k_sr starts where the first pulse "
-                   "uses a tenth of the store unless --set gives it. Listing k_sr or tau_sr in --fit alone "
-                   "fits just those")
+    i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
+                   help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
+                   "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "
+                   "f_max in a long train; alone (auto) it fits both and keeps the one the data support, "
+                   "saying which. The drains start from the first pulse (k_sr) and the measured sag (k_fc) "
+                   "unless --set gives them; listing one in --fit alone fits just those")
     i.add_argument("--each", action="store_true", help="fit every recording on its own (in parallel): "
                    "one JSON per recording and summary.csv in --out-dir")
     i.add_argument("--out-dir", default="fits", help="folder for --each (default fits/)")

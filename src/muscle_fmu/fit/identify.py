@@ -26,8 +26,8 @@ import numpy as np
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
-from muscle_fmu.fit.initial import FATIGUE, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import ding, scales, search, trust
+from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
+from muscle_fmu.fit import ding, mechanism, scales, search, trust
 from muscle_fmu.fit.problem import Problem, fit_tolerance, score, trial_weights
 from muscle_fmu.fit.trials import Trial
 from muscle_fmu.model.equations import ModelError
@@ -55,7 +55,8 @@ class FitConfig:
     progress: bool = True
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
     weights: str = "range"         # how trials count in a joint fit: range | noise | none
-    fatigue: bool = False          # also fit the fatigue extension's k_sr and tau_sr
+    fatigue: str | None = None     # also fit a fatigue mechanism: store | capacity | auto (the data's choice)
+    start: dict[str, float] = field(default_factory=dict)   # start values that win over the data's
     baseline: str = "rest"         # rest: the offset held to the resting tension; drift: + a linear drift
     offset_margin: float | None = None   # N an offset may move from the resting tension (None: 3 noise levels)
     auto: bool = False             # --fit auto: hold what the data do not determine, and fit again
@@ -92,12 +93,20 @@ class FitResult:
     held: dict[str, float] = field(default_factory=dict)  # --fit auto: what it held, at what value
     search: search.SearchReport = field(default_factory=search.SearchReport)
     ding: ding.DingFit | None = None      # the Ding 2003 baseline fitted to the same trials
+    fatigue: mechanism.Choice | None = None   # --fatigue auto: what was chosen, and why
 
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
     """Fit the trials together through the FMU's batch library."""
     config = config or FitConfig()
-    library = parallel.library_bytes(fmu)
+    return fit_any(trials, parallel.library_bytes(fmu), config)
+
+
+def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
+    """One fit as the config asks: with the fatigue mechanism the data support, with what
+    they do not determine held (--fit auto), or plain."""
+    if config.fatigue == "auto":
+        return mechanism.choose(trials, library, config, fit_auto if config.auto else fit)
     return fit_auto(trials, library, config) if config.auto else fit(trials, library, config)
 
 
@@ -129,7 +138,7 @@ def fit_auto(trials: list[Trial], library: bytes, config: FitConfig) -> FitResul
 def _each_task(shared, group: list[Trial]) -> FitResult | str:
     library, config = shared
     try:
-        return fit_auto(group, library, config) if config.auto else fit(group, library, config)
+        return fit_any(group, library, config)
     except ModelError as e:          # one bad recording does not stop the study
         return f"{group[0].file if len(group) == 1 else 'group'}: {e}"
 
@@ -164,7 +173,8 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
     estimates, notes = scales.from_data(trials, params, library, config.dt, movable)
-    for name, value in estimates.items():
+    start = {n: v for n, v in config.start.items() if n not in config.base}   # --set holds win
+    for name, value in {**estimates, **start}.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
     return resolve(params), notes
@@ -184,14 +194,15 @@ def _entries(trials: list[Trial], params: dict, config: FitConfig, per_trial: li
 
 
 def _dead_time(problem: Problem, config: FitConfig) -> float | None:
-    """t_0 from the onset lag: the start of a fitted t_0, or the value it is held at."""
+    """t_0 from the onset lag: the start of a fitted t_0 (unless config.start gives one), or
+    the value it is held at."""
     lag = None if "t_0" in config.base else dead_time_from_lag(problem)
     if lag is not None:
         lag = max(lag, 0.0)
         e = next((e for e in problem.entries if e.name == "t_0"), None)
         if e is None:
             problem.params["t_0"] = lag       # held at the lag
-        else:
+        elif "t_0" not in config.start:
             e.start = min(max(lag, e.lo), e.hi)
     return lag
 
@@ -203,11 +214,11 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     t_start = time.perf_counter()
     per_trial = _per_trial(trials, config)
     params, notes = _start_values(trials, library, config, per_trial)
-    store = FATIGUE if config.fatigue else [n for n in FATIGUE if n in config.fitted]   # --fit k_sr too
-    problem = Problem(trials, params, _entries(trials, params, config, per_trial, store), library, config.dt,
+    problem = Problem(trials, params, _entries(trials, params, config, per_trial, FATIGUE), library, config.dt,
                       config.baseline, config.offset_margin)
-    if store:
-        add_fatigue(problem, config.bounds, store)
+    fatigue = _fatigue_names(config)
+    if fatigue:
+        add_fatigue(problem, config.bounds, fatigue)
     lag = _dead_time(problem, config)
     problem.rtol = config.rtol if config.rtol is not None else fit_tolerance(problem)
     problem.weights = trial_weights(problem, config.weights)
@@ -227,6 +238,15 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         result.ding = ding.fit(problem)
         result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, result.ding.r2)
     return result
+
+
+def _fatigue_names(config: FitConfig) -> list[str]:
+    """The fatigue parameters fitted: the mechanism's (--fatigue store | capacity; a value
+    --set gives is their start), and any listed in --fit."""
+    if config.fatigue not in (None, *MECHANISMS):
+        raise ModelError(f"--fatigue {config.fatigue}: expected one of {', '.join(MECHANISMS)} or auto")
+    names = list(MECHANISMS.get(config.fatigue, []))
+    return names + [n for n in FATIGUE if n in config.fitted and n not in names]
 
 
 def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:

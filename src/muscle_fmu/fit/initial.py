@@ -1,6 +1,7 @@
 """Start values from the data, before the search: the electrical stage from recorded
-current, the dead time from the measured onset lag, and the SR store's k_sr from the
-first pulse (its table default, 0, means "off" and has no scale)."""
+current, the dead time from the measured onset lag, and the fatigue mechanisms' drains
+(k_sr of the SR store from the first pulse, k_fc of the force capacity from the sag of the
+train; their table default, 0, means "off" and has no scale)."""
 from __future__ import annotations
 
 import copy
@@ -10,15 +11,18 @@ from scipy.optimize import least_squares
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import make_entry
-from muscle_fmu.fit.problem import Problem
-from muscle_fmu.fit.trials import Trial, first_stimulus, stimulation
+from muscle_fmu.fit.problem import Problem, rest_level
+from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.stimulus import Charge
 
 ELECTRICAL = ["R_in", "C", "R_ex"]
-FATIGUE = ["k_sr", "tau_sr"]     # --fatigue: the SR store of the extension (docs/model.md, section 4)
+# --fatigue: the two mechanisms (docs/model.md, sections 4 and 5), by name
+MECHANISMS = {"store": ["k_sr", "tau_sr"], "capacity": ["k_fc", "tau_fc"]}
+FATIGUE = MECHANISMS["store"] + MECHANISMS["capacity"]
 FATIGUE_FIRST_PULSE = 0.1        # k_sr starts where the first pulse uses a tenth of the store
+SAG_FLOOR = 0.01                 # k_fc starts at a sag of at least 1 % over the train
 
 
 def fit_electrical(trials: list[Trial], params: dict) -> dict[str, float]:
@@ -103,20 +107,46 @@ def first_release(problem: Problem) -> float:
     return float(np.max(ca))
 
 
-def add_fatigue(problem: Problem, bounds: dict, names=FATIGUE) -> None:
-    """Append the store's parameters (k_sr, tau_sr) to the fitted set. k_sr's table default, 0,
-    is "off" and has no scale to search from: unless --set gives one, it starts where the
-    first pulse draws FATIGUE_FIRST_PULSE of the store."""
+def add_fatigue(problem: Problem, bounds: dict, names=MECHANISMS["store"]) -> None:
+    """Append a mechanism's parameters to the fitted set. A drain's table default, 0, is "off"
+    and has no scale to search from: unless --set gives one, k_sr starts where the first
+    pulse draws FATIGUE_FIRST_PULSE of the store, and k_fc where the pulses of the longest
+    train take the capacity down by the sag measured on it (at least SAG_FLOOR)."""
     have = {e.name for e in problem.entries}
     for name in names:
         if name in have:
             continue
         start = problem.params[name]
-        if name == "k_sr" and not start > 0.0:
+        if name in ("k_sr", "k_fc") and not start > 0.0:
             release = first_release(problem)
             if not release > 0.0:
-                raise ModelError("--fatigue: the first pulse releases no calcium at the start values, "
-                                 "so the store has nothing to fit; raise amplitude or give k_sr with --set")
-            start = FATIGUE_FIRST_PULSE / release
+                raise ModelError(f"--fatigue: the first pulse releases no calcium at the start values, "
+                                 f"so {name} has nothing to fit; raise amplitude or give {name} with --set")
+            if name == "k_sr":
+                start = FATIGUE_FIRST_PULSE / release
+            else:
+                pulses, sag = longest_train(problem)
+                start = max(sag, SAG_FLOOR) / (pulses * release)
         problem.entries.append(make_entry(name, None, start, bounds))
         problem.params[name] = start
+
+
+def longest_train(problem: Problem) -> tuple[int, float]:
+    """(pulses, sag) of the trial with the most pulses: the sag is the fraction of the force's
+    rise above the resting tension lost between its peak and the end of the train (both
+    smoothed over about 10 ms)."""
+    best = (1, 0.0)
+    for trial, (t, f), stim in zip(problem.trials, problem.data, problem.stims):
+        settings = {**problem.params, **trial.settings}
+        onsets = pulse_onsets(trial, settings)
+        if len(onsets) <= best[0]:
+            continue
+        width = max(int(round(0.01 / max(float(np.median(np.diff(t))), 1e-9))), 1)
+        during = (t >= onsets[0]) & (t <= onsets[-1] + settings["t_0"])
+        if during.sum() < 2 * width:
+            continue
+        rise = np.convolve(f, np.ones(width) / width, mode="same")[during] - rest_level(t, f, stim)[0]
+        peak = float(rise[width:-width].max()) if during.sum() > 3 * width else float(rise.max())
+        sag = (peak - float(rise[-2 * width:-width].mean())) / peak if peak > 0.0 else 0.0
+        best = (len(onsets), max(sag, 0.0))
+    return best

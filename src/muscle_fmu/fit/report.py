@@ -42,6 +42,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "model_runs": res.model_runs,
         "search": dataclasses.asdict(res.search),
         "ding2003": res.ding.as_json() if res.ding else None,
+        "fatigue": dataclasses.asdict(res.fatigue) if res.fatigue else None,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
         "weighting": res.weighting,
@@ -77,6 +78,8 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         lines.append("Ding 2003 baseline (the same trials, weights and baselines): "
                      + ", ".join(f"{k} {v:.4g}" for k, v in res.ding.parameters.items())
                      + f"; fitted in {res.ding.seconds:.1f} s")
+    if res.fatigue:
+        lines.append(res.fatigue.text())
     if res.held:
         lines.append("held by --fit auto (the data do not determine them): "
                      + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))
