@@ -7,6 +7,7 @@ and the first tetanus, predict the second tetanus (another frequency), beside th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 import time
@@ -51,6 +52,8 @@ def main() -> None:
                                         auto=args.auto, method=args.method)
             t0 = time.perf_counter()
             res = identify.identify(fit_trials, fmu, config)
+            if any("the muscle tires" in w for w in res.verdict.warnings):    # as a user would: --fatigue
+                res = identify.identify(fit_trials, fmu, dataclasses.replace(config, fatigue="auto"))
             seconds = time.perf_counter() - t0
             pred = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu, baseline=args.baseline,
                                    ding_parameters=res.ding.parameters)[0]
@@ -61,7 +64,10 @@ def main() -> None:
             print(f"{m.name:6s} {m.truth['f_max']:7.3f} {m.ratio:6.3f} {seconds:6.1f} {res.r2[0]:7.4f} "
                   f"{res.r2[1]:7.4f} {pred.r2:7.4f} {res.ding.r2[0]:7.4f} {res.ding.r2[1]:8.4f} {pred.ding_r2:7.4f} "
                   f"{res.ding.seconds:6.2f} {res.parameters['f_max'] / m.truth['f_max']:14.4f} "
-                  f"{status:>7s}  " + " ".join(f"{v:6.1f}" for v in z), flush=True)
+                  f"{status:>7s}  " + " ".join(f"{v:6.1f}" for v in z)
+                  + (f"  {res.fatigue.chosen}: k_fc {res.parameters['k_fc']:.3g} (true {m.truth['k_fc']:.3g}, "
+                     f"z {(res.parameters['k_fc'] - m.truth['k_fc']) / res.stderr['k_fc']:.1f})"
+                     if res.fatigue and res.fatigue.chosen == "capacity" else ""), flush=True)
     r2 = np.array([p.r2 for _, _, p, _ in rows])
     tw = np.array([r.r2[0] for _, r, _, _ in rows])
     secs = np.array([s for *_, s in rows])

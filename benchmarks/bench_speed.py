@@ -89,20 +89,24 @@ def paper_pair(d: Path):
     return out
 
 
-def long_pair(d: Path):
-    """3 s at 1 kHz: a twitch at 0.5 s and a 100-pulse train at 50 Hz from 0.5 s, gate-stimulated."""
+SAG = {"k_fc": 2e-4, "tau_fc": 20.0}    # a force capacity that takes about 10 % off the 2 s train
+
+
+def long_pair(d: Path, extra: dict | None = None):
+    """3 s at 1 kHz: a twitch at 0.5 s and a 100-pulse train at 50 Hz from 0.5 s, gate-stimulated
+    (`extra`: more generating parameters, e.g. SAG)."""
     rng = np.random.default_rng(2)
     out = []
     t = np.arange(0, 3000) * 1e-3
     for name, pulses in (("long_twitch", 1), ("long_tetanus", 100)):
         onsets = 0.5 + np.arange(pulses) / 50.0
         steps = [(float(a), 6.6) for a in onsets] + [(float(a) + 1e-3, 0.0) for a in onsets]
-        tr = reference.simulate({**TRUTH, "amplitude": 0.0, "train_duration": 0.0}, 3.0, dt_out=1e-3,
+        tr = reference.simulate({**TRUTH, **(extra or {}), "amplitude": 0.0, "train_duration": 0.0}, 3.0, dt_out=1e-3,
                                 v_ext_steps=sorted(steps))
         f = tr["f"][:3000] + rng.normal(0.0, 0.01 * np.abs(tr["f"]).max(), 3000)
         stim = np.zeros(3000)
         stim[np.rint(onsets / 1e-3).astype(int)] = 1.0
-        out.append(write_trial(d / f"{name}.csv", t, f, {"stim": stim}))
+        out.append(write_trial(d / f"{name}{'_sag' if extra else ''}.csv", t, f, {"stim": stim}))
     return out
 
 
@@ -124,8 +128,16 @@ def main():
         long = long_pair(Path(tmp))
         report_fit("4. synthetic 3 s twitch + 100-pulse tetanus pair at 1 kHz, the same search",
                    identify.identify(long, fmu, config), long)
-        report_fit("4b. the same pair with --fatigue", identify.identify(long, fmu, dataclasses.replace(
-            config, fatigue=True)), long)
+        for fatigue in ("store", "capacity", "auto"):
+            res = identify.identify(long, fmu, dataclasses.replace(config, fatigue=fatigue))
+            report_fit(f"4b. the same pair with --fatigue {fatigue}"
+                       + (f" (chose {res.fatigue.chosen})" if res.fatigue else ""), res, long)
+        sag = long_pair(Path(tmp), SAG)
+        for fatigue in (None, "auto"):
+            res = identify.identify(sag, fmu, dataclasses.replace(config, fatigue=fatigue))
+            report_fit(f"4c. the pair from a muscle that sags (k_fc {SAG['k_fc']:g} L/mol), --fatigue {fatigue}"
+                       + (f" (chose {res.fatigue.chosen}, k_fc {res.parameters['k_fc']:.3g})" if res.fatigue else ""),
+                       res, sag)
     if DATA.is_dir():
         real = [trials.load(DATA / f"{n}.csv", GATE) for n in ("twitch", "tetanus")]
         report_fit("5. workloopR twitch + tetanus", identify.identify(real, fmu, config), real)
@@ -145,13 +157,16 @@ def fatigue_cost(fmu):
         on = {**p.settings, "k_sr": p.settings.get("k_sr") or 0.05, "tau_sr": p.settings.get("tau_sr", 1.0)}
         off, _ = timed(lambda: nm.run({**on, "k_sr": 0.0}, t, p.v_ext), 100)
         with_, _ = timed(lambda: nm.run(on, t, p.v_ext), 100)
+        cap, _ = timed(lambda: nm.run({**on, "k_sr": 0.0, "k_fc": 0.001}, t, p.v_ext), 100)
         print(f"7. {name} ({p.stop_time:g} s, 1200 samples): k_sr = 0 {off * 1e3:.3f} ms, "
-              f"k_sr = {on['k_sr']:g} {with_ * 1e3:.3f} ms ({with_ / off:.2f}x)")
+              f"k_sr = {on['k_sr']:g} {with_ * 1e3:.3f} ms ({with_ / off:.2f}x), "
+              f"k_fc = 0.001 {cap * 1e3:.3f} ms ({cap / off:.2f}x)")
     nm.close()
     if DATA.is_dir():
         real = [trials.load(DATA / f"{n}.csv", GATE) for n in ("twitch", "tetanus")]
-        report_fit("7. workloopR twitch + tetanus, --fatigue",
-                   identify.identify(real, fmu, identify.FitConfig(progress=False, fatigue=True)), real)
+        for fatigue in ("store", "auto"):
+            report_fit(f"7. workloopR twitch + tetanus, --fatigue {fatigue}",
+                       identify.identify(real, fmu, identify.FitConfig(progress=False, fatigue=fatigue)), real)
 
 
 if __name__ == "__main__":

@@ -47,7 +47,8 @@ static void panel(CaPiece *p, double a_c1, double B, double h, double *ca, doubl
     double sum_s = S[0], sum_c = C[0], sum_f = F[0], hn = 1.0;
     int small = 0;
     for (int n = 0; n < TERMS && small < 2; n++) {
-        double ds = product(D, S, n);
+        /* store off (g = 0): sr stays at 1, only S[0] is non-zero and the product is one term */
+        double ds = p->g > 0.0 ? product(D, S, n) : D[n] * S[0];
         S[n + 1] = (-p->g * ds - p->r * S[n] + (n == 0 ? p->r : 0.0)) / (n + 1);
         C[n + 1] = (a_c1 * ds - p->k * C[n]) / (n + 1);
         F[n + 1] = p->gf > 0.0 ? (-p->gf * product(D, F, n) - p->rf * F[n] + (n == 0 ? p->rf : 0.0)) / (n + 1)

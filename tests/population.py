@@ -9,7 +9,11 @@ with the muscle, drift -0.37..+0.01 N over 3 s scaled likewise, trains of 50-100
 at 53-100 Hz, white noise of 1-3 % of the twitch's rise (one transducer for all three
 trials, chosen to resolve the twitch). What varies is what the default fit can express (f_max, a_c2, the calcium
 recovery alpha, the viscosity c_0, the dead time t_0); the rest stays at the table's
-defaults. The traces come from the batch library at rtol 1e-10 (within 1e-8 N of the
+defaults. Every SAG_EVERY-th muscle also sags: its force capacity (k_fc, docs/model.md
+section 5) is set so that the first tetanus loses 0.2-15 % of its peak by the end of the
+train (log-uniform: median about 2 %, as the real population's 0.2-15 %, median 3 %), and
+it recovers with tau_fc 5-60 s; drawn from a separate stream, so the other draws are the
+same with or without it. The traces come from the batch library at rtol 1e-10 (within 1e-8 N of the
 reference solver: test_batch.py), which makes 60 three-second traces in about 2 s.
 """
 from __future__ import annotations
@@ -61,6 +65,27 @@ def _protocols(rng) -> dict:
     return out
 
 
+SAG_EVERY = 4          # muscles m01, m05, m09, ... sag
+SAG_RANGE = (0.002, 0.15)
+
+
+def sag(f: np.ndarray, t: np.ndarray, settings: dict, t_0: float) -> float:
+    """The fraction of the force's rise lost between its peak and the end of the train."""
+    end = settings["train_start"] + settings["train_duration"] + t_0
+    late = (t > end - 0.01) & (t <= end + 1e-3)
+    return 1.0 - (f[late].mean() - f[0]) / (f.max() - f[0])
+
+
+def _sagging(native, truth: dict, settings: dict, target: float) -> float:
+    """The k_fc whose first tetanus sags by `target` (bisection in log k_fc; sag grows with it)."""
+    t, lo, hi = _times(), 1e-7, 1e-1
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        f = native.run({**truth, "k_fc": mid, "k_l": K_L, **settings}, t, rtol=1e-10)
+        lo, hi = (mid, hi) if sag(f, t, settings, truth["t_0"]) < target else (lo, mid)
+    return math.sqrt(lo * hi)
+
+
 def _times() -> np.ndarray:
     return np.arange(int(DURATION * RATE)) / RATE
 
@@ -84,6 +109,11 @@ def make(native, n: int = 20, seed: int = 17) -> list[Muscle]:
             trials[kind] = (settings, float(rng.uniform(0.03, 1.7)) * scale / 2.6,
                             float(rng.uniform(-0.37, 0.01)) * scale / 2.6 / DURATION, noise)
         muscles.append(Muscle(f"m{len(muscles):02d}", truth, trials, ratio))
+    fatigue = np.random.default_rng(seed + 1)
+    for m in muscles[1::SAG_EVERY]:
+        target = math.exp(fatigue.uniform(*np.log(SAG_RANGE)))
+        m.truth["tau_fc"] = float(fatigue.uniform(5.0, 60.0))
+        m.truth["k_fc"] = _sagging(native, m.truth, m.trials["tetanus_a"][0], target)
     return muscles
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from muscle_fmu import cli, parallel
-from muscle_fmu.fit import identify, initial, trials
+from muscle_fmu.fit import identify, initial, report, trials
 from muscle_fmu.fit.problem import Problem
 from muscle_fmu.model import equations as eq, reference
 from muscle_fmu.model.params import resolve
@@ -133,3 +133,62 @@ def test_real_twitch_series_as_good_with_the_extension(fmu_path):
     with_ext = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue="store", progress=False))
     for a, b in zip(without.r2, with_ext.r2):
         assert b >= a - 0.002, (without.r2, with_ext.r2)
+
+
+@pytest.fixture(scope="module")
+def fresh(tmp_path_factory):
+    """The same two trains without any fatigue, 1 % noise."""
+    d = tmp_path_factory.mktemp("fresh")
+    rng = np.random.default_rng(12)
+    files = []
+    for name, proto in TRAINS.items():
+        tr = reference.simulate(proto, proto["train_duration"] + 0.5, dt_out=DT)
+        f = tr["f"] + rng.normal(0.0, 0.01 * np.abs(tr["f"]).max(), len(tr.time))
+        files.append(write_trial(d / f"{name}.csv", tr.time, {"f": f}, proto))
+    return files
+
+
+def test_auto_chooses_the_store_for_a_fading_release(fmu_path, fading):
+    """Trains made with the store: --fatigue auto keeps the store (the capacity cannot empty
+    the release), and says so with both candidates' costs."""
+    loaded = [trials.load(f) for f in fading]
+    config = identify.FitConfig(fitted=["f_max"], fatigue="auto", base={"t_0": 0.0215}, dt=DT, progress=False)
+    res = identify.identify(loaded, fmu_path, config)
+    assert res.fatigue.chosen == "store", res.fatigue.text()
+    assert res.fatigue.cost["store"] < res.fatigue.cost["capacity"] < res.fatigue.cost["none"]
+    assert res.parameters["k_sr"] == pytest.approx(STORE["k_sr"], rel=0.1) and res.parameters["k_fc"] == 0.0
+    assert min(res.r2) > 0.99
+    assert "fatigue mechanism chosen: store" in report.table(res, loaded)
+    assert report.as_json(res, loaded)["fatigue"]["chosen"] == "store"
+
+
+def test_auto_keeps_no_fatigue_when_the_muscle_does_not_tire(fmu_path, fresh):
+    loaded = [trials.load(f) for f in fresh]
+    config = identify.FitConfig(fitted=["f_max"], fatigue="auto", base={"t_0": 0.0215}, dt=DT, progress=False)
+    res = identify.identify(loaded, fmu_path, config)
+    assert res.fatigue.chosen == "none", res.fatigue.text()
+    assert res.parameters["k_sr"] == 0.0 and res.parameters["k_fc"] == 0.0
+    assert not any("tires" in w for w in res.verdict.warnings)
+
+
+def test_a_mechanism_is_supported_only_by_a_significant_and_real_drop():
+    """2 extra parameters: the drop must exceed the chi-square(2) 0.999 quantile (13.82) in
+    residual variances, and 1 % of the cost (a model's own misfit is not fatigue)."""
+    from types import SimpleNamespace as Fit
+    from muscle_fmu.fit.mechanism import _supported
+    times = [np.zeros(5000), np.zeros(5000)]                # 10,000 residuals, 9 fitted numbers
+    base = Fit(cost=1.0)
+    variance = 0.97 / (10_000 - 9)
+    assert _supported(base, Fit(cost=0.97, times=times, fitted=["x"] * 9))         # 3 %: 300 variances
+    assert not _supported(base, Fit(cost=0.995, times=times, fitted=["x"] * 9))    # 0.5 %: below 1 %
+    small = [np.zeros(500)]                                  # 500 residuals: 1.5 % is 7.6 variances
+    assert not _supported(base, Fit(cost=0.985, times=small, fitted=["x"] * 9))
+    assert 0.03 / variance > 13.82
+
+
+def test_a_plain_fit_of_a_fading_train_says_the_muscle_tires(fmu_path, fading):
+    loaded = [trials.load(fading[0])]
+    res = identify.identify(loaded, fmu_path, identify.FitConfig(fitted=["f_max"], base={"t_0": 0.0215}, dt=DT,
+                                                                 progress=False, ding=False))
+    assert any("long_tetanus: the force ends the train" in w and "try --fatigue" in w for w in res.verdict.warnings)
+

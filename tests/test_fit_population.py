@@ -36,14 +36,26 @@ def _fit(paths, fmu, **kw):
     return identify.identify([trials.load(paths["twitch"]), trials.load(paths["tetanus_a"])], fmu, config)
 
 
+def _tires(res) -> bool:
+    return any("the muscle tires; try --fatigue" in w for w in res.verdict.warnings)
+
+
 def test_population_is_fitted_and_predicted(muscles, native, fmu_path, tmp_path):
     """Twitch + one tetanus fitted, the tetanus at another frequency predicted: median R2 >= 0.99,
     none below 0.97; f_max, a_c2 and alpha within 2 standard errors of the generating values;
-    the paper's model predicts at least as well as the Ding 2003 baseline on every muscle."""
-    pred, ding_pred, z = [], [], []
+    the paper's model predicts at least as well as the Ding 2003 baseline on every muscle.
+    The muscles that sag are fitted as a user would: the plain fit says the muscle tires
+    (for each that sags, 0.7-13 %, and for none that does not), and --fatigue then chooses
+    a mechanism and recovers the capacity's drain k_fc within 2 standard errors."""
+    pred, ding_pred, z, drains = [], [], [], []
     for m in muscles:
         paths = population.write(native, m, tmp_path / m.name)
         res = _fit(paths, fmu_path)
+        assert _tires(res) == ("k_fc" in m.truth), (m.name, _sag(native, m), res.verdict.warnings)
+        if _tires(res):
+            res = _fit(paths, fmu_path, fatigue="auto")
+            assert res.fatigue.chosen == "capacity", res.fatigue.text()
+            drains.append((res.parameters["k_fc"] - m.truth["k_fc"]) / res.stderr["k_fc"])
         assert res.verdict.status == "ok", (m.name, res.verdict.reason)
         p = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu_path, baseline="drift",
                             ding_parameters=res.ding.parameters)[0]
@@ -52,10 +64,20 @@ def test_population_is_fitted_and_predicted(muscles, native, fmu_path, tmp_path)
         z.append([(res.parameters[n] - m.truth[n]) / res.stderr[n] for n in IDENTIFIED])
     pred, ding_pred, z = np.array(pred), np.array(ding_pred), np.array(z)
     print(f"prediction R2 median {np.median(pred):.4f}, worst {pred.min():.4f}; Ding 2003 median "
-          f"{np.median(ding_pred):.4f}; max |z| {np.abs(z).max():.2f}")
+          f"{np.median(ding_pred):.4f}; max |z| {np.abs(z).max():.2f}; k_fc z-scores {drains}")
     assert np.median(pred) >= 0.99 and pred.min() >= 0.97
     assert (np.abs(z) <= 2.0).all(), z
     assert (pred >= ding_pred).all()
+    assert drains and max(abs(d) for d in drains) <= 2.0, drains
+
+
+def _sag(native, m) -> float:
+    """The generating muscle's sag on its first tetanus, noise-free (0 for one without k_fc)."""
+    if not m.truth.get("k_fc"):
+        return 0.0
+    settings, t = m.trials["tetanus_a"][0], population._times()
+    f = native.run({**m.truth, "k_l": population.K_L, **settings}, t, rtol=1e-10)
+    return population.sag(f, t, settings, m.truth["t_0"])
 
 
 @pytest.mark.parametrize("scale", [0.01, 0.1, 10.0, 100.0])

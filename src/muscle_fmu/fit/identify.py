@@ -29,7 +29,7 @@ from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, thr
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
 from muscle_fmu.fit import ding, mechanism, scales, search, trust
 from muscle_fmu.fit.problem import Problem, fit_tolerance, score, trial_weights
-from muscle_fmu.fit.trials import Trial
+from muscle_fmu.fit.trials import Trial, pulse_onsets
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import check_values, resolve
 from muscle_fmu.model.variables import defaults
@@ -56,7 +56,8 @@ class FitConfig:
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
     weights: str = "range"         # how trials count in a joint fit: range | noise | none
     fatigue: str | None = None     # also fit a fatigue mechanism: store | capacity | auto (the data's choice)
-    start: dict[str, float] = field(default_factory=dict)   # start values that win over the data's
+    start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
+                                                            # fit's optimum; shared parameters)
     baseline: str = "rest"         # rest: the offset held to the resting tension; drift: + a linear drift
     offset_margin: float | None = None   # N an offset may move from the resting tension (None: 3 noise levels)
     auto: bool = False             # --fit auto: hold what the data do not determine, and fit again
@@ -94,6 +95,8 @@ class FitResult:
     search: search.SearchReport = field(default_factory=search.SearchReport)
     ding: ding.DingFit | None = None      # the Ding 2003 baseline fitted to the same trials
     fatigue: mechanism.Choice | None = None   # --fatigue auto: what was chosen, and why
+    long_trains: int = 0           # trials with a train of >= LONG_TRAIN pulses
+    tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
 
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
@@ -173,8 +176,7 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
     estimates, notes = scales.from_data(trials, params, library, config.dt, movable)
-    start = {n: v for n, v in config.start.items() if n not in config.base}   # --set holds win
-    for name, value in {**estimates, **start}.items():
+    for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
     return resolve(params), notes
@@ -194,15 +196,14 @@ def _entries(trials: list[Trial], params: dict, config: FitConfig, per_trial: li
 
 
 def _dead_time(problem: Problem, config: FitConfig) -> float | None:
-    """t_0 from the onset lag: the start of a fitted t_0 (unless config.start gives one), or
-    the value it is held at."""
+    """t_0 from the onset lag: the start of a fitted t_0, or the value it is held at."""
     lag = None if "t_0" in config.base else dead_time_from_lag(problem)
     if lag is not None:
         lag = max(lag, 0.0)
         e = next((e for e in problem.entries if e.name == "t_0"), None)
         if e is None:
             problem.params["t_0"] = lag       # held at the lag
-        elif "t_0" not in config.start:
+        else:
             e.start = min(max(lag, e.lo), e.hi)
     return lag
 
@@ -225,7 +226,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     deadline = t_start + (config.budget if config.budget is not None else math.inf)
     with parallel.Pool(problem, config.workers, config.scheduler) as pool:
         screened = search.screen(problem, config.screen, config.seed, pool)
-        starts = [np.zeros(len(problem.entries))] + [z for _, z in screened[:max(config.starts - 1, 0)]]
+        given = [_given_start(problem, config.start)] if config.start else []
+        starts = [np.zeros(len(problem.entries))] + given + [z for _, z in screened[:max(config.starts - 1, 0)]]
         z, cost, runs, report = search.run_starts(problem, config, starts, pool, deadline)
     report.screened = len(screened)
     fit_rtol, problem.rtol = problem.rtol, 0.0     # the reported residuals: at the default accuracy
@@ -234,10 +236,37 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     result.weights, result.weighting = list(problem.weights), config.weights
     result.baseline, result.margins, result.search = config.baseline, list(problem.margins), report
     result.verdict.warnings += notes
+    ends = _train_ends(problem)
+    result.long_trains = sum(e is not None for e in ends)
+    if not fatigue and not any(problem.params.get(n, 0.0) > 0.0 for n in ("k_sr", "k_fc")):
+        hints = trust.fatigue_hint([tr.name for tr in trials], result.times, result.measured, result.predicted, ends)
+        result.tiring = [name for name, _ in hints]
+        result.verdict.warnings += [text for _, text in hints]
     if config.ding:
         result.ding = ding.fit(problem)
         result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, result.ding.r2)
     return result
+
+
+def _given_start(problem: Problem, values: dict) -> np.ndarray:
+    """config.start as a point in the scaled coordinates (the shared entries it names; the
+    others at their data start), clipped to the box."""
+    return np.array([e.to_z(min(max(values[e.name], e.lo), e.hi)) if e.trial is None and e.name in values
+                     else 0.0 for e in problem.entries])
+
+
+LONG_TRAIN = 20     # pulses: a train long enough to show fatigue
+
+
+def _train_ends(problem: Problem) -> list[float | None]:
+    """When each trial's last pulse reaches the muscle (its last onset + t_0), for trains of
+    at least LONG_TRAIN pulses; None otherwise."""
+    ends = []
+    for tr in problem.trials:
+        settings = {**problem.params, **tr.settings}
+        onsets = pulse_onsets(tr, settings)
+        ends.append(onsets[-1] + settings["t_0"] if len(onsets) >= LONG_TRAIN else None)
+    return ends
 
 
 def _fatigue_names(config: FitConfig) -> list[str]:

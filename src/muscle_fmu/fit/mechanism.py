@@ -1,12 +1,19 @@
 """identify --fatigue: which fatigue mechanism the trials support (docs/identification.md).
 
-The fit without fatigue comes first; each mechanism (the SR store, the force capacity) is
-then added to it and the whole set refined from its optimum with one local search. A
-mechanism is supported when it brings the cost below SUPPORT of the fit without fatigue;
-of those, the lower cost wins, and if none is, the fit without fatigue stands. A recovery
-time constant the trials do not determine (one train shows the drain, not the recovery)
-is held at the table's value and the winner refitted. The result says what was chosen,
-with every candidate's cost and R2.
+The fit without fatigue comes first. Each mechanism (the SR store, the force capacity) is
+then added and the whole set fitted by two local searches, in parallel on two workers: from
+the data's start values (which suit a strong fade: f_max from the peak) and from the
+optimum without fatigue (a weak sag), the mechanism's drain starting from the first pulse
+or the measured sag in both. A
+mechanism is supported when it lowers the cost by more than chance would with its two
+parameters (the drop, in units of the residual variance, above the chi-square 0.999
+quantile with 2 degrees of freedom, 13.8) and by at least 1 - SUPPORT of it (so a
+model's own small misfit is not called fatigue); of those, the lower cost wins, and if
+none is, the fit without fatigue stands. Where the trials have long trains (LONG_TRAIN
+pulses or more) and none of them ends below the fit without fatigue (trust.fatigue_hint),
+they show no fatigue, and no mechanism is fitted. The result says what was
+chosen, with every candidate's cost and R2; the verdict names a recovery time constant the
+trials do not determine (one train shows the drain more than the recovery).
 """
 from __future__ import annotations
 
@@ -16,10 +23,9 @@ from typing import Callable
 from muscle_fmu.fit import trust
 from muscle_fmu.fit.initial import MECHANISMS
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.model.variables import BY_NAME
 
-SUPPORT = 0.9          # a mechanism must bring the cost below this fraction of no fatigue's
-RECOVERY = {"store": "tau_sr", "capacity": "tau_fc"}
+SUPPORT = 0.99         # a mechanism must bring the cost below this fraction of no fatigue's
+CHI2_2_999 = 13.82     # and lower it by this many residual variances (chi-square, 2 dof, p = 0.001)
 
 
 @dataclasses.dataclass
@@ -28,16 +34,16 @@ class Choice:
     cost: dict[str, float] = dataclasses.field(default_factory=dict)
     r2: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     errors: dict[str, str] = dataclasses.field(default_factory=dict)   # a candidate that could not be fitted
-    held: dict[str, float] = dataclasses.field(default_factory=dict)   # a recovery held at the table's value
+    skipped: str = ""                                     # why no mechanism was tried
 
     def text(self) -> str:
+        if self.skipped:
+            return f"fatigue mechanism chosen: none ({self.skipped})"
         parts = [f"{n}: cost {self.cost[n] / self.cost['none']:.3f} of no fatigue's, R2 "
                  + " ".join(f"{r:.4f}" for r in self.r2[n]) for n in self.cost if n != "none"]
         parts += [f"{n}: not fitted ({e})" for n, e in self.errors.items()]
-        held = "".join(f"; {n} held at {v:g} {BY_NAME[n].unit} (the trials do not determine the recovery)"
-                       for n, v in self.held.items())
-        return (f"fatigue mechanism chosen: {self.chosen} (supported: cost below {SUPPORT:g} of the fit without "
-                f"fatigue, R2 " + " ".join(f"{r:.4f}" for r in self.r2["none"]) + "); " + "; ".join(parts) + held)
+        return (f"fatigue mechanism chosen: {self.chosen} (supported: a significant drop of the cost, to below "
+                f"{SUPPORT:g} of the fit without fatigue, R2 " + " ".join(f"{r:.4f}" for r in self.r2["none"]) + "); " + "; ".join(parts))
 
 
 def choose(trials, library: bytes, config, fit: Callable):
@@ -45,6 +51,11 @@ def choose(trials, library: bytes, config, fit: Callable):
     base = fit(trials, library, dataclasses.replace(config, fatigue=None))
     choice = Choice(cost={"none": base.cost}, r2={"none": list(base.r2)})
     results, seconds, runs = {"none": base}, base.seconds, base.model_runs
+    if base.long_trains and not base.tiring:
+        choice.skipped = (f"no mechanism fitted: none of the {base.long_trains} long train(s) ends below the fit "
+                          "without fatigue")
+        base.fatigue = choice
+        return base
     for name in MECHANISMS:
         try:
             res = fit(trials, library, _refine(config, base, name))
@@ -53,17 +64,9 @@ def choose(trials, library: bytes, config, fit: Callable):
             continue
         results[name], seconds, runs = res, seconds + res.seconds, runs + res.model_runs
         choice.cost[name], choice.r2[name] = res.cost, list(res.r2)
-    supported = [n for n in results if n != "none" and results[n].cost < SUPPORT * base.cost]
+    supported = [n for n in results if n != "none" and _supported(base, results[n])]
     choice.chosen = min(supported, key=lambda n: results[n].cost) if supported else "none"
     result = results[choice.chosen]
-    tau = RECOVERY.get(choice.chosen)
-    if tau in result.verdict.undetermined:
-        choice.held[tau] = BY_NAME[tau].start
-        drain = [n for n in MECHANISMS[choice.chosen] if n != tau]
-        cfg = dataclasses.replace(_refine(config, result, choice.chosen), fatigue=None)
-        result = fit(trials, library, dataclasses.replace(cfg, base={**cfg.base, tau: BY_NAME[tau].start},
-                                                          fitted=[n for n in cfg.fitted if n != tau] + drain))
-        seconds, runs = seconds + result.seconds, runs + result.model_runs
     result.seconds, result.model_runs, result.fatigue = seconds, runs, choice
     result.ding = base.ding
     if base.ding:
@@ -71,8 +74,13 @@ def choose(trials, library: bytes, config, fit: Callable):
     return result
 
 
-def _refine(config, start_from, mechanism: str):
-    """The config of one local search from another fit's optimum, with `mechanism` added."""
-    start = {n: start_from.parameters[n] for n in start_from.fitted if n in start_from.parameters}
-    return dataclasses.replace(config, fatigue=mechanism, start={**config.start, **start}, screen=0, starts=1,
-                               ding=False, auto=False)
+def _supported(base, res) -> bool:
+    n = sum(len(t) for t in res.times)
+    variance = res.cost / max(n - len(res.fitted), 1)
+    return res.cost < SUPPORT * base.cost and (base.cost - res.cost) > CHI2_2_999 * variance
+
+
+def _refine(config, base, mechanism: str):
+    """The config of the two local searches with `mechanism` added."""
+    optimum = {n: base.parameters[n] for n in base.fitted if n in base.parameters}
+    return dataclasses.replace(config, fatigue=mechanism, start=optimum, screen=0, starts=1, ding=False, auto=False)

@@ -112,3 +112,27 @@ def against_baseline(names: list[str], r2: list[float], baseline: list[float], w
     """Where the paper's model does worse than the Ding 2003 baseline on the same trial."""
     return [f"{n}: the paper's model {what} it worse than the Ding 2003 baseline (R2 {a:.4f} < {b:.4f})"
             for n, a, b in zip(names, r2, baseline) if a < b]
+
+
+SAG_HINT = 0.002      # the data below the fit at the end of a train by this much of its range: tiring
+SAG_WINDOW = 0.1      # s, the end of the train looked at
+
+
+def fatigue_hint(names: list[str], times, measured, predicted, ends: list[float | None]) -> list[tuple[str, str]]:
+    """(trial, message) where the force ends a long train below a fit without fatigue (by
+    SAG_HINT of the trial's range over the last SAG_WINDOW, and by more than 3 standard errors
+    of that mean): a muscle that tires, which --fatigue can follow."""
+    out = []
+    for name, t, f, m, end in zip(names, times, measured, predicted, ends):
+        if end is None:
+            continue
+        late = (t > end - SAG_WINDOW) & (t <= end)
+        if late.sum() < 10:
+            continue
+        r = f[late] - m[late]
+        short, span = -float(r.mean()), float(np.ptp(f))
+        if short > SAG_HINT * span and short > 3.0 * float(r.std()) / math.sqrt(late.sum()):
+            out.append((name, f"{name}: the force ends the train {100 * short / span:.1f} % of its range below the fit: "
+                       "the muscle tires; try --fatigue (the SR store or the force capacity)"))
+    return out
+
