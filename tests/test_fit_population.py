@@ -44,18 +44,21 @@ def test_population_is_fitted_and_predicted(muscles, native, fmu_path, tmp_path)
     """Twitch + one tetanus fitted, the tetanus at another frequency predicted: median R2 >= 0.99,
     none below 0.97; f_max, a_c2 and alpha within 2 standard errors of the generating values;
     the paper's model predicts at least as well as the Ding 2003 baseline on every muscle.
-    The muscles that sag are fitted as a user would: the plain fit says the muscle tires
-    (for each that sags, 0.7-13 %, and for none that does not), and --fatigue then chooses
-    a mechanism and recovers the capacity's drain k_fc within 2 standard errors."""
+    Fitted with --fatigue, which fits without fatigue first and tries the mechanisms only
+    where that fit ends a long train below the data: it does so for each muscle that sags
+    (0.7-13 %) and for none that does not, chooses the capacity, and recovers its drain k_fc
+    within 2 standard errors."""
     pred, ding_pred, z, drains = [], [], [], []
     for m in muscles:
         paths = population.write(native, m, tmp_path / m.name)
-        res = _fit(paths, fmu_path)
-        assert _tires(res) == ("k_fc" in m.truth), (m.name, _sag(native, m), res.verdict.warnings)
-        if _tires(res):
-            res = _fit(paths, fmu_path, fatigue="auto")
+        res = _fit(paths, fmu_path, fatigue="auto")     # the plain fit first, the mechanisms only if it tires
+        tires = not res.fatigue.skipped
+        assert tires == ("k_fc" in m.truth), (m.name, _sag(native, m), res.fatigue.text())
+        if tires:
             assert res.fatigue.chosen == "capacity", res.fatigue.text()
             drains.append((res.parameters["k_fc"] - m.truth["k_fc"]) / res.stderr["k_fc"])
+        else:
+            assert not _tires(res) and res.parameters["k_fc"] == 0.0
         assert res.verdict.status == "ok", (m.name, res.verdict.reason)
         p = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu_path, baseline="drift",
                             ding_parameters=res.ding.parameters)[0]
