@@ -230,6 +230,46 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_plan(args) -> int:
+    import numpy as np
+
+    from muscle_fmu import parallel
+    from muscle_fmu.fit import param_files
+    from muscle_fmu.fmu.build import build
+    from muscle_fmu.model.params import parse_number, resolve
+    from muscle_fmu.plan import planner, report, targets
+
+    lo, sep, hi = args.amplitude.partition(":")
+    if not sep:
+        raise ModelError(f"--amplitude {args.amplitude}: expected LOW:HIGH in V")
+    params = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
+    stop = args.stop_time
+    if stop is None:
+        stop = float(np.genfromtxt(args.target, delimiter=",", names=True)["time"][-1]) \
+            if Path(args.target).is_file() else 1.5
+    if not (stop > 0.0 and args.dt > 0.0 and stop / args.dt <= 1e6):
+        raise ModelError(f"--stop-time {stop:g} s with --dt {args.dt:g} s: expected both > 0 and at most 1e6 points")
+    times = np.arange(1, int(round(stop / args.dt)) + 1) * args.dt
+    config = planner.PlanConfig(args.frequency, args.width, (parse_number(lo, "--amplitude"),
+                                parse_number(hi, "--amplitude")), args.dt, args.charge_weight, args.max_charge,
+                                workers=args.workers)
+    fmu = args.fmu or build()
+    try:
+        result = planner.plan(targets.sampled(args.target, times), times, params, parallel.library_bytes(fmu), config)
+    except planner.OutOfReach as e:
+        print(f"muscle-fmu plan: {e}", file=sys.stderr)
+        return 3
+    print(report.table(result, config))
+    written = report.write(result, config, resolve(params), Path(args.out) if args.out else None,
+                           Path(args.json) if args.json else None)
+    if args.plot:
+        report.plot(result, Path(args.plot), args.target)
+        written.append(Path(args.plot))
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
 def cmd_closed_loop(args) -> int:
     from muscle_fmu.fit import param_files
     from muscle_fmu.fmu.build import build
@@ -418,6 +458,26 @@ def parser() -> argparse.ArgumentParser:
     cl.add_argument("--out", help="CSV: time, force, target, amplitude, calcium")
     cl.add_argument("--plot", help="PNG: target and force, amplitude, calcium")
     cl.set_defaults(func=cmd_closed_loop)
+
+    pl = sub.add_parser("plan", help="the pulse amplitudes that make the muscle follow a force target")
+    pl.add_argument("target", help="step:LEVEL[@T0] | ramp:LEVEL:DURATION[@T0] | sine:MEAN:AMPLITUDE:FREQUENCY[@T0] "
+                    "| table:T=F,... (N, s, Hz), or a CSV with columns time, f")
+    pl.add_argument("--stop-time", type=float, help="end of the plan [s] (default: 1.5 s, or a CSV's last time)")
+    pl.add_argument("--params", help="the muscle: FIT.json or FIT.ssv from identify (default: the table's)")
+    pl.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter, e.g. k_l=100")
+    pl.add_argument("--frequency", type=float, default=50.0, help="pulse frequency [Hz] (default 50)")
+    pl.add_argument("--width", type=float, default=4e-4, help="pulse width [s] (default 0.4 ms)")
+    pl.add_argument("--amplitude", default="0:10", metavar="LOW:HIGH", help="the stimulator's range [V] (default 0:10)")
+    pl.add_argument("--charge-weight", type=float, default=0.0, help="weight of the charge (relative to every "
+                    "pulse at HIGH) in the cost, beside the relative mean squared tracking error")
+    pl.add_argument("--max-charge", type=float, help="the total charge at most [C]")
+    pl.add_argument("--dt", type=float, default=1e-3, help="the tracking grid [s]")
+    pl.add_argument("--workers", type=int)
+    pl.add_argument("--out", help="plan.csv: onset, width, amplitude and charge per pulse")
+    pl.add_argument("--json", help="plan.json: settings, cost, tracking RMSE, constraint margins")
+    pl.add_argument("--plot", help="PNG: target, planned force, pulses")
+    pl.add_argument("--fmu")
+    pl.set_defaults(func=cmd_plan)
 
     n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")
     n.add_argument("--protocol", action="append", help="protocols (default tetanus, incomplete_tetanus)")
