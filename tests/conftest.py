@@ -25,3 +25,13 @@ def fmu_path():
 def unzipped(fmu_path, tmp_path_factory):
     import fmpy
     return fmpy.extract(str(fmu_path), unzipdir=str(tmp_path_factory.mktemp("fmu")))
+
+
+@pytest.fixture(scope="module")
+def native(fmu_path):
+    """The model in-process through the FMU's batch library."""
+    from muscle_fmu.fmu.native import NativeModel
+    nm = NativeModel(fmu_path)
+    yield nm
+    nm.close()
+

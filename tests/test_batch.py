@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from fmu_util import get, open_fmu
-from muscle_fmu.fmu.native import NativeModel
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model import reference_files
 from muscle_fmu.model.equations import ModelError
@@ -14,13 +13,6 @@ from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
 
 PROTOCOLS = load_all()
-
-
-@pytest.fixture(scope="module")
-def native(fmu_path):
-    nm = NativeModel(fmu_path)
-    yield nm
-    nm.close()
 
 
 @pytest.mark.parametrize("name", list(PROTOCOLS))

@@ -1,6 +1,7 @@
 """The force-capacity fatigue (docs/model.md, section 5). Off (k_fc = 0) nothing changes
 (tests/test_fatigue.py compares with the FMU before any extension); on, the FMU's capacity
 (Taylor panels on release pieces, closed form elsewhere) agrees with the reference solver,
+(its recovery after a train: test_fatigue.py, beside the store's)
 which integrates it as an ODE state, and with analytic limits; it stays in [0, 1]; one too
 fast to resolve is refused with the k_fc that would do."""
 import numpy as np
@@ -9,20 +10,12 @@ from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from fmu_util import open_fmu, run_cs, start
-from muscle_fmu.fmu.native import NativeModel
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model import equations as eq, reference, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.traces import Trace
 
 TRAIN = {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.3}
-
-
-@pytest.fixture(scope="module")
-def native(fmu_path):
-    nm = NativeModel(fmu_path)
-    yield nm
-    nm.close()
 
 
 @pytest.mark.parametrize("name", ["capacity_tetanus", "fatigue_both"])
@@ -69,16 +62,6 @@ def test_constant_release_takes_the_capacity_to_its_analytic_equilibrium(native)
         assert ca == pytest.approx(ca_inf, rel=1e-9)
         assert fce == pytest.approx(fc_inf * eq.f_ce(ca_inf, p), rel=1e-9)
     assert fc_inf < 0.1
-
-
-def test_capacity_recovers_exponentially_after_the_train(native):
-    """After the last release fc relaxes as 1 - (1 - fc_e) exp(-(t - t_e)/tau_fc)."""
-    s = {**TRAIN, "k_fc": 0.1, "tau_fc": 0.1}
-    t = np.linspace(0.36, 0.6, 25)         # the last delayed release ends before 0.33 s
-    fc = native.run(s, t, outputs=("fc",), rtol=1e-11)
-    expected = 1.0 - (1.0 - fc[0]) * np.exp(-(t - t[0]) / 0.1)
-    assert fc[0] < 0.7
-    assert np.abs(fc - expected).max() <= 1e-14
 
 
 def test_model_exchange_capacity_is_exact_whatever_the_host_tolerance(unzipped, protos):

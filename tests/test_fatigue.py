@@ -12,7 +12,6 @@ from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from fmu_util import open_fmu, run_cs, start
-from muscle_fmu.fmu.native import NativeModel
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model import reference, reference_files
 from muscle_fmu.model.equations import ModelError, k_rec
@@ -25,13 +24,6 @@ BEFORE = Path(__file__).parent / "data" / "fmu_before_fatigue.npz"
 FATIGUE_PROTOCOLS = ["fatigue_tetanus", "fatigue_high_frequency", "capacity_tetanus", "fatigue_both"]
 TRAIN = {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.3}
 TIMES = np.arange(1, 6001) * 1e-4
-
-
-@pytest.fixture(scope="module")
-def native(fmu_path):
-    nm = NativeModel(fmu_path)
-    yield nm
-    nm.close()
 
 
 @pytest.mark.parametrize("mode", ["CoSimulation", "ModelExchange"])
@@ -100,14 +92,16 @@ def test_constant_release_reaches_the_analytic_equilibrium(native):
         assert ca == pytest.approx(ca_inf, rel=1e-9)
 
 
-def test_store_refills_exponentially_after_the_train(native):
-    """After the last release the store relaxes as 1 - (1 - sr_e) exp(-(t - t_e)/tau_sr)."""
-    s = {**TRAIN, "k_sr": 0.2, "tau_sr": 0.1}
+@pytest.mark.parametrize("state, drain, low", [("sr", {"k_sr": 0.2, "tau_sr": 0.1}, 0.5),
+                                               ("fc", {"k_fc": 0.1, "tau_fc": 0.1}, 0.7)])
+def test_a_fatigue_state_recovers_exponentially_after_the_train(native, state, drain, low):
+    """After the last release the store (and likewise the force capacity) relaxes as
+    1 - (1 - y_e) exp(-(t - t_e)/tau), tau = 0.1 s here."""
     t = np.linspace(0.36, 0.6, 25)         # the last delayed release ends before 0.33 s
-    sr = native.run(s, t, outputs=("sr",), rtol=1e-11)
-    expected = 1.0 - (1.0 - sr[0]) * np.exp(-(t - t[0]) / 0.1)
-    assert sr[0] < 0.5
-    assert np.abs(sr - expected).max() <= 1e-14
+    y = native.run({**TRAIN, **drain}, t, outputs=(state,), rtol=1e-11)
+    expected = 1.0 - (1.0 - y[0]) * np.exp(-(t - t[0]) / 0.1)
+    assert y[0] < low
+    assert np.abs(y - expected).max() <= 1e-14
 
 
 def test_store_is_driven_to_both_ends(native, unzipped):

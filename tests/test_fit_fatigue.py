@@ -18,17 +18,21 @@ TRAINS = {"long_tetanus": {"amplitude": 6.6, "frequency": 35.0, "train_duration"
 DT = 1e-3
 
 
-@pytest.fixture(scope="module")
-def fading(tmp_path_factory):
-    """Two trains from the reference solver with the store on, 1 % Gaussian noise."""
-    d = tmp_path_factory.mktemp("fading")
-    rng = np.random.default_rng(11)
+def _trains(folder, extra: dict, seed: int) -> list:
+    """The two TRAINS from the reference solver with `extra` set, 1 % Gaussian noise."""
+    rng = np.random.default_rng(seed)
     files = []
     for name, proto in TRAINS.items():
-        tr = reference.simulate({**proto, **STORE}, proto["train_duration"] + 0.5, dt_out=DT)
+        tr = reference.simulate({**proto, **extra}, proto["train_duration"] + 0.5, dt_out=DT)
         f = tr["f"] + rng.normal(0.0, 0.01 * np.abs(tr["f"]).max(), len(tr.time))
-        files.append(write_trial(d / f"{name}.csv", tr.time, {"f": f}, proto))
+        files.append(write_trial(folder / f"{name}.csv", tr.time, {"f": f}, proto))
     return files
+
+
+@pytest.fixture(scope="module")
+def fading(tmp_path_factory):
+    """The two trains with the store on."""
+    return _trains(tmp_path_factory.mktemp("fading"), STORE, 11)
 
 
 def test_recovers_the_store_from_starts_30_percent_off(fmu_path, fading):
@@ -110,11 +114,13 @@ def _workloopr(names):
 
 
 def test_real_fading_tetanus_alone(fmu_path):
-    """Without the extension R2 0.80 (a plateau under the fade); with it >= 0.95 (measured 0.996)."""
+    """Without fatigue R2 0.81 (a plateau under the fade); --fatigue chooses the store
+    (measured R2 0.9964; the capacity 0.9932)."""
     loaded = _workloopr(["tetanus"])
-    config = identify.FitConfig(base={"amplitude": 6.6}, fatigue="store", progress=False)
+    config = identify.FitConfig(base={"amplitude": 6.6}, fatigue="auto", progress=False)
     res = identify.identify(loaded, fmu_path, config)
-    assert res.r2[0] >= 0.95
+    assert res.fatigue.chosen == "store", res.fatigue.text()
+    assert res.r2[0] >= 0.99
 
 
 def test_real_twitch_and_tetanus_together(fmu_path):
@@ -123,6 +129,8 @@ def test_real_twitch_and_tetanus_together(fmu_path):
     loaded = _workloopr(["twitch", "tetanus"])
     res = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue="store", progress=False))
     assert min(res.r2) >= 0.95, res.r2
+    auto = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue="auto", progress=False, ding=False))
+    assert auto.fatigue.chosen == "store" and min(auto.r2) >= 0.98, auto.fatigue.text()   # measured 0.9935/0.9890
 
 
 def test_real_twitch_series_as_good_with_the_extension(fmu_path):
@@ -137,15 +145,8 @@ def test_real_twitch_series_as_good_with_the_extension(fmu_path):
 
 @pytest.fixture(scope="module")
 def fresh(tmp_path_factory):
-    """The same two trains without any fatigue, 1 % noise."""
-    d = tmp_path_factory.mktemp("fresh")
-    rng = np.random.default_rng(12)
-    files = []
-    for name, proto in TRAINS.items():
-        tr = reference.simulate(proto, proto["train_duration"] + 0.5, dt_out=DT)
-        f = tr["f"] + rng.normal(0.0, 0.01 * np.abs(tr["f"]).max(), len(tr.time))
-        files.append(write_trial(d / f"{name}.csv", tr.time, {"f": f}, proto))
-    return files
+    """The same two trains without any fatigue."""
+    return _trains(tmp_path_factory.mktemp("fresh"), {}, 12)
 
 
 def test_auto_chooses_the_store_for_a_fading_release(fmu_path, fading):

@@ -258,14 +258,15 @@ def _given_start(problem: Problem, values: dict) -> np.ndarray:
 LONG_TRAIN = 20     # pulses: a train long enough to show fatigue
 
 
-def _train_ends(problem: Problem) -> list[float | None]:
-    """When each trial's last pulse reaches the muscle (its last onset + t_0), for trains of
+def _train_ends(problem: Problem) -> list[tuple[float, float] | None]:
+    """When each trial's first and last pulse reach the muscle (onset + t_0), for trains of
     at least LONG_TRAIN pulses; None otherwise."""
     ends = []
     for tr in problem.trials:
         settings = {**problem.params, **tr.settings}
         onsets = pulse_onsets(tr, settings)
-        ends.append(onsets[-1] + settings["t_0"] if len(onsets) >= LONG_TRAIN else None)
+        ends.append((onsets[0] + settings["t_0"], onsets[-1] + settings["t_0"]) if len(onsets) >= LONG_TRAIN
+                    else None)
     return ends
 
 

@@ -115,19 +115,21 @@ def against_baseline(names: list[str], r2: list[float], baseline: list[float], w
 
 
 SAG_HINT = 0.002      # the data below the fit at the end of a train by this much of its range: tiring
-SAG_WINDOW = 0.1      # s, the end of the train looked at
+SAG_WINDOW = 0.1      # s, the end of the train looked at (at most a quarter of the train)
 
 
-def fatigue_hint(names: list[str], times, measured, predicted, ends: list[float | None]) -> list[tuple[str, str]]:
-    """(trial, message) where the force ends a long train below a fit without fatigue (by
-    SAG_HINT of the trial's range over the last SAG_WINDOW, and by more than 3 standard errors
-    of that mean): a muscle that tires, which --fatigue can follow."""
+def fatigue_hint(names: list[str], times, measured, predicted, trains) -> list[tuple[str, str]]:
+    """(trial, message) where the force ends a long train (`trains`: (start, end) or None)
+    below a fit without fatigue (by SAG_HINT of the trial's range over the train's last
+    SAG_WINDOW or quarter, and by more than 3 standard errors of that mean): a muscle that
+    tires, which --fatigue can follow."""
     out = []
-    for name, t, f, m, end in zip(names, times, measured, predicted, ends):
-        if end is None:
+    for name, t, f, m, train in zip(names, times, measured, predicted, trains):
+        if train is None:
             continue
-        late = (t > end - SAG_WINDOW) & (t <= end)
-        if late.sum() < 10:
+        start, end = train
+        late = (t > end - min(SAG_WINDOW, 0.25 * (end - start))) & (t <= end)
+        if late.sum() < 5:
             continue
         r = f[late] - m[late]
         short, span = -float(r.mean()), float(np.ptp(f))
