@@ -1,19 +1,18 @@
 """identify --fatigue: which fatigue mechanism the trials support (docs/identification.md).
 
-The fit without fatigue comes first. Each mechanism (the SR store, the force capacity) is
-then added and the whole set fitted by two local searches, in parallel on two workers: from
-the data's start values (which suit a strong fade: f_max from the peak) and from the
-optimum without fatigue (a weak sag), the mechanism's drain starting from the first pulse
-or the measured sag in both. A
-mechanism is supported when it lowers the cost by more than chance would with its two
-parameters (the drop, in units of the residual variance, above the chi-square 0.999
-quantile with 2 degrees of freedom, 13.8) and by at least 1 - SUPPORT of it (so a
-model's own small misfit is not called fatigue); of those, the lower cost wins, and if
-none is, the fit without fatigue stands. Where the trials have long trains (LONG_TRAIN
-pulses or more) and none of them ends below the fit without fatigue (trust.fatigue_hint),
-they show no fatigue, and no mechanism is fitted. The result says what was
-chosen, with every candidate's cost and R2; the verdict names a recovery time constant the
-trials do not determine (one train shows the drain more than the recovery).
+The fit without fatigue comes first. Where the trials have long trains (identify.LONG_TRAIN
+pulses or more) and none of them ends below that fit (trust.fatigue_hint), they show no
+fatigue, and no mechanism is fitted. Otherwise each mechanism (the SR store, the force
+capacity) is added and the whole set fitted by two local searches, in parallel on two
+workers: from the data's start values (which suit a strong fade: f_max from the peak) and
+from the optimum without fatigue (a weak sag), the drain starting from the first pulse or
+the measured sag in both. A mechanism is supported when it lowers the cost by more than
+chance would with its two parameters (the drop, in residual variances, above the
+chi-square 0.999 quantile with 2 degrees of freedom, 13.8) and by at least 1 - SUPPORT of
+it (so a model's own small misfit is not called fatigue); of those, the lower cost wins,
+and if none is, the fit without fatigue stands. The result says what was chosen, with
+every candidate's cost and R2; the verdict names a recovery time constant the trials do
+not determine (one train shows the drain more than the recovery).
 """
 from __future__ import annotations
 
@@ -42,8 +41,9 @@ class Choice:
         parts = [f"{n}: cost {self.cost[n] / self.cost['none']:.3f} of no fatigue's, R2 "
                  + " ".join(f"{r:.4f}" for r in self.r2[n]) for n in self.cost if n != "none"]
         parts += [f"{n}: not fitted ({e})" for n, e in self.errors.items()]
+        none = " ".join(f"{r:.4f}" for r in self.r2["none"])
         return (f"fatigue mechanism chosen: {self.chosen} (supported: a significant drop of the cost, to below "
-                f"{SUPPORT:g} of the fit without fatigue, R2 " + " ".join(f"{r:.4f}" for r in self.r2["none"]) + "); " + "; ".join(parts))
+                f"{SUPPORT:g} of the fit without fatigue, R2 {none}); " + "; ".join(parts))
 
 
 def choose(trials, library: bytes, config, fit: Callable):
@@ -68,9 +68,10 @@ def choose(trials, library: bytes, config, fit: Callable):
     choice.chosen = min(supported, key=lambda n: results[n].cost) if supported else "none"
     result = results[choice.chosen]
     result.seconds, result.model_runs, result.fatigue = seconds, runs, choice
-    result.ding = base.ding
-    if base.ding:
-        result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, base.ding.r2)
+    if result is not base:           # the fit without fatigue has its comparison already
+        result.ding = base.ding
+        if base.ding:
+            result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, base.ding.r2)
     return result
 
 
