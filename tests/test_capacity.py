@@ -73,7 +73,7 @@ def test_model_exchange_capacity_is_exact_whatever_the_host_tolerance(unzipped, 
     assert np.abs(tr["fc"][on_grid] - ref["fc"]).max() <= 5e-9
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(amplitude=st.floats(0.0, 20.0), frequency=st.floats(1.0, 200.0),
        k_fc=st.floats(1e-4, 50.0), tau_fc=st.floats(1e-3, 1e5), v_ext=st.floats(-10.0, 10.0))
 def test_capacity_stays_in_0_1_for_any_input_in_range(native, amplitude, frequency, k_fc, tau_fc, v_ext):

@@ -83,12 +83,17 @@ def _sag(native, m) -> float:
     return population.sag(f, t, settings, m.truth["t_0"])
 
 
+@pytest.fixture(scope="module")
+def unscaled(muscles, native, fmu_path, tmp_path_factory):
+    """One muscle's recordings and their fit, the reference of the scaled fits."""
+    paths = population.write(native, muscles[3], tmp_path_factory.mktemp("base"))
+    return paths, _fit(paths, fmu_path, ding=False)
+
+
 @pytest.mark.parametrize("scale", [0.01, 0.1, 10.0, 100.0])
-def test_fit_does_not_depend_on_the_size_of_the_muscle(muscles, native, fmu_path, tmp_path, scale):
+def test_fit_does_not_depend_on_the_size_of_the_muscle(unscaled, fmu_path, tmp_path, scale):
     """The same recordings with the force multiplied: R2 within 0.002, f_max scales within 1 %."""
-    m = muscles[3]
-    paths = population.write(native, m, tmp_path / "base")
-    ref = _fit(paths, fmu_path, ding=False)
+    paths, ref = unscaled
     scaled = {}
     for kind, path in paths.items():
         out = tmp_path / "scaled" / path.name
