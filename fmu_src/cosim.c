@@ -234,7 +234,7 @@ int cosim_step(Model *m, double t_end, Sampler *sampler)
         if (budget-- <= 0)          /* every piece counts, so no pattern of pieces can spin */
             return COSIM_BUDGET;
         CaPiece pc;
-        PieceValues at = {m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0};
+        PieceValues at = stages_anchor_values(m);
         ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, &at);
         double t_r;
         if (integrate_piece(m, &pc, t_b, &budget, &t_r, sampler))

@@ -166,7 +166,7 @@ void stages_at(const struct Model *m, double t, StageValues *out)
     const Stimulus *s = &m->stim;
     double t_a = m->st.t_d, v_d = m->st.v_d, t_0 = P(t_0);
     out->q_d = m->st.q_d;
-    out->c = (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0};
+    out->c = stages_anchor_values(m);
     out->crossings = 0;
     /* pending changes reach the delayed side in order; the anchor has applied all before t_d */
     for (int k = 0; k < s->count && change(s, k)->t + t_0 < t; k++) {
@@ -194,6 +194,11 @@ void stages_set_voltages(struct Model *m)
 {
     m->st.v_q = m->stim.v;
     m->st.v_d = m->stim.v_d;
+}
+
+PieceValues stages_anchor_values(const struct Model *m)
+{
+    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0};
 }
 
 double stages_next_crossing(const struct Model *m)

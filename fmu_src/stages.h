@@ -62,6 +62,8 @@ MUSCLE_INTERNAL void stages_at(const struct Model *m, double t, StageValues *out
  * set afterwards, by stages_set_voltages, once the stimulus has applied its events at t. */
 MUSCLE_INTERNAL int stages_anchor(struct Model *m, double t);
 MUSCLE_INTERNAL void stages_set_voltages(struct Model *m);
+/* The anchor's calcium, store and capacity, as a piece starts from them (rates 0). */
+MUSCLE_INTERNAL PieceValues stages_anchor_values(const struct Model *m);
 /* Next threshold crossing after the anchor under the anchor's delayed voltage, or INFINITY. */
 MUSCLE_INTERNAL double stages_next_crossing(const struct Model *m);
 

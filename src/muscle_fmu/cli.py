@@ -243,10 +243,7 @@ def cmd_plan(args) -> int:
     if not sep:
         raise ModelError(f"--amplitude {args.amplitude}: expected LOW:HIGH in V")
     params = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
-    stop = args.stop_time
-    if stop is None:
-        stop = float(np.genfromtxt(args.target, delimiter=",", names=True)["time"][-1]) \
-            if Path(args.target).is_file() else 1.5
+    stop = args.stop_time if args.stop_time is not None else targets.stop_time(args.target, 1.5)
     if not (stop > 0.0 and args.dt > 0.0 and stop / args.dt <= 1e6):
         raise ModelError(f"--stop-time {stop:g} s with --dt {args.dt:g} s: expected both > 0 and at most 1e6 points")
     times = np.arange(1, int(round(stop / args.dt)) + 1) * args.dt

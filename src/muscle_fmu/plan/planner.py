@@ -195,7 +195,8 @@ def _check_reach(times, target, full, hi, peak) -> None:
     n = max(int(round(REACH_WINDOW / (times[1] - times[0]))) if len(times) > 1 else 1, 1)
     mean = np.convolve(short, np.ones(n) / n, mode="valid") if len(short) >= n else short
     if mean.max() > REACH_MARGIN * peak:
-        k = int(np.argmax(mean)) + int(np.argmax(short[int(np.argmax(mean)):int(np.argmax(mean)) + n]))
+        w = int(np.argmax(mean))                  # the worst window; its worst sample is reported
+        k = w + int(np.argmax(short[w:w + n]))
         raise OutOfReach(f"target out of reach: at t = {times[k]:.4g} s it is {target[k]:.4g} N, but every pulse at "
                          f"the {hi:g} V limit gives {full[k]:.4g} N (short by {short[k]:.4g} N); the most this muscle "
                          f"gives on this schedule is {full.max():.4g} N")

@@ -18,13 +18,24 @@ def sampled(target: str, times: np.ndarray) -> np.ndarray:
     """The target force [N] at `times`: from a spec (step:LEVEL@T0, ramp:LEVEL:DURATION@T0,
     sine:MEAN:AMPLITUDE:FREQUENCY@T0, table:T=F,...) or a CSV file with columns time, f
     (linear between its points, 0 before the first, the last value after the last)."""
-    if target.endswith(".csv") or Path(target).is_file():
-        return _from_csv(Path(target), times)
+    if _is_file(target):
+        t, f = read_csv(Path(target))
+        return np.where(times < t[0], 0.0, np.interp(times, t, f))
     law = PIForce({**SHAPE_DEFAULTS, **parse_target(target)})
     return np.array([law.target(float(t)) for t in times])
 
 
-def _from_csv(path: Path, times: np.ndarray) -> np.ndarray:
+def stop_time(target: str, default: float) -> float:
+    """Where a plan for `target` ends by default: a CSV's last time, else `default`."""
+    return float(read_csv(Path(target))[0][-1]) if _is_file(target) else default
+
+
+def _is_file(target: str) -> bool:
+    return target.endswith(".csv") or Path(target).is_file()
+
+
+def read_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(time, f) of a target CSV, checked; the errors name the file."""
     if not path.is_file():
         raise ModelError(f"target {path}: no such file")
     try:
@@ -37,4 +48,4 @@ def _from_csv(path: Path, times: np.ndarray) -> np.ndarray:
     t, f = np.atleast_1d(data["time"]), np.atleast_1d(data["f"])
     if not (np.isfinite(t).all() and np.isfinite(f).all()) or (np.diff(t) <= 0).any():
         raise ModelError(f"target {path}: time must increase and every value be finite")
-    return np.where(times < t[0], 0.0, np.interp(times, t, f))
+    return t, f
