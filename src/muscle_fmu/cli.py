@@ -230,26 +230,34 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _range(text: str, flag: str, unit: str) -> tuple[float, float]:
+    from muscle_fmu.model.params import parse_number
+    lo, sep, hi = text.partition(":")
+    if not sep:
+        raise ModelError(f"{flag} {text}: expected LOW:HIGH in {unit}")
+    return parse_number(lo, flag), parse_number(hi, flag)
+
+
 def cmd_plan(args) -> int:
     import numpy as np
 
     from muscle_fmu import parallel
     from muscle_fmu.fit import param_files
     from muscle_fmu.fmu.build import build
-    from muscle_fmu.model.params import parse_number, resolve
+    from muscle_fmu.model.params import resolve
     from muscle_fmu.plan import planner, report, targets
 
-    lo, sep, hi = args.amplitude.partition(":")
-    if not sep:
-        raise ModelError(f"--amplitude {args.amplitude}: expected LOW:HIGH in V")
+    from muscle_fmu.plan.decisions import parse_vary
     params = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
     stop = args.stop_time if args.stop_time is not None else targets.stop_time(args.target, 1.5)
     if not (stop > 0.0 and args.dt > 0.0 and stop / args.dt <= 1e6):
         raise ModelError(f"--stop-time {stop:g} s with --dt {args.dt:g} s: expected both > 0 and at most 1e6 points")
     times = np.arange(1, int(round(stop / args.dt)) + 1) * args.dt
-    config = planner.PlanConfig(args.frequency, args.width, (parse_number(lo, "--amplitude"),
-                                parse_number(hi, "--amplitude")), args.dt, args.charge_weight, args.max_charge,
-                                workers=args.workers)
+    config = planner.PlanConfig(args.frequency, args.width, _range(args.amplitude, "--amplitude", "V"), args.dt,
+                                args.charge_weight, args.max_charge, workers=args.workers, vary=parse_vary(args.vary),
+                                width_range=_range(args.width_range, "--width-range", "s"),
+                                max_frequency=args.max_frequency, min_interval=args.min_interval, level=args.level,
+                                solver=args.solver)
     fmu = args.fmu or build()
     try:
         result = planner.plan(targets.sampled(args.target, times), times, params, parallel.library_bytes(fmu), config)
@@ -456,7 +464,7 @@ def parser() -> argparse.ArgumentParser:
     cl.add_argument("--plot", help="PNG: target and force, amplitude, calcium")
     cl.set_defaults(func=cmd_closed_loop)
 
-    pl = sub.add_parser("plan", help="the pulse amplitudes that make the muscle follow a force target")
+    pl = sub.add_parser("plan", help="the pulse schedule that makes the muscle follow a force target")
     pl.add_argument("target", help="step:LEVEL[@T0] | ramp:LEVEL:DURATION[@T0] | sine:MEAN:AMPLITUDE:FREQUENCY[@T0] "
                     "| table:T=F,... (N, s, Hz), or a CSV with columns time, f")
     pl.add_argument("--stop-time", type=float, help="end of the plan [s] (default: 1.5 s, or a CSV's last time)")
@@ -465,6 +473,14 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--frequency", type=float, default=50.0, help="pulse frequency [Hz] (default 50)")
     pl.add_argument("--width", type=float, default=4e-4, help="pulse width [s] (default 0.4 ms)")
     pl.add_argument("--amplitude", default="0:10", metavar="LOW:HIGH", help="the stimulator's range [V] (default 0:10)")
+    pl.add_argument("--vary", default="amplitude", help="what is decided per pulse: amplitude, width, timing, or "
+                    "several comma separated (default amplitude)")
+    pl.add_argument("--width-range", default="2e-5:1e-3", metavar="LOW:HIGH", help="pulse widths with --vary width [s]")
+    pl.add_argument("--max-frequency", type=float, default=100.0, help="successive onsets at most this often [Hz]")
+    pl.add_argument("--min-interval", type=float, default=1e-3, help="from a pulse's end to the next onset [s]")
+    pl.add_argument("--level", type=float, help="the amplitude where it is not varied [V] (default: HIGH)")
+    pl.add_argument("--solver", default="auto", help="slsqp (auto, the default), least-squares (bounds only), "
+                    "trust-constr, or ipopt (needs casadi)")
     pl.add_argument("--charge-weight", type=float, default=0.0, help="weight of the charge (relative to every "
                     "pulse at HIGH) in the cost, beside the relative mean squared tracking error")
     pl.add_argument("--max-charge", type=float, help="the total charge at most [C]")

@@ -1,18 +1,19 @@
-"""`muscle-fmu plan`: the pulse amplitudes that make the model follow a force target.
+"""`muscle-fmu plan`: the pulse schedule that makes the model follow a force target.
 
-The pulses come at a fixed frequency with a fixed width; each pulse's amplitude is a
-decision variable in [lo, hi] (the stimulator's range). The cost is the mean squared
-tracking error over the grid (relative to the target's peak), plus, optionally, a weight
-times the charge delivered (relative to all pulses at hi); an optional ceiling bounds the
-total charge. SLSQP minimises it with the gradient by forward differences, the columns in
-parallel (parallel.Pool); every model run is one call of the batch library, which plays
-the schedule as the FMU does (v_ext steps with the generator off).
+The pulses start on a grid at `frequency`; what is decided (--vary) is each pulse's
+amplitude (the default), width and/or onset, within the stimulator's limits. The cost is
+the mean squared tracking error (relative to the target's peak) plus, optionally, a weight
+times the charge (relative to all pulses at the top of their range); an optional ceiling
+bounds the total charge. Every model run is the batch library (the FMU's core) playing the
+schedule as v_ext steps, which is what the FMU does with the same input in any host. The
+Jacobian is by forward differences in parallel, pulses far enough apart sharing a run
+(plan.jacobian); the solver is plan.solvers'.
 
-Before the search: the target must be within reach, i.e. below the force the muscle
-gives with every pulse at hi (more amplitude never gives less force here); where it is
-not, the plan is refused with where and by how much. The start is the amplitude whose
-steady force, on a constant train, equals the target soon after each pulse, never below
-the threshold voltage where force is wanted (a pulse below it has no gradient).
+Before the search: the target must be within reach, i.e. below the force the muscle gives
+with every pulse at the top of its range; where it is not, the plan is refused with where
+and by how much. Pulses the target wants no force from are not given. The start is the
+amplitude whose steady force, on a constant train, equals the target soon after each
+pulse, never below the threshold where force is wanted (a pulse below it has no gradient).
 """
 from __future__ import annotations
 
@@ -21,31 +22,46 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
 
 from muscle_fmu import parallel
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
+from muscle_fmu.plan import solvers
+from muscle_fmu.plan.decisions import Decisions, Limits, threshold_amplitude, threshold_width
+from muscle_fmu.plan.jacobian import force_run
+from muscle_fmu.plan.problem import Tracking
 from muscle_fmu.plan.schedule import Schedule
 
-REACH_MARGIN = 0.01      # a target above the all-hi force by more than this fraction of its peak ...
+REACH_MARGIN = 0.01      # a target above the all-high force by more than this fraction of its peak ...
 REACH_WINDOW = 0.05      # ... on average over this long (s): refused (the first t_0 of any rise is not)
-FD_STEP = 1e-4           # forward-difference step, relative to hi
-THRESHOLD_MARGIN = 1.0005   # a pulse that should act stays this far above its threshold voltage
-MEMORY_DECAYS = 20.0     # time constants after which a pulse no longer moves the force
+THRESHOLD_MARGIN = 1.0005   # a pulse that should act keeps this much more charge than its threshold
+MEMORY_DECAYS = 10.0     # time constants after which a pulse's effect is left out of the Jacobian (e^-10)
 LOOKAHEAD = 0.05         # s after a pulse's delayed onset over which the start looks at the target
+SETTLED = {"amplitude": 0.0, "train_duration": 0.0, "v_ext": 0.0}   # the generator off: the plan is v_ext
 
 
 @dataclass
 class PlanConfig:
-    frequency: float = 50.0              # Hz
-    width: float = 4e-4                  # s
-    amplitude: tuple[float, float] = (0.0, 10.0)   # V
+    frequency: float = 50.0              # Hz, the pulses' grid (the start, with --vary timing)
+    width: float = 4e-4                  # s, where the width is not varied
+    amplitude: tuple[float, float] = (0.0, 10.0)   # V, the stimulator's range
     dt: float = 1e-3                     # s, the tracking grid
     charge_weight: float = 0.0           # weight of the relative charge in the cost
     max_charge: float | None = None      # C, the total charge at most
     iterations: int = 200
     workers: int | None = None
+    vary: tuple[str, ...] = ("amplitude",)
+    width_range: tuple[float, float] = (2e-5, 1e-3)   # s, with --vary width
+    max_frequency: float = 100.0         # Hz, with --vary timing
+    min_interval: float = 1e-3           # s, from a pulse's end to the next onset
+    level: float | None = None           # V, the amplitude where it is not varied (default: the range's top)
+    solver: str = "auto"
+    track: str = "period"                # the error tracked: averaged over a pulse period, or "raw"
+    exact_fatigue: bool = False          # with a fatigue state: every pulse its own difference run
+    compress: bool = True                # pulses far apart share a difference run (False: the baseline)
+
+    def limits(self) -> Limits:
+        return Limits(self.amplitude, self.width_range, self.max_frequency, self.min_interval)
 
 
 @dataclass
@@ -63,127 +79,183 @@ class Plan:
     message: str
     margins: dict = field(default_factory=dict)   # distance of each constraint from binding
     rest: float = 0.0                             # N, the model's force at rest (targets are above it)
+    solver: str = ""
+    fatigue: dict = field(default_factory=dict)   # the SR store sr and capacity fc on the grid, where on
 
 
 class OutOfReach(ModelError):
     """The target asks for more force than the muscle gives with every pulse at the limit."""
 
 
-def _force_task(shared, amplitudes, until: float = math.inf):
-    """The force at the plan's times up to `until` (the rest: nan)."""
-    library, settings, times, onsets, width = shared
-    steps = Schedule(onsets, np.full(len(onsets), width), np.asarray(amplitudes)).v_ext_steps()
-    n = int(np.searchsorted(times, until, side="right"))
-    out = np.full(len(times), np.nan)
-    out[:n] = parallel.native_for(library).run(settings, times[:n], [s for s in steps if s[0] <= times[n - 1]])
-    return out
-
-
-def _columns_task(shared, item):
-    """Forward-difference forces for the pulses in `columns`, each run only as far as the
-    pulse acts (`reach` after its onset: infinite with a fatigue state, which remembers)."""
-    base, columns, h, reach = item
-    onsets = shared[3]
-    out = []
-    for k in columns:
-        a = np.array(base)
-        a[k] += h
-        out.append(_force_task(shared, a, onsets[k] + reach))
-    return out
-
-
-def onsets_for(t_stop: float, frequency: float, t_0: float) -> np.ndarray:
-    """Pulses from t = 0 at `frequency` whose delayed onset falls before t_stop."""
-    n = int(math.floor((t_stop - t_0) * frequency - 1e-9)) + 1
-    return np.arange(max(n, 0)) / frequency
+def onsets_for(t_stop: float, frequency: float, t_0: float, t_from: float = 0.0) -> np.ndarray:
+    """Pulses from t_from at `frequency` whose delayed onset falls before t_stop."""
+    n = int(math.floor((t_stop - t_0 - t_from) * frequency - 1e-9)) + 1
+    return t_from + np.arange(max(n, 0)) / frequency
 
 
 def plan(target: np.ndarray, times: np.ndarray, params: dict, library: bytes,
-         config: PlanConfig | None = None) -> Plan:
+         config: PlanConfig | None = None, *, prefix: Schedule | None = None, t_from: float = 0.0,
+         check_reach: bool = True, pool: parallel.Pool | None = None) -> Plan:
     """The schedule for `target` [N above the resting tension] at `times` [s] (increasing,
     > 0) on the muscle `params`. Plan.force and Plan.target are above the resting tension too
-    (the model's own force at rest, e.g. -0.0165 N at the defaults, is Plan.rest)."""
+    (the model's own force at rest, e.g. -0.0165 N at the defaults, is Plan.rest).
+    prefix: pulses already given, before t_from, where the planned ones start (a receding
+    horizon's past); pool: a worker pool to reuse."""
     config = config or PlanConfig()
     t_start = time.perf_counter()
-    p = resolve({**params, "amplitude": 0.0, "train_duration": 0.0, "v_ext": 0.0})
+    p = resolve({**params, **SETTLED})
+    limits = config.limits()
+    limits.check()
+    _check_grid(config)
+    onsets = onsets_for(float(times[-1]), config.frequency, p["t_0"], t_from)
+    if len(onsets) == 0:
+        raise ModelError(f"the target ends at {times[-1]:g} s, before the first pulse could act (t_0 = {p['t_0']:g} s)")
+    settings = {k: v for k, v in p.items() if k in params or k in SETTLED}
+    shared = (library, settings, times)
+    own = pool is None
+    pool = pool or parallel.Pool(shared, config.workers)
+    try:
+        rest = float(force_run(shared, Schedule(*(np.zeros(0),) * 3))[0])
+        solved = _solve(pool, shared, p, target, times, onsets, rest, config, prefix, check_reach)
+    finally:
+        if own:
+            pool.close()
+    return _result(solved, p, target, times, rest, config, t_start)
+
+
+def _solve(pool, shared, p, target, times, onsets, rest, config, prefix, check_reach):
     lo, hi = config.amplitude
-    if not (0.0 <= lo < hi):
-        raise ModelError(f"--amplitude {lo:g}:{hi:g}: expected 0 <= low < high [V]")
+    period = 1.0 / config.frequency
+    width = np.full(len(onsets), config.width)
+    level = hi if config.level is None else config.level
+
+    def force_of(s: Schedule) -> np.ndarray:
+        return force_run(shared, s if prefix is None else prefix.then(s)) - rest
+
+    top_width = width if "width" not in config.vary else np.full(len(onsets), config.width_range[1])
+    full = force_of(Schedule(onsets, top_width, np.full(len(onsets), hi if "amplitude" in config.vary else level)))
+    if check_reach:
+        _check_reach(times, target, full, hi, float(np.max(np.abs(target))) or 1.0)
+    base = _start(p, target, times, onsets, config, force_of)
+    if len(base.onsets) == 0:
+        raise ModelError("the target asks for no force above rest after the first pulse's delay: nothing to plan")
+    last_onset = float(times[-1]) - p["t_0"]
+    d = Decisions(base, config.vary, config.limits(), period, last_onset, prefix)
+    lb, ub = d.bounds(_floors(p, d, config))
+    if "width" in d.vary and "timing" not in d.vary:       # fixed onsets: the interval bounds the width
+        k = d.vary.index("width") * d.n
+        ub[k:k + d.n] = np.minimum(ub[k:k + d.n], (period - config.min_interval - d.scale["width"][0])
+                                   / d.scale["width"][1])
+    memory = math.inf if (p["k_sr"] > 0.0 or p["k_fc"] > 0.0) and config.exact_fatigue else p["t_0"] + _memory(p)
+    q_full = float(Schedule(base.onsets, np.full(d.n, config.width_range[1] if "width" in d.vary else config.width),
+                            np.full(d.n, hi)).charges(p).sum())
+    window = round(period / (times[1] - times[0])) if config.track == "period" and len(times) > 1 else 1
+    problem = Tracking(pool, shared, d, target, rest, p, config.charge_weight, q_full, memory, config.compress,
+                       window)
+    inequalities = _inequalities(problem, d, p, config)
+    sol = solvers.solve(problem, d.x_of(base), lb, ub, inequalities, config.solver, config.iterations)
+    x = np.clip(sol.x, lb, ub)
+    return d, problem, sol, x, inequalities
+
+
+def _check_grid(config: PlanConfig) -> None:
     if not (config.frequency > 0.0 and config.width * config.frequency < 1.0):
         raise ModelError(f"--frequency {config.frequency:g} Hz with --width {config.width:g} s: expected "
                          "a width shorter than the pulse period")
-    onsets = onsets_for(float(times[-1]), config.frequency, p["t_0"])
-    if len(onsets) == 0:
-        raise ModelError(f"the target ends at {times[-1]:g} s, before the first pulse could act (t_0 = {p['t_0']:g} s)")
-    settings = {k: v for k, v in p.items() if k in params or k in ("amplitude", "train_duration", "v_ext")}
-    shared = (library, settings, times, onsets, config.width)
-    peak = float(np.max(np.abs(target))) or 1.0
-    with parallel.Pool(shared, config.workers) as pool:
-        runs = [0]
-        rest = float(_force_task(shared, np.zeros(len(onsets)))[0])
-        reach = math.inf if p["k_sr"] > 0.0 or p["k_fc"] > 0.0 else p["t_0"] + _memory(p)
+    if config.frequency > config.max_frequency * (1 + 1e-12):
+        raise ModelError(f"--frequency {config.frequency:g} Hz: expected at most --max-frequency "
+                         f"{config.max_frequency:g} Hz")
+    widest = config.width_range[1] if "width" in config.vary else config.width
+    if "timing" in config.vary and 1.0 / config.frequency - widest < config.min_interval:
+        raise ModelError(f"--frequency {config.frequency:g} Hz: the start grid leaves less than --min-interval "
+                         f"{config.min_interval:g} s between pulses {widest:g} s wide")
 
-        def force(a):
-            runs[0] += 1
-            return _force_task(shared, a) - rest
 
-        full = force(np.full(len(onsets), hi))
-        _check_reach(times, target, full, hi, peak)
-        a0, floor = _start(shared, target, hi, lo, config, force)
-        active = floor > lo - 1.0          # pulses the target wants force from; the rest stay at lo
-        charge_unit = Schedule(onsets, np.full(len(onsets), config.width), np.ones(len(onsets))).charges(p)
-        q_full = float(charge_unit.sum() * hi)
+def _floors(p, d: Decisions, config: PlanConfig) -> dict:
+    """Lower bounds that keep every planned pulse above its threshold (one quantity varied;
+    with both amplitude and width it is an inequality)."""
+    if "amplitude" in d.vary and "width" not in d.vary:
+        return {"amplitude": THRESHOLD_MARGIN * threshold_amplitude(p, d.base.widths)}
+    if "width" in d.vary and "amplitude" not in d.vary:
+        w = threshold_width(p, d.base.amplitudes / THRESHOLD_MARGIN)
+        if not (w < config.width_range[1]).all():
+            raise ModelError(f"--level {d.base.amplitudes[0]:g} V: below the threshold at the widest pulse "
+                             f"({config.width_range[1]:g} s); expected at least "
+                             f"{float(threshold_amplitude(p, config.width_range[1])):.4g} V")
+        return {"width": w}
+    if "amplitude" not in d.vary and "width" not in d.vary:
+        thr = threshold_amplitude(p, d.base.widths)
+        if not (d.base.amplitudes >= THRESHOLD_MARGIN * thr).all():
+            raise ModelError(f"--level {d.base.amplitudes[0]:g} V: below the threshold of a {d.base.widths[0]:g} s "
+                             f"pulse; expected at least {float(thr[0]):.4g} V")
+    return {}
 
-        def amplitudes(x):
-            a = np.full(len(onsets), lo)
-            a[active] = lo + x * (hi - lo)
-            return a
 
-        def cost_grad(x):
-            a = amplitudes(x)
-            f = force(a)
-            r = (f - target) / peak
-            cost = float(np.mean(r * r)) + config.charge_weight * float(charge_unit @ a) / q_full
-            h = FD_STEP * (hi - lo)
-            cols = _fd_columns(pool, shared, a, h, runs, np.flatnonzero(active), reach)
-            dfda = np.nan_to_num((np.array(cols) - rest - f[None, :]) / h)     # nan: beyond the pulse's reach
-            grad = 2.0 * (dfda @ r) / (peak * len(r)) + config.charge_weight * charge_unit[active] / q_full
-            return cost, grad * (hi - lo)
+def _inequalities(problem: Tracking, d: Decisions, p: dict, config: PlanConfig) -> list:
+    out = []
+    order = d.order_constraints()
+    if order is not None:
+        a, b = order
+        out.append(solvers.Inequality(lambda x: a @ x - b, lambda x: a, (a, b)))
+    if "amplitude" in d.vary and "width" in d.vary:
+        out.append(_threshold_inequality(d, p))
+    if config.max_charge is not None:
+        out.append(solvers.Inequality(lambda x: np.atleast_1d(config.max_charge - problem.charge(x)) / config.max_charge,
+                                      lambda x: -problem.charge_gradient(x)[None, :] / config.max_charge))
+    return out
 
-        constraints = []
-        if config.max_charge is not None:
-            constraints.append({"type": "ineq", "fun": lambda x: config.max_charge - charge_unit @ amplitudes(x),
-                                "jac": lambda x: -charge_unit[active] * (hi - lo)})
-        x0 = (a0[active] - lo) / (hi - lo)
-        bounds = [((f_ - lo) / (hi - lo), 1.0) for f_ in floor[active]]
-        sol = minimize(cost_grad, x0, jac=True, method="SLSQP", bounds=bounds,
-                       constraints=constraints, options={"maxiter": config.iterations, "ftol": 1e-12})
-        a = amplitudes(np.clip(sol.x, [b[0] for b in bounds], 1.0))
-        f = force(a)
-    schedule = Schedule(onsets, np.full(len(onsets), config.width), a)
+
+def _threshold_inequality(d: Decisions, p: dict) -> solvers.Inequality:
+    """Charge at the pulse's end over q_th, minus the margin: a C (1 - e^{-w/tau}) / q_th - m >= 0."""
+    tau, ia, iw = p["R_in"] * p["C"], d.vary.index("amplitude") * d.n, d.vary.index("width") * d.n
+    (a_off, a_span), (w_off, w_span) = d.scale["amplitude"], d.scale["width"]
+
+    def fun(x):
+        s = d.planned(x)
+        return s.amplitudes * p["C"] * -np.expm1(-s.widths / tau) / p["q_th"] - THRESHOLD_MARGIN
+
+    def jac(x):
+        s = d.planned(x)
+        out = np.zeros((d.n, d.size))
+        k = np.arange(d.n)
+        out[k, ia + k] = a_span * p["C"] * -np.expm1(-s.widths / tau) / p["q_th"]
+        out[k, iw + k] = w_span * s.amplitudes * p["C"] * np.exp(-s.widths / tau) / (tau * p["q_th"])
+        return out
+    return solvers.Inequality(fun, jac)
+
+
+def _result(solved, p, target, times, rest, config, t_start) -> Plan:
+    d, problem, sol, x, inequalities = solved
+    f = problem.force(x)
+    schedule = d.planned(x)
     charge = float(schedule.charges(p).sum())
-    margins = {"amplitude_low_V": float(a.min() - lo), "amplitude_high_V": float(hi - a.max())}
+    lo, hi = config.amplitude
+    margins = {"amplitude_low_V": float(schedule.amplitudes.min() - lo),
+               "amplitude_high_V": float(hi - schedule.amplitudes.max())}
+    if "width" in d.vary:
+        margins["width_low_s"] = float(schedule.widths.min() - config.width_range[0])
+        margins["width_high_s"] = float(config.width_range[1] - schedule.widths.max())
+    if len(schedule.onsets) > 1:
+        gaps = np.diff(schedule.onsets)
+        margins["onset_interval_s"] = float(gaps.min() - 1.0 / config.max_frequency)
+        margins["off_interval_s"] = float((gaps - schedule.widths[:-1]).min() - config.min_interval)
     if config.max_charge is not None:
         margins["charge_C"] = float(config.max_charge - charge)
-    return Plan(schedule, times, target, f, float(np.sqrt(np.mean((f - target) ** 2))), float(sol.fun), charge,
-                int(sol.nit), runs[0], time.perf_counter() - t_start, str(sol.message), margins, rest)
-
-
-def _fd_columns(pool, shared, a, h, runs, which, reach) -> list[np.ndarray]:
-    """Forward-difference forces, one per amplitude in `which`, in one chunk per worker."""
-    n = len(which)
-    chunks = [list(which[k::pool.workers]) for k in range(min(pool.workers, n))]
-    found = {}
-    for chunk, forces in zip(chunks, pool.map(_columns_task, [(a, c, h, reach) for c in chunks])):
-        found.update(zip(chunk, forces))
-    runs[0] += n
-    return [found[k] for k in which]
+    names = [n for n, k in (("sr", "k_sr"), ("fc", "k_fc")) if p[k] > 0.0]
+    fatigue = {}
+    if names:
+        library, settings, _ = problem.shared
+        out = parallel.native_for(library).run(settings, times, d.schedule(x).v_ext_steps(), outputs=names)
+        fatigue = {n: np.asarray(out).reshape(len(times), -1)[:, i] for i, n in enumerate(names)}
+    return Plan(schedule, times, target, f, float(np.sqrt(np.mean((f - target) ** 2))), problem.cost(x), charge,
+                sol.iterations, problem.runs, time.perf_counter() - t_start, sol.message, margins, rest, sol.solver,
+                fatigue)
 
 
 def _memory(p: dict) -> float:
     """How long a pulse's effect lasts without fatigue: calcium decays at k_rec and the
     mechanics at (stiffness)/(viscosity); after MEMORY_DECAYS of the slower time constant the
-    rest is below e^-MEMORY_DECAYS (2e-9) of it."""
+    rest is below e^-MEMORY_DECAYS of it."""
     k_rec = -math.log(p["alpha"])
     stiff = p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"]) + p["k_p0"]
     slow = max(1.0 / k_rec, (p["c_0"] + p["a_mc1"] * p["f_max"]) / stiff)
@@ -202,22 +274,73 @@ def _check_reach(times, target, full, hi, peak) -> None:
                          f"gives on this schedule is {full.max():.4g} N")
 
 
-def _start(shared, target, hi, lo, config, force) -> np.ndarray:
-    """Per pulse: the start amplitude and its lower bound. The start is the amplitude whose
-    steady force on a constant train (a table of 12 amplitudes) equals the largest target
-    within LOOKAHEAD after the pulse's delayed onset. Where that target is above 0 the pulse
-    is kept above its threshold voltage (below it a pulse releases nothing, the gradient is
-    0, and a search that enters that flat never leaves it); elsewhere it stays at lo (the
-    bound returned is then below lo)."""
-    library, settings, times, onsets, width = shared
-    p = resolve(settings)
-    levels = np.linspace(lo, hi, 12)
+def _plateau(force_of, times, make, values) -> np.ndarray:
+    """The steady force (mean over the last fifth) of constant trains make(v) for each v,
+    made non-decreasing."""
     late = times > times[-1] - 0.2 * (times[-1] - times[0])
-    plateau = np.maximum.accumulate([float(np.mean(force(np.full(len(onsets), a))[late])) for a in levels])
-    wanted = np.array([float(np.max(target[(times >= t + p["t_0"]) & (times <= t + p["t_0"] + LOOKAHEAD)],
-                                    initial=0.0)) for t in onsets])
-    start = np.interp(wanted, plateau + np.arange(12) * 1e-15, levels)
-    threshold = p["q_th"] / (p["C"] * -math.expm1(-width / (p["R_in"] * p["C"])))
+    return np.maximum.accumulate([float(np.mean(force_of(make(v))[late])) for v in values])
+
+
+def _wanted(p, target, times, onsets) -> np.ndarray:
+    """Per onset: the largest target within LOOKAHEAD after its delayed onset."""
+    return np.array([float(np.max(target[(times >= t + p["t_0"]) & (times <= t + p["t_0"] + LOOKAHEAD)],
+                                  initial=0.0)) for t in onsets])
+
+
+def _invert(wanted, plateau, values) -> np.ndarray:
+    """The value whose steady force is `wanted`, at least the first that gives a force above
+    rest (just above the threshold a pulse lowers the force: a start there has the wrong slope)."""
+    first = values[int(np.argmax(plateau > 0.0))] if (plateau > 0.0).any() else values[-1]
+    return np.maximum(np.interp(wanted, plateau + np.arange(len(plateau)) * 1e-15, values), first)
+
+
+def _start(p, target, times, onsets, config, force_of) -> Schedule:
+    """The start: the pulses the target wants force from (its largest value within LOOKAHEAD
+    after the delayed onset is above 0), each with the amplitude (or, where only the width
+    varies, the width) whose steady force on a constant train equals that target (a table of
+    12 trains), kept above the threshold. With only the timing varied, the pulses are placed
+    at the rate whose steady force equals the target (rate coding, a table of 12 rates)."""
+    lo, hi = config.amplitude
+    level = hi if config.level is None else config.level
+    n = len(onsets)
+    width = np.full(n, config.width)
+    if config.vary == ("timing",):
+        return _start_rates(p, target, times, config, force_of, level)
+    if "amplitude" in config.vary:
+        levels = np.linspace(lo, hi, 12)
+        plateau = _plateau(force_of, times, lambda a: Schedule(onsets, width, np.full(n, a)), levels)
+        wanted = _wanted(p, target, times, onsets)
+        a = np.clip(np.maximum(_invert(wanted, plateau, levels), 1.02 * threshold_amplitude(p, config.width)), lo, hi)
+        on = wanted > 0.0
+        return Schedule(onsets[on], width[on], a[on])
+    amp = np.full(n, level)
+    if "width" in config.vary:
+        low = min(1.02 * float(threshold_width(p, level)), config.width_range[1])
+        widths = np.linspace(low, min(config.width_range[1], 1.0 / config.frequency - config.min_interval), 12)
+        plateau = _plateau(force_of, times, lambda w: Schedule(onsets, np.full(n, w), amp), widths)
+        wanted = _wanted(p, target, times, onsets)
+        width = _invert(wanted, plateau, widths)
+    else:
+        wanted = _wanted(p, target, times, onsets)
     on = wanted > 0.0
-    floor = np.where(on, min(max(lo, THRESHOLD_MARGIN * threshold), hi), lo - 2.0)
-    return np.where(on, np.clip(np.maximum(start, 1.02 * threshold), lo, hi), lo), floor
+    return Schedule(onsets[on], width[on], amp[on])
+
+
+def _start_rates(p, target, times, config, force_of, level) -> Schedule:
+    t_end = float(times[-1]) - p["t_0"]
+    rates = np.geomspace(2.0, config.max_frequency, 12)
+
+    def train(rate):
+        on = np.arange(0.0, t_end, 1.0 / rate)
+        return Schedule(on, np.full(len(on), config.width), np.full(len(on), level))
+    plateau = _plateau(force_of, times, train, rates)
+    onsets, t = [], 0.0
+    while t <= t_end:
+        want = float(_wanted(p, target, times, np.array([t]))[0])
+        if want > 0.0:
+            onsets.append(t)
+            t += 1.0 / _invert(np.array([want]), plateau, rates)[0]
+        else:
+            t += 1.0 / config.max_frequency
+    on = np.array(onsets)
+    return Schedule(on, np.full(len(on), config.width), np.full(len(on), level))

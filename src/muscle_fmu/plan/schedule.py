@@ -34,11 +34,29 @@ class Schedule:
                 raise ModelError(f"schedule row {k + 1}: onset {t:g} s before the previous pulse ends "
                                  f"({self.onsets[k - 1] + self.widths[k - 1]:g} s)")
 
+    def then(self, later: "Schedule") -> "Schedule":
+        return Schedule(*(np.concatenate([a, b]) for a, b in zip(self.fields(), later.fields())))
+
+    def tail(self, start: int) -> "Schedule":
+        return Schedule(*(a[start:] for a in self.fields()))
+
+    def fields(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.onsets, self.widths, self.amplitudes
+
     def v_ext_steps(self) -> list[tuple[float, float]]:
-        """The electrode voltage as steps: each pulse's amplitude from its onset, 0 at its end."""
+        """The electrode voltage as steps: each pulse's amplitude from its onset, 0 at its end.
+        Pulses a solver tries out of order or overlapping play in onset order, each cut at
+        the next onset (a valid schedule is played as written)."""
+        order = np.argsort(self.onsets, kind="stable")
+        t, w, a = self.onsets[order], self.widths[order], self.amplitudes[order]
         steps = []
-        for t, w, a in zip(self.onsets, self.widths, self.amplitudes):
-            steps += [(float(t), float(a)), (float(t + w), 0.0)]
+        for k in range(len(t)):
+            nxt = t[k + 1] if k + 1 < len(t) else math.inf
+            if t[k] >= nxt:
+                continue                          # a later pulse starts at the same time: it wins
+            steps.append((float(t[k]), float(a[k])))
+            if t[k] + w[k] < nxt:
+                steps.append((float(t[k] + w[k]), 0.0))
         return steps
 
     def charges(self, p: dict) -> np.ndarray:
