@@ -178,3 +178,17 @@ def test_a_bad_schedule_is_refused_with_its_row():
         bad.check()
     with pytest.raises(ModelError, match=r"schedule row 1: amplitude 2000 V"):
         schedule.Schedule(np.array([0.0]), np.array([4e-4]), np.array([2000.0])).check()
+
+
+def test_every_solver_reaches_the_same_plan(library):
+    """least-squares (the default here), SLSQP and Ipopt (through CasADi) on one 0.4 s step:
+    each cost within 2 % of the lowest (measured within 5e-4). trust-constr is left out: it
+    ends 64 % above them here (docs/planning.md); the speed comparison is
+    benchmarks/bench_plan.py."""
+    pytest.importorskip("casadi")
+    t = _times(0.4)
+    target = targets.sampled("step:0.3@0.1", t)
+    costs = {s: planner.plan(target, t, {}, library, planner.PlanConfig(workers=1, solver=s)).cost
+             for s in ("least-squares", "slsqp", "ipopt")}
+    print(costs)
+    assert max(costs.values()) <= 1.02 * min(costs.values()), costs

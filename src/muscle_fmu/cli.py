@@ -283,14 +283,16 @@ def cmd_closed_loop(args) -> int:
 
     target = loop.parse_target(args.target)
     fmu = build()
+    plant = {**(param_files.read(args.params) if args.params else {}), **_settings(args.plant_set)}
+    if args.controller == "mpc":
+        return _closed_loop_mpc(args, fmu, plant)
     controller, ssp = build_system(fmu.parent, fmu)
     if args.controller == "native":
         controller, ssp = fmu.parent / "controller_native.fmu", fmu.parent / "closed_loop_native.ssp"
     if args.params:
         ssp = write_ssp(fmu.parent / "closed_loop_fit.ssp", fmu, controller, param_files.read(args.params))
     try:
-        trace = loop.run(args.master, fmu, controller, ssp, args.stop_time, args.step, target,
-                         param_files.read(args.params) if args.params else None)
+        trace = loop.run(args.master, fmu, controller, ssp, args.stop_time, args.step, target, plant or None)
     except loop.LoopStopped as e:      # a component refused: keep what was computed, say why
         print(f"muscle-fmu closed-loop: {e}", file=sys.stderr)
         if args.out and e.trace is not None:
@@ -303,6 +305,27 @@ def cmd_closed_loop(args) -> int:
         print(f"wrote {args.out}")
     if args.plot:
         loop.plot(trace, Path(args.plot), f"{args.target} ({args.master})")
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _closed_loop_mpc(args, fmu, plant: dict) -> int:
+    from muscle_fmu.fit import param_files
+    from muscle_fmu.model.params import resolve
+    from muscle_fmu.plan import mpc
+    from muscle_fmu.system import closed_loop as loop
+    model = param_files.read(args.params) if args.params else {}
+    config = mpc.MPCConfig(horizon=args.horizon, every=args.every, step=args.step)
+    trace, given, plans = mpc.run(fmu, mpc.library_for(fmu), args.target, args.stop_time, model, plant, config)
+    target = loop.parse_target(args.target)
+    print(loop.report(trace, target, "python (mpc)"))
+    print(f"  plans                      {plans} (every {args.every} pulses, {args.horizon:g} s ahead)")
+    print(f"  charge                     {mpc.charge(given, resolve(plant)):.4g} C")
+    if args.out:
+        loop.write_csv(trace, Path(args.out))
+        print(f"wrote {args.out}")
+    if args.plot:
+        loop.plot(trace, Path(args.plot), f"{args.target} (mpc)")
         print(f"wrote {args.plot}")
     return 0
 
@@ -455,8 +478,13 @@ def parser() -> argparse.ArgumentParser:
                     help="step:LEVEL[@T0] | ramp:LEVEL:DURATION[@T0] | sine:MEAN:AMPLITUDE:FREQUENCY[@T0] | "
                     "table:T=F,T=F,... (N, s, Hz)")
     cl.add_argument("--master", choices=["plain", "fmpy", "libcosim"], default="fmpy")
-    cl.add_argument("--controller", choices=["python", "native"], default="python",
-                    help="the pythonfmu controller or its native C twin (no Python in the host)")
+    cl.add_argument("--controller", choices=["python", "native", "mpc"], default="python",
+                    help="the pythonfmu PI controller, its native C twin (no Python in the host), or mpc: "
+                    "receding-horizon plans on the model, in this Python master (--master does not apply)")
+    cl.add_argument("--plant-set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a plant parameter that differs from the controller's model, e.g. f_max=0.563")
+    cl.add_argument("--horizon", type=float, default=0.2, help="mpc: seconds planned ahead")
+    cl.add_argument("--every", type=int, default=1, help="mpc: pulses given between plans")
     cl.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     cl.add_argument("--stop-time", type=float, default=1.5)
     cl.add_argument("--params", help="muscle parameters from `identify` (FIT.json or FIT.ssv)")
@@ -479,8 +507,8 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--max-frequency", type=float, default=100.0, help="successive onsets at most this often [Hz]")
     pl.add_argument("--min-interval", type=float, default=1e-3, help="from a pulse's end to the next onset [s]")
     pl.add_argument("--level", type=float, help="the amplitude where it is not varied [V] (default: HIGH)")
-    pl.add_argument("--solver", default="auto", help="slsqp (auto, the default), least-squares (bounds only), "
-                    "trust-constr, or ipopt (needs casadi)")
+    pl.add_argument("--solver", default="auto", help="auto (the default: least-squares with bounds only, else "
+                    "slsqp), least-squares, slsqp, trust-constr, or ipopt (needs casadi)")
     pl.add_argument("--charge-weight", type=float, default=0.0, help="weight of the charge (relative to every "
                     "pulse at HIGH) in the cost, beside the relative mean squared tracking error")
     pl.add_argument("--max-charge", type=float, help="the total charge at most [C]")

@@ -8,10 +8,10 @@ the charge ceiling).
 - slsqp: scipy's SLSQP with the gradient 2 J^T r (its own quasi-Newton Hessian);
 - ipopt: Ipopt through CasADi with the same Gauss-Newton Hessian (the constraints' curvature
   left out), where casadi is installed.
-`benchmarks/bench_plan.py` measures them on the same targets. `auto` is SLSQP: least-squares
-is faster but can stop with a pulse on its threshold floor, where the force has no gradient
-(a 0.3 s ramp: cost 0.00238 against 0.00128 for SLSQP and Ipopt); Ipopt reaches SLSQP's
-optimum but needs casadi; trust-constr often ends at its iteration limit.
+`benchmarks/bench_plan.py` measures them on the same targets. `auto` is least-squares where
+there are bounds only (the 3 s ramp: 1.75 s against SLSQP's 20.5 s and Ipopt's 2.3 s, the
+same cost), SLSQP otherwise (Ipopt needs casadi; trust-constr often ends at its iteration
+limit or short of the others' cost).
 """
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ class Solution:
 
 def choose(method: str, inequalities: list) -> str:
     if method == "auto":
-        return "slsqp"
+        return "slsqp" if inequalities else "least-squares"
     if method == "least-squares" and inequalities:
         raise ModelError("--solver least-squares: takes bounds only; this plan has constraints between pulses "
                          "or a charge ceiling (use trust-constr, slsqp or ipopt)")
