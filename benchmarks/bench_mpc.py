@@ -7,6 +7,7 @@ Co-Simulation, 1 ms steps, 50 Hz pulses; errors from 0.1 s after the target star
 """
 from __future__ import annotations
 
+from muscle_fmu import parallel
 from muscle_fmu.fmu.build import build
 from muscle_fmu.model.params import resolve
 from muscle_fmu.plan import mpc
@@ -21,7 +22,7 @@ STOP = 1.5
 def main() -> None:
     fmu = build()
     controller, _ = build_system(fmu.parent, fmu)
-    library = mpc.library_for(fmu)
+    library = parallel.library_bytes(fmu)
     print("| target | plant | controller | mean abs error mN | period-mean error mN (mean / worst) | charge uC | "
           "s |\n|---|---|---|---|---|---|---|")
     for spec, start in TARGETS.items():

@@ -48,8 +48,10 @@ def test_reference_without_the_extension_is_the_committed_trace(protos, ref_trac
         committed = Trace.read_csv(reference_files.path_for(name))
         assert "sr" not in committed.data and np.all(ref_traces[name]["sr"] == 1.0)
         assert "fc" not in committed.data and np.all(ref_traces[name]["fc"] == 1.0)
-        # 12 significant digits in the file: rounding <= 5e-13 N at |f| < 1 N
-        assert np.abs(ref_traces[name]["f"] - committed["f"]).max() <= 1e-12, name
+        # 12 significant digits in the file (rounding <= 5e-13 N at |f| < 1 N) and the reference
+        # integrator's own drift between numpy/scipy releases at rtol 1e-12: the traces were
+        # written with older ones; numpy 2.4.6 and scipy 1.17.1 move them by up to 1.8e-11 N
+        assert np.abs(ref_traces[name]["f"] - committed["f"]).max() <= 1e-10, name
 
 
 @pytest.mark.parametrize("name", ["fatigue_tetanus", "fatigue_high_frequency"])

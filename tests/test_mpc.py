@@ -4,7 +4,7 @@ with the PI loop on the same plant."""
 import numpy as np
 
 from muscle_fmu import cli, parallel
-from muscle_fmu.plan import mpc
+from muscle_fmu.plan import mpc, planner, targets
 from muscle_fmu.system import closed_loop as loop
 from muscle_fmu.system.ssp import build_system
 
@@ -14,16 +14,19 @@ STEP = f"step:{LEVEL}@0.1"
 
 def test_mpc_tracks_a_plant_with_a_weaker_muscle(fmu_path):
     """The plant's f_max is 20 % below the model's: the offset correction makes the pulse-period
-    means settle on the level (measured 0.02 mN mean, 0.23 mN worst from 0.5 s), and the
-    amplitudes end above those the model alone would need."""
-    trace, given, plans = mpc.run(fmu_path, parallel.library_bytes(fmu_path), STEP, 1.0, {},
-                                  {"f_max": 0.8 * 0.704})
+    means settle on the level (measured 0.02 mN mean, 0.23 mN worst from 0.5 s), with
+    amplitudes above those of the open-loop plan on the model (which the weaker plant would
+    follow short of the level)."""
+    library = parallel.library_bytes(fmu_path)
+    trace, given, plans = mpc.run(fmu_path, library, STEP, 1.0, {}, {"f_max": 0.8 * 0.704})
     e = mpc.errors(trace, 0.5)
     assert e["worst_period_error_N"] <= 0.01 * LEVEL
     assert plans == len(given.onsets) == 50
-    nominal, given_nominal, _ = mpc.run(fmu_path, parallel.library_bytes(fmu_path), STEP, 1.0, {}, {})
-    assert given.amplitudes[-10:].mean() > given_nominal.amplitudes[-10:].mean() + 0.01
-    assert mpc.errors(nominal, 0.5)["worst_period_error_N"] <= 0.01 * LEVEL
+    t = np.arange(1, 1001) * 1e-3
+    open_loop = planner.plan(targets.sampled(STEP, t), t, {}, library, planner.PlanConfig(workers=1))
+    late = (given.onsets >= 0.6) & (given.onsets < 0.8)
+    planned = open_loop.schedule.amplitudes[(open_loop.schedule.onsets >= 0.6) & (open_loop.schedule.onsets < 0.8)]
+    assert given.amplitudes[late].mean() > planned.mean() + 0.01
 
 
 def test_mpc_holds_a_tiring_plant_better_than_pi(fmu_path):

@@ -91,7 +91,7 @@ def test_a_hold_under_fatigue_stays_within_3_percent(fmu_path, library):
     t = _times(3.0)
     fat = {"k_sr": 0.05, "tau_sr": 1.0}
     target = targets.sampled("step:0.35@0.1", t)
-    res = planner.plan(target, t, fat, library, planner.PlanConfig(workers=2))
+    res = planner.plan(target, t, fat, library, planner.PlanConfig(workers=2, solver="slsqp"))  # 12 s, least-squares 21 s
     err, starts = _period_errors(t, res.force, target)
     assert err[starts >= 0.16].max() <= 0.03
     nm = NativeModel(fmu_path)

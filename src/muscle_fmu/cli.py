@@ -270,6 +270,8 @@ def cmd_plan(args) -> int:
     if args.plot:
         report.plot(result, Path(args.plot), args.target)
         written.append(Path(args.plot))
+    written.append(_plan_ssp(Path(args.ssp) if args.ssp else Path(fmu).parent / "plan.ssp", Path(fmu), result,
+                             params, stop))
     for p in written:
         print(f"wrote {p}")
     return 0
@@ -300,34 +302,47 @@ def cmd_closed_loop(args) -> int:
             print(f"wrote {args.out} (the steps before the stop)")
         return 3
     print(loop.report(trace, target, args.master))
+    return _write_loop(args, trace, args.master)
+
+
+def _write_loop(args, trace, label: str) -> int:
+    from muscle_fmu.system import closed_loop as loop
     if args.out:
         loop.write_csv(trace, Path(args.out))
         print(f"wrote {args.out}")
     if args.plot:
-        loop.plot(trace, Path(args.plot), f"{args.target} ({args.master})")
+        loop.plot(trace, Path(args.plot), f"{args.target} ({label})")
         print(f"wrote {args.plot}")
     return 0
 
 
+def _plan_ssp(out: Path, fmu: Path, result, params: dict, stop: float) -> Path:
+    """The plan as a system: the stimulator FMU carrying it, driving the muscle with `params`."""
+    import tempfile
+
+    from muscle_fmu.model.params import resolve
+    from muscle_fmu.system.ssp import write_plan_ssp
+    from muscle_fmu.system.stimulator import build_stimulator
+    with tempfile.TemporaryDirectory() as tmp:
+        stimulator = build_stimulator(Path(tmp) / "stimulator.fmu", result.schedule, resolve(params),
+                                      fmu.parent / "gen")
+        return write_plan_ssp(out, fmu, stimulator, stop, params)
+
+
 def _closed_loop_mpc(args, fmu, plant: dict) -> int:
+    from muscle_fmu import parallel
     from muscle_fmu.fit import param_files
     from muscle_fmu.model.params import resolve
     from muscle_fmu.plan import mpc
     from muscle_fmu.system import closed_loop as loop
     model = param_files.read(args.params) if args.params else {}
     config = mpc.MPCConfig(horizon=args.horizon, every=args.every, step=args.step)
-    trace, given, plans = mpc.run(fmu, mpc.library_for(fmu), args.target, args.stop_time, model, plant, config)
+    trace, given, plans = mpc.run(fmu, parallel.library_bytes(fmu), args.target, args.stop_time, model, plant, config)
     target = loop.parse_target(args.target)
     print(loop.report(trace, target, "python (mpc)"))
     print(f"  plans                      {plans} (every {args.every} pulses, {args.horizon:g} s ahead)")
     print(f"  charge                     {mpc.charge(given, resolve(plant)):.4g} C")
-    if args.out:
-        loop.write_csv(trace, Path(args.out))
-        print(f"wrote {args.out}")
-    if args.plot:
-        loop.plot(trace, Path(args.plot), f"{args.target} (mpc)")
-        print(f"wrote {args.plot}")
-    return 0
+    return _write_loop(args, trace, "mpc")
 
 
 def cmd_sensitivity(args) -> int:
@@ -516,7 +531,9 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--workers", type=int)
     pl.add_argument("--out", help="plan.csv: onset, width, amplitude and charge per pulse")
     pl.add_argument("--json", help="plan.json: settings, cost, tracking RMSE, constraint margins")
-    pl.add_argument("--plot", help="PNG: target, planned force, pulses")
+    pl.add_argument("--plot", help="PNG: target, planned force, pulses (and the fatigue state where on)")
+    pl.add_argument("--ssp", help="the plan as a system: the stimulator FMU carrying it, driving the muscle "
+                    "(default: plan.ssp beside the FMU, i.e. build/plan.ssp)")
     pl.add_argument("--fmu")
     pl.set_defaults(func=cmd_plan)
 

@@ -89,7 +89,8 @@ def compile_library(platform: Platform, files: list[Path], gen: Path, out: Path)
     a half-written library."""
     c_files = [str(f) for f in files if f.suffix == ".c"]
     with io.replacing(out) as tmp:
-        cmd = [platform.compiler, *platform.flags, f"-I{files[0].parent}", f"-I{gen}", f"-I{fmi_headers()}",
+        folders = [f"-I{d}" for d in dict.fromkeys(f.parent for f in files)]
+        cmd = [platform.compiler, *platform.flags, *folders, f"-I{gen}", f"-I{fmi_headers()}",
                "-o", str(tmp), *c_files, "-lm"]
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:

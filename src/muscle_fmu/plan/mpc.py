@@ -22,14 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from muscle_fmu import parallel
 from muscle_fmu.model.params import resolve
 from muscle_fmu.plan import planner, targets
 from muscle_fmu.plan.jacobian import force_run
 from muscle_fmu.plan.schedule import Schedule
 from muscle_fmu.system.closed_loop import LoopTrace, _Slave
-
-SETTINGS_OFF = {"amplitude": 0.0, "train_duration": 0.0}
 
 
 @dataclass
@@ -52,7 +49,7 @@ def run(fmu, library: bytes, target_spec: str, stop: float, model: dict, plant: 
     n = int(round(stop / h))
     times = (np.arange(n) + 1) * h
     target = targets.sampled(target_spec, times)
-    p = resolve({**model, **SETTLED_MODEL})
+    p = resolve({**model, **planner.SETTLED})
     rest = float(force_run((library, _model_settings(model, p), times[:1]), Schedule(*(np.zeros(0),) * 3))[0])
     given = Schedule(np.zeros(0), np.zeros(0), np.zeros(0))
     out = np.zeros((n, 5))
@@ -79,11 +76,8 @@ def run(fmu, library: bytes, target_spec: str, stop: float, model: dict, plant: 
     return trace, given, plans
 
 
-SETTLED_MODEL = {"amplitude": 0.0, "train_duration": 0.0, "v_ext": 0.0}
-
-
 def _model_settings(model: dict, p: dict) -> dict:
-    return {k: v for k, v in p.items() if k in model or k in SETTLED_MODEL}
+    return {k: v for k, v in p.items() if k in model or k in planner.SETTLED}
 
 
 def _replan(library, model, p, target, times, measured, given, t, rest, config) -> list[float]:
@@ -114,10 +108,6 @@ def _replan(library, model, p, target, times, measured, given, t, rest, config) 
 
 def charge(given: Schedule, p: dict) -> float:
     return float(given.charges(p).sum())
-
-
-def library_for(fmu) -> bytes:
-    return parallel.library_bytes(fmu)
 
 
 def pi_pulses(trace: LoopTrace, stop: float, frequency: float = 50.0, width: float = 4e-4) -> Schedule:

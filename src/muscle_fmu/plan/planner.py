@@ -208,7 +208,7 @@ def _inequalities(problem: Tracking, d: Decisions, p: dict, config: PlanConfig) 
 def _threshold_inequality(d: Decisions, p: dict) -> solvers.Inequality:
     """Charge at the pulse's end over q_th, minus the margin: a C (1 - e^{-w/tau}) / q_th - m >= 0."""
     tau, ia, iw = p["R_in"] * p["C"], d.vary.index("amplitude") * d.n, d.vary.index("width") * d.n
-    (a_off, a_span), (w_off, w_span) = d.scale["amplitude"], d.scale["width"]
+    a_span, w_span = d.scale["amplitude"][1], d.scale["width"][1]
 
     def fun(x):
         s = d.planned(x)

@@ -66,7 +66,9 @@ class Schedule:
         return self.amplitudes * (self.widths / p["R_ex"] + p["C"] * -np.expm1(-self.widths / tau))
 
     def write_csv(self, path: Path, p: dict) -> None:
-        rows = [",".join(COLUMNS)] + [f"{t:.9g},{w:.9g},{a:.9g},{q:.6g}" for t, w, a, q in
+        """Onsets, widths and amplitudes as the shortest text that reads back to the same
+        doubles: a host plays exactly the planned pulses."""
+        rows = [",".join(COLUMNS)] + [f"{float(t)!r},{float(w)!r},{float(a)!r},{q:.6g}" for t, w, a, q in
                                       zip(self.onsets, self.widths, self.amplitudes, self.charges(p))]
         files.write_text(path, "\n".join(rows) + "\n")
 

@@ -142,6 +142,20 @@ def run_fmpy(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
 
 
 def run_libcosim(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
+    t0 = time.perf_counter()
+    watched = [("muscle", "f"), ("controller", "amplitude"), ("controller", "target"), ("muscle", "Ca")]
+    times, cols, finished = libcosim_series(ssp, ("muscle", "controller"), watched, stop, h,
+                                            {"controller": controller_values or {}})
+    trace = LoopTrace(times, *cols, time.perf_counter() - t0)
+    if not finished:
+        raise LoopStopped("libcosim", "a component's step failed (libcosim's log says which call)", trace)
+    return trace
+
+
+def libcosim_series(ssp, components, watched, stop, h, initial: dict | None = None):
+    """libcosimpy's CosimExecution on an SSP: the `watched` (component, variable) Reals after
+    every step, their times, and whether it reached the stop time (the observer keeps every
+    completed step, also after a failure); `initial`: {component: {variable: value}}."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -150,37 +164,33 @@ def run_libcosim(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
     log_output_level(CosimLogLevel.WARNING)
     step_ns = int(round(h * 1e9))
     n = int(round(stop / h))
-    t0 = time.perf_counter()
     ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
     with tempfile.TemporaryDirectory() as tmp:
-        slaves = {name: _Slave(_extracted(ssp, name, tmp), name, tmp) for name in ("muscle", "controller")}
-        vrs, types = {n: s.vr for n, s in slaves.items()}, slaves["controller"].types
+        slaves = {name: _Slave(_extracted(ssp, name, tmp), name, tmp) for name in components}
+        vrs, types = {c: s.vr for c, s in slaves.items()}, {c: s.types for c, s in slaves.items()}
         for s in slaves.values():
             s.close(terminate=False)
     idx = {name: ex.slave_index_from_instance_name(name) for name in vrs}
-    for name, value in (controller_values or {}).items():
-        vr = vrs["controller"][name]
-        if types[name] == "Integer":
-            ex.integer_initial_value(idx["controller"], vr, int(value))
-        elif types[name] == "String":
-            ex.string_initial_value(idx["controller"], vr, str(value))
-        else:
-            ex.real_initial_value(idx["controller"], vr, float(value))
+    for comp, values in (initial or {}).items():
+        for name, value in values.items():
+            vr, kind = vrs[comp][name], types[comp][name]
+            if kind == "Integer":
+                ex.integer_initial_value(idx[comp], vr, int(value))
+            elif kind == "String":
+                ex.string_initial_value(idx[comp], vr, str(value))
+            else:
+                ex.real_initial_value(idx[comp], vr, float(value))
     obs = CosimObserver.create_time_series(buffer_size=n + 10)
     ex.add_observer(obs)
-    watched = [("muscle", "f"), ("controller", "amplitude"), ("controller", "target"), ("muscle", "Ca")]
     for comp, var in watched:
         obs.start_time_series(idx[comp], vrs[comp][var], CosimVariableType.REAL)
     finished = ex.simulate_until(n * step_ns)
     cols = []
-    for comp, var in watched:         # the observer keeps every completed step, also after a failure
+    for comp, var in watched:
         times, _, values = obs.time_series_real_samples(idx[comp], vrs[comp][var], from_step=1, sample_count=n)
         cols.append(np.array(values))
     k = min(len(times), *(len(c) for c in cols))
-    trace = LoopTrace(np.array(times[:k]) * 1e-9, *(c[:k] for c in cols), time.perf_counter() - t0)
-    if not finished:
-        raise LoopStopped("libcosim", "a component's step failed (libcosim's log says which call)", trace)
-    return trace
+    return np.array(times[:k]) * 1e-9, [c[:k] for c in cols], finished
 
 
 def _extracted(ssp, component: str, tmp: str) -> str:

@@ -26,9 +26,17 @@ CAPABILITIES = {"modelIdentifier": IDENTIFIER, "needsExecutionTool": "false",
                 "providesDirectionalDerivative": "false"}
 
 
+def small_cs_sources(name: str) -> list[Path]:
+    """A small native FMU's sources: its own folder in fmu_src/ and the shared glue (small_cs/)."""
+    out = []
+    for folder in (name, "small_cs"):
+        src = project_root() / "fmu_src" / folder
+        out += sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
+    return out
+
+
 def _sources() -> list[Path]:
-    src = project_root() / "fmu_src" / "controller"
-    return sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
+    return small_cs_sources("controller")
 
 
 def model_description(python_fmu: Path, files: list[Path]) -> tuple[str, str]:

@@ -58,60 +58,89 @@ def _connector(name: str, kind: str, unit: str) -> str:
     return f'          <ssd:Connector name="{name}" kind="{kind}"><ssc:Real unit="{unit}"/></ssd:Connector>'
 
 
-def ssd_text(bindings: dict[str, float]) -> str:
-    params = "\n".join(f'                  <ssv:Parameter name={quoteattr(n)}><ssv:Real value="{v!r}"/>'
-                       "</ssv:Parameter>" for n, v in bindings.items())
-    units = "\n".join(f'    <ssc:Unit name="{u}"><ssc:BaseUnit {base_unit_attrs(u)}/></ssc:Unit>' for u in ("N", "V", "mol/L"))
+def _component(name: str, connectors: list[tuple[str, str, str]], bindings: dict[str, float] | None) -> str:
+    """An SSD component from resources/{name}.fmu: its connectors (name, kind, unit) and its
+    parameter bindings."""
+    text = [f'      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
+            f'source="resources/{name}.fmu">', "        <ssd:Connectors>",
+            *(_connector(*c) for c in connectors), "        </ssd:Connectors>"]
+    if bindings:
+        params = "\n".join(f'                  <ssv:Parameter name={quoteattr(n)}><ssv:Real value="{v!r}"/>'
+                           "</ssv:Parameter>" for n, v in bindings.items())
+        text += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
+                 "            <ssd:ParameterValues>", f'              <ssv:ParameterSet version="1.0" name="{name}">',
+                 "                <ssv:Parameters>", params, "                </ssv:Parameters>",
+                 "              </ssv:ParameterSet>", "            </ssd:ParameterValues>",
+                 "          </ssd:ParameterBinding>", "        </ssd:ParameterBindings>"]
+    return "\n".join(text + ["      </ssd:Component>"])
+
+
+def system_text(name: str, description: str, components: list[str], connections: list[tuple[str, str, str, str]],
+                step: float, stop: float, units=("N", "V", "mol/L")) -> str:
+    """An SSD: the components, the connections (start element, connector, end element,
+    connector), OMSimulator's annotation with the communication step and a DefaultExperiment."""
+    links = "\n".join(f'      <ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" '
+                      f'endConnector="{d}"/>' for a, b, c, d in connections)
+    unit_defs = "\n".join(f'    <ssc:Unit name="{u}"><ssc:BaseUnit {base_unit_attrs(u)}/></ssc:Unit>' for u in units)
+    elements = "\n".join(components)
     return f'''<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription {NS} name="closed_loop" version="1.0">
-  <ssd:System name="closed_loop" description="muscle under PI force control of its pulse amplitude">
+<ssd:SystemStructureDescription {NS} name="{name}" version="1.0">
+  <ssd:System name="{name}" description="{description}">
     <ssd:Elements>
-      <ssd:Component name="muscle" type="application/x-fmu-sharedlibrary" source="resources/muscle.fmu">
-        <ssd:Connectors>
-{_connector("amplitude", "input", "V")}
-{_connector("f", "output", "N")}
-{_connector("Ca", "output", "mol/L")}
-        </ssd:Connectors>
-        <ssd:ParameterBindings>
-          <ssd:ParameterBinding>
-            <ssd:ParameterValues>
-              <ssv:ParameterSet version="1.0" name="muscle">
-                <ssv:Parameters>
-{params}
-                </ssv:Parameters>
-              </ssv:ParameterSet>
-            </ssd:ParameterValues>
-          </ssd:ParameterBinding>
-        </ssd:ParameterBindings>
-      </ssd:Component>
-      <ssd:Component name="controller" type="application/x-fmu-sharedlibrary" source="resources/controller.fmu">
-        <ssd:Connectors>
-{_connector("f_measured", "input", "N")}
-{_connector("amplitude", "output", "V")}
-{_connector("target", "output", "N")}
-        </ssd:Connectors>
-      </ssd:Component>
+{elements}
     </ssd:Elements>
     <ssd:Connections>
-      <ssd:Connection startElement="controller" startConnector="amplitude" endElement="muscle" endConnector="amplitude"/>
-      <ssd:Connection startElement="muscle" startConnector="f" endElement="controller" endConnector="f_measured"/>
+{links}
     </ssd:Connections>
     <ssd:Annotations>
       <ssc:Annotation type="org.openmodelica">
         <oms:Annotations>
           <oms:SimulationInformation>
-            <oms:FixedStepMaster description="oms-ma" stepSize="{STEP!r}" absoluteTolerance="0.0001" relativeTolerance="0.0001"/>
+            <oms:FixedStepMaster description="oms-ma" stepSize="{step!r}" absoluteTolerance="0.0001" relativeTolerance="0.0001"/>
           </oms:SimulationInformation>
         </oms:Annotations>
       </ssc:Annotation>
     </ssd:Annotations>
   </ssd:System>
   <ssd:Units>
-{units}
+{unit_defs}
   </ssd:Units>
-  <ssd:DefaultExperiment startTime="0.0" stopTime="{STOP!r}"/>
+  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop!r}"/>
 </ssd:SystemStructureDescription>
 '''
+
+
+def ssd_text(bindings: dict[str, float]) -> str:
+    """The closed loop: the muscle's pulse amplitude from the controller, its force back."""
+    muscle = _component("muscle", [("amplitude", "input", "V"), ("f", "output", "N"), ("Ca", "output", "mol/L")],
+                        bindings)
+    controller = _component("controller", [("f_measured", "input", "N"), ("amplitude", "output", "V"),
+                                           ("target", "output", "N")], None)
+    return system_text("closed_loop", "muscle under PI force control of its pulse amplitude", [muscle, controller],
+                       [("controller", "amplitude", "muscle", "amplitude"), ("muscle", "f", "controller", "f_measured")],
+                       STEP, STOP)
+
+
+PLAN_BINDINGS = {"amplitude": 0.0, "train_duration": 0.0}    # the muscle's generator off: v_ext drives it
+
+
+def plan_ssd_text(bindings: dict[str, float], step: float, stop: float) -> str:
+    """A plan in a system: the stimulator's v_ext drives the muscle's."""
+    stimulator = _component("stimulator", [("v_ext", "output", "V")], None)
+    muscle = _component("muscle", [("v_ext", "input", "V"), ("f", "output", "N"), ("Ca", "output", "mol/L")],
+                        bindings)
+    return system_text("plan", "the muscle driven by a planned pulse schedule (muscle-fmu plan)",
+                       [stimulator, muscle], [("stimulator", "v_ext", "muscle", "v_ext")], step, stop)
+
+
+def write_plan_ssp(out: Path, muscle: Path, stimulator: Path, stop: float, muscle_params: dict | None = None,
+                   step: float = 2e-4) -> Path:
+    """build/plan.ssp: the stimulator FMU (carrying the plan) and the muscle with its bindings."""
+    bindings = {**(muscle_params or {}), **PLAN_BINDINGS}
+    io.write_bytes(out, io.zip_bytes({"SystemStructure.ssd": plan_ssd_text(bindings, step, stop).encode(),
+                                      "resources/stimulator.fmu": Path(stimulator).read_bytes(),
+                                      "resources/muscle.fmu": Path(muscle).read_bytes()}))
+    return out
 
 
 def write_ssp(out: Path, muscle: Path, controller: Path, muscle_params: dict | None = None) -> Path:
@@ -127,10 +156,13 @@ def write_ssp(out: Path, muscle: Path, controller: Path, muscle_params: dict | N
 
 
 def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
-    """build/controller.fmu and build/closed_loop.ssp beside the muscle's FMU, and their
-    native twins build/controller_native.fmu and build/closed_loop_native.ssp."""
+    """build/controller.fmu and build/closed_loop.ssp beside the muscle's FMU, their native
+    twins build/controller_native.fmu and build/closed_loop_native.ssp, and
+    build/stimulator.fmu (with no pulses: `muscle-fmu plan` writes one with its plan)."""
     from muscle_fmu.system.native_controller import build_native_controller
+    from muscle_fmu.system.stimulator import build_stimulator
     with io.build_lock(build_dir):
+        build_stimulator(build_dir / "stimulator.fmu")
         build_python_fmu(MUSCLE_PY_SOURCE, build_dir / "muscle_py.fmu")
         controller = build_controller(build_dir / "controller.fmu")
         native = build_native_controller(build_dir / "controller_native.fmu", controller)
