@@ -345,6 +345,22 @@ def _closed_loop_mpc(args, fmu, plant: dict) -> int:
     return _write_loop(args, trace, "mpc")
 
 
+def cmd_cross_check(args) -> int:
+    from fmpy.cross_check.validate_vendor_repo import validate_repo
+
+    from muscle_fmu.fmu import cross_check
+    from muscle_fmu.fmu.build import build
+    out = Path(args.dir)
+    checked = cross_check.write(out, Path(args.fmu) if args.fmu else build())
+    for (kind, model), problem in sorted(checked.items()):
+        print(f"fmpy {kind} {model}: {'passed' if problem is None else problem}")
+    _, _, problems = validate_repo(str(out))        # (result count, FMU count, problems)
+    print(f"fmpy.cross_check.validate_vendor_repo: {len(problems)} problem(s)")
+    for p in problems:
+        print(f"  {p}")
+    return 0 if not problems and all(p is None for p in checked.values()) else 3
+
+
 def cmd_sensitivity(args) -> int:
     from muscle_fmu.fit import sensitivity
     from muscle_fmu.fmu.build import build
@@ -542,6 +558,11 @@ def parser() -> argparse.ArgumentParser:
     n.add_argument("--plot", default="docs/sensitivity.png")
     n.add_argument("--fmu")
     n.set_defaults(func=cmd_sensitivity)
+
+    x = sub.add_parser("cross-check", help="the FMI Cross-Check repository layout: FMUs, references, fmpy's results")
+    x.add_argument("dir", help="the repository folder to write (fmus/ and results/ under it)")
+    x.add_argument("--fmu")
+    x.set_defaults(func=cmd_cross_check)
 
     d = sub.add_parser("demo", help="build the FMU and run the paper's Fig. 7 protocols through it")
     d.add_argument("--out", default="docs/fig7.png", help="figure to write")

@@ -81,19 +81,32 @@ def breakpoints(p, charge: Charge, t_stop: float) -> list[float]:
 
 
 def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float = 1e-4,
-             v_ext_steps=(), rtol: float = RTOL, method: str | None = None) -> Trace:
-    """Reference trace on the grid k*dt_out, k = 0..t_stop/dt_out."""
+             v_ext_steps=(), rtol: float = RTOL, method: str | None = None, f_load_steps=()) -> Trace:
+    """Reference trace on the grid k*dt_out, k = 0..t_stop/dt_out. f_load_steps [(t, N)]: the
+    load force from t on (before the first: the settings' f_load; the muscle starts at rest
+    under it)."""
     p = resolve(overrides)
     charge = Charge.build(p, voltage_steps(p, v_ext_steps))
     if method is None:
         method = "Radau" if stiffness_rate(p) * t_stop > 1e4 else "DOP853"
     t_out = output_times(t_stop, dt_out)
     t_end = max(t_stop, t_out[-1])       # k*dt_out may round above t_stop
-    y_out = _integrate(p, charge, breakpoints(p, charge, t_end), t_out, rtol, method)
-    return _outputs(p, charge, t_out, y_out)
+    load = _load(p, f_load_steps)
+    pts = sorted(set(breakpoints(p, charge, t_end)) | {t for t, _ in f_load_steps if 0.0 < t < t_end})
+    y_out = _integrate(p, charge, pts, t_out, rtol, method, load)
+    return _outputs(p, charge, t_out, y_out, load)
 
 
-def _integrate(p, charge, pts, t_out, rtol, method):
+def _load(p, steps):
+    """The parameters in effect at t (f_load from the steps), or None without steps."""
+    if not steps:
+        return None
+    times = np.array([t for t, _ in sorted(steps)])
+    values = [p["f_load"]] + [float(v) for _, v in sorted(steps)]
+    return lambda t: {**p, "f_load": values[int(np.searchsorted(times, t, side="right"))]}
+
+
+def _integrate(p, charge, pts, t_out, rtol, method, load=None):
     rhs = rhs_factory(p, charge)
     atol = tolerances(p, rtol)
     y = rest_state(p)
@@ -101,6 +114,12 @@ def _integrate(p, charge, pts, t_out, rtol, method):
     y_out[0] = y
     events = _stretch_event(p)
     for a, b in zip(pts[:-1], pts[1:]):
+        if load is not None:                 # each piece under the load in effect in it
+            pp = load(0.5 * (a + b))
+            rhs, new = rhs_factory(pp, charge), _stretch_event(pp)
+            if new is not None and events is not None:
+                new.direction = events.direction
+            events = new
         y = _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events)
     return y_out
 
@@ -158,10 +177,13 @@ def _stretch_event(p):
     return x_event
 
 
-def _outputs(p, charge, t_out, y_out) -> Trace:
+def _outputs(p, charge, t_out, y_out, load=None) -> Trace:
     q = [charge.q(t) for t in t_out]
     v = [charge.voltage(t) for t in t_out]
-    return outputs_trace(p, t_out, q, v, y_out)
+    if load is None:
+        return outputs_trace(p, t_out, q, v, y_out)
+    rows = [outputs_trace(load(t), [t], [q[k]], [v[k]], [y_out[k]]) for k, t in enumerate(t_out)]
+    return Trace({c: np.concatenate([r[c] for r in rows]) for c in rows[0].data})
 
 
 def outputs_trace(p, t_out, q, v, y) -> Trace:
