@@ -135,7 +135,9 @@ def test_real_twitch_and_tetanus_together(fmu_path):
 
 def test_real_twitch_series_as_good_with_the_extension(fmu_path):
     """Single pulses hardly deplete the store: the extension must not cost the twitches fit
-    quality (measured without 0.972/0.997/0.990/0.988, with 0.988/0.997/0.994/0.993)."""
+    quality. Measured with numpy 2.4.6 and scipy 1.17.1: without 0.993/0.997/0.993/0.994 (cost
+    0.01469), with 0.993/0.997/0.993/0.994 (0.01442). Before --fatigue store also searched from
+    the fit without fatigue (mechanism.nested) it ended at 0.01681, twitch001 at 0.989."""
     loaded = _workloopr(["twitch001", "twitch002", "twitch003", "twitch"])
     without = identify.identify(loaded, fmu_path, identify.FitConfig(progress=False))
     with_ext = identify.identify(loaded, fmu_path, identify.FitConfig(fatigue="store", progress=False))

@@ -56,6 +56,7 @@ class FitConfig:
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
     weights: str = "range"         # how trials count in a joint fit: range | noise | none
     fatigue: str | None = None     # also fit a fatigue mechanism: store | capacity | auto (the data's choice)
+    start_per_trial: list[dict[str, float]] = field(default_factory=list)   # ... with these per-trial values
     start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
                                                             # fit's optimum; shared parameters)
     baseline: str = "rest"         # rest: the offset held to the resting tension; drift: + a linear drift
@@ -110,6 +111,8 @@ def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult
     they do not determine held (--fit auto), or plain."""
     if config.fatigue == "auto":
         return mechanism.choose(trials, library, config, fit_auto if config.auto else fit)
+    if config.fatigue in MECHANISMS:
+        return mechanism.nested(trials, library, config, fit_auto if config.auto else fit)
     return fit_auto(trials, library, config) if config.auto else fit(trials, library, config)
 
 
@@ -226,7 +229,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     deadline = t_start + (config.budget if config.budget is not None else math.inf)
     with parallel.Pool(problem, config.workers, config.scheduler) as pool:
         screened = search.screen(problem, config.screen, config.seed, pool)
-        given = [_given_start(problem, config.start)] if config.start else []
+        given = [_given_start(problem, config.start, config.start_per_trial)] if config.start else []
         starts = [np.zeros(len(problem.entries))] + given + [z for _, z in screened[:max(config.starts - 1, 0)]]
         z, cost, runs, report = search.run_starts(problem, config, starts, pool, deadline)
     report.screened = len(screened)
@@ -248,11 +251,19 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     return result
 
 
-def _given_start(problem: Problem, values: dict) -> np.ndarray:
-    """config.start as a point in the scaled coordinates (the shared entries it names; the
-    others at their data start), clipped to the box."""
-    return np.array([e.to_z(min(max(values[e.name], e.lo), e.hi)) if e.trial is None and e.name in values
-                     else 0.0 for e in problem.entries])
+def _given_start(problem: Problem, values: dict, per_trial: list[dict] | None = None) -> np.ndarray:
+    """config.start as a point in the scaled coordinates: the shared entries it names, the
+    per-trial ones from `per_trial` (one dict per trial, e.g. a previous fit's), the others
+    at their data start; clipped to the box."""
+    def value(e):
+        if e.trial is None:
+            return values.get(e.name)
+        return per_trial[e.trial].get(e.name) if per_trial and e.trial < len(per_trial) else None
+    out = []
+    for e in problem.entries:
+        v = value(e)
+        out.append(0.0 if v is None else e.to_z(min(max(v, e.lo), e.hi)))
+    return np.array(out)
 
 
 LONG_TRAIN = 20     # pulses: a train long enough to show fatigue

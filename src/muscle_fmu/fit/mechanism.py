@@ -75,6 +75,33 @@ def choose(trials, library: bytes, config, fit: Callable):
     return result
 
 
+NESTED_DRAIN = 1e-3     # the drain's start for the nested search, relative to its own fit's
+
+
+def nested(trials, library: bytes, config, fit: Callable):
+    """An explicit mechanism (--fatigue store | capacity) contains the model without fatigue
+    (its drain at 0), so its fit must not be worse: its own fit, and a local search that
+    starts at the optimum without fatigue (per-trial values too) with the drain a thousandth
+    of the own fit's, where the cost is that of no fatigue; the lower cost is kept. With
+    nothing else fitted (--fit none), the own fit alone."""
+    own = fit(trials, library, config)
+    if config.fitted == [] and not config.per_trial:
+        return own
+    base = fit(trials, library, dataclasses.replace(config, fatigue=None, ding=False))
+    drain, recovery = MECHANISMS[config.fatigue]
+    near = _refine(config, base, config.fatigue)
+    near = dataclasses.replace(near, start={**near.start, drain: NESTED_DRAIN * own.parameters[drain],
+                                            recovery: own.parameters[recovery]})
+    refined = fit(trials, library, near)
+    best = own if own.cost <= refined.cost else refined
+    best.seconds = own.seconds + base.seconds + refined.seconds
+    best.model_runs = own.model_runs + base.model_runs + refined.model_runs
+    if best is refined and own.ding:
+        best.ding = own.ding
+        best.verdict.warnings += trust.against_baseline([tr.name for tr in trials], best.r2, own.ding.r2)
+    return best
+
+
 def _supported(base, res) -> bool:
     n = sum(len(t) for t in res.times)
     variance = res.cost / max(n - len(res.fitted), 1)
@@ -84,4 +111,5 @@ def _supported(base, res) -> bool:
 def _refine(config, base, mechanism: str):
     """The config of the two local searches with `mechanism` added."""
     optimum = {n: base.parameters[n] for n in base.fitted if n in base.parameters}
-    return dataclasses.replace(config, fatigue=mechanism, start=optimum, screen=0, starts=1, ding=False, auto=False)
+    return dataclasses.replace(config, fatigue=mechanism, start=optimum, start_per_trial=list(base.per_trial),
+                               screen=0, starts=1, ding=False, auto=False)

@@ -124,18 +124,19 @@ def plan(target: np.ndarray, times: np.ndarray, params: dict, library: bytes,
 
 
 def _solve(pool, shared, p, target, times, onsets, rest, config, prefix, check_reach):
-    lo, hi = config.amplitude
+    hi = config.amplitude[1]
     period = 1.0 / config.frequency
     width = np.full(len(onsets), config.width)
     level = hi if config.level is None else config.level
+    top = hi if "amplitude" in config.vary else level         # every pulse at the most it may give
 
     def force_of(s: Schedule) -> np.ndarray:
         return force_run(shared, s if prefix is None else prefix.then(s)) - rest
 
     top_width = width if "width" not in config.vary else np.full(len(onsets), config.width_range[1])
-    full = force_of(Schedule(onsets, top_width, np.full(len(onsets), hi if "amplitude" in config.vary else level)))
+    full = force_of(Schedule(onsets, top_width, np.full(len(onsets), top)))
     if check_reach:
-        _check_reach(times, target, full, hi, float(np.max(np.abs(target))) or 1.0)
+        _check_reach(times, target, full, top, float(np.max(np.abs(target))) or 1.0)
     base = _start(p, target, times, onsets, config, force_of)
     if len(base.onsets) == 0:
         raise ModelError("the target asks for no force above rest after the first pulse's delay: nothing to plan")
