@@ -83,7 +83,7 @@ def test_the_issues_targets_are_tracked(library, spec, jumps, limit):
     assert err[keep].max() <= limit
 
 
-def test_a_hold_under_fatigue_stays_within_3_percent(fmu_path, library):
+def test_a_hold_under_fatigue_stays_within_3_percent(fmu_path, library, tmp_path):
     """The issue's check: the SR store on (k_sr 0.05 L/mol, tau_sr 1 s), 0.35 N held from 0.1 s
     to 3 s. A constant 50 Hz train that starts at the level (interpolated between 3.6 and
     3.8 V) sags by more than 10 % as the store drains; the plan stays within 3 % (measured
@@ -108,6 +108,9 @@ def test_a_hold_under_fatigue_stays_within_3_percent(fmu_path, library):
     assert loss > 0.10
     assert res.schedule.amplitudes[-5] > res.schedule.amplitudes[5] + 0.05
     assert res.fatigue["sr"][-1] < 0.8                      # the store did drain
+    from muscle_fmu.plan import report
+    report.plot(res, tmp_path / "plan.png")                  # with the store's panel
+    assert (tmp_path / "plan.png").stat().st_size > 20_000
 
 
 def test_a_target_made_from_known_widths_gives_them_back(fmu_path, library):
