@@ -202,19 +202,20 @@ def _extracted(ssp, component: str, tmp: str) -> str:
     return out
 
 
-def period_means(trace: LoopTrace, period: float, t_from: float) -> np.ndarray:
-    """The force averaged over each whole pulse period after t_from."""
+def period_means(trace: LoopTrace, period: float, t_from: float, values: np.ndarray | None = None) -> np.ndarray:
+    """The force (or `values`) averaged over each whole pulse period after t_from."""
     k = np.floor((trace.time - 1e-12 - t_from) / period).astype(int)
     keep = k >= 0
     counts = np.bincount(k[keep])
-    sums = np.bincount(k[keep], weights=trace.force[keep])
+    sums = np.bincount(k[keep], weights=(trace.force if values is None else values)[keep])
     full = counts == counts.max()
     return sums[full] / counts[full]
 
 
 def metrics(trace: LoopTrace, level: float, t_step: float, window: float = 0.5, period: float = 0.02) -> dict:
-    """Rise time (10-90 % of the level), overshoot, and over the last `window`: mean and max
-    |f - target|, the largest deviation of a pulse period's mean force, and the raw ripple."""
+    """Rise time (10-90 % of the level), overshoot (above the target's peak), and over the last
+    `window`: mean and max |f - target|, the largest deviation of a pulse period's mean force
+    from the period's mean target (relative to the level), and the raw ripple."""
     after = trace.time >= t_step
     t, f = trace.time[after], trace.force[after]
     t10 = t[np.argmax(f >= 0.1 * level)] if (f >= 0.1 * level).any() else np.nan
@@ -222,9 +223,11 @@ def metrics(trace: LoopTrace, level: float, t_step: float, window: float = 0.5, 
     last = trace.time > trace.time[-1] - window
     err = trace.force[last] - trace.target[last]
     means = period_means(trace, period, trace.time[-1] - window)
-    return {"rise_time": float(t90 - t10), "overshoot": float(max(0.0, f.max() - level) / level),
+    wanted = period_means(trace, period, trace.time[-1] - window, trace.target)
+    peak = float(trace.target[after].max()) if after.any() else level
+    return {"rise_time": float(t90 - t10), "overshoot": float(max(0.0, f.max() - peak) / peak),
             "mean_error": float(err.mean()), "max_error": float(np.abs(err).max()),
-            "period_mean_deviation": float(np.abs(means - level).max() / level),
+            "period_mean_deviation": float(np.abs(means - wanted).max() / level),
             "ripple": float((trace.force[last].max() - trace.force[last].min()) / (2 * level)),
             "amplitude_range": (float(trace.amplitude.min()), float(trace.amplitude.max()))}
 
