@@ -114,8 +114,41 @@ def test_fmpy_compile_rebuilds_a_working_binary_from_sources(fmu_path, tmp_path)
 
 
 def test_documentation_holds_equations_and_table(fmu_path):
-    page = zipfile.ZipFile(fmu_path).read("documentation/index.html").decode()
+    """documentation/index.html as an FMU browser shows it, offline: the model description
+    rendered (headings, the equations as preformatted text, no raw Markdown), every image
+    shipped beside it, no link or path that leaves the FMU, one table row per variable.
+    (Not yet in a real browser: issue 16 asks for a Playwright check.)"""
+    from html.parser import HTMLParser
+
+    class Page(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.images, self.links, self.rows, self.in_table = [], [], 0, False
+
+        def handle_starttag(self, tag, attrs):
+            a = dict(attrs)
+            if tag == "img":
+                self.images.append(a["src"])
+            elif tag == "a":
+                self.links.append(a.get("href", ""))
+            elif tag == "table" and a.get("id") == "variables":
+                self.in_table = True
+            elif tag == "tr" and self.in_table:
+                self.rows += 1
+
+        def handle_endtag(self, tag):
+            if tag == "table":
+                self.in_table = False
+
+    z = zipfile.ZipFile(fmu_path)
+    page = z.read("documentation/index.html").decode()
+    parsed = Page()
+    parsed.feed(page)
     assert "dCa/dt = a_c1 (q&#x27; - q_th) zeta_q - k_rec Ca" in page or "dCa/dt = a_c1 (q' - q_th)" in page
+    assert "<h2>1. Electrical stage (eqs. 1-2)</h2>" in page and "![" not in page and "](" not in page
+    assert parsed.rows == len(VARIABLES) + 1                     # the header and one per variable
+    assert parsed.images and all(f"documentation/{src}" in z.namelist() for src in parsed.images)
+    assert all(h.startswith("#") for h in parsed.links) and "../" not in page and "http" not in page
     for var in VARIABLES:
         assert f"<td>{var.name}</td>" in page
 

@@ -153,7 +153,7 @@ def _build(root: Path, out: Path, chosen: list[Platform]) -> None:
     members.update({f"sources/{f.name}": f.read_bytes() for f in files})
     members["sources/guid.h"] = (gen / "guid.h").read_bytes()
     members["model.png"] = ICON.read_bytes()
-    members["documentation/index.html"] = docs_html.text(root).encode()
+    members.update(docs_html.members(root))
     io.write_bytes(out, io.zip_bytes(members))
     batch = library(PLATFORMS["linux64"], batch_sources(src), gen, guid_for(batch_sources(src)), BATCH_LIBRARY)
     # by rename, never in place: a process that has the old library loaded keeps its mapping
