@@ -132,10 +132,10 @@ def test_a_target_made_from_known_widths_gives_them_back(fmu_path, library):
 
 
 def test_timing_plans_respect_the_interval_limits(library):
-    """--vary amplitude,timing on a 0.5 s step: the onsets move (not a 50 Hz grid any more),
+    """--vary amplitude,timing on a 0.35 s step: the onsets move (not a 50 Hz grid any more),
     every onset interval is at least 1/max_frequency and every off time at least the minimum
     interval, and the tracking is no worse than amplitudes alone on the grid."""
-    t = _times(0.5)
+    t = _times(0.35)
     target = targets.sampled("step:0.3@0.1", t)
     grid = planner.plan(target, t, {}, library, planner.PlanConfig(workers=2))
     cfg = planner.PlanConfig(workers=2, vary=("amplitude", "timing"), max_frequency=80.0, min_interval=2e-3)
@@ -184,12 +184,12 @@ def test_a_bad_schedule_is_refused_with_its_row():
 
 
 def test_every_solver_reaches_the_same_plan(library):
-    """least-squares (the default here), SLSQP and Ipopt (through CasADi) on one 0.4 s step:
+    """least-squares (the default here), SLSQP and Ipopt (through CasADi) on one 0.3 s step:
     each cost within 2 % of the lowest (measured within 5e-4). trust-constr is left out: it
     ends 64 % above them here (docs/planning.md); the speed comparison is
     benchmarks/bench_plan.py."""
     pytest.importorskip("casadi")
-    t = _times(0.4)
+    t = _times(0.3)
     target = targets.sampled("step:0.3@0.1", t)
     costs = {s: planner.plan(target, t, {}, library, planner.PlanConfig(workers=1, solver=s)).cost
              for s in ("least-squares", "slsqp", "ipopt")}

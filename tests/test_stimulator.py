@@ -86,12 +86,12 @@ def test_plan_ssp_in_fmpy_and_libcosim_gives_the_planned_force(planned):
     ("0,0,5\n", None, "row 1: width 0 s; expected a finite width > 0"),
     ("0,4e-4,abc\n", None, "row 1: expected numbers in onset_s, width_s, amplitude_V"),
 ])
-def test_a_schedule_outside_the_ranges_is_refused_at_initialisation(tmp_path, rows, v_max, message):
+def test_a_schedule_outside_the_ranges_is_refused_at_initialisation(planned, tmp_path, rows, v_max, message):
     """The error names the row and the value; after fmi2Reset the instance takes a good one."""
     bad, good = tmp_path / "bad.csv", tmp_path / "good.csv"
     bad.write_text("onset_s,width_s,amplitude_V\n" + rows)
     good.write_text("onset_s,width_s,amplitude_V\n0,4e-4,5\n")
-    stim = build_stimulator(tmp_path / "stimulator.fmu")
+    stim = planned[2]                           # any schedule in resources/: this one names a file
     log = Log()
     slave = loop._Slave(stim, "stimulator", str(tmp_path), log.callbacks)
     values = {"schedule": str(bad), **({"v_max": v_max} if v_max else {})}
