@@ -34,7 +34,7 @@ def main() -> None:
                 e = mpc.errors(trace, start + 0.1)
                 print(f"| {spec} | {name} | {label} | {1e3 * e['mean_abs_error_N']:.2f} | "
                       f"{1e3 * e['period_mean_error_N']:.2f} / {1e3 * e['worst_period_error_N']:.2f} | "
-                      f"{1e6 * mpc.charge(pulses, p):.3f} | {trace.seconds:.1f} |", flush=True)
+                      f"{1e6 * pulses.charge(p):.3f} | {trace.seconds:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -246,7 +246,6 @@ def cmd_plan(args) -> int:
     from muscle_fmu.fmu.build import build
     from muscle_fmu.model.params import resolve
     from muscle_fmu.plan import planner, report, targets
-
     from muscle_fmu.plan.decisions import parse_vary
     params = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
     stop = args.stop_time if args.stop_time is not None else targets.stop_time(args.target, 1.5)
@@ -285,14 +284,15 @@ def cmd_closed_loop(args) -> int:
 
     target = loop.parse_target(args.target)
     fmu = build()
-    plant = {**(param_files.read(args.params) if args.params else {}), **_settings(args.plant_set)}
+    fit = param_files.read(args.params) if args.params else {}
+    plant = {**fit, **_settings(args.plant_set)}      # the muscle in the loop; an MPC's model is the fit
     if args.controller == "mpc":
-        return _closed_loop_mpc(args, fmu, plant)
+        return _closed_loop_mpc(args, fmu, fit, plant)
     controller, ssp = build_system(fmu.parent, fmu)
     if args.controller == "native":
         controller, ssp = fmu.parent / "controller_native.fmu", fmu.parent / "closed_loop_native.ssp"
-    if args.params:
-        ssp = write_ssp(fmu.parent / "closed_loop_fit.ssp", fmu, controller, param_files.read(args.params))
+    if plant:                                         # the SSP masters take the muscle from its bindings
+        ssp = write_ssp(fmu.parent / "closed_loop_fit.ssp", fmu, controller, plant)
     try:
         trace = loop.run(args.master, fmu, controller, ssp, args.stop_time, args.step, target, plant or None)
     except loop.LoopStopped as e:      # a component refused: keep what was computed, say why
@@ -329,19 +329,17 @@ def _plan_ssp(out: Path, fmu: Path, result, params: dict, stop: float) -> Path:
         return write_plan_ssp(out, fmu, stimulator, stop, params)
 
 
-def _closed_loop_mpc(args, fmu, plant: dict) -> int:
+def _closed_loop_mpc(args, fmu, model: dict, plant: dict) -> int:
     from muscle_fmu import parallel
-    from muscle_fmu.fit import param_files
     from muscle_fmu.model.params import resolve
     from muscle_fmu.plan import mpc
     from muscle_fmu.system import closed_loop as loop
-    model = param_files.read(args.params) if args.params else {}
     config = mpc.MPCConfig(horizon=args.horizon, every=args.every, step=args.step)
     trace, given, plans = mpc.run(fmu, parallel.library_bytes(fmu), args.target, args.stop_time, model, plant, config)
     target = loop.parse_target(args.target)
     print(loop.report(trace, target, "python (mpc)"))
     print(f"  plans                      {plans} (every {args.every} pulses, {args.horizon:g} s ahead)")
-    print(f"  charge                     {mpc.charge(given, resolve(plant)):.4g} C")
+    print(f"  charge                     {given.charge(resolve(plant)):.4g} C")
     return _write_loop(args, trace, "mpc")
 
 

@@ -97,13 +97,23 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
     return _outputs(p, charge, t_out, y_out, load)
 
 
+class _Load:
+    """f_load from steps [(t, N)] (before the first: p's): the parameters in effect."""
+
+    def __init__(self, p, steps):
+        self.p, self.times = p, np.array([t for t, _ in sorted(steps)])
+        self.values = [p["f_load"]] + [float(v) for _, v in sorted(steps)]
+
+    def segment(self, t):
+        """Which load value holds at t (a step's own time is after it)."""
+        return np.searchsorted(self.times, t, side="right")
+
+    def __call__(self, t) -> dict:
+        return {**self.p, "f_load": self.values[int(self.segment(t))]}
+
+
 def _load(p, steps):
-    """The parameters in effect at t (f_load from the steps), or None without steps."""
-    if not steps:
-        return None
-    times = np.array([t for t, _ in sorted(steps)])
-    values = [p["f_load"]] + [float(v) for _, v in sorted(steps)]
-    return lambda t: {**p, "f_load": values[int(np.searchsorted(times, t, side="right"))]}
+    return _Load(p, steps) if steps else None
 
 
 def _integrate(p, charge, pts, t_out, rtol, method, load=None):
@@ -182,8 +192,10 @@ def _outputs(p, charge, t_out, y_out, load=None) -> Trace:
     v = [charge.voltage(t) for t in t_out]
     if load is None:
         return outputs_trace(p, t_out, q, v, y_out)
-    rows = [outputs_trace(load(t), [t], [q[k]], [v[k]], [y_out[k]]) for k, t in enumerate(t_out)]
-    return Trace({c: np.concatenate([r[c] for r in rows]) for c in rows[0].data})
+    seg, q, v = load.segment(t_out), np.asarray(q), np.asarray(v)
+    parts = [outputs_trace({**p, "f_load": load.values[s]}, t_out[seg == s], q[seg == s], v[seg == s],
+                           y_out[seg == s]) for s in np.unique(seg)]
+    return Trace({c: np.concatenate([r[c] for r in parts]) for c in parts[0].data})
 
 
 def outputs_trace(p, t_out, q, v, y) -> Trace:

@@ -79,10 +79,6 @@ class Decisions:
     def x_of(self, s: Schedule) -> np.ndarray:
         return np.concatenate([(self._field(s, q) - self.scale[q][0]) / self.scale[q][1] for q in self.vary])
 
-    def column(self, j: int) -> tuple[str, int]:
-        """The quantity and the pulse of decision j."""
-        return self.vary[j // self.n], j % self.n
-
     def bounds(self, floors: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Per decision: the limits, raised to `floors` (physical values per pulse) where given."""
         lb, ub = [], []

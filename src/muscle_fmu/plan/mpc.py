@@ -22,11 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from muscle_fmu.model.params import resolve
 from muscle_fmu.plan import planner, targets
 from muscle_fmu.plan.jacobian import force_run
 from muscle_fmu.plan.schedule import Schedule
-from muscle_fmu.system.closed_loop import LoopTrace, _Slave
+from muscle_fmu.system.closed_loop import LoopTrace, _Slave, period_means
 
 
 @dataclass
@@ -49,9 +48,9 @@ def run(fmu, library: bytes, target_spec: str, stop: float, model: dict, plant: 
     n = int(round(stop / h))
     times = (np.arange(n) + 1) * h
     target = targets.sampled(target_spec, times)
-    p = resolve({**model, **planner.SETTLED})
-    rest = float(force_run((library, _model_settings(model, p), times[:1]), Schedule(*(np.zeros(0),) * 3))[0])
-    given = Schedule(np.zeros(0), np.zeros(0), np.zeros(0))
+    settings = planner.model_settings(model)[1]
+    rest = float(force_run((library, settings, times[:1]), Schedule.empty())[0])
+    given = Schedule.empty()
     out = np.zeros((n, 5))
     plans, queue = 0, []
     with tempfile.TemporaryDirectory() as tmp:
@@ -63,7 +62,7 @@ def run(fmu, library: bytes, target_spec: str, stop: float, model: dict, plant: 
             onset = int(round(t / period))
             if abs(t - onset * period) < 1e-9:             # a pulse starts now: its amplitude is set first
                 if not queue:
-                    queue = _replan(library, model, p, target, times, out[:k, 1], given, t, rest, config)
+                    queue = _replan(library, model, settings, target, times, out[:k, 1], given, t, config)
                     plans += 1
                 a = queue.pop(0)
                 given = given.then(Schedule(np.array([t]), np.array([config.width]), np.array([a])))
@@ -76,14 +75,9 @@ def run(fmu, library: bytes, target_spec: str, stop: float, model: dict, plant: 
     return trace, given, plans
 
 
-def _model_settings(model: dict, p: dict) -> dict:
-    return {k: v for k, v in p.items() if k in model or k in planner.SETTLED}
-
-
-def _replan(library, model, p, target, times, measured, given, t, rest, config) -> list[float]:
+def _replan(library, model, settings, target, times, measured, given, t, config) -> list[float]:
     """The amplitudes of the next `every` pulses from t."""
     period = 1.0 / config.frequency
-    settings = _model_settings(model, p)
     offset = 0.0
     if len(measured):
         past = times[:len(measured)]
@@ -106,10 +100,6 @@ def _replan(library, model, p, target, times, measured, given, t, rest, config) 
     return [float(chosen.get(round(g, 9), 0.0)) for g in grid]
 
 
-def charge(given: Schedule, p: dict) -> float:
-    return float(given.charges(p).sum())
-
-
 def pi_pulses(trace: LoopTrace, stop: float, frequency: float = 50.0, width: float = 4e-4) -> Schedule:
     """The pulses a PI loop gave: the muscle reads the amplitude held over the step that
     starts at each onset (the controller's output after the step before)."""
@@ -123,11 +113,8 @@ def pi_pulses(trace: LoopTrace, stop: float, frequency: float = 50.0, width: flo
 def errors(trace: LoopTrace, t_from: float, period: float = 0.02) -> dict:
     """From t_from: mean |f - target| (N), and the mean and worst |pulse-period mean of f -
     that of the target| (N) over whole periods."""
-    keep = trace.time > t_from + 1e-12
-    e = trace.force[keep] - trace.target[keep]
-    k = np.floor((trace.time[keep] - t_from - 1e-12) / period).astype(int)
-    counts = np.bincount(k)
-    whole = counts == counts.max()
-    means = np.abs(np.bincount(k, e)[whole] / counts[whole])
-    return {"mean_abs_error_N": float(np.mean(np.abs(e))), "period_mean_error_N": float(means.mean()),
+    e = trace.force - trace.target
+    means = np.abs(period_means(trace, period, t_from, e))
+    return {"mean_abs_error_N": float(np.mean(np.abs(e[trace.time > t_from + 1e-12]))),
+            "period_mean_error_N": float(means.mean()),
             "worst_period_error_N": float(means.max())}

@@ -93,33 +93,34 @@ def onsets_for(t_stop: float, frequency: float, t_0: float, t_from: float = 0.0)
     return t_from + np.arange(max(n, 0)) / frequency
 
 
+def model_settings(params: dict) -> tuple[dict, dict]:
+    """(every parameter, the settings the batch library is given): `params` with the pulse
+    generator off, since a plan is played as v_ext."""
+    p = resolve({**params, **SETTLED})
+    return p, {k: v for k, v in p.items() if k in params or k in SETTLED}
+
+
 def plan(target: np.ndarray, times: np.ndarray, params: dict, library: bytes,
          config: PlanConfig | None = None, *, prefix: Schedule | None = None, t_from: float = 0.0,
-         check_reach: bool = True, pool: parallel.Pool | None = None) -> Plan:
+         check_reach: bool = True) -> Plan:
     """The schedule for `target` [N above the resting tension] at `times` [s] (increasing,
     > 0) on the muscle `params`. Plan.force and Plan.target are above the resting tension too
     (the model's own force at rest, e.g. -0.0165 N at the defaults, is Plan.rest).
     prefix: pulses already given, before t_from, where the planned ones start (a receding
-    horizon's past); pool: a worker pool to reuse."""
+    horizon's past)."""
     config = config or PlanConfig()
     t_start = time.perf_counter()
-    p = resolve({**params, **SETTLED})
+    p, settings = model_settings(params)
     limits = config.limits()
     limits.check()
     _check_grid(config)
     onsets = onsets_for(float(times[-1]), config.frequency, p["t_0"], t_from)
     if len(onsets) == 0:
         raise ModelError(f"the target ends at {times[-1]:g} s, before the first pulse could act (t_0 = {p['t_0']:g} s)")
-    settings = {k: v for k, v in p.items() if k in params or k in SETTLED}
     shared = (library, settings, times)
-    own = pool is None
-    pool = pool or parallel.Pool(shared, config.workers)
-    try:
-        rest = float(force_run(shared, Schedule(*(np.zeros(0),) * 3))[0])
+    with parallel.Pool(shared, config.workers) as pool:
+        rest = float(force_run(shared, Schedule.empty())[0])
         solved = _solve(pool, shared, p, target, times, onsets, rest, config, prefix, check_reach)
-    finally:
-        if own:
-            pool.close()
     return _result(solved, p, target, times, rest, config, t_start)
 
 
@@ -155,8 +156,7 @@ def _solve(pool, shared, p, target, times, onsets, rest, config, prefix, check_r
                        window)
     inequalities = _inequalities(problem, d, p, config)
     sol = solvers.solve(problem, d.x_of(base), lb, ub, inequalities, config.solver, config.iterations)
-    x = np.clip(sol.x, lb, ub)
-    return d, problem, sol, x, inequalities
+    return d, problem, sol, np.clip(sol.x, lb, ub)
 
 
 def _check_grid(config: PlanConfig) -> None:
@@ -226,10 +226,10 @@ def _threshold_inequality(d: Decisions, p: dict) -> solvers.Inequality:
 
 
 def _result(solved, p, target, times, rest, config, t_start) -> Plan:
-    d, problem, sol, x, inequalities = solved
+    d, problem, sol, x = solved
     f = problem.force(x)
     schedule = d.planned(x)
-    charge = float(schedule.charges(p).sum())
+    charge = schedule.charge(p)
     lo, hi = config.amplitude
     margins = {"amplitude_low_V": float(schedule.amplitudes.min() - lo),
                "amplitude_high_V": float(hi - schedule.amplitudes.max())}

@@ -54,7 +54,7 @@ class Tracking:
 
     # the charge Q(x) and dQ/dx
     def charge(self, x) -> float:
-        return float(self.decisions.schedule(x).charges(self.p).sum())
+        return self.decisions.schedule(x).charge(self.p)
 
     def charge_gradient(self, x) -> np.ndarray:
         s, p, d = self.decisions.schedule(x), self.p, self.decisions

@@ -34,6 +34,10 @@ class Schedule:
                 raise ModelError(f"schedule row {k + 1}: onset {t:g} s before the previous pulse ends "
                                  f"({self.onsets[k - 1] + self.widths[k - 1]:g} s)")
 
+    @staticmethod
+    def empty() -> "Schedule":
+        return Schedule(np.zeros(0), np.zeros(0), np.zeros(0))
+
     def then(self, later: "Schedule") -> "Schedule":
         return Schedule(*(np.concatenate([a, b]) for a, b in zip(self.fields(), later.fields())))
 
@@ -65,12 +69,19 @@ class Schedule:
         tau = p["R_in"] * p["C"]
         return self.amplitudes * (self.widths / p["R_ex"] + p["C"] * -np.expm1(-self.widths / tau))
 
-    def write_csv(self, path: Path, p: dict) -> None:
-        """Onsets, widths and amplitudes as the shortest text that reads back to the same
-        doubles: a host plays exactly the planned pulses."""
+    def charge(self, p: dict) -> float:
+        """C in all."""
+        return float(self.charges(p).sum())
+
+    def csv_text(self, p: dict) -> str:
+        """plan.csv: onsets, widths and amplitudes as the shortest text that reads back to the
+        same doubles (a host plays exactly the planned pulses), and each pulse's charge."""
         rows = [",".join(COLUMNS)] + [f"{float(t)!r},{float(w)!r},{float(a)!r},{q:.6g}" for t, w, a, q in
                                       zip(self.onsets, self.widths, self.amplitudes, self.charges(p))]
-        files.write_text(path, "\n".join(rows) + "\n")
+        return "\n".join(rows) + "\n"
+
+    def write_csv(self, path: Path, p: dict) -> None:
+        files.write_text(path, self.csv_text(p))
 
 
 def read_csv(path: Path) -> Schedule:

@@ -55,6 +55,7 @@ def solve(problem, x0, lb, ub, inequalities: list, method: str = "auto", iterati
     x0 = np.clip(x0, lb, ub)
     scale = 1.0 / max(problem.cost(x0), 1e-300)      # the cost relative to the start's: tolerances are relative
     cost, gradient = (lambda x: scale * problem.cost(x)), (lambda x: scale * problem.gradient(x))
+    hessian = lambda x: scale * problem.gauss_newton_hessian(x)      # noqa: E731
     if method == "least-squares":
         sol = least_squares(problem.residuals, x0, jac=problem.residual_jacobian, bounds=(lb, ub), method="trf",
                             ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=iterations)
@@ -63,7 +64,7 @@ def solve(problem, x0, lb, ub, inequalities: list, method: str = "auto", iterati
         cons = [LinearConstraint(g.matrix[0], g.matrix[1], np.inf) if g.matrix is not None else
                 NonlinearConstraint(g.fun, 0.0, np.inf, jac=g.jac, hess=lambda x, v: np.zeros((len(x), len(x))))
                 for g in inequalities]
-        sol = minimize(cost, x0, jac=gradient, hess=lambda x: scale * problem.gauss_newton_hessian(x),
+        sol = minimize(cost, x0, jac=gradient, hess=hessian,
                        method="trust-constr", bounds=Bounds(lb, ub), constraints=cons,
                        options={"maxiter": iterations, "gtol": 1e-10, "xtol": 1e-10,
                                 "initial_barrier_parameter": 1e-6, "initial_tr_radius": 0.1})
@@ -74,11 +75,12 @@ def solve(problem, x0, lb, ub, inequalities: list, method: str = "auto", iterati
                        constraints=cons, options={"maxiter": iterations, "ftol": 1e-12})
         return Solution(sol.x, int(sol.nit), sol.message, method)
     if method == "ipopt":
-        return _ipopt(problem, scale, x0, lb, ub, inequalities, iterations)
+        return _ipopt((cost, gradient, hessian), x0, lb, ub, inequalities, iterations)
     raise ModelError(f"--solver {method}: expected one of {', '.join(SOLVERS)}")
 
 
-def _ipopt(problem, scale, x0, lb, ub, inequalities, iterations) -> Solution:
+def _ipopt(scaled, x0, lb, ub, inequalities, iterations) -> Solution:
+    """Ipopt on the scaled (cost, gradient, Gauss-Newton Hessian)."""
     try:
         import casadi
     except ImportError:
@@ -86,8 +88,8 @@ def _ipopt(problem, scale, x0, lb, ub, inequalities, iterations) -> Solution:
     from muscle_fmu.plan.casadi_bridge import callback
     n = len(x0)
     x = casadi.MX.sym("x", n)
-    keep = [callback("cost", lambda v: scale * problem.cost(v), lambda v: scale * problem.gradient(v)[None, :], n, 1,
-                     lambda v: scale * problem.gauss_newton_hessian(v))]
+    cost, gradient, hessian = scaled
+    keep = [callback("cost", cost, lambda v: gradient(v)[None, :], n, 1, hessian)]
     nlp = {"x": x, "f": keep[0](x)}
     if inequalities:
         m = [len(np.atleast_1d(g.fun(x0))) for g in inequalities]

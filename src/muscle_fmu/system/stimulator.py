@@ -20,7 +20,7 @@ from muscle_fmu.fmu.build import PLATFORMS, library
 from muscle_fmu.fmu.model_description import base_unit_attrs
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.variables import INPUT_VOLTS
-from muscle_fmu.plan.schedule import COLUMNS, Schedule
+from muscle_fmu.plan.schedule import Schedule
 from muscle_fmu.system.native_controller import small_cs_sources
 
 IDENTIFIER = "stimulator"
@@ -80,17 +80,6 @@ def model_description(guid: str, c_files: list[str]) -> str:
 '''
 
 
-def schedule_csv(schedule: Schedule | None, p: dict | None = None) -> bytes:
-    """plan.csv's text (a header only: no pulses)."""
-    if schedule is None:
-        return (",".join(COLUMNS) + "\n").encode()
-    import tempfile
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "plan.csv"
-        schedule.write_csv(path, p or resolve({}))
-        return path.read_bytes()
-
-
 def build_stimulator(out: Path, schedule: Schedule | None = None, p: dict | None = None,
                      gen: Path | None = None) -> Path:
     """The FMU, with `schedule` (or none) as resources/plan.csv; compiled once per source change
@@ -112,6 +101,6 @@ def build_stimulator(out: Path, schedule: Schedule | None = None, p: dict | None
     members = {"modelDescription.xml": model_description(guid, c_files).encode(), **members,
                **{f"sources/{f.name}": f.read_bytes() for f in files},
                "sources/stimulator_guid.h": (gen / "stimulator_guid.h").read_bytes(),
-               "resources/plan.csv": schedule_csv(schedule, p)}
+               "resources/plan.csv": (schedule or Schedule.empty()).csv_text(p or resolve({})).encode()}
     io.write_bytes(out, io.zip_bytes(members))
     return out
