@@ -152,6 +152,45 @@ int model_ce_rate(Model *m, const PieceValues *c, double x_ce, double *dx_ce, do
     return 0;
 }
 
+/* d(dx_ce/dt) from the differentials of net and g (eqs. 13-14), at the solved rate v:
+ * implicit differentiation of (A e^{-b|u|} + c_0)(u - g) = beta net, u = beta v + g. */
+static double ce_velocity_change(const Model *m, double fce, double g, double beta, double v, double dnet,
+                                 double dg)
+{
+    double A = P(a_mc1) * fce, b = P(a_mc2), c0 = P(c_0);
+    if (b == 0.0)
+        return dnet / (A + c0);
+    double u = beta * v + g, e = decay(b * fabs(u));
+    double du = ((A * e + c0) * dg + beta * dnet) / (c0 + A * e * (1.0 - b * copysign(1.0, u) * (u - g)));
+    return (du - dg) / beta;
+}
+
+int model_partials(Model *m, Partials *p)
+{
+    StageValues sv;
+    stages_at(m, m->time, &sv);
+    const PieceValues *c = &sv.c;
+    double slope, fresh = f_ce_slope(m, c->ca, &slope), ks, v;
+    double fce = fresh * c->fc;
+    if (k_s(m, fce, &ks) || model_ce_rate(m, c, P(x_ce), &v, NULL))
+        return -1;
+    double kl = P(k_l), s = ks + kl, beta = ks / s, x_ce = P(x_ce);
+    double w = kl * x_ce + P(f_load);          /* the springs' load: f = beta w */
+    double x = x_ce - w / s;
+    double gw = P(a_ms) * slope * c->fc * c->dca / (s * s);   /* g = gw w (model_ce_rate) */
+    if (P(k_fc) > 0.0)
+        gw += P(a_ms) * fresh * c->dfc / (s * s);
+    double kp = k_p(m, x), dkp = P(k_p0) > 0.0 ? -P(s_x) * kp * (1.0 - sigmoid(-P(s_x) * x)) : 0.0;
+    const double dw[2] = {kl, 1.0}, dx_ce[2] = {1.0, 0.0};
+    for (int j = 0; j < 2; j++) {
+        p->f[j] = beta * dw[j];
+        p->x[j] = dx_ce[j] - dw[j] / s;
+        double dnet = -dkp * p->x[j] * x_ce - kp * dx_ce[j] - p->f[j];
+        p->der[j] = ce_velocity_change(m, fce, gw * w, beta, v, dnet, gw * dw[j]);
+    }
+    return 0;
+}
+
 double model_x_scale(const Model *m, double force)
 {
     double k_eff = P(k_l) * P(k_s0) / (P(k_l) + P(k_s0)) + P(k_p0);
@@ -318,6 +357,8 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(v) = v;
     P(i) = (v - sv->q / P(C)) / P(R_in) + v / P(R_ex);
     P(q_c) = fabs(sv->q);
+    P(stretch) = P(k_p0) > 0.0 ? P(x) : 1.0;   /* the stretch switch x = 0 */
+    P(time) = m->time;
     return 0;
 }
 
@@ -337,7 +378,12 @@ int model_evaluate(Model *m)
     return model_ce_rate(m, &sv.c, P(x_ce), &P(der_x_ce), NULL);
 }
 
+double model_next_event(const Model *m, double after)
+{
+    return fmin(stim_next_event(&m->stim, m->r, after), stages_next_crossing(m));
+}
+
 void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS])
 {
-    z[0] = P(k_p0) > 0.0 ? model_x(m, P(Ca), P(fc), P(x_ce)) : 1.0;   /* the stretch switch x = 0 */
+    z[0] = P(stretch);   /* set by model_outputs_from */
 }

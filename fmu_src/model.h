@@ -43,8 +43,19 @@ MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double x_ce, d
 MUSCLE_INTERNAL int model_evaluate(Model *m);
 MUSCLE_INTERNAL int model_outputs(Model *m);               /* the same without der(x_ce) */
 MUSCLE_INTERNAL int model_outputs_from(Model *m, const StageValues *sv);   /* ... for known stages */
+/* The first time event (pulse edge, delayed edge, threshold crossing) still to come: with
+ * after = m->time those after now (model_events has run), with -INFINITY also one due now. */
+MUSCLE_INTERNAL double model_next_event(const Model *m, double after);
 #define NUM_EVENT_INDICATORS 1
 MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS]);
+
+/* The partial derivatives at this instant (stages at m->time, the state x_ce in r[]) of the
+ * force f, the displacement x and der(x_ce), by x_ce ([0]) and by f_load ([1]): the
+ * Jacobian of the Model Exchange right-hand side and outputs (instance.h). 0 or -1. */
+typedef struct {
+    double f[2], x[2], der[2];
+} Partials;
+MUSCLE_INTERNAL int model_partials(Model *m, Partials *p);
 
 /* Charge on C after dt at constant voltage v, from q0 (eq. 1, exact). */
 MUSCLE_INTERNAL double model_charge_after(const Model *m, double q0, double v, double dt);

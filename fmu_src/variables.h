@@ -54,8 +54,10 @@
 #define VR_q_d 41
 #define VR_x_ce 42
 #define VR_der_x_ce 43
+#define VR_stretch 44
+#define VR_time 45
 
-#define NUM_VARS 44
+#define NUM_VARS 46
 #define NUM_PARAMETERS 27
 #define FIRST_INPUT 27
 #define NUM_INPUTS 4
@@ -66,7 +68,7 @@
 #define STATE_VRS {VR_x_ce}
 #define DERIVATIVE_VRS {VR_der_x_ce}
 
-enum { CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL };
+enum { CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL, CAUS_INDEPENDENT };
 enum { VAR_FIXED, VAR_TUNABLE, VAR_CONTINUOUS };
 
 typedef struct {

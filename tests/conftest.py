@@ -35,3 +35,16 @@ def native(fmu_path):
     yield nm
     nm.close()
 
+
+
+@pytest.fixture(scope="session")
+def fmu3_path(fmu_path):
+    """The FMI 3.0 FMU, built with the 2.0 one."""
+    from muscle_fmu.fmu.build import fmi3_beside
+    return fmi3_beside(fmu_path)
+
+
+@pytest.fixture(scope="session")
+def unzipped3(fmu3_path, tmp_path_factory):
+    import fmpy
+    return fmpy.extract(str(fmu3_path), unzipdir=str(tmp_path_factory.mktemp("fmu3")))

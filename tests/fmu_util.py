@@ -71,3 +71,36 @@ def run_cs(fmu, t_stop, h, names=("f",), t0=0.0):
         fmu.doStep(t, dt)
         rows.append(get(fmu, *names))
     return rows
+
+
+class Log3(Log):
+    """The log of an FMI 3.0 instance (fmi3LogMessageCallback: no instance name, no varargs)."""
+
+    def __init__(self):
+        _ALIVE.append(self)
+        self.records = []
+
+    def message(self, env, status, category, message):
+        self.records.append((status, (category or b"").decode(), (message or b"").decode()))
+
+
+def open_fmu3(unzipped, kind="CS", name="m", log: Log3 | None = None, token=None, event_mode=False,
+              early_return=False):
+    """An instantiated fmpy FMU3Slave (kind CS) or FMU3Model (kind ME); keeps its Log3 at .log."""
+    from fmpy.fmi3 import FMU3Model, FMU3Slave
+    md = read_model_description(unzipped)
+    cls = FMU3Slave if kind == "CS" else FMU3Model
+    fmu = cls(guid=token or md.guid, unzipDirectory=unzipped, modelIdentifier="muscle", instanceName=name)
+    fmu.log = log or Log3()
+    if kind == "CS":
+        fmu.instantiate(eventModeUsed=event_mode, earlyReturnAllowed=early_return, logMessage=fmu.log.message)
+    else:
+        fmu.instantiate(logMessage=fmu.log.message)
+    return fmu
+
+
+def start3(fmu, settings=None, t0=0.0, tolerance=None):
+    fmu.enterInitializationMode(tolerance=tolerance, startTime=t0)
+    for name, value in (settings or {}).items():
+        fmu.setFloat64([VR[name]], [value])
+    fmu.exitInitializationMode()

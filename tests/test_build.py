@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_archive_layout(fmu_path):
     names = set(zipfile.ZipFile(fmu_path).namelist())
     assert {"modelDescription.xml", "binaries/linux64/muscle.so", "documentation/index.html"} <= names
-    c_files = {f"sources/{p.name}" for p in (ROOT / "fmu_src").glob("*.[ch]")} - {"sources/batch.c",
-                                                                                "sources/batch.h"}
+    c_files = {f"sources/{p.name}" for p in build.sources(ROOT / "fmu_src", "2.0")}
+    assert "sources/fmi3.c" not in names and "sources/instance.c" in c_files
     assert c_files | {"sources/guid.h", "model.png"} <= names
     assert not any("batch" in n for n in names)            # the batch entry is not part of the FMU
 

@@ -11,17 +11,7 @@
 
 #include "fmi2Functions.h"
 
-#ifdef _WIN32
-#include <windows.h>
-typedef HMODULE Library;
-static Library open_library(const char *path) { return LoadLibraryA(path); }
-static void *symbol(Library lib, const char *name) { return (void *)(size_t)GetProcAddress(lib, name); }
-#else
-#include <dlfcn.h>
-typedef void *Library;
-static Library open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
-static void *symbol(Library lib, const char *name) { return dlsym(lib, name); }
-#endif
+#include "loader.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                    fmi2String category, fmi2String message, ...)
@@ -33,20 +23,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     vfprintf(stderr, message, ap);
     fprintf(stderr, "\n");
     va_end(ap);
-}
-
-typedef void (*Function)(void);
-
-static Function need(Library lib, const char *name)
-{
-    void *p = symbol(lib, name);
-    Function f;
-    if (!p) {
-        fprintf(stderr, "cs_driver: the library does not export %s\n", name);
-        exit(2);
-    }
-    memcpy(&f, &p, sizeof f);   /* ISO C has no cast from an object to a function pointer */
-    return f;
 }
 
 int main(int argc, char **argv)

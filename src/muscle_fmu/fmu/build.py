@@ -1,10 +1,12 @@
-"""`muscle-fmu build`: fmu_src/ + the variable table -> build/muscle.fmu and, beside it,
-build/muscle_batch.so.
+"""`muscle-fmu build`: fmu_src/ + the variable table -> build/muscle.fmu (FMI 2.0),
+build/muscle_fmi3.fmu (FMI 3.0) and, beside them, build/muscle_batch.so.
 
 Steps: regenerate fmu_src/variables.{h,c}; hash the table and every source
 into the GUID; compile one shared library per platform (only when an input
 changed): linux64 with gcc, win64 with the mingw-w64 cross compiler when it is
-installed; write modelDescription.xml and documentation/index.html; zip. Every
+installed; write modelDescription.xml and documentation/index.html; zip. The two FMUs
+share the model core and the instance layer (instance.c); each has its own glue (fmi2.c,
+fmi3.c) and one GUID (instantiation token) covers both. Every
 output goes through files.py (a unique temporary name, then an atomic rename, and
 nothing written when the bytes are unchanged), and builds in one checkout hold
 build/.build.lock, so concurrent builds never interleave and a reader gets the
@@ -24,7 +26,7 @@ from pathlib import Path
 import fmpy
 
 from muscle_fmu import files as io
-from muscle_fmu.fmu import codegen, docs_html, model_description
+from muscle_fmu.fmu import codegen, docs_html, fmi3_description, model_description
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.protocols import project_root
 
@@ -58,29 +60,41 @@ def fmi_headers() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
-BATCH_SOURCES = ("batch.c", "batch.h")   # the batch entry: its own library, not the FMU's
-FMI_SOURCES = ("fmi2.c",)                 # the FMI glue: the FMU's library only
+BATCH_SOURCES = ("batch.c", "batch.h")   # the batch entry: its own library, not the FMUs'
+GLUE = {"2.0": "fmi2.c", "3.0": "fmi3.c"}  # each FMI version's glue: its FMU's library only
+INSTANCE_SOURCES = ("instance.c", "instance.h", "snapshot.c", "directional.c")   # the FMUs', not the batch's
 BATCH_LIBRARY = "muscle_batch"
+FMI3_FMU = "muscle_fmi3.fmu"
 
 
-def sources(src: Path) -> list[Path]:
-    """The FMU's sources: the model core and the FMI glue."""
-    files = sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
-    return [f for f in files if f.name not in BATCH_SOURCES]
+def _all(src: Path) -> list[Path]:
+    return sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
+
+
+def sources(src: Path, fmi: str = "2.0") -> list[Path]:
+    """An FMU's sources: the model core, the instance layer and its version's FMI glue."""
+    other = set(GLUE.values()) - {GLUE[fmi]}
+    return [f for f in _all(src) if f.name not in BATCH_SOURCES and f.name not in other]
 
 
 def batch_sources(src: Path) -> list[Path]:
     """The batch library's sources: the same model core and the batch entry."""
-    files = sorted(src.glob("*.c")) + sorted(src.glob("*.h"))
-    return [f for f in files if f.name not in FMI_SOURCES]
+    return [f for f in _all(src) if f.name not in (*GLUE.values(), *INSTANCE_SOURCES)]
+
+
+def fmu_sources(src: Path) -> list[Path]:
+    """Everything either FMU is built from (what the one GUID covers)."""
+    return [f for f in _all(src) if f.name not in BATCH_SOURCES]
 
 
 def guid_for(files: list[Path]) -> str:
-    """Changes whenever the variable table (in variables.c/h) or any source changes."""
+    """Changes whenever the variable table (in variables.c/h), any source or either model
+    description changes."""
     h = hashlib.sha256()
     for f in files:
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     h.update(model_description.text("{}", [f.name for f in files]).encode())
+    h.update(fmi3_description.text("{}").encode())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
 
 
@@ -118,9 +132,10 @@ def select_platforms(names: list[str] | None) -> list[Platform]:
 
 
 def library(platform: Platform, files: list[Path], gen: Path, guid: str,
-            name: str = model_description.MODEL_IDENTIFIER) -> Path:
-    """The platform's shared library, recompiled only when the GUID (table or sources) changed."""
-    lib = gen / platform.name / f"{name}{platform.suffix}"
+            name: str = model_description.MODEL_IDENTIFIER, folder: str | None = None) -> Path:
+    """The platform's shared library (in gen/folder, by default gen/<platform>), recompiled
+    only when the GUID (table or sources) changed."""
+    lib = gen / (folder or platform.name) / f"{name}{platform.suffix}"
     stamp = lib.with_suffix(".guid")
     lib.parent.mkdir(parents=True, exist_ok=True)
     if not lib.exists() or not stamp.exists() or stamp.read_text() != guid:
@@ -143,22 +158,40 @@ def _build(root: Path, out: Path, chosen: list[Platform]) -> None:
     gen.mkdir(parents=True, exist_ok=True)
     out.parent.mkdir(parents=True, exist_ok=True)
     codegen.write(src)
-    files = sources(src)
-    guid = guid_for(files)
+    guid = guid_for(fmu_sources(src))
     io.write_text(gen / "guid.h", f'/* Generated by muscle-fmu build. */\n#define MODEL_GUID "{guid}"\n')
-    libs = {p.name: library(p, files, gen, guid) for p in chosen}
+    shared = {"model.png": ICON.read_bytes(), "sources/guid.h": (gen / "guid.h").read_bytes(),
+              **docs_html.members(root)}
+    files = sources(src, "2.0")
     names = [f.name for f in files if f.suffix == ".c"]
-    members = {"modelDescription.xml": model_description.text(guid, names).encode()}
-    members.update({f"binaries/{name}/{lib.name}": lib.read_bytes() for name, lib in libs.items()})
+    members = {"modelDescription.xml": model_description.text(guid, names).encode(), **shared}
+    members.update({f"binaries/{p.name}/{lib.name}": lib.read_bytes()
+                    for p, lib in ((p, library(p, files, gen, guid)) for p in chosen)})
     members.update({f"sources/{f.name}": f.read_bytes() for f in files})
-    members["sources/guid.h"] = (gen / "guid.h").read_bytes()
-    members["model.png"] = ICON.read_bytes()
-    members.update(docs_html.members(root))
     io.write_bytes(out, io.zip_bytes(members))
+    io.write_bytes(fmi3_beside(out), io.zip_bytes(_fmi3_members(src, gen, guid, chosen, shared)))
     batch = library(PLATFORMS["linux64"], batch_sources(src), gen, guid_for(batch_sources(src)), BATCH_LIBRARY)
     # by rename, never in place: a process that has the old library loaded keeps its mapping
     # of the old file (overwriting a loaded shared library crashes that process)
     io.write_bytes(batch_library_beside(out), batch.read_bytes())
+
+
+def _fmi3_members(src: Path, gen: Path, guid: str, chosen: list[Platform], shared: dict) -> dict:
+    files = sources(src, "3.0")
+    names = [f.name for f in files if f.suffix == ".c"]
+    members = {"modelDescription.xml": fmi3_description.text(guid).encode(), **shared,
+               "sources/buildDescription.xml": fmi3_description.build_description(names).encode()}
+    for p in chosen:
+        folder = fmi3_description.BINARY_FOLDERS[p.name]
+        lib = library(p, files, gen, guid, folder=f"fmi3/{folder}")
+        members[f"binaries/{folder}/{lib.name}"] = lib.read_bytes()
+    members.update({f"sources/{f.name}": f.read_bytes() for f in files})
+    return members
+
+
+def fmi3_beside(fmu: Path) -> Path:
+    """The FMI 3.0 FMU built with an FMI 2.0 one: muscle.fmu -> muscle_fmi3.fmu beside it."""
+    return Path(fmu).with_name(f"{Path(fmu).stem}_fmi3.fmu")
 
 
 def batch_library_beside(fmu: Path) -> Path:

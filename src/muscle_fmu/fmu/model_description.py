@@ -9,7 +9,7 @@ from muscle_fmu.fmu import structure
 from muscle_fmu.model.variables import VALUE_REFERENCE, VARIABLES, Var
 
 MODEL_IDENTIFIER = "muscle"
-EVENT_INDICATORS = 1     # the stretch switch x (fmu_src/model.c); the release switch is a time event
+EVENT_INDICATORS = len(structure.INDICATORS)   # the stretch switch x; the release switch is a time event
 LOG_CATEGORIES = {
     "logEvents": "pulse edges, delayed edges and threshold events",
     "logStatusWarning": "warnings",
@@ -53,14 +53,26 @@ def base_unit_attrs(unit: str) -> str:
     return attrs + (f' factor="{factor:g}"' if factor != 1.0 else "")
 
 
-def _unit_definitions() -> list[str]:
+DESCRIPTION = ("Skeletal-muscle contraction under electrical stimulation: RC membrane, dead time and "
+               "calcium, contractile element with viscosity and springs")
+DEFAULT_EXPERIMENT = '  <DefaultExperiment startTime="0" stopTime="0.6" tolerance="1e-06" stepSize="0.0001"/>'
+
+
+def log_categories() -> list[str]:
+    return ["  <LogCategories>",
+            *[f'    <Category name="{k}" description={quoteattr(d)}/>' for k, d in LOG_CATEGORIES.items()],
+            "  </LogCategories>"]
+
+
+def unit_definitions() -> list[str]:
     used = sorted({v.unit for v in VARIABLES})
     out = ["  <UnitDefinitions>"]
     out += [f"    <Unit name={quoteattr(u)}><BaseUnit {base_unit_attrs(u)}/></Unit>" for u in used]
     return out + ["  </UnitDefinitions>"]
 
 
-def _real_attrs(v: Var) -> str:
+def value_attrs(v: Var, derivative: str | None) -> list[str]:
+    """unit, start, min/max (parameters and inputs), nominal and derivative (by `derivative`)."""
     a = [f"unit={quoteattr(v.unit)}"]
     if v.start is not None:
         a.append(f'start="{v.start!r}"')
@@ -71,12 +83,13 @@ def _real_attrs(v: Var) -> str:
             a.append(f'max="{v.high!r}"')
     if v.nominal is not None:
         a.append(f'nominal="{v.nominal!r}"')
-    if v.derivative_of:
-        a.append(f'derivative="{index(v.derivative_of)}"')
-    return " ".join(a)
+    if derivative:
+        a.append(f'derivative="{derivative}"')
+    return a
 
 
-def _scalar_variable(v: Var) -> str:
+def kind_attrs(v: Var) -> list[str]:
+    """name, valueReference, description, causality, variability, initial."""
     attrs = [f"name={quoteattr(v.name)}", f'valueReference="{VALUE_REFERENCE[v.name]}"',
              f"description={quoteattr(v.description)}", f'causality="{v.causality}"',
              f'variability="{v.variability}"']
@@ -84,7 +97,12 @@ def _scalar_variable(v: Var) -> str:
         attrs.append('initial="exact"')
     elif v.causality in ("output", "local"):
         attrs.append('initial="calculated"')
-    return f"    <ScalarVariable {' '.join(attrs)}>\n      <Real {_real_attrs(v)}/>\n    </ScalarVariable>"
+    return attrs
+
+
+def _scalar_variable(v: Var) -> str:
+    real = " ".join(value_attrs(v, v.derivative_of and str(index(v.derivative_of))))
+    return f"    <ScalarVariable {' '.join(kind_attrs(v))}>\n      <Real {real}/>\n    </ScalarVariable>"
 
 
 def _deps(names) -> str:
@@ -111,15 +129,14 @@ def _source_files(sources: list[str]) -> str:
 
 COMMON = ('needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" '
           'canNotUseMemoryManagementFunctions="false" canGetAndSetFMUstate="true" '
-          'canSerializeFMUstate="true" providesDirectionalDerivative="false"')
+          'canSerializeFMUstate="true" providesDirectionalDerivative="true"')
 
 
 def text(guid: str, sources: list[str]) -> str:
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="2.0" modelName="muscle" guid="{guid}"',
-        '  description="Skeletal-muscle contraction under electrical stimulation: RC membrane, '
-        'dead time and calcium, contractile element with viscosity and springs"',
+        f'  description={quoteattr(DESCRIPTION)}',
         f'  generationTool="muscle-fmu {__version__}" variableNamingConvention="structured"',
         f'  numberOfEventIndicators="{EVENT_INDICATORS}">',
         f'  <ModelExchange modelIdentifier="{MODEL_IDENTIFIER}" {COMMON} '
@@ -129,11 +146,8 @@ def text(guid: str, sources: list[str]) -> str:
         'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" '
         'maxOutputDerivativeOrder="0" canRunAsynchronuously="false">',
         _source_files(sources), "  </CoSimulation>",
-        *_unit_definitions(),
-        "  <LogCategories>",
-        *[f'    <Category name="{k}" description={quoteattr(d)}/>' for k, d in LOG_CATEGORIES.items()],
-        "  </LogCategories>",
-        '  <DefaultExperiment startTime="0" stopTime="0.6" tolerance="1e-06" stepSize="0.0001"/>',
+        *unit_definitions(),
+        *log_categories(), DEFAULT_EXPERIMENT,
         "  <ModelVariables>",
         *[_scalar_variable(v) for v in VARIABLES],
         "  </ModelVariables>",

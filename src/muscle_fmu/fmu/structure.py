@@ -28,12 +28,14 @@ CONTINUOUS = {
     "sr": [],
     "fc": [],
     "der(x_ce)": ["x_ce", "f_load"],
+    "stretch": ["x_ce", "f_load"],
 }
 
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
     "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"], "sr": [], "fc": [],
     "der(x_ce)": MECH + ["a_mc1", "a_mc2", "c_0"],
+    "stretch": MECH,
 }
 
 # Initial values of the states: x_ce starts at the resting equilibrium.
@@ -41,6 +43,7 @@ STATE_INITIAL = {"x_ce": MECH + ["f_load"]}
 
 OUTPUTS = OUTPUT_NAMES
 DERIVATIVES = ["der(x_ce)"]
+INDICATORS = ["stretch"]     # event indicators, in FMI order
 
 
 def initial(name: str) -> set[str]:

@@ -24,7 +24,7 @@ def reading(n: int) -> str:
 @dataclass(frozen=True)
 class Var:
     name: str
-    causality: str          # parameter | input | output | local
+    causality: str          # parameter | input | output | local | independent
     unit: str
     start: float | None     # None: calculated by the model
     description: str
@@ -152,7 +152,17 @@ DERIVATIVES = [
     for s in STATE_NAMES
 ]
 
-VARIABLES: list[Var] = PARAMETERS + INPUTS + OUTPUTS + LOCALS + DERIVATIVES
+# The event indicator of the stretch switch (eq. 12), a variable because FMI 3.0 names each
+# indicator by a value reference (<EventIndicator>); FMI 2.0 reads the same value by index.
+INDICATORS = [
+    Var("stretch", "local", "m", None, "event indicator of the parallel spring's stretch switch: "
+        "the displacement x where k_p0 > 0, else 1", PROJECT, nominal=1e-3),
+]
+
+# The independent variable: FMI 3.0 requires it to be declared (FMI 2.0 allows it).
+INDEPENDENT = [Var("time", "independent", "s", None, "simulation time", PROJECT)]
+
+VARIABLES: list[Var] = PARAMETERS + INPUTS + OUTPUTS + LOCALS + DERIVATIVES + INDICATORS + INDEPENDENT
 BY_NAME: dict[str, Var] = {v.name: v for v in VARIABLES}
 VALUE_REFERENCE: dict[str, int] = {v.name: k for k, v in enumerate(VARIABLES)}
 OUTPUT_NAMES = [v.name for v in OUTPUTS]

@@ -1,0 +1,65 @@
+/* Directional derivatives (instance.h): sensitivity = J seed, with J the exact partial
+ * derivatives at this instant (model_partials). At one instant the outputs and der(x_ce)
+ * depend on the state x_ce and the inputs as fmu/structure.py lists: f, x and der(x_ce) on
+ * x_ce and f_load; v and i on v_ext; every other unknown on none of them (charge, calcium
+ * and the stores are functions of time between events; amplitude and frequency act at
+ * onsets). */
+#include <math.h>
+
+#include "instance.h"
+
+static int is_known(unsigned vr)
+{
+    return vr == VR_x_ce || (vr >= FIRST_INPUT && vr < FIRST_INPUT + NUM_INPUTS);
+}
+
+/* d unknown / d known. */
+static double partial(const Model *m, const Partials *p, unsigned unknown, unsigned known)
+{
+    int j = known == VR_x_ce ? 0 : known == VR_f_load ? 1 : -1;
+    switch (unknown) {
+    case VR_f: return j < 0 ? 0.0 : p->f[j];
+    case VR_x: return j < 0 ? 0.0 : p->x[j];
+    case VR_stretch: return j < 0 || !(m->r[VR_k_p0] > 0.0) ? 0.0 : p->x[j];
+    case VR_der_x_ce: return j < 0 ? 0.0 : p->der[j];
+    case VR_v: return known == VR_v_ext ? 1.0 : 0.0;
+    case VR_i: return known == VR_v_ext ? 1.0 / m->r[VR_R_in] + 1.0 / m->r[VR_R_ex] : 0.0;
+    default: return unknown == known ? 1.0 : 0.0;   /* a known by itself */
+    }
+}
+
+int inst_directional(Instance *inst, const char *fn, const unsigned int unknowns[], size_t nu,
+                     const unsigned int knowns[], size_t nk, const double seed[], double sensitivity[])
+{
+    if (inst->state == S_INIT)
+        return inst_refuse(inst, "%s: in Initialization Mode; the derivatives given are those of the "
+                           "continuous-time equations, after %s", fn, inst->host->exit_init);
+    if ((nu > 0 && (!unknowns || !sensitivity)) || (nk > 0 && (!knowns || !seed)))
+        return inst_refuse(inst, "%s: the value reference, seed and sensitivity arrays must not be NULL", fn);
+    for (size_t k = 0; k < nu; k++)
+        if (unknowns[k] >= NUM_VARS || var_info(unknowns[k])->causality == CAUS_PARAMETER)
+            return inst_refuse(inst, "%s: unknown %u is not an output, state or derivative; expected one of "
+                               "value references %d..%d", fn, unknowns[k], FIRST_INPUT, NUM_VARS - 1);
+    for (size_t k = 0; k < nk; k++)
+        if (knowns[k] >= NUM_VARS || !is_known(knowns[k]))
+            return inst_refuse(inst, "%s: known %u is not the state x_ce (%d) or an input (%d..%d)", fn,
+                               knowns[k], VR_x_ce, FIRST_INPUT, FIRST_INPUT + NUM_INPUTS - 1);
+    for (size_t k = 0; k < nk; k++)
+        if (!isfinite(seed[k]))
+            return inst_refuse(inst, "%s: seed[%u] = %g; expected a finite number", fn, (unsigned)k, seed[k]);
+    Partials p;
+    Model *m = &inst->m;
+    if (model_partials(m, &p)) {
+        if (inst->state == S_ERROR)
+            return inst_refuse(inst, "%s: %s", fn, m->message);
+        inst->state = S_ERROR;
+        return inst_refuse(inst, "%s at t = %.17g s: %s", fn, m->time, m->message);
+    }
+    for (size_t i = 0; i < nu; i++) {
+        double sum = 0.0;
+        for (size_t k = 0; k < nk; k++)
+            sum += partial(m, &p, unknowns[i], knowns[k]) * seed[k];
+        sensitivity[i] = sum;
+    }
+    return ST_OK;
+}
