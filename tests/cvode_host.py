@@ -7,16 +7,20 @@ event policies:
   valuesOfContinuousStatesChanged or nominalsOfContinuousStatesChanged;
 - "fmpy": the same loop, re-initialised after every event (what fmpy.simulate_fmu does).
 
-It counts CVode's internal steps and right-hand-side evaluations.
+It counts CVode's internal steps, right-hand-side evaluations and Jacobian evaluations.
+With jacobian=True it gives CVode the FMU's analytic Jacobian d der(x_ce)/d x_ce
+(fmi2GetDirectionalDerivative) instead of CVode's difference quotient, which costs one
+right-hand side per Jacobian (counted as 'lin_rhs').
 """
 from __future__ import annotations
 
-from ctypes import POINTER, byref, c_int, c_long, c_void_p
+from ctypes import CFUNCTYPE, POINTER, byref, c_double, c_int, c_long, c_void_p, cast
 
 import numpy as np
 from fmpy import read_model_description
 from fmpy.sundials import CVodeSolver
-from fmpy.sundials.libraries import sundials_cvode
+from fmpy.sundials.libraries import sundials_cvode, sundials_sunmatrixdense
+from fmpy.sundials.nvector_serial import NV_DATA_S, N_Vector
 
 from fmu_util import open_fmu
 from muscle_fmu.model.params import resolve
@@ -27,6 +31,31 @@ _steps = sundials_cvode.CVodeGetNumSteps
 _steps.argtypes, _steps.restype = [c_void_p, POINTER(c_long)], c_int
 _rhs = sundials_cvode.CVodeGetNumRhsEvals
 _rhs.argtypes, _rhs.restype = [c_void_p, POINTER(c_long)], c_int
+
+
+# CVLsJacFn(t, y, fy, Jac, user_data, tmp1, tmp2, tmp3)
+_JacFn = CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_void_p)
+_set_jac = sundials_cvode.CVodeSetJacFn
+_set_jac.argtypes, _set_jac.restype = [c_void_p, _JacFn], c_int
+_matrix_data = sundials_sunmatrixdense.SUNDenseMatrix_Data
+_matrix_data.argtypes, _matrix_data.restype = [c_void_p], POINTER(c_double)
+_jac_evals = sundials_cvode.CVodeGetNumJacEvals
+_jac_evals.argtypes, _jac_evals.restype = [c_void_p, POINTER(c_long)], c_int
+_lin_rhs = sundials_cvode.CVodeGetNumLinRhsEvals
+_lin_rhs.argtypes, _lin_rhs.restype = [c_void_p, POINTER(c_long)], c_int
+_COUNTERS = {"steps": _steps, "rhs": _rhs, "jac": _jac_evals, "lin_rhs": _lin_rhs}
+
+
+def _analytic_jacobian(fmu):
+    """CVode's Jacobian callback over the FMU's directional derivative (one state)."""
+    der, x_ce = VR["der(x_ce)"], VR["x_ce"]
+
+    def jac(t, y, fy, matrix, user_data, tmp1, tmp2, tmp3):
+        fmu.setTime(t)
+        fmu.setContinuousStates(NV_DATA_S(cast(y, N_Vector)), 1)
+        _matrix_data(matrix)[0] = fmu.getDirectionalDerivative([der], [x_ce], [1.0])[0]
+        return 0
+    return _JacFn(jac)
 
 
 class _NoInput:
@@ -41,8 +70,8 @@ def _counter(solver, fn) -> int:
 
 
 def simulate_me(unzipped, settings: dict, t_stop: float, rtol: float, policy: str = "fmusim",
-                output_interval: float = 1e-4, v_ext_steps=()):
-    """Returns (Trace at the output points, {'steps', 'rhs', 'resets', 'log'})."""
+                output_interval: float = 1e-4, v_ext_steps=(), jacobian: bool = False):
+    """Returns (Trace at the output points, {'steps', 'rhs', 'jac', 'lin_rhs', 'resets', 'log'})."""
     if policy not in ("fmusim", "fmpy"):
         raise ValueError(f"policy '{policy}'; expected 'fmusim' or 'fmpy'")
     resolve(settings)
@@ -60,10 +89,17 @@ def simulate_me(unzipped, settings: dict, t_stop: float, rtol: float, policy: st
                          get_dx=fmu.getDerivatives, get_z=fmu.getEventIndicators,
                          get_nominals=fmu.getNominalsOfContinuousStates, set_time=fmu.setTime,
                          input=_NoInput(), startTime=0.0, relativeTolerance=rtol, maxNumSteps=100000)
+    if jacobian:
+        solver.jac_ = _analytic_jacobian(fmu)      # kept alive with the solver
+        assert _set_jac(solver.cvode_mem, solver.jac_) == 0
     pending = sorted((float(t), float(v)) for t, v in v_ext_steps)
     out_vr = [VR[c] for c in COLUMNS[1:]]
     rows, resets, n_out, t = [[0.0, *fmu.getReal(out_vr)]], 0, 1, 0.0
-    steps = rhs = 0
+    counts = dict.fromkeys(_COUNTERS, 0)
+
+    def harvest():       # CVodeReInit zeroes CVode's counters, the linear solver's at its next step
+        for key, fn in _COUNTERS.items():
+            counts[key] += _counter(solver, fn)
     while t < t_stop * (1 - 1e-12):
         t_out = min(n_out * output_interval, t_stop)
         t_next = min(t_out, info[1] if info[0] else np.inf, pending[0][0] if pending else np.inf)
@@ -79,20 +115,18 @@ def simulate_me(unzipped, settings: dict, t_stop: float, rtol: float, policy: st
             info = _event_iteration(fmu)
             fmu.enterContinuousTimeMode()
             if policy == "fmpy" or info[2]:
-                steps += _counter(solver, _steps)    # CVodeReInit zeroes the counters
-                rhs += _counter(solver, _rhs)
+                harvest()
                 solver.reset(t)
                 resets += 1
         if np.isclose(t, t_out, rtol=0, atol=1e-13):
             rows.append([t, *fmu.getReal(out_vr)])
             n_out += 1
-    steps += _counter(solver, _steps)
-    rhs += _counter(solver, _rhs)
+    harvest()
     fmu.terminate()
     fmu.freeInstance()
     table = np.array(rows)
-    return Trace({c: table[:, k] for k, c in enumerate(COLUMNS)}), {"steps": steps, "rhs": rhs,
-                                                                    "resets": resets, "log": fmu.log.text()}
+    return Trace({c: table[:, k] for k, c in enumerate(COLUMNS)}), {**counts, "resets": resets,
+                                                                    "log": fmu.log.text()}
 
 
 def _event_iteration(fmu):

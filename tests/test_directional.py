@@ -1,0 +1,123 @@
+"""Directional derivatives (FMI 2.0 and 3.0): the exact Jacobian of der(x_ce) and of the
+outputs with respect to the state x_ce and the inputs, against central finite differences
+of the FMU's own right-hand side at instants that exercise every branch of eqs. (10)-(16):
+rising, plateau and relaxing force, the parallel spring when stretched, the
+velocity-dependent viscosity, and both fatigue extensions."""
+from ctypes import c_double
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from fmu_util import open_fmu, open_fmu3, start, start3
+from muscle_fmu.model.protocols import load_all
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+
+UNKNOWNS = ["der(x_ce)", "f", "x", "v", "i", "Ca", "stretch"]
+KNOWNS = ["x_ce", "f_load", "v_ext", "amplitude"]
+STEP = {"x_ce": 1e-7, "f_load": 1e-5, "v_ext": 1e-3, "amplitude": 1e-3}   # central differences
+CASES = [("tetanus", 0.05), ("tetanus", 0.25), ("tetanus", 0.45), ("preload_stretched", 0.01),
+         ("velocity_viscosity", 0.1), ("fatigue_both", 0.3), ("capacity_tetanus", 1.5)]
+
+
+def me_at(unzipped3, name, t):
+    """An FMI 3.0 ME instance in Continuous-Time Mode at time t of protocol `name` (its state
+    taken from a CS run of the same build: the FMU state is the same model for both)."""
+    p = load_all()[name]
+    cs = open_fmu3(unzipped3, "CS", name="cs")
+    start3(cs, p.settings)
+    h = t / 100
+    for k in range(100):
+        cs.doStep(k * h, (k + 1) * h - k * h)
+    state = cs.deserializeFMUState(cs.serializeFMUState(cs.getFMUState()))
+    me = open_fmu3(unzipped3, "ME", name="me")
+    start3(me, p.settings)
+    me.updateDiscreteStates()
+    me.enterContinuousTimeMode()
+    me.setFMUState(me.deserializeFMUState(cs.serializeFMUState(state)))
+    me.setTime(t)
+    return me
+
+
+def finite_differences(me):
+    """d unknowns / d knowns by central differences, each from the saved FMU state."""
+    saved = me.getFMUState()
+    out = np.zeros((len(UNKNOWNS), len(KNOWNS)))
+    for j, known in enumerate(KNOWNS):
+        vals = []
+        for sign in (1, -1):
+            me.setFMUState(saved)
+            if known == "x_ce":
+                x = me.getFloat64([VR["x_ce"]])[0]
+                me.setContinuousStates((c_double * 1)(x + sign * STEP[known]), 1)
+            else:
+                base = me.getFloat64([VR[known]])[0]
+                me.setFloat64([VR[known]], [base + sign * STEP[known]])
+            vals.append(np.array(me.getFloat64([VR[u] for u in UNKNOWNS])))
+        out[:, j] = (vals[0] - vals[1]) / (2 * STEP[known])
+    me.setFMUState(saved)
+    return out
+
+
+def jacobian(me):
+    return np.array([me.getDirectionalDerivative([VR[u] for u in UNKNOWNS], [VR[k]], [1.0]) for k in KNOWNS]).T
+
+
+@pytest.mark.parametrize("name,t", CASES)
+def test_directional_derivatives_match_finite_differences(unzipped3, name, t):
+    me = me_at(unzipped3, name, t)
+    exact, fd = jacobian(me), finite_differences(me)
+    scale = np.abs(exact).max(axis=1, keepdims=True) + 1e-300
+    assert (np.abs(exact - fd) / scale).max() <= 1e-6, (exact, fd)
+    assert abs(exact[0, 0]) > 0                             # der(x_ce) does depend on x_ce here
+    combined = me.getDirectionalDerivative([VR[u] for u in UNKNOWNS], [VR[k] for k in KNOWNS], [1.0, 2.0, -3.0, 4.0])
+    assert np.allclose(combined, exact @ [1.0, 2.0, -3.0, 4.0], rtol=1e-14, atol=0)
+
+
+def test_fmi2_gives_the_same_directional_derivatives(unzipped, unzipped3):
+    p = load_all()["preload_stretched"]
+    two = open_fmu(unzipped, "ME")
+    start(two, p.settings)
+    two.newDiscreteStates()
+    two.enterContinuousTimeMode()
+    three = open_fmu3(unzipped3, "ME")
+    start3(three, p.settings)
+    three.updateDiscreteStates()
+    three.enterContinuousTimeMode()
+    for fmu in (two, three):
+        fmu.setTime(0.0)
+    u, k = [VR[n] for n in UNKNOWNS], [VR[n] for n in KNOWNS]
+    a = [two.getDirectionalDerivative(u, [kk], [1.0]) for kk in k]
+    b = [three.getDirectionalDerivative(u, [kk], [1.0]) for kk in k]
+    assert a == b and np.abs(np.array(a)).max() > 0
+
+
+def test_directional_derivative_refuses_what_it_cannot_give(unzipped3):
+    me = open_fmu3(unzipped3, "ME")
+    me.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        me.getDirectionalDerivative([VR["f"]], [VR["x_ce"]], [1.0])
+    assert "in Initialization Mode" in me.log.text()
+    me.exitInitializationMode()
+    for unknowns, knowns, seed, what in (([VR["f"]], [VR["k_l"]], [1.0], "known 23 is not the state x_ce"),
+                                        ([VR["k_l"]], [VR["x_ce"]], [1.0], "unknown 23 is not an output"),
+                                        ([VR["f"]], [VR["x_ce"]], [float("nan")], "seed[0] = nan"),
+                                        ([999], [VR["x_ce"]], [1.0], "unknown 999")):
+        me.log.clear()
+        with pytest.raises(FMICallException):
+            me.getDirectionalDerivative(unknowns, knowns, seed)
+        assert what in me.log.text()
+    assert me.getDirectionalDerivative([VR["v"]], [VR["v_ext"]], [2.0]) == [2.0]   # still usable
+
+
+def test_cvode_uses_the_analytic_jacobian(unzipped):
+    """fmpy's CVode (BDF, dense) with the FMU's Jacobian instead of its difference quotient:
+    the same steps and force, and no right-hand side spent on Jacobians
+    (benchmarks/bench_jacobian.py has the figures per protocol and tolerance)."""
+    from cvode_host import simulate_me
+    p = load_all()["preload_stretched"]
+    dq, c_dq = simulate_me(unzipped, dict(p.settings), p.stop_time, 1e-6)
+    jac, c_jac = simulate_me(unzipped, dict(p.settings), p.stop_time, 1e-6, jacobian=True)
+    assert c_dq["lin_rhs"] == c_dq["jac"] > 10 and c_jac["lin_rhs"] == 0 and c_jac["jac"] > 10
+    assert abs(c_jac["steps"] - c_dq["steps"]) <= 0.02 * c_dq["steps"]
+    assert np.abs(jac["f"] - dq["f"]).max() <= 1e-7
