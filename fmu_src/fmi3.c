@@ -41,10 +41,12 @@ static const HostHooks HOOKS = {host_log, host_alloc, host_release, "Step Mode",
 #define RETURN(call) return (fmi3Status)(call)
 /* The functions of one interface type only. */
 #define ENTER_KIND(fn, allowed, want)                                                              \
-    ENTER(fn, allowed);                                                                            \
+    Instance *inst = (Instance *)instance;                                                         \
+    if (!inst) return fmi3Error;                                                                   \
     if (inst->kind != (want))                                                                      \
         RETURN(inst_refuse(inst, "%s: only for %s; this instance is %s", fn, KIND_NAME(want),     \
-                           KIND_NAME(inst->kind)))
+                           KIND_NAME(inst->kind)));                                                \
+    if (inst_bad_call(inst, fn, allowed)) return fmi3Error
 #define KIND_NAME(k) ((k) == KIND_ME ? "Model Exchange" : "Co-Simulation")
 
 static fmi3Status bad_count(Instance *inst, const char *fn, const char *what, size_t n, size_t expected)
