@@ -1,4 +1,5 @@
-"""The C harness (tests/harness/harness.c): 100 life cycles under valgrind and ASan/UBSan."""
+"""The C harnesses (tests/harness/harness.c for FMI 2.0, harness3.c for FMI 3.0): 100 life
+cycles each, natively, under valgrind and with ASan/UBSan."""
 import os
 import shutil
 import subprocess
@@ -6,26 +7,29 @@ from pathlib import Path
 
 import pytest
 
-from muscle_fmu.fmu.build import fmi_headers
+from muscle_fmu.fmu import build
 
 ROOT = Path(__file__).resolve().parents[1]
-HARNESS = ROOT / "tests" / "harness" / "harness.c"
+HARNESS = {"2.0": ROOT / "tests" / "harness" / "harness.c", "3.0": ROOT / "tests" / "harness" / "harness3.c"}
+LIBRARY = {"2.0": ROOT / "build" / "gen" / "linux64" / "muscle.so",        # the libraries inside the FMUs
+           "3.0": ROOT / "build" / "gen" / "fmi3" / "x86_64-linux" / "muscle.so"}
 CYCLES = "100"
+VERSIONS = pytest.mark.parametrize("fmi", ["2.0", "3.0"])
 
 
-def compile_harness(out: Path, sources, flags=()):
+def compile_harness(fmi: str, out: Path, sources, flags=()):
     cmd = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-g", *flags,
-           f"-I{ROOT / 'fmu_src'}", f"-I{ROOT / 'build' / 'gen'}", f"-I{fmi_headers()}",
-           "-o", str(out), str(HARNESS), *map(str, sources), "-lm"]
+           f"-I{ROOT / 'fmu_src'}", f"-I{ROOT / 'build' / 'gen'}", f"-I{build.fmi_headers()}",
+           "-o", str(out), str(HARNESS[fmi]), *map(str, sources), "-lm"]
     subprocess.run(cmd, check=True)
     return out
 
 
 @pytest.fixture(scope="module")
-def harness(fmu_path, tmp_path_factory):
-    lib = ROOT / "build" / "gen" / "linux64" / "muscle.so"   # the library inside build/muscle.fmu
+def harnesses(fmu_path, tmp_path_factory):
     d = tmp_path_factory.mktemp("harness")
-    return compile_harness(d / "harness", [lib], [f"-Wl,-rpath,{lib.parent}"])
+    return {fmi: compile_harness(fmi, d / f"harness{fmi[0]}", [lib], [f"-Wl,-rpath,{lib.parent}"])
+            for fmi, lib in LIBRARY.items()}
 
 
 def run(cmd, env=None):
@@ -35,23 +39,27 @@ def run(cmd, env=None):
     return done
 
 
-def test_harness_native(harness):
-    run([str(harness), CYCLES])
+@VERSIONS
+def test_harness_native(harnesses, fmi):
+    run([str(harnesses[fmi]), CYCLES])
 
 
-def test_harness_under_valgrind(harness):
+@VERSIONS
+def test_harness_under_valgrind(harnesses, fmi):
     if not shutil.which("valgrind"):
         if os.environ.get("MUSCLE_FMU_REQUIRE_VALGRIND"):
             pytest.fail("valgrind is required here (.ci/run installs it) but was not found")
         pytest.skip("valgrind not installed (CI installs it)")
     done = run(["valgrind", "--error-exitcode=9", "--leak-check=full", "--errors-for-leak-kinds=all",
-                "--show-leak-kinds=all", str(harness), CYCLES])
+                "--show-leak-kinds=all", str(harnesses[fmi]), CYCLES])
     assert "ERROR SUMMARY: 0 errors" in done.stderr
     assert "definitely lost" not in done.stderr or "definitely lost: 0 bytes" in done.stderr
 
 
-def test_harness_with_address_and_undefined_sanitizers(fmu_path, tmp_path):
-    exe = compile_harness(tmp_path / "harness_asan", sorted((ROOT / "fmu_src").glob("*.c")),
+@VERSIONS
+def test_harness_with_address_and_undefined_sanitizers(fmu_path, tmp_path, fmi):
+    sources = build.sources(ROOT / "fmu_src", fmi)
+    exe = compile_harness(fmi, tmp_path / "harness_asan", [f for f in sources if f.suffix == ".c"],
                           ["-O1", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
                            "-fno-sanitize-recover=all"])
     done = run([str(exe), CYCLES], env={"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1",

@@ -1,5 +1,6 @@
-"""binaries/win64: cross-compiled with mingw-w64, only the fmi2 symbols exported, and the
-same numbers as linux64 when a C host (tests/harness/cs_driver.c) runs it under wine.
+"""binaries/win64 (FMI 2.0) and binaries/x86_64-windows (FMI 3.0): cross-compiled with
+mingw-w64, only their version's FMI symbols exported, and the same numbers as linux64 when
+a C host (tests/harness/cs_driver.c, cs_driver3.c) runs them under wine.
 Skipped where mingw-w64 or wine is missing, except with MUSCLE_FMU_REQUIRE_WIN64=1 (CI)."""
 import os
 import shutil
@@ -14,7 +15,8 @@ from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 MINGW = build.PLATFORMS["win64"].compiler
-DRIVER = build.project_root() / "tests" / "harness" / "cs_driver.c"
+HARNESS = build.project_root() / "tests" / "harness"
+DRIVERS = {"2.0": HARNESS / "cs_driver.c", "3.0": HARNESS / "cs_driver3.c"}
 REQUIRED = os.environ.get("MUSCLE_FMU_REQUIRE_WIN64") == "1"
 
 
@@ -26,16 +28,20 @@ def need(tool: str, package: str):
 
 
 @pytest.fixture(scope="module")
-def win64(fmu_path, tmp_path_factory):
+def win64(fmu_path, fmu3_path, tmp_path_factory):
+    """Both FMUs' Windows and Linux libraries and both drivers, in <dir>/2.0 and <dir>/3.0."""
     need(MINGW, "mingw-w64")
     d = tmp_path_factory.mktemp("win64")
-    with zipfile.ZipFile(fmu_path) as z:
-        assert "binaries/win64/muscle.dll" in z.namelist()
-        (d / "muscle.dll").write_bytes(z.read("binaries/win64/muscle.dll"))
-        (d / "muscle.so").write_bytes(z.read("binaries/linux64/muscle.so"))
-    for compiler, exe, extra in ((MINGW, "cs_driver.exe", []), ("gcc", "cs_driver", ["-ldl"])):
-        subprocess.run([compiler, *build.WARNINGS, f"-I{build.fmi_headers()}", "-o", str(d / exe), str(DRIVER),
-                        *extra], check=True)
+    for fmi, fmu, win, linux in (("2.0", fmu_path, "win64", "linux64"),
+                                 ("3.0", fmu3_path, "x86_64-windows", "x86_64-linux")):
+        (d / fmi).mkdir()
+        with zipfile.ZipFile(fmu) as z:
+            assert f"binaries/{win}/muscle.dll" in z.namelist()
+            (d / fmi / "muscle.dll").write_bytes(z.read(f"binaries/{win}/muscle.dll"))
+            (d / fmi / "muscle.so").write_bytes(z.read(f"binaries/{linux}/muscle.so"))
+        for compiler, exe, extra in ((MINGW, "cs_driver.exe", []), ("gcc", "cs_driver", ["-ldl"])):
+            subprocess.run([compiler, *build.WARNINGS, f"-I{build.fmi_headers()}", f"-I{HARNESS}",
+                            "-o", str(d / fmi / exe), str(DRIVERS[fmi]), *extra], check=True)
     return d
 
 
@@ -46,10 +52,12 @@ def exported(dll) -> set[str]:
     return {line.split()[-1] for line in table.strip().splitlines()}
 
 
-def test_only_fmi2_symbols_are_exported_from_the_dll(win64):
-    header = (build.fmi_headers() / "fmi2Functions.h").read_text()
-    declared = {w.split()[-1].rstrip(";") for w in header.splitlines() if w.strip().startswith("FMI2_Export")}
-    assert exported(win64 / "muscle.dll") == declared and len(declared) == 44
+@pytest.mark.parametrize("fmi,count", [("2.0", 44), ("3.0", 75)])
+def test_only_fmi_symbols_are_exported_from_the_dll(win64, fmi, count):
+    v = fmi[0]
+    header = (build.fmi_headers() / f"fmi{v}Functions.h").read_text()
+    declared = {w.split()[-1].rstrip(";") for w in header.splitlines() if w.strip().startswith(f"FMI{v}_Export")}
+    assert exported(win64 / fmi / "muscle.dll") == declared and len(declared) == count
 
 
 def run_driver(cmd, guid, settings, step, stop):
@@ -60,14 +68,16 @@ def run_driver(cmd, guid, settings, step, stop):
     return np.loadtxt(done.stdout.splitlines())
 
 
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"])
 @pytest.mark.parametrize("name", ["tetanus", "incomplete_tetanus"])
-def test_win64_under_wine_agrees_with_linux64(win64, unzipped, name):
+def test_win64_under_wine_agrees_with_linux64(win64, unzipped, name, fmi):
     need("wine", "wine64")
     from fmpy import read_model_description
-    guid = read_model_description(str(unzipped)).guid
+    guid = read_model_description(str(unzipped)).guid      # one GUID (instantiation token) for both FMUs
     p = load_all()[name]
-    linux = run_driver([str(win64 / "cs_driver"), str(win64 / "muscle.so")], guid, p.settings, 1e-4, p.stop_time)
-    win = run_driver(["wine", str(win64 / "cs_driver.exe"), str(win64 / "muscle.dll")], guid, p.settings, 1e-4,
+    d = win64 / fmi
+    linux = run_driver([str(d / "cs_driver"), str(d / "muscle.so")], guid, p.settings, 1e-4, p.stop_time)
+    win = run_driver(["wine", str(d / "cs_driver.exe"), str(d / "muscle.dll")], guid, p.settings, 1e-4,
                      p.stop_time)
     assert len(win) == len(linux) == 6000
     assert np.abs(win[:, 1] - linux[:, 1]).max() <= 1e-9

@@ -12,8 +12,9 @@
 #include "guid.h"
 #include "variables.h"
 
+#include "expect.h"
+
 static long live_blocks;   /* allocations not yet freed, through the callbacks */
-static int failures;
 
 static void *alloc(size_t n, size_t size)
 {
@@ -43,16 +44,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 }
 
 static const fmi2CallbackFunctions CALLBACKS = {logger, alloc, release, NULL, NULL};
-
-#define EXPECT(call, status)                                                      \
-    do {                                                                          \
-        fmi2Status got_ = (call);                                                 \
-        if (got_ != (status)) {                                                   \
-            fprintf(stderr, "line %d: %s gave %d, expected %d\n", __LINE__, #call, \
-                    (int)got_, (int)(status));                                    \
-            failures++;                                                           \
-        }                                                                         \
-    } while (0)
 
 static fmi2Component make(const char *name, fmi2Type type)
 {
