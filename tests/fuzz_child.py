@@ -56,6 +56,8 @@ ALLOWED = {
 
 
 class Runner:
+    allowed = ALLOWED
+
     def __init__(self, unzipped, kind):
         self.fmu = open_fmu(unzipped, kind=kind, name=f"fuzz-{kind}")
         self.kind, self.state, self.time, self.states = kind, "instantiated", 0.0, []
@@ -184,7 +186,7 @@ class Runner:
     def run(self, calls):
         n = 0
         for name, args in calls:
-            allowed = ALLOWED[name]
+            allowed = self.allowed[name]
             status, values = self.call(name, args)
             if status is None:
                 continue
@@ -200,19 +202,22 @@ class Runner:
                 self.check_recovery(where)
             elif status in (OK, DISCARD):
                 self.advance(name, args, status)
+        self.close()
+        return n
+
+    def close(self):
         for st in self.states:
             self.fmu.freeFMUstate(st)
         self.fmu.fmi2FreeInstance(self.fmu.component)
-        return n
 
 
 from ctypes import c_char_p as ctypes_str  # noqa: E402
 
 
-def main(unzipped):
+def main(unzipped, runner_class=Runner):
     for line in sys.stdin:
         job = json.loads(line)
-        runner = Runner(unzipped, job["kind"])
+        runner = runner_class(unzipped, job["kind"])
         n = runner.run(job["calls"])
         print(json.dumps({"calls": n, "problems": runner.problems}), flush=True)
 

@@ -1,8 +1,9 @@
 """Property-based fuzzing of the FMI interface (hypothesis), in a child process.
 
-Random call sequences with random values go to tests/fuzz_child.py, which
-checks every status against the FMI 2.0 state machine (see its docstring).
-CI: a fixed seed and >= 10,000 calls. By hand, more:
+Random call sequences with random values go to tests/fuzz_child.py (FMI 2.0) or
+tests/fuzz_child3.py (FMI 3.0: CS, CS in Event Mode, ME), which check every status
+against the state machine of their version (see fuzz_child.py's docstring).
+CI: a fixed seed and >= 10,000 calls per version. By hand, more:
     MUSCLE_FMU_FUZZ_EXAMPLES=20000 .venv/bin/python -m pytest tests/test_fuzz.py -s
 """
 import json
@@ -18,6 +19,7 @@ from hypothesis import strategies as st
 from muscle_fmu.model.variables import STATE_NAMES, VARIABLES
 
 CHILD = Path(__file__).resolve().parent / "fuzz_child.py"
+CHILD3 = Path(__file__).resolve().parent / "fuzz_child3.py"
 EXAMPLES = int(os.environ.get("MUSCLE_FMU_FUZZ_EXAMPLES", "400"))
 TIMEOUT = 60.0   # seconds per sequence: longer means a hang
 
@@ -46,6 +48,7 @@ ME_CALLS = COMMON + [
     call("setTime", VALUES), call("setStates", st.lists(VALUES, min_size=len(STATE_NAMES), max_size=len(STATE_NAMES))),
     call("getDerivatives"), call("getEventIndicators"),
 ]
+CSE_CALLS = CS_CALLS + [call("newDiscreteStates"), call("enterEventMode"), call("enterStepMode")] * 2
 START = [["setupExperiment", [0.0]], ["enterInit", []]]   # most sequences get past initialisation
 
 
@@ -55,12 +58,12 @@ def sequences(calls):
 
 
 class Child:
-    def __init__(self, unzipped):
-        self.unzipped, self.proc, self.calls = unzipped, None, 0
+    def __init__(self, unzipped, script=CHILD):
+        self.unzipped, self.script, self.proc, self.calls = unzipped, script, None, 0
 
     def run(self, kind, calls):
         if self.proc is None or self.proc.poll() is not None:
-            self.proc = subprocess.Popen([sys.executable, str(CHILD), self.unzipped], stdin=subprocess.PIPE,
+            self.proc = subprocess.Popen([sys.executable, str(self.script), self.unzipped], stdin=subprocess.PIPE,
                                          stdout=subprocess.PIPE, text=True)
         self.proc.stdin.write(json.dumps({"kind": kind, "calls": calls}) + "\n")
         self.proc.stdin.flush()
@@ -89,23 +92,35 @@ def _readline(proc, timeout):
     return proc.stdout.readline() or None
 
 
-@pytest.mark.parametrize("kind", ["CS", "ME"])
-def test_fuzz_fmi_calls(unzipped, kind):
-    child = Child(unzipped)
+def fuzz(unzipped, script, kind, calls, examples):
+    child = Child(unzipped, script)
 
     @seed(20261212)
-    @settings(max_examples=EXAMPLES, deadline=None, database=None,
+    @settings(max_examples=examples, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-    @given(sequences(CS_CALLS if kind == "CS" else ME_CALLS))
-    def one(calls):
-        child.run(kind, calls)
+    @given(sequences(calls))
+    def one(sequence):
+        child.run(kind, sequence)
 
     try:
         one()
     finally:
         child.close()
-    print(f"{kind}: {child.calls} FMI calls")
-    assert child.calls >= 5_000      # two kinds: >= 10,000 calls per run
+    print(f"{script.name} {kind}: {child.calls} FMI calls")
+    return child.calls
+
+
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_fuzz_fmi_calls(unzipped, kind):
+    calls = fuzz(unzipped, CHILD, kind, CS_CALLS if kind == "CS" else ME_CALLS, EXAMPLES)
+    assert calls >= 5_000      # two kinds: >= 10,000 calls per run
+
+
+@pytest.mark.parametrize("kind", ["CS", "CSE", "ME"])
+def test_fuzz_fmi3_calls(unzipped3, kind):
+    script_calls = {"CS": CS_CALLS, "CSE": CSE_CALLS, "ME": ME_CALLS}[kind]
+    calls = fuzz(unzipped3, CHILD3, kind, script_calls, (EXAMPLES * 2) // 3)
+    assert calls >= 3_400      # three kinds: >= 10,000 calls per run
 
 
 # sequences the fuzzer found wrong once, replayed every run
