@@ -1,5 +1,6 @@
-"""muscle-fmu cross-check DIR (issue 16, item 3, FMI 2.0): the FMI Cross-Check layout for this
-exporting tool, with fmpy's own results, and fmpy's validate_repo finding no problem."""
+"""muscle-fmu cross-check DIR: the FMI Cross-Check layout for this exporting tool, with
+fmpy's own results: fmpy's validate_repo finds no problem in the FMI 2.0 tree, and the FMI
+3.0 tree (which the rules and validate_repo do not cover) has the same files and passes."""
 import numpy as np
 import pytest
 from fmpy.cross_check.validate_vendor_repo import validate_repo
@@ -10,24 +11,26 @@ from muscle_fmu.model import reference
 
 
 @pytest.fixture(scope="module")
-def repo(fmu_path, tmp_path_factory):
+def repo(fmu_path, fmu3_path, tmp_path_factory):
     out = tmp_path_factory.mktemp("xc")
-    return out, cross_check.write(out, fmu_path, platforms=("linux64",))
+    return out, cross_check.write(out, fmu_path, fmu3_path, platforms=("linux64", "x86_64-linux"))
 
 
-def test_the_tree_is_as_the_rules_ask_and_validates(repo):
+@pytest.mark.parametrize("version,platform", [("2.0", "linux64"), ("3.0", "x86_64-linux")])
+def test_the_tree_is_as_the_rules_ask_and_validates(repo, version, platform):
     out, checked = repo
     for kind in ("cs", "me"):
         for m in cross_check.MODELS:
-            d = out / "fmus" / "2.0" / kind / "linux64" / "muscle-fmu" / __version__ / m.name
+            d = out / "fmus" / version / kind / platform / "muscle-fmu" / __version__ / m.name
             want = {f"{m.name}.fmu", f"{m.name}_ref.csv", f"{m.name}_ref.opt", "ReadMe.md"}
             if m.inputs or m.f_load_steps:
                 want.add(f"{m.name}_in.csv")
             assert {p.name for p in d.iterdir()} == want
-            assert checked[(kind, m.name)] is None, (kind, m.name, checked[(kind, m.name)])
-    results, fmus, problems = validate_repo(str(out))     # fmpy 0.3: (result count, FMU count, problems)
-    assert (results, fmus, problems) == (6, 6, [])
-    assert len(list((out / "results").rglob("passed"))) == 6
+            assert checked[(version, kind, m.name)] is None, (kind, m.name, checked[(version, kind, m.name)])
+    fmus, results, problems = validate_repo(str(out))     # fmpy 0.3: (FMU count, result count, problems)
+    assert (fmus, results, problems) == (12, 12, [])      # it counts the 3.0 folders, checks 2.0 only
+    assert cross_check.check_fmi3_tree(out) == []         # its per-folder checks on the 3.0 tree
+    assert len(list((out / "results" / version).rglob("passed"))) == 6
 
 
 def test_the_load_steps_reach_the_reference_and_the_fmu(repo):
@@ -51,7 +54,8 @@ def test_the_load_steps_reach_the_reference_and_the_fmu(repo):
     assert np.abs(res["f"][away] - ref["f"][away]).max() <= 1e-4
 
 
-def test_cross_check_command(fmu_path, tmp_path, capsys):
-    assert cli.main(["cross-check", str(tmp_path / "xc"), "--fmu", str(fmu_path)]) == 0
+def test_cross_check_command(fmu_path, fmu3_path, tmp_path, capsys):
+    assert cli.main(["cross-check", str(tmp_path / "xc"), "--fmu", str(fmu_path), "--fmu3", str(fmu3_path)]) == 0
     text = capsys.readouterr().out
-    assert "validate_vendor_repo: 0 problem(s)" in text and text.count("passed") >= 6
+    assert "trees): 0 problem(s)" in text and "FMI 3.0 tree: 0 problem(s)" in text
+    assert text.count(": passed") == 12

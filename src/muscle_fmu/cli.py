@@ -347,13 +347,20 @@ def cmd_cross_check(args) -> int:
     from fmpy.cross_check.validate_vendor_repo import validate_repo
 
     from muscle_fmu.fmu import cross_check
-    from muscle_fmu.fmu.build import build
+    from muscle_fmu.fmu.build import build, fmi3_beside
     out = Path(args.dir)
-    checked = cross_check.write(out, Path(args.fmu) if args.fmu else build())
-    for (kind, model), problem in sorted(checked.items()):
-        print(f"fmpy {kind} {model}: {'passed' if problem is None else problem}")
-    _, _, problems = validate_repo(str(out))        # (result count, FMU count, problems)
-    print(f"fmpy.cross_check.validate_vendor_repo: {len(problems)} problem(s)")
+    given = args.fmu or args.fmu3
+    fmu = Path(args.fmu) if args.fmu else None if given else build()
+    fmu3 = Path(args.fmu3) if args.fmu3 else None if given else fmi3_beside(fmu)
+    checked = cross_check.write(out, fmu, fmu3)
+    for (version, kind, model), problem in sorted(checked.items()):
+        print(f"fmpy FMI {version} {kind} {model}: {'passed' if problem is None else problem}")
+    _, _, problems = validate_repo(str(out))        # (FMU count, result count, problems): checks 1.0 and 2.0
+    print(f"fmpy.cross_check.validate_vendor_repo (FMI 1.0 and 2.0 trees): {len(problems)} problem(s)")
+    if fmu3 is not None:
+        more = cross_check.check_fmi3_tree(out)
+        print(f"fmpy's folder checks on the FMI 3.0 tree: {len(more)} problem(s)")
+        problems = problems + more
     for p in problems:
         print(f"  {p}")
     return 0 if not problems and all(p is None for p in checked.values()) else 3
@@ -559,7 +566,8 @@ def parser() -> argparse.ArgumentParser:
 
     x = sub.add_parser("cross-check", help="the FMI Cross-Check repository layout: FMUs, references, fmpy's results")
     x.add_argument("dir", help="the repository folder to write (fmus/ and results/ under it)")
-    x.add_argument("--fmu")
+    x.add_argument("--fmu", help="the FMI 2.0 FMU (default: build both FMUs)")
+    x.add_argument("--fmu3", help="the FMI 3.0 FMU (default: build both FMUs)")
     x.set_defaults(func=cmd_cross_check)
 
     d = sub.add_parser("demo", help="build the FMU and run the paper's Fig. 7 protocols through it")

@@ -6,6 +6,12 @@
     results/2.0/{cs,me}/linux64/FMPy/{fmpy version}/muscle-fmu/{version}/{model}/
         {model}_out.csv  passed  ReadMe.md
 
+and the FMI 3.0 FMU in the same layout under fmus/3.0 and results/3.0, as far as the rules
+go: they define FMI 1.0 and 2.0 only, so the platform folders are the FMI 3.0 binary
+folders (x86_64-linux, x86_64-windows), and fmpy's validate_repo counts those folders but
+skips them; check_fmi3_tree applies to them the two checks validate_repo applies per folder
+(fmpy's validate_test_fmu and validate_cross_check_result).
+
 The importing tool FMPy cannot set parameters from the rules' files, so every model is the
 FMU's defaults plus its inputs from _in.csv: the tetanus (the defaults), the incomplete
 tetanus (amplitude 4.2 V and frequency 20 Hz as constant inputs) and a tetanus under load
@@ -104,34 +110,61 @@ def run_fmpy(fmu_dir: Path, m: CrossModel, kind: str) -> np.ndarray:
                              input=_structured(inputs) if inputs.is_file() else None)
 
 
-def write(out: Path, fmu: Path, platforms=("linux64", "win64")) -> dict:
-    """The tree under out; returns {(kind, model): problem or None} of the fmpy results."""
-    import zipfile
-    names = zipfile.ZipFile(fmu).namelist()
+PLATFORMS = {"2.0": ("linux64", "win64"), "3.0": ("x86_64-linux", "x86_64-windows")}   # the first runs here
+
+
+def write(out: Path, fmu: Path | None, fmu3: Path | None = None, platforms=None) -> dict:
+    """The tree under out for the FMI 2.0 FMU and the FMI 3.0 one (either may be None), on
+    every platform each has a binary for (or only those in `platforms`); returns
+    {(fmi version, kind, model): problem or None} of the fmpy results."""
     refs = {m.name: _reference(m) for m in MODELS}
     checked = {}
+    for version, f in (("2.0", fmu), ("3.0", fmu3)):
+        if f is not None:
+            chosen = [p for p in PLATFORMS[version] if platforms is None or p in platforms]
+            checked.update({(version, *k): v for k, v in _write_version(out, f, version, refs, chosen).items()})
+    return checked
+
+
+def _write_version(out: Path, fmu: Path, version: str, refs: dict, platforms) -> dict:
+    import zipfile
+    names = zipfile.ZipFile(fmu).namelist()
+    checked = {}
+    here = PLATFORMS[version][0]
     for kind in ("cs", "me"):
         for platform in platforms:
             if not any(n.startswith(f"binaries/{platform}/") for n in names):
                 continue
-            base = out / "fmus" / "2.0" / kind / platform / TOOL / __version__
+            base = out / "fmus" / version / kind / platform / TOOL / __version__
             for m in MODELS:
                 d = write_fmu_dir(base, fmu, m, kind, refs[m.name])
-                if platform == "linux64":
-                    checked[(kind, m.name)] = _result(out, d, m, kind)
+                if platform == here:
+                    checked[(kind, m.name)] = _result(out, d, m, kind, version)
     if not checked:
-        raise ModelError(f"{fmu}: no linux64 binary to cross-check")
+        raise ModelError(f"{fmu}: no {here} binary to cross-check")
     return checked
 
 
-def _result(out: Path, fmu_dir: Path, m: CrossModel, kind: str):
+def check_fmi3_tree(out: Path) -> list[str]:
+    """fmpy's per-folder checks of validate_repo on fmus/3.0 and results/3.0."""
+    from fmpy.cross_check.validate_vendor_repo import validate_cross_check_result, validate_test_fmu
+    problems = []
+    for d in sorted((out / "fmus" / "3.0").glob("*/*/*/*/*")):
+        problems += validate_test_fmu(str(d))
+    for d in sorted((out / "results" / "3.0").glob("*/*/*/*/*/*/*")):
+        problems += validate_cross_check_result(str(d))
+    return problems
+
+
+def _result(out: Path, fmu_dir: Path, m: CrossModel, kind: str, version: str):
     res = run_fmpy(fmu_dir, m, kind)
-    d = out / "results" / "2.0" / kind / "linux64" / "FMPy" / fmpy.__version__ / TOOL / __version__ / m.name
+    platform = PLATFORMS[version][0]
+    d = out / "results" / version / kind / platform / "FMPy" / fmpy.__version__ / TOOL / __version__ / m.name
     d.mkdir(parents=True, exist_ok=True)
     _write_csv(d / f"{m.name}_out.csv", ("time", *OUTPUTS), zip(res["time"], *(res[o] for o in OUTPUTS)))
     problem = validate_result(_structured(d / f"{m.name}_out.csv"), _structured(fmu_dir / f"{m.name}_ref.csv"),
                               0.0, STOP)
-    io.write_text(d / "ReadMe.md", f"# {m.name}\n\nImported by FMPy {fmpy.__version__} on linux64.\n")
+    io.write_text(d / "ReadMe.md", f"# {m.name}\n\nImported by FMPy {fmpy.__version__} on {platform}.\n")
     if problem is None:
         io.write_text(d / "passed", "")
     return problem

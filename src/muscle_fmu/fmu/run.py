@@ -1,4 +1,5 @@
-"""Run build/muscle.fmu through fmpy (Model Exchange or Co-Simulation) into a Trace."""
+"""Run build/muscle.fmu or build/muscle_fmi3.fmu through fmpy (Model Exchange or
+Co-Simulation, FMI 3.0 CS optionally in Event Mode) into a Trace."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -40,13 +41,16 @@ def settings_for_fmu(settings: dict) -> dict:
 
 
 def simulate_fmu(fmu: str | Path, settings: dict, t_stop: float, mode: str = "CoSimulation",
-                 step: float = 1e-4, v_ext_steps=(), relative_tolerance=None) -> Trace:
-    """One run; at event instants fmpy records both sides: keep the one after the event."""
+                 step: float = 1e-4, v_ext_steps=(), relative_tolerance=None, event_mode: bool = False) -> Trace:
+    """One run; at event instants fmpy records both sides: keep the one after the event.
+    event_mode (FMI 3.0 CS): the host handles every event in Event Mode, the FMU returning
+    early from a step at each."""
     result = fmpy.simulate_fmu(
         str(fmu), fmi_type=mode, stop_time=t_stop, start_values=settings_for_fmu(settings),
         output=COLUMNS[1:], relative_tolerance=relative_tolerance,
         output_interval=ME_OUTPUT_INTERVAL if mode == "ModelExchange" else step,
-        input=input_signal(settings, v_ext_steps, t_stop) if v_ext_steps else None)
+        input=input_signal(settings, v_ext_steps, t_stop) if v_ext_steps else None,
+        use_event_mode=event_mode, early_return_allowed=event_mode)
     t = result["time"]
     last = np.append(t[1:] != t[:-1], True)
     return Trace({c: np.asarray(result[c][last], dtype=float) for c in COLUMNS})

@@ -1,9 +1,11 @@
-"""`muscle-fmu validate`: every protocol through the FMU (fmpy) against validation/reference.
+"""`muscle-fmu validate`: every protocol through both FMUs (fmpy) against validation/reference.
 
-Model Exchange with fmpy's CVode at three relative tolerances (the FMU's
-DefaultExperiment 1e-6, Dymola's default 1e-4, Simulink's 1e-3) and
-Co-Simulation at four communication steps. Prints one table, writes overlay
-plots to validation/report/, and returns non-zero on any failure.
+The FMI 2.0 and the FMI 3.0 FMU alike: Model Exchange with fmpy's CVode at three relative
+tolerances (the FMU's DefaultExperiment 1e-6, Dymola's default 1e-4, Simulink's 1e-3) and
+Co-Simulation at four communication steps; the FMI 3.0 CS also in Event Mode ("CS+E":
+the host handles every pulse edge, delayed edge and threshold crossing, the FMU returning
+early at each). The same limits for all. Prints one table, writes overlay plots to
+validation/report/, and returns non-zero on any failure.
 """
 from __future__ import annotations
 
@@ -39,13 +41,14 @@ GRID = reference_files.DT_OUT
 @dataclass
 class Row:
     protocol: str
-    mode: str
+    mode: str           # ME, CS, or CS+E (FMI 3.0 CS in Event Mode)
     setting: float      # CS: communication step [s]; ME: relative tolerance
     df: float
     dx: float
     seconds: float
     limit_f: float = LIMIT_F
     dsr: float | None = None   # max |dsr|, |dfc| where the reference has them (fatigue on)
+    fmi: str = "2.0"
 
     @property
     def ok(self) -> bool:
@@ -55,11 +58,11 @@ class Row:
     def line(self) -> str:
         what = f"{'rtol' if self.mode == 'ME' else 'h'} {self.setting:g}"
         store = f"{self.dsr:10.2e}" if self.dsr is not None else f"{'-':>10s}"
-        return (f"{self.protocol:24s} {self.mode:4s} {what:>11s} {self.df:11.3e} {self.dx:11.3e} {store} "
+        return (f"{self.fmi:4s} {self.protocol:24s} {self.mode:4s} {what:>11s} {self.df:11.3e} {self.dx:11.3e} {store} "
                 f"{self.limit_f:9.0e} {self.seconds:7.2f}  {'pass' if self.ok else 'FAIL'}")
 
 
-HEADER = (f"{'protocol':24s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
+HEADER = (f"{'fmi':4s} {'protocol':24s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
           f"{'max|dsr,fc|':>10s} {'limit N':>9s} {'time s':>7s}  result")
 
 
@@ -77,20 +80,24 @@ def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float, float 
             float(np.abs(fmu["x"][on] - ref["x"][k]).max()), dsr)
 
 
-def runs(model_exchange: bool = True, steps=CS_STEPS):
+def runs(model_exchange: bool = True, steps=CS_STEPS, event_mode: bool = False):
     if model_exchange:
         for rtol, limit in ME_TOLERANCES.items():
             yield "ME", rtol, limit
-    for step in steps:
-        yield "CS", step, LIMIT_F
+    for mode in ("CS", "CS+E") if event_mode else ("CS",):
+        for step in steps:
+            yield mode, step, LIMIT_F
 
 
 def validate(fmu: Path, names=None, report: Path | None = None, steps=CS_STEPS) -> list[Row]:
-    """Every protocol (or `names`) in ME (if the FMU has it) and CS at `steps`."""
+    """Every protocol (or `names`) in ME (if the FMU has it) and CS at `steps`; an FMI 3.0
+    FMU with Event Mode also in CS+E at `steps`."""
     report = report or project_root() / "validation" / "report"
     report.mkdir(parents=True, exist_ok=True)
     rows = []
-    model_exchange = fmpy.read_model_description(str(fmu)).modelExchange is not None
+    md = fmpy.read_model_description(str(fmu))
+    model_exchange, fmi = md.modelExchange is not None, md.fmiVersion
+    event_mode = fmi.startswith("3") and bool(md.coSimulation and md.coSimulation.hasEventMode)
     with tempfile.TemporaryDirectory() as tmp:
         unzipped = fmpy.extract(str(fmu), unzipdir=tmp)
         for proto in load_all().values():
@@ -98,32 +105,40 @@ def validate(fmu: Path, names=None, report: Path | None = None, steps=CS_STEPS) 
                 continue
             ref = Trace.read_csv(reference_files.path_for(proto.name))
             curves = {"reference": ref}
-            for mode, setting, limit in runs(model_exchange, steps):
+            for mode, setting, limit in runs(model_exchange, steps, event_mode):
                 me = mode == "ME"
                 t0 = time.perf_counter()
                 try:
                     tr = simulate_fmu(unzipped, proto.settings, proto.stop_time,
                                       "ModelExchange" if me else "CoSimulation", 1e-4 if me else setting,
-                                      proto.v_ext, relative_tolerance=setting if me else None)
+                                      proto.v_ext, relative_tolerance=setting if me else None,
+                                      event_mode=mode == "CS+E")
                 except FMICallException as e:      # a failing FMU is a failed row, not a crash
-                    rows.append(Row(proto.name, mode, setting, math.inf, math.inf, time.perf_counter() - t0, limit))
+                    rows.append(Row(proto.name, mode, setting, math.inf, math.inf, time.perf_counter() - t0, limit,
+                                    fmi=fmi))
                     print(rows[-1].line() + f"  ({e})", flush=True)
                     continue
                 df, dx, dsr = compare(tr, ref, int(round(proto.stop_time / max(GRID if me else setting, GRID))) + 1)
-                rows.append(Row(proto.name, mode, setting, df, dx, time.perf_counter() - t0, limit, dsr))
+                rows.append(Row(proto.name, mode, setting, df, dx, time.perf_counter() - t0, limit, dsr, fmi))
                 print(rows[-1].line(), flush=True)
-                if (me and setting == 1e-6) or setting == 1e-3:
+                if (me and setting == 1e-6) or (mode == "CS" and setting == 1e-3):
                     curves[f"FMU {mode} " + (f"rtol {setting:g}" if me else f"{setting:g} s")] = tr
-            plots.plot_overlay(curves, report / f"{proto.name}.png", "f", f"{proto.name}: FMU vs reference")
+            suffix = "" if fmi == "2.0" else "_fmi3"
+            plots.plot_overlay(curves, report / f"{proto.name}{suffix}.png", "f",
+                               f"{proto.name}: FMI {fmi} FMU vs reference")
     return rows
 
 
 def main(fmu: str | None = None, names=None, steps=CS_STEPS) -> int:
+    """Both FMUs (built now), or the one given."""
     if fmu is None:
-        from muscle_fmu.fmu.build import build
-        fmu = build()
+        from muscle_fmu.fmu.build import build, fmi3_beside
+        two = build()
+        fmus = [two, fmi3_beside(two)]
+    else:
+        fmus = [Path(fmu)]
     print(HEADER, flush=True)
-    rows = validate(Path(fmu), names, steps=steps)
+    rows = [row for f in fmus for row in validate(Path(f), names, steps=steps)]
     failed = [r for r in rows if not r.ok]
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
     files.write_text(project_root() / "validation" / "report" / "validation.txt", text)
