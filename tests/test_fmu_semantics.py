@@ -31,6 +31,19 @@ def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
     assert len(list(tmp_path.glob("*.png"))) == n
 
 
+def test_every_protocol_validates_through_the_fmi3_fmu(fmu3_path, tmp_path):
+    """The FMI 3.0 FMU under the same limits, its CS with and without Event Mode (CI runs
+    two communication steps of the four; `muscle-fmu validate` runs all of them)."""
+    rows = validate.validate(fmu3_path, report=tmp_path, steps=(1e-4, 1e-3))
+    n = len(protocols.load_all())
+    assert len(rows) == n * (len(validate.ME_TOLERANCES) + 2 * 2) and {r.fmi for r in rows} == {"3.0"}
+    bad = [r.line() for r in rows if not r.ok]
+    assert not bad, "\n".join(bad)
+    assert {r.mode for r in rows} == {"ME", "CS", "CS+E"}
+    assert max(r.df for r in rows if r.mode.startswith("CS")) < 1e-6
+    assert len(list(tmp_path.glob("*_fmi3.png"))) == n
+
+
 @pytest.mark.parametrize("setting", [{"frequency": 0.0}, {"frequency": -5.0}, {"amplitude": 0.0}])
 def test_no_pulses(unzipped, setting):
     fmu = open_fmu(unzipped)
