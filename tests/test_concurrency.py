@@ -14,7 +14,7 @@ from muscle_fmu import files
 from muscle_fmu.model import reference
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILT = ["muscle.fmu", "muscle_batch.so", "controller.fmu", "controller_native.fmu", "muscle_py.fmu",
+BUILT = ["muscle.fmu", "muscle_fmi3.fmu", "muscle_batch.so", "controller.fmu", "controller_native.fmu", "muscle_py.fmu",
          "closed_loop.ssp", "closed_loop_native.ssp"]
 
 
@@ -78,7 +78,7 @@ def _fit(path: Path) -> dict:
 def _validation_rows(stdout: str) -> list[list[str]]:
     """The validate rows without their timing column."""
     return [line.split()[:-2] + line.split()[-1:] for line in stdout.splitlines()
-            if line.startswith(("twitch", "subthreshold"))]
+            if line.split()[1:2] in (["twitch"], ["subthreshold"])]    # after the FMI version column
 
 
 def test_eight_processes_at_once_equal_sequential_runs(tmp_path):

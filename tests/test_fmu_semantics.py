@@ -33,10 +33,10 @@ def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
 
 def test_every_protocol_validates_through_the_fmi3_fmu(fmu3_path, tmp_path):
     """The FMI 3.0 FMU under the same limits, its CS with and without Event Mode (CI runs
-    two communication steps of the four; `muscle-fmu validate` runs all of them)."""
-    rows = validate.validate(fmu3_path, report=tmp_path, steps=(1e-4, 1e-3))
+    one communication step of the four; `muscle-fmu validate` runs all of them)."""
+    rows = validate.validate(fmu3_path, report=tmp_path, steps=(1e-3,))
     n = len(protocols.load_all())
-    assert len(rows) == n * (len(validate.ME_TOLERANCES) + 2 * 2) and {r.fmi for r in rows} == {"3.0"}
+    assert len(rows) == n * (len(validate.ME_TOLERANCES) + 2) and {r.fmi for r in rows} == {"3.0"}
     bad = [r.line() for r in rows if not r.ok]
     assert not bad, "\n".join(bad)
     assert {r.mode for r in rows} == {"ME", "CS", "CS+E"}

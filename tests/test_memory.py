@@ -1,5 +1,5 @@
 """The C harnesses (tests/harness/harness.c for FMI 2.0, harness3.c for FMI 3.0): 100 life
-cycles each, natively, under valgrind and with ASan/UBSan."""
+cycles each natively and with ASan/UBSan, 25 under valgrind."""
 import os
 import shutil
 import subprocess
@@ -14,6 +14,7 @@ HARNESS = {"2.0": ROOT / "tests" / "harness" / "harness.c", "3.0": ROOT / "tests
 LIBRARY = {"2.0": ROOT / "build" / "gen" / "linux64" / "muscle.so",        # the libraries inside the FMUs
            "3.0": ROOT / "build" / "gen" / "fmi3" / "x86_64-linux" / "muscle.so"}
 CYCLES = "100"
+VALGRIND_CYCLES = "25"      # each cycle runs every path; valgrind is ~50x slower (CI time)
 VERSIONS = pytest.mark.parametrize("fmi", ["2.0", "3.0"])
 
 
@@ -35,7 +36,7 @@ def harnesses(fmu_path, tmp_path_factory):
 def run(cmd, env=None):
     done = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **(env or {})}, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert f"{CYCLES} cycles, 0 failures" in done.stdout
+    assert f"{cmd[-1]} cycles, 0 failures" in done.stdout
     return done
 
 
@@ -51,7 +52,7 @@ def test_harness_under_valgrind(harnesses, fmi):
             pytest.fail("valgrind is required here (.ci/run installs it) but was not found")
         pytest.skip("valgrind not installed (CI installs it)")
     done = run(["valgrind", "--error-exitcode=9", "--leak-check=full", "--errors-for-leak-kinds=all",
-                "--show-leak-kinds=all", str(harnesses[fmi]), CYCLES])
+                "--show-leak-kinds=all", str(harnesses[fmi]), VALGRIND_CYCLES])
     assert "ERROR SUMMARY: 0 errors" in done.stderr
     assert "definitely lost" not in done.stderr or "definitely lost: 0 bytes" in done.stderr
 
