@@ -14,7 +14,7 @@ from muscle_fmu import files
 from muscle_fmu.model import reference
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILT = ["muscle.fmu", "muscle_fmi3.fmu", "muscle_batch.so", "controller.fmu", "controller_native.fmu", "muscle_py.fmu",
+BUILT = ["muscle.fmu", "muscle_fmi3.fmu", "muscle_batch.so", "controller.fmu", "controller_fmi3.fmu", "controller_native.fmu", "muscle_py.fmu",
          "closed_loop.ssp", "closed_loop_native.ssp"]
 
 

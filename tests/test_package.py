@@ -18,6 +18,7 @@ def test_wheel_ships_a_working_fmu(tmp_path):
     assert not wheel.name.endswith("-none-any.whl")          # tagged for its binaries
     names = zipfile.ZipFile(wheel).namelist()
     assert "muscle_fmu/data/muscle.fmu" in names and "muscle_fmu/fmu/model.png" in names
+    assert "muscle_fmu/data/muscle_fmi3.fmu" in names
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
                    check=True, timeout=300)
     # run from outside the checkout, with the installed copy first on the path

@@ -21,6 +21,8 @@ from muscle_fmu.model.equations import ModelError
 from muscle_fmu.system.closed_loop import MUSCLE_BINDINGS, STEP, STOP
 
 CONTROLLER_SOURCE = Path(__file__).with_name("controller_fmu.py")
+CONTROLLER3_SOURCE = Path(__file__).with_name("controller_fmu3.py")
+PI_LAW = Path(__file__).with_name("pi_law.py")          # shipped beside either controller script
 MUSCLE_PY_SOURCE = Path(__file__).with_name("muscle_py_fmu.py")
 NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
       'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
@@ -28,21 +30,22 @@ NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
       'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"')
 
 
-def build_python_fmu(source: Path, out: Path) -> Path:
-    """pythonfmu builds an FMU from a script; written whole or not at all, and not again
-    while the script, the variable table its modelDescription is made from and pythonfmu are
-    the same (pythonfmu gives every build a new GUID and date, so a rebuild would change the
-    file for nothing)."""
-    import pythonfmu
-    from pythonfmu.builder import FmuBuilder
+def build_python_fmu(source: Path, out: Path, project_files=(), fmi3: bool = False) -> Path:
+    """pythonfmu (pythonfmu3 with fmi3) builds an FMU from a script and the project files it
+    imports; written whole or not at all, and not again while they, the variable table its
+    modelDescription is made from and the builder are the same (pythonfmu gives every build
+    a new GUID and date, so a rebuild would change the file for nothing)."""
+    import importlib
+    builder = importlib.import_module("pythonfmu3" if fmi3 else "pythonfmu")
+    FmuBuilder = importlib.import_module(f"{builder.__name__}.builder").FmuBuilder
     from muscle_fmu.model import variables
-    key = hashlib.sha256(source.read_bytes() + Path(variables.__file__).read_bytes()
-                         + pythonfmu.__version__.encode()).hexdigest()
+    key = hashlib.sha256(b"".join(Path(f).read_bytes() for f in (source, *project_files))
+                         + Path(variables.__file__).read_bytes() + builder.__version__.encode()).hexdigest()
     stamp = out.parent / "gen" / f"{out.stem}.key"
     if out.is_file() and stamp.is_file() and stamp.read_text() == key:
         return out
     with tempfile.TemporaryDirectory() as tmp:
-        built = FmuBuilder.build_FMU(source, dest=tmp)
+        built = FmuBuilder.build_FMU(source, dest=tmp, project_files=list(project_files))
         io.write_bytes(out, io.normalised_zip(built))
     stamp.parent.mkdir(parents=True, exist_ok=True)
     io.write_text(stamp, key)
@@ -50,8 +53,14 @@ def build_python_fmu(source: Path, out: Path) -> Path:
 
 
 def build_controller(out: Path) -> Path:
-    """build/controller.fmu from controller_fmu.py."""
-    return build_python_fmu(CONTROLLER_SOURCE, out)
+    """build/controller.fmu from controller_fmu.py and pi_law.py."""
+    return build_python_fmu(CONTROLLER_SOURCE, out, [PI_LAW])
+
+
+def build_controller3(out: Path) -> Path:
+    """build/controller_fmi3.fmu, the same controller as an FMI 3.0 Co-Simulation FMU
+    (pythonfmu3), from controller_fmu3.py and pi_law.py."""
+    return build_python_fmu(CONTROLLER3_SOURCE, out, [PI_LAW], fmi3=True)
 
 
 def _connector(name: str, kind: str, unit: str) -> str:
@@ -157,7 +166,8 @@ def write_ssp(out: Path, muscle: Path, controller: Path, muscle_params: dict | N
 
 def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
     """build/controller.fmu and build/closed_loop.ssp beside the muscle's FMU, their native
-    twins build/controller_native.fmu and build/closed_loop_native.ssp, and
+    twins build/controller_native.fmu and build/closed_loop_native.ssp, the controller as an
+    FMI 3.0 FMU (build/controller_fmi3.fmu: no SSP, the masters here import FMI 2.0 only), and
     build/stimulator.fmu (with no pulses: `muscle-fmu plan` writes one with its plan)."""
     from muscle_fmu.system.native_controller import build_native_controller
     from muscle_fmu.system.stimulator import build_stimulator
@@ -165,6 +175,7 @@ def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
         build_stimulator(build_dir / "stimulator.fmu")
         build_python_fmu(MUSCLE_PY_SOURCE, build_dir / "muscle_py.fmu")
         controller = build_controller(build_dir / "controller.fmu")
+        build_controller3(build_dir / "controller_fmi3.fmu")
         native = build_native_controller(build_dir / "controller_native.fmu", controller)
         write_ssp(build_dir / "closed_loop_native.ssp", muscle, native)
         return controller, write_ssp(build_dir / "closed_loop.ssp", muscle, controller)
