@@ -117,7 +117,7 @@ def test_documentation_holds_equations_and_table(fmu_path):
     """documentation/index.html as an FMU browser shows it, offline: the model description
     rendered (headings, the equations as preformatted text, no raw Markdown), every image
     shipped beside it, no link or path that leaves the FMU, one table row per variable.
-    (Not yet in a real browser: issue 16 asks for a Playwright check.)"""
+    (In a real browser: test_documentation_browser.py.)"""
     from html.parser import HTMLParser
 
     class Page(HTMLParser):
