@@ -104,3 +104,25 @@ def start3(fmu, settings=None, t0=0.0, tolerance=None):
     for name, value in (settings or {}).items():
         fmu.setFloat64([VR[name]], [value])
     fmu.exitInitializationMode()
+
+
+def rebuilt_with_fmpy(fmu, tmp_path):
+    """The FMU extracted, its binaries removed and rebuilt from sources/ by fmpy's CMake
+    build (pip's cmake on PATH); returns the extracted folder."""
+    import os
+    import shutil
+    import sys
+    from pathlib import Path
+
+    import fmpy
+    from fmpy.build import build_platform_binary
+    unzipped = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path / "u")))
+    shutil.rmtree(unzipped / "binaries")
+    env_path = os.environ["PATH"]
+    os.environ["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env_path
+    try:
+        (tmp_path / "b").mkdir()
+        build_platform_binary(unzipped, build_dir=tmp_path / "b")
+    finally:
+        os.environ["PATH"] = env_path
+    return unzipped

@@ -1,17 +1,15 @@
 """build/muscle.fmu: contents, model description, exports, GUID, rebuild from sources."""
-import os
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from fmu_util import rebuilt_with_fmpy
 from muscle_fmu.fmu import build, codegen, model_description
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model.variables import STATE_NAMES, VARIABLES
@@ -96,16 +94,7 @@ def test_second_build_does_not_recompile(fmu_path):
 
 
 def test_fmpy_compile_rebuilds_a_working_binary_from_sources(fmu_path, tmp_path):
-    from fmpy.build import build_platform_binary
-    unzipped = Path(fmpy.extract(str(fmu_path), unzipdir=str(tmp_path / "u")))
-    shutil.rmtree(unzipped / "binaries")
-    env_path = os.environ["PATH"]
-    os.environ["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env_path  # pip's cmake
-    try:
-        (tmp_path / "b").mkdir()
-        build_platform_binary(unzipped, build_dir=tmp_path / "b")
-    finally:
-        os.environ["PATH"] = env_path
+    unzipped = rebuilt_with_fmpy(fmu_path, tmp_path)
     assert (unzipped / "binaries" / "linux64" / "muscle.so").exists()
     rebuilt = simulate_fmu(unzipped, {}, 0.6, "CoSimulation", 1e-3)
     original = simulate_fmu(fmu_path, {}, 0.6, "CoSimulation", 1e-3)

@@ -2,10 +2,7 @@
 modelDescription (the FMI 3.0 schema fmpy ships, the variable table, the dependencies of
 structure.py), its exports, its build from sources/, the same numbers as FMI 2.0, and
 Co-Simulation in Event Mode."""
-import os
-import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -16,7 +13,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from lxml import etree
 
-from fmu_util import open_fmu, open_fmu3, start, start3, steps
+from fmu_util import open_fmu, open_fmu3, rebuilt_with_fmpy, start, start3, steps
 from muscle_fmu.fmu import build, structure
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model.protocols import load_all
@@ -92,16 +89,7 @@ def test_only_fmi3_symbols_are_exported(fmu3_path, tmp_path):
 
 def test_fmpy_builds_a_working_binary_from_sources(fmu3_path, tmp_path):
     """fmpy's build (CMake over sources/buildDescription.xml) gives the same numbers."""
-    from fmpy.build import build_platform_binary
-    unzipped = Path(fmpy.extract(str(fmu3_path), unzipdir=str(tmp_path / "u")))
-    shutil.rmtree(unzipped / "binaries")
-    env_path = os.environ["PATH"]
-    os.environ["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env_path  # pip's cmake
-    try:
-        (tmp_path / "b").mkdir()
-        build_platform_binary(unzipped, build_dir=tmp_path / "b")
-    finally:
-        os.environ["PATH"] = env_path
+    unzipped = rebuilt_with_fmpy(fmu3_path, tmp_path)
     assert (unzipped / "binaries" / "x86_64-linux" / "muscle.so").exists()
     rebuilt = simulate_fmu(unzipped, {}, 0.6, "CoSimulation", 1e-3)
     original = simulate_fmu(fmu3_path, {}, 0.6, "CoSimulation", 1e-3)

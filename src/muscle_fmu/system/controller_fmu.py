@@ -18,10 +18,10 @@ from pythonfmu.enums import Fmi2Status
 
 try:                      # inside the FMU pi_law.py sits beside this script
     from pi_law import (DEFAULTS, INPUT, OUTPUTS, PROFILES, TABLE, UNITS, PIForce, check,
-                        insert_unit_definitions, law_for, parse_table)
+                        insert_unit_definitions, LawSteps, parse_table)
 except ImportError:       # in the package
     from muscle_fmu.system.pi_law import (DEFAULTS, INPUT, OUTPUTS, PROFILES, TABLE, UNITS, PIForce, check,
-                                          insert_unit_definitions, law_for, parse_table)
+                                          insert_unit_definitions, LawSteps, parse_table)
 
 __all__ = ["DEFAULTS", "PROFILES", "UNITS", "PIForce", "check", "parse_table", "insert_unit_definitions",
            "Controller"]
@@ -41,7 +41,7 @@ class RealWithUnit(Real):
         return node
 
 
-class Controller(Fmi2Slave):
+class Controller(LawSteps, Fmi2Slave):
     author = "muscle-fmu"
     description = "PI force controller for electrical muscle stimulation: f_measured [N] -> amplitude [V]"
 
@@ -72,17 +72,4 @@ class Controller(Fmi2Slave):
         return insert_unit_definitions(super().to_xml(model_options), UNITS)
 
     def exit_initialization_mode(self):
-        p = {name: getattr(self, name) for name in DEFAULTS}
-        p["table"] = self.table
-        try:
-            self.law, warning = law_for(p)
-        except ValueError as e:
-            self.log(str(e), Fmi2Status.error)
-            raise
-        if warning:
-            self.log(warning, Fmi2Status.warning)
-
-    def do_step(self, current_time, step_size):
-        self.amplitude = self.law.step(current_time, step_size, self.f_measured)
-        self.target = self.law.target(current_time + step_size)
-        return True
+        self.start_law(Fmi2Status.error, Fmi2Status.warning)

@@ -10,12 +10,12 @@ from __future__ import annotations
 from pythonfmu3 import Float64, Fmi3Causality, Fmi3Initial, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, String
 
 try:                      # inside the FMU pi_law.py sits beside this script
-    from pi_law import DEFAULTS, INPUT, OUTPUTS, TABLE, UNITS, insert_unit_definitions, law_for
+    from pi_law import DEFAULTS, INPUT, OUTPUTS, TABLE, UNITS, insert_unit_definitions, LawSteps
 except ImportError:       # in the package
-    from muscle_fmu.system.pi_law import DEFAULTS, INPUT, OUTPUTS, TABLE, UNITS, insert_unit_definitions, law_for
+    from muscle_fmu.system.pi_law import DEFAULTS, INPUT, OUTPUTS, TABLE, UNITS, insert_unit_definitions, LawSteps
 
 
-class Controller3(Fmi3Slave):
+class Controller3(LawSteps, Fmi3Slave):
     author = "muscle-fmu"
     description = "PI force controller for electrical muscle stimulation: f_measured [N] -> amplitude [V]"
 
@@ -48,17 +48,4 @@ class Controller3(Fmi3Slave):
         return insert_unit_definitions(super().to_xml(model_options), UNITS)
 
     def exit_initialization_mode(self):
-        p = {name: getattr(self, name) for name in DEFAULTS}
-        p["table"] = self.table
-        try:
-            self.law, warning = law_for(p)
-        except ValueError as e:
-            self.log(str(e), Fmi3Status.error)
-            raise
-        if warning:
-            self.log(warning, Fmi3Status.warning)
-
-    def do_step(self, current_time, step_size):
-        self.amplitude = self.law.step(current_time, step_size, self.f_measured)
-        self.target = self.law.target(current_time + step_size)
-        return True
+        self.start_law(Fmi3Status.error, Fmi3Status.warning)

@@ -153,3 +153,24 @@ def law_for(p: dict) -> tuple[PIForce, str | None]:
         warning = (f"controller: the target reaches {peak:g} N, above f_reach = {p['f_reach']:g} N: out of reach, "
                    "the amplitude will sit at u_max")
     return law, warning
+
+
+class LawSteps:
+    """What both controller FMUs do at initialisation and at each step: mixed into the
+    pythonfmu (2.0) and pythonfmu3 (3.0) slaves, which pass their error and warning statuses."""
+
+    def start_law(self, error, warning):
+        p = {name: getattr(self, name) for name in DEFAULTS}
+        p["table"] = self.table
+        try:
+            self.law, message = law_for(p)
+        except ValueError as e:
+            self.log(str(e), error)
+            raise
+        if message:
+            self.log(message, warning)
+
+    def do_step(self, current_time, step_size):
+        self.amplitude = self.law.step(current_time, step_size, self.f_measured)
+        self.target = self.law.target(current_time + step_size)
+        return True
