@@ -210,3 +210,23 @@ def test_a_host_in_event_mode_can_drop_one_pulse(unzipped, unzipped3):
     assert np.abs(out - expected).max() <= 1e-12
     plain = _plain_fmi3(unzipped3, 0.3, 1e-3)
     assert np.abs(out - plain).max() > 1e-3              # the pulse was dropped: the force differs
+
+
+def test_model_exchange_events_are_reported_as_in_fmi2(unzipped, unzipped3):
+    """The first 60 event updates of the tetanus, jumping from event to event: the same
+    restart flags and next event times from fmi3UpdateDiscreteStates as from
+    fmi2NewDiscreteStates."""
+    two, three = open_fmu(unzipped, "ME"), open_fmu3(unzipped3, "ME")
+    start(two, PULSE)
+    start3(three, PULSE)
+    seen = {"2.0": [], "3.0": []}
+    for fmu, key in ((two, "2.0"), (three, "3.0")):
+        update = fmu.newDiscreteStates if key == "2.0" else fmu.updateDiscreteStates
+        for _ in range(60):
+            _, _, nominals, values, defined, t_next = update()
+            seen[key].append((bool(values), bool(nominals), bool(defined), t_next))
+            fmu.enterContinuousTimeMode()
+            fmu.setTime(t_next)
+            fmu.enterEventMode()
+    assert seen["2.0"] == seen["3.0"]
+    assert sum(v for v, *_ in seen["3.0"]) >= 20 and seen["3.0"][0][3] == WIDTH   # restarts; the first pulse's end
