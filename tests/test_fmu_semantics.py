@@ -14,9 +14,12 @@ TAU = 692.0 * 1.23e-7
 
 
 def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
-    rows = validate.validate(fmu_path, report=tmp_path)
+    """CI runs three of validate's four communication steps (not 1e-5 s, a third of the
+    time; `muscle-fmu validate` runs it)."""
+    steps = validate.CS_STEPS[1:]
+    rows = validate.validate(fmu_path, report=tmp_path, steps=steps)
     n = len(protocols.load_all())
-    assert len(rows) == n * (len(validate.ME_TOLERANCES) + len(validate.CS_STEPS))
+    assert len(rows) == n * (len(validate.ME_TOLERANCES) + len(steps))
     bad = [r.line() for r in rows if not r.ok]
     assert not bad, "\n".join(bad)
     # CS at fmpy's default, the DefaultExperiment tolerance 1e-6 (1e-7 inside): <= 1e-6 N

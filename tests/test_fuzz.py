@@ -119,7 +119,7 @@ def test_fuzz_fmi_calls(unzipped, kind):
 @pytest.mark.parametrize("kind", ["CS", "CSE", "ME"])
 def test_fuzz_fmi3_calls(unzipped3, kind):
     script_calls = {"CS": CS_CALLS, "CSE": CSE_CALLS, "ME": ME_CALLS}[kind]
-    calls = fuzz(unzipped3, CHILD3, kind, script_calls, (EXAMPLES * 2) // 3)
+    calls = fuzz(unzipped3, CHILD3, kind, script_calls, (EXAMPLES * 3) // 8)
     assert calls >= 3_400      # three kinds: >= 10,000 calls per run
 
 

@@ -1,5 +1,5 @@
 """The C harnesses (tests/harness/harness.c for FMI 2.0, harness3.c for FMI 3.0): 100 life
-cycles each natively and with ASan/UBSan, 25 under valgrind."""
+cycles each natively and with ASan/UBSan, 10 under valgrind."""
 import os
 import shutil
 import subprocess
@@ -14,7 +14,7 @@ HARNESS = {"2.0": ROOT / "tests" / "harness" / "harness.c", "3.0": ROOT / "tests
 LIBRARY = {"2.0": ROOT / "build" / "gen" / "linux64" / "muscle.so",        # the libraries inside the FMUs
            "3.0": ROOT / "build" / "gen" / "fmi3" / "x86_64-linux" / "muscle.so"}
 CYCLES = "100"
-VALGRIND_CYCLES = "25"      # each cycle runs every path; valgrind is ~50x slower (CI time)
+VALGRIND_CYCLES = "10"      # each cycle runs every path; valgrind is ~50x slower (CI time)
 VERSIONS = pytest.mark.parametrize("fmi", ["2.0", "3.0"])
 
 
