@@ -91,10 +91,11 @@ def cmd_reference(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from muscle_fmu.fmu.build import build
+    from muscle_fmu.fmu.build import build, fmi3_beside
     from muscle_fmu.system.ssp import build_system
     fmu = build(args.out, _names(args.platform) if args.platform else None)
     print(f"wrote {fmu}")
+    print(f"wrote {fmi3_beside(fmu)}")
     for path in build_system(fmu.parent, fmu):
         print(f"wrote {path}")
     return 0
@@ -418,8 +419,10 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reference", help="regenerate validation/reference/*.csv")
     r.set_defaults(func=cmd_reference)
 
-    b = sub.add_parser("build", help="build build/muscle.fmu from fmu_src/ and the variable table")
-    b.add_argument("--out", default=None, help="FMU path (default build/muscle.fmu)")
+    b = sub.add_parser("build", help="build build/muscle.fmu (FMI 2.0) and build/muscle_fmi3.fmu (FMI 3.0) "
+                       "from fmu_src/ and the variable table")
+    b.add_argument("--out", default=None, help="FMI 2.0 FMU path (default build/muscle.fmu; the FMI 3.0 one "
+                   "is written beside it as NAME_fmi3.fmu)")
     b.add_argument("--platform", help="comma-separated binaries to build: linux64, win64 "
                    "(default: linux64, and win64 when x86_64-w64-mingw32-gcc is installed)")
     b.set_defaults(func=cmd_build)
@@ -427,8 +430,8 @@ def parser() -> argparse.ArgumentParser:
     pa = sub.add_parser("path", help="print where the built FMU is (the one installed with the package)")
     pa.set_defaults(func=cmd_path)
 
-    v = sub.add_parser("validate", help="run every protocol through the FMU (fmpy) against the references")
-    v.add_argument("--fmu", default=None, help="FMU to check (default: build it)")
+    v = sub.add_parser("validate", help="run every protocol through both FMUs (fmpy) against the references")
+    v.add_argument("--fmu", default=None, help="one FMU to check, 2.0 or 3.0 (default: build both and check both)")
     v.add_argument("--protocol", action="append", help="only these protocols")
     v.add_argument("--steps", help="CS communication steps, comma-separated (default 1e-5,1e-4,1e-3,1e-2)")
     v.set_defaults(func=cmd_validate)
