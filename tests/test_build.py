@@ -104,7 +104,7 @@ def test_fmpy_compile_rebuilds_a_working_binary_from_sources(fmu_path, tmp_path)
 
 def test_documentation_holds_equations_and_table(fmu_path):
     """documentation/index.html as an FMU browser shows it, offline: the model description
-    rendered (headings, the equations as preformatted text, no raw Markdown), every image
+    rendered (headings, the equations typeset, no raw Markdown), every image
     shipped beside it, no link or path that leaves the FMU, one table row per variable.
     (In a real browser: test_documentation_browser.py.)"""
     from html.parser import HTMLParser
@@ -133,7 +133,9 @@ def test_documentation_holds_equations_and_table(fmu_path):
     page = z.read("documentation/index.html").decode()
     parsed = Page()
     parsed.feed(page)
-    assert "dCa/dt = a_c1 (q&#x27; - q_th) zeta_q - k_rec Ca" in page or "dCa/dt = a_c1 (q' - q_th)" in page
+    assert ("d<i>Ca</i>/d<i>t</i> = <i>a</i><sub>c1</sub> (<i>q</i>′ − <i>q</i><sub>th</sub>) ζ<sub>q</sub> − "
+            "<i>k</i><sub>rec</sub> <i>Ca</i>") in page                  # eq. (4), typeset
+    assert page.count("<table class='equations'>") == 8 and "<pre>" not in page
     assert "<h2>1. Electrical stage (eqs. 1-2)</h2>" in page and "![" not in page and "](" not in page
     assert parsed.rows == len(VARIABLES) + 1                     # the header and one per variable
     assert parsed.images and all(f"documentation/{src}" in z.namelist() for src in parsed.images)

@@ -1,9 +1,10 @@
 """documentation/index.html of both FMUs in a real browser (Debian's chromium, driven by
 Playwright through its executable_path), offline, as FMU browsers show it: no console
 error, every image loaded, nothing fetched from or linked to outside the FMU's folder,
-one table row per variable. Skipped where chromium or Playwright is missing, except with
-MUSCLE_FMU_REQUIRE_BROWSER=1 (CI). MUSCLE_FMU_SCREENSHOT=docs/fmu_documentation.png keeps
-a screenshot of the 3.0 FMU's page (how docs/ got its copy)."""
+one table row per variable, the equations typeset (no preformatted block left). Skipped
+where chromium or Playwright is missing, except with MUSCLE_FMU_REQUIRE_BROWSER=1 (CI).
+MUSCLE_FMU_SCREENSHOT=docs/fmu_documentation.png keeps a screenshot of the 3.0 FMU's page
+from its first equations on (how docs/ got its copy)."""
 import os
 import shutil
 from pathlib import Path
@@ -62,7 +63,11 @@ def test_the_documentation_page_in_a_browser(browser, fmu_path, fmu3_path, tmp_p
     assert rows == len(VARIABLES) + 1                                  # the header, then one per variable
     names = page.eval_on_selector_all("table#variables tr td:nth-child(2)", "els => els.map(e => e.textContent)")
     assert names == [v.name for v in VARIABLES]
+    assert page.eval_on_selector_all("pre", "els => els.length") == 0
+    assert page.eval_on_selector_all("table.equations tr", "els => els.length") >= 25
     keep = os.environ.get("MUSCLE_FMU_SCREENSHOT")
     if keep and which == "3.0":
-        page.screenshot(path=keep)
+        top = page.evaluate("() => [...document.querySelectorAll('h2')].find(h => h.textContent.startsWith('1. '))"
+                            ".getBoundingClientRect().top + window.scrollY")
+        page.screenshot(path=keep, clip={"x": 0, "y": top - 20, "width": 1100, "height": 1200}, full_page=True)
     page.close()

@@ -2,8 +2,8 @@
 rendered to HTML (Python-Markdown), and the figures it shows. FMU browsers show it offline,
 so nothing on the page leaves the FMU: images are shipped beside it, links to files the FMU
 does not carry become their text, and source paths of this project (../shared/...) are
-named in words. The equations are the Markdown's indented blocks: typeset as preformatted
-text, no scripts."""
+named in words. The equations are the Markdown's indented blocks, typeset as plain HTML
+(typeset.py: italics, subscripts, Greek letters; no MathML renderer or script needed)."""
 from __future__ import annotations
 
 import html
@@ -12,13 +12,14 @@ from pathlib import Path
 
 import markdown
 
+from muscle_fmu.fmu import typeset
 from muscle_fmu.model.variables import VALUE_REFERENCE, VARIABLES
 
 # paths in docs/model.md that mean nothing inside the FMU, as the FMU's reader should see them
 PATHS = {"../shared/seed/muscle-model-paper.txt": "the paper (Table I and eqs. (1)-(16); not in the FMU)"}
 STYLE = ("body{font-family:sans-serif;max-width:60em;margin:1em auto;line-height:1.4}"
          "table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #999;padding:2px 4px}"
-         "pre{background:#f4f4f4;padding:0.5em;overflow-x:auto}img{max-width:100%}")
+         "pre{background:#f4f4f4;padding:0.5em;overflow-x:auto}img{max-width:100%}" + typeset.STYLE)
 
 
 def _table() -> str:
@@ -59,7 +60,7 @@ def members(root: Path) -> dict[str, bytes]:
     text = (docs / "model.md").read_text(encoding="utf-8")
     for path, words in PATHS.items():
         text = text.replace(f"`{path}`", words)
-    body, shipped = _local(markdown.markdown(text, extensions=["tables", "fenced_code"]), docs)
+    body, shipped = _local(typeset.equations(markdown.markdown(text, extensions=["tables", "fenced_code"])), docs)
     page = ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'><title>muscle FMU</title>"
             f"<style>{STYLE}</style></head><body>\n"
             "<h1>muscle: skeletal-muscle contraction under electrical stimulation</h1>\n"
