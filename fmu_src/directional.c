@@ -52,8 +52,7 @@ int inst_directional(Instance *inst, const char *fn, const unsigned int unknowns
     if (model_partials(m, &p)) {
         if (inst->state == S_ERROR)
             return inst_refuse(inst, "%s: %s", fn, m->message);
-        inst->state = S_ERROR;
-        return inst_refuse(inst, "%s at t = %.17g s: %s", fn, m->time, m->message);
+        return inst_fail(inst, "%s at t = %.17g s: %s", fn, m->time, m->message);
     }
     for (size_t i = 0; i < nu; i++) {
         double sum = 0.0;

@@ -30,8 +30,7 @@ static void host_release(const Instance *inst, void *p)
     ((const Fmi2Instance *)inst)->cb.freeMemory(p);
 }
 
-static const HostHooks HOOKS = {host_log, host_alloc, host_release, "Step Complete",
-                                "is a fixed parameter; it can only be set before fmi2ExitInitializationMode"};
+static const HostHooks HOOKS = {host_log, host_alloc, host_release, "Step Complete", "fmi2ExitInitializationMode"};
 
 #define ENTER(fn, allowed) INST_ENTER(c, fn, allowed, fmi2Error)
 #define RETURN(call) return (fmi2Status)(call)

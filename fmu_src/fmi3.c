@@ -34,8 +34,7 @@ static void host_release(const Instance *inst, void *p)
     free(p);
 }
 
-static const HostHooks HOOKS = {host_log, host_alloc, host_release, "Step Mode",
-                                "is a fixed parameter; it can only be set before fmi3ExitInitializationMode"};
+static const HostHooks HOOKS = {host_log, host_alloc, host_release, "Step Mode", "fmi3ExitInitializationMode"};
 
 #define ENTER(fn, allowed) INST_ENTER(instance, fn, allowed, fmi3Error)
 #define RETURN(call) return (fmi3Status)(call)

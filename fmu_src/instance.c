@@ -30,38 +30,11 @@ static void vlog(Instance *inst, int status, unsigned category, const char *fmt,
     inst->host->log(inst, status, cat, msg);
 }
 
-static void log_event(Instance *inst, const char *fmt, ...)
+static void say(Instance *inst, int status, unsigned category, const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
-    vlog(inst, ST_OK, LOG_EVENTS, fmt, ap);
-    va_end(ap);
-}
-
-/* Log an error, move to the error state. */
-static int error(Instance *inst, const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(inst, ST_ERROR, LOG_ERROR, fmt, ap);
-    va_end(ap);
-    inst->state = S_ERROR;
-    return ST_ERROR;
-}
-
-static void warn_host(Instance *inst, const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(inst, ST_WARNING, LOG_HOST, fmt, ap);
-    va_end(ap);
-}
-
-static void log_discard(Instance *inst, const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(inst, ST_DISCARD, LOG_WARNING, fmt, ap);
+    vlog(inst, status, category, fmt, ap);
     va_end(ap);
 }
 
@@ -158,7 +131,7 @@ int inst_exit_init(Instance *inst, const char *fn)
 {
     Model *m = &inst->m;
     if (model_check(m) || model_start(m, inst->start_time))
-        return error(inst, "%s: %s", fn, m->message);
+        return inst_fail(inst, "%s: %s", fn, m->message);
     /* the events at the start time (a pulse onset) happen in the first step or event
      * update, with the inputs the host sets before it */
     inst->state = inst->kind == KIND_ME || inst->event_mode ? S_EVENT : S_STEP;
@@ -203,7 +176,7 @@ static int computed(Instance *inst, const char *fn)
         return ST_OK;
     if (inst->state == S_INIT)
         return inst_refuse(inst, "%s at t = %.17g s: %s", fn, inst->m.time, inst->m.message);
-    return error(inst, "%s at t = %.17g s: %s", fn, inst->m.time, inst->m.message);
+    return inst_fail(inst, "%s at t = %.17g s: %s", fn, inst->m.time, inst->m.message);
 }
 
 static int unknown_vr(Instance *inst, const char *fn, size_t n, const unsigned int vr[])
@@ -225,6 +198,8 @@ int inst_get_real(Instance *inst, const char *fn, const unsigned int vr[], size_
     return ST_OK;
 }
 
+static const char FIXED[] = "is a fixed parameter; it can only be set before ";   /* + fmiXExitInit... */
+
 /* Why variable vr cannot be set now, or NULL. */
 static const char *not_settable(const Instance *inst, unsigned vr)
 {
@@ -236,7 +211,7 @@ static const char *not_settable(const Instance *inst, unsigned vr)
     if (v->causality == CAUS_INPUT || (inst->state & (S_INSTANTIATED | S_INIT)))
         return NULL;
     if (v->variability == VAR_FIXED)
-        return inst->host->exit_init;
+        return FIXED;
     if (inst->state == S_CONTINUOUS)
         return "is a tunable parameter; it can only be set in Event Mode or between steps";
     return NULL;
@@ -283,7 +258,8 @@ int inst_set_real(Instance *inst, const char *fn, const unsigned int vr[], size_
     for (size_t k = 0; k < n; k++) {   /* check everything first: all or nothing */
         const char *why = not_settable(inst, vr[k]);
         if (why)
-            return inst_refuse(inst, "%s: %s (value reference %u) %s", fn, var_info(vr[k])->name, vr[k], why);
+            return inst_refuse(inst, "%s: %s (value reference %u) %s%s", fn, var_info(vr[k])->name, vr[k], why,
+                               why == FIXED ? inst->host->exit_init : "");
     }
     if (!(inst->state & (S_INSTANTIATED | S_INIT)) && invalid_set(inst, fn, vr, n, value))
         return ST_ERROR;
@@ -308,10 +284,10 @@ int inst_update_discrete(Instance *inst, const char *fn, EventUpdate *ev)
     double v_before = m->stim.v, vd_before = m->st.v_d;
     int crossings = model_events(m);
     if (crossings < 0)
-        return error(inst, "%s: %s", fn, m->message);
+        return inst_fail(inst, "%s: %s", fn, m->message);
     if (m->stim.v != v_before || m->st.v_d != vd_before || crossings)
-        log_event(inst, "t = %.17g s: v = %g V, delayed v = %g V, %d threshold crossing(s)", m->time,
-                  m->stim.v, m->st.v_d, crossings);
+        say(inst, ST_OK, LOG_EVENTS, "t = %.17g s: v = %g V, delayed v = %g V, %d threshold crossing(s)",
+            m->time, m->stim.v, m->st.v_d, crossings);
     double next = model_next_event(m, m->time);
     /* der(x_ce) changes its form where the delayed side does: a host must restart there */
     ev->values_changed = crossings > 0 || m->st.v_d != vd_before || inst->rhs_changed;
@@ -338,11 +314,11 @@ int inst_set_time(Instance *inst, const char *fn, double time)
         return inst_refuse(inst, "%s: time = %g; expected a finite time", fn, time);
     if (inst->state == S_CONTINUOUS && inst->time_unused && time < inst->time_set
         && ++inst->time_set_back == STALE_TIME_WARN)
-        warn_host(inst, "%s: the host set t = %.17g s, then t = %.17g s before evaluating anything "
-                  "(%d times so far): the derivatives are evaluated at the time set last, not at its "
-                  "integrator's. OpenModelica's OMSimulator 2.1.3 does this in Model Exchange (a host defect, "
-                  "fixed after that release) and its results are then wrong: use Co-Simulation there "
-                  "(docs/hosts.md)", fn, inst->time_set, time, STALE_TIME_WARN);
+        say(inst, ST_WARNING, LOG_HOST, "%s: the host set t = %.17g s, then t = %.17g s before evaluating "
+            "anything (%d times so far): the derivatives are evaluated at the time set last, not at its "
+            "integrator's. OpenModelica's OMSimulator 2.1.3 does this in Model Exchange (a host defect, "
+            "fixed after that release) and its results are then wrong: use Co-Simulation there "
+            "(docs/hosts.md)", fn, inst->time_set, time, STALE_TIME_WARN);
     inst->time_set = time;
     inst->time_unused = 1;
     inst->m.time = time;
@@ -409,7 +385,7 @@ int inst_get_indicators(Instance *inst, const char *fn, double z[], size_t nz)
         return ST_ERROR;
     model_event_indicators(&inst->m, z);
     if (!isfinite(z[0]))
-        return error(inst, "%s at t = %.17g s: an indicator is not finite (x_ce = %g m, Ca = %g mol/L)", fn,
+        return inst_fail(inst, "%s at t = %.17g s: an indicator is not finite (x_ce = %g m, Ca = %g mol/L)", fn,
                      inst->m.time, inst->m.r[VR_x_ce], inst->m.r[VR_Ca]);
     return ST_OK;
 }
@@ -437,7 +413,7 @@ int inst_do_step(Instance *inst, const char *fn, double t, double h, StepResult 
         return inst_refuse(inst, "%s: step of %g s from %.17g s does not advance time", fn, h, t);
     if (inst->event_mode && inst->early_return) {   /* stop at the first event inside the step */
         if (model_events(m) < 0)
-            return error(inst, "%s at t = %.17g s: %s", fn, t, m->message);
+            return inst_fail(inst, "%s at t = %.17g s: %s", fn, t, m->message);
         double next = model_next_event(m, -INFINITY);
         if (next < t_end && !same_time(next, t_end) && next > m->time) {
             t_end = next;
@@ -448,12 +424,13 @@ int inst_do_step(Instance *inst, const char *fn, double t, double h, StepResult 
     if (done == COSIM_BUDGET) {
         inst->state = S_STEP_FAILED;
         res->reached = m->time;
-        log_discard(inst, "%s: stopped at t = %.17g s after %d internal steps; the step to %.17g s is too "
-                    "long (the last successful time is the time reached)", fn, m->time, COSIM_MAX_STEPS, t_end);
+        say(inst, ST_DISCARD, LOG_WARNING, "%s: stopped at t = %.17g s after %d internal steps; the step to "
+            "%.17g s is too long (the last successful time is the time reached)", fn, m->time, COSIM_MAX_STEPS,
+            t_end);
         return ST_DISCARD;
     }
     if (done)
-        return error(inst, "%s from t = %.17g s: %s", fn, t, m->message);
+        return inst_fail(inst, "%s from t = %.17g s: %s", fn, t, m->message);
     m->time = t_end;
     res->reached = t_end;
     /* the events at t_end are handled in Event Mode, or at the start of the next step */

@@ -39,7 +39,7 @@ typedef struct {
     void *(*alloc)(const Instance *inst, size_t size);   /* zeroed memory, or NULL */
     void (*release)(const Instance *inst, void *p);
     const char *step_state;         /* the name of S_STEP in this version */
-    const char *exit_init;          /* this version's fmiXExitInitializationMode */
+    const char *exit_init;          /* the name of this version's fmiXExitInitializationMode */
 } HostHooks;
 
 struct Instance {
@@ -75,6 +75,8 @@ MUSCLE_INTERNAL void inst_init(Instance *inst, const HostHooks *host, const char
 MUSCLE_INTERNAL int inst_bad_call(Instance *inst, const char *fn, int allowed);
 /* A refused call: logged as an error, the instance stays as it was. */
 MUSCLE_INTERNAL int inst_refuse(Instance *inst, const char *fmt, ...);
+/* A model failure: logged as an error, the instance moves to the Error state. */
+#define inst_fail(inst, ...) (inst_refuse((inst), __VA_ARGS__), (inst)->state = S_ERROR, ST_ERROR)
 MUSCLE_INTERNAL int inst_set_logging(Instance *inst, const char *fn, int on, size_t n, const char *const cats[]);
 
 MUSCLE_INTERNAL int inst_setup(Instance *inst, const char *fn, int tol_defined, double tol, double start,

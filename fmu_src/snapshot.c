@@ -24,9 +24,7 @@ typedef struct {
 
 static int out_of_memory(Instance *inst, const char *fn)
 {
-    inst_refuse(inst, "%s: out of memory (%u bytes)", fn, (unsigned)sizeof(Model));
-    inst->state = S_ERROR;
-    return ST_ERROR;
+    return inst_fail(inst, "%s: out of memory (%u bytes)", fn, (unsigned)sizeof(Model));
 }
 
 int inst_get_state(Instance *inst, const char *fn, void **state)

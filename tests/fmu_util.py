@@ -1,8 +1,13 @@
 """Low-level access to the FMU through fmpy, with the FMU's log captured."""
 from __future__ import annotations
 
+import os
+import shutil
+import sys
 from ctypes import byref
+from pathlib import Path
 
+import fmpy
 from fmpy import read_model_description
 from fmpy.fmi2 import (FMU2Model, FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
@@ -109,12 +114,6 @@ def start3(fmu, settings=None, t0=0.0, tolerance=None):
 def rebuilt_with_fmpy(fmu, tmp_path):
     """The FMU extracted, its binaries removed and rebuilt from sources/ by fmpy's CMake
     build (pip's cmake on PATH); returns the extracted folder."""
-    import os
-    import shutil
-    import sys
-    from pathlib import Path
-
-    import fmpy
     from fmpy.build import build_platform_binary
     unzipped = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path / "u")))
     shutil.rmtree(unzipped / "binaries")
