@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +37,33 @@ class Muscle:
     truth: dict          # the generating parameters
     trials: dict         # kind -> (settings for the sidecar, rest, drift, noise)
     ratio: float         # twitch / tetanus peak rise
+    loss: dict = field(default_factory=dict)   # kind -> Loss: the resting tension a contraction takes
+
+
+@dataclass
+class Loss:
+    """The resting tension an isolated muscle loses when it contracts (issue 24: frog muscles
+    lose a median 15 % of a twitch's amplitude, up to 45 %, and 7 % of a tetanus's, up to
+    12 %; about 70 % of a twitch's loss 0.6 s after the stimulus, 95 % of a tetanus's 1 s
+    after the train, and the rest falls slowly to the end of the record): from the onset of
+    the contraction (first stimulus + t_0), a fraction of the trial's rise, a fast part with
+    time constant tau and a slow one (share `slow`, time constant tau_slow)."""
+    fraction: float
+    tau: float
+    slow: float
+    tau_slow: float
+
+    def curve(self, t: np.ndarray, onset: float, rise: float) -> np.ndarray:
+        s = np.clip(t - onset, 0.0, None)
+        shape = (1.0 - self.slow) * -np.expm1(-s / self.tau) + self.slow * -np.expm1(-s / self.tau_slow)
+        return -self.fraction * rise * shape
+
+
+LOSS_TWITCH = (0.0, 0.45)     # of the twitch's rise
+LOSS_TETANUS = (0.0, 0.12)    # of the tetanus's
+LOSS_TAU = (0.1, 0.5)         # s
+LOSS_SLOW = (0.1, 0.3)        # share of the loss in the slow part
+LOSS_TAU_SLOW = (3.0, 10.0)   # s
 
 
 def _draw(rng) -> dict:
@@ -117,18 +144,37 @@ def make(native, n: int = 20, seed: int = 17) -> list[Muscle]:
     return muscles
 
 
+def with_loss(muscles: list[Muscle], seed: int = 24) -> list[Muscle]:
+    """The same muscles losing resting tension as isolated muscles do (Loss), drawn from a
+    stream of their own: the first loses nothing (the form auto must then not take), the
+    others uniformly over LOSS_TWITCH / LOSS_TETANUS."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k, m in enumerate(muscles):
+        loss = {}
+        for kind in m.trials:
+            span = LOSS_TWITCH if kind == "twitch" else LOSS_TETANUS
+            loss[kind] = Loss(0.0 if k == 0 else float(rng.uniform(*span)), float(rng.uniform(*LOSS_TAU)),
+                              float(rng.uniform(*LOSS_SLOW)), float(rng.uniform(*LOSS_TAU_SLOW)))
+        out.append(Muscle(f"{m.name}_loss", dict(m.truth), dict(m.trials), m.ratio, loss))
+    return out
+
+
 def write(native, muscle: Muscle, folder: Path, seed: int = 0, drift: bool = True,
           metadata: dict | None = None) -> dict[str, Path]:
     """The muscle's three trials as CSV + sidecar JSON in `folder`: kind -> CSV path. The
     force is the model's plus the resting tension (minus the model's own rest), a linear
-    drift over the whole recording (zero at the first stimulus), and white noise."""
+    drift over the whole recording (zero at the first stimulus; none for a muscle with a
+    loss: its slow part is the drift), its loss of resting tension, and white noise."""
     rng = np.random.default_rng(seed)
     t, out = _times(), {}
     folder.mkdir(parents=True, exist_ok=True)
     for kind, (settings, rest, slope, noise) in muscle.trials.items():
         f = native.run({**muscle.truth, "k_l": K_L, **settings}, t, rtol=1e-10)
+        if kind in muscle.loss:
+            f = f + muscle.loss[kind].curve(t, settings["train_start"] + muscle.truth["t_0"], float(f.max() - f[0]))
         f = f - f[0] + rest + noise * rng.standard_normal(len(t))
-        if drift:
+        if drift and not muscle.loss:
             f += slope * (t - settings["train_start"])
         path = folder / f"{muscle.name}_{kind}.csv"
         path.write_text("time,f\n" + "\n".join(f"{a:.4f},{b:.7g}" for a, b in zip(t, f)) + "\n")

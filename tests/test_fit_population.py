@@ -141,7 +141,7 @@ def test_an_offset_cannot_absorb_a_contraction():
     """A residual that is a whole contraction the model lacks (0.2 s of +1 N) beside a flat
     rest: the free offset would be its mean (0.1 N); held, it stays within the margin of the
     resting tension. With drift, a linear baseline is found exactly."""
-    from muscle_fmu.fit.problem import solve_baseline
+    from muscle_fmu.fit.baseline import solve_baseline
     t = np.arange(2000) / 1e3
     r = np.where((t > 0.5) & (t < 0.7), 1.0, 0.0) + 0.3
     held = solve_baseline(t, r, 0.5, 0.01, drift=False)

@@ -164,7 +164,8 @@ def cmd_predict(args) -> int:
     parameters = param_files.read(args.fit)
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
     preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt,
-                            args.baseline, args.offset_margin, param_files.ding_parameters(args.fit))
+                            args.baseline, args.offset_margin, param_files.ding_parameters(args.fit),
+                            param_files.step_taus(args.fit))
     print(predict.table(preds))
     if out:
         files.write_text(out, predict.summary_csv(preds) if out.suffix == ".csv" else
@@ -385,9 +386,11 @@ def cmd_demo(args) -> int:
 
 
 def _baseline_options(p) -> None:
-    p.add_argument("--baseline", choices=["rest", "drift"], default="rest",
-                   help="each trial's baseline: its resting tension (the mean before the first stimulus; "
-                   "default), or that plus a linear drift over the recording")
+    p.add_argument("--baseline", choices=["auto", "rest", "drift", "step", "step+drift"], default="auto",
+                   help="each trial's baseline: rest (its resting tension, the mean before the first stimulus), "
+                   "drift (plus a linear drift), step (from the resting tension to the record's relaxed tail "
+                   "by a first-order change after the first stimulus: the resting tension a contraction takes), "
+                   "step+drift, or auto (default: the form each trial supports, by a significance test)")
     p.add_argument("--offset-margin", type=float, metavar="NEWTONS",
                    help="how far an offset may move from the resting tension (default: 3 noise levels)")
 

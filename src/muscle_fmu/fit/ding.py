@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from muscle_fmu.fit.problem import Problem, rest_level, score
+from muscle_fmu.fit.baseline import rest_level
+from muscle_fmu.fit.problem import Problem, score
 from muscle_fmu.fit.trials import first_stimulus, pulse_onsets
 
 TAU_C = 0.020                 # s, fixed in the published model

@@ -27,7 +27,8 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import ding, mechanism, scales, search, trust
+from muscle_fmu.fit import baseline, ding, mechanism, scales, search, trust
+from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
 from muscle_fmu.model.equations import ModelError
@@ -59,7 +60,8 @@ class FitConfig:
     start_per_trial: list[dict[str, float]] = field(default_factory=list)   # ... with these per-trial values
     start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
                                                             # fit's optimum; shared parameters)
-    baseline: str = "rest"         # rest: the offset held to the resting tension; drift: + a linear drift
+    baseline: str = "auto"         # baseline.CHOICES: rest, drift, step, step+drift, or auto (the data's choice)
+    baseline_forms: list[str] | None = None   # one form per trial, as another fit chose them (wins over baseline)
     offset_margin: float | None = None   # N an offset may move from the resting tension (None: 3 noise levels)
     auto: bool = False             # --fit auto: hold what the data do not determine, and fit again
     ding: bool = True              # also fit the Ding 2003 force model to the same trials (ding.py)
@@ -88,7 +90,12 @@ class FitResult:
     weights: list[float] = field(default_factory=list)   # per trial, in the joint cost
     weighting: str = "none"
     drifts: list[float] = field(default_factory=list)    # N/s per trial (baseline "drift")
-    baseline: str = "rest"
+    baseline: str = "auto"
+    baselines: list[Baseline] = field(default_factory=list)   # per trial: form, offset, step, tau, drift
+    baseline_forms: list[str] = field(default_factory=list)
+    baseline_costs: list[dict] = field(default_factory=list)  # --baseline auto: each candidate's squared error
+    tails: list[str] = field(default_factory=list)     # per trial: why it has no relaxed tail ("" if it has)
+    stims: list[float] = field(default_factory=list)   # per trial: the first stimulus [s]
     margins: list[float] = field(default_factory=list)   # N each offset could move
     verdict: trust.Verdict = field(default_factory=trust.Verdict)
     correlation: list[list[float]] = field(default_factory=list)   # of the fitted numbers, in `fitted` order
@@ -133,7 +140,7 @@ def fit_auto(trials: list[Trial], library: bytes, config: FitConfig) -> FitResul
         worst = max(drop, key=lambda n: result.stderr[n] / max(abs(result.parameters[n]), 1e-300))
         held[worst] = result.parameters[worst]
         config = dataclasses.replace(config, fitted=[n for n in config.fitted if n not in held],
-                                     base={**config.base, **held})
+                                     base={**config.base, **held}, baseline_forms=result.baseline_forms)
         result = fit(trials, library, config)
     else:
         seconds, runs = seconds + result.seconds, runs + result.model_runs
@@ -186,7 +193,9 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
 
 
 def _entries(trials: list[Trial], params: dict, config: FitConfig, per_trial: list[str], store: list[str]):
-    entries = [make_entry(n, None, params[n], config.bounds) for n in config.fitted
+    floors = {"c_0": scales.c_0_floor(trials, params, config.dt)}     # mechanics the data can resolve
+    entries = [make_entry(n, None, max(params[n], 1.5 * floors[n]) if n in floors and n not in config.bounds
+                          else params[n], config.bounds, floors.get(n)) for n in config.fitted
                if n not in per_trial and n not in store]
     for j, tr in enumerate(trials):
         for n in per_trial:
@@ -219,7 +228,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     per_trial = _per_trial(trials, config)
     params, notes = _start_values(trials, library, config, per_trial)
     problem = Problem(trials, params, _entries(trials, params, config, per_trial, FATIGUE), library, config.dt,
-                      config.baseline, config.offset_margin)
+                      config.baseline_forms or config.baseline, config.offset_margin)
     fatigue = _fatigue_names(config)
     if fatigue:
         add_fatigue(problem, config.bounds, fatigue)
@@ -232,13 +241,18 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         given = [_given_start(problem, config.start, config.start_per_trial)] if config.start else []
         starts = [np.zeros(len(problem.entries))] + given + [z for _, z in screened[:max(config.starts - 1, 0)]]
         z, cost, runs, report = search.run_starts(problem, config, starts, pool, deadline)
+        costs = []
+        if problem.auto:
+            z, cost, more, costs = _narrow_baseline(problem, config, z, cost, pool)
+            runs += more
     report.screened = len(screened)
     fit_rtol, problem.rtol = problem.rtol, 0.0     # the reported residuals: at the default accuracy
     result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
     result.t0_from_lag, result.fit_rtol = lag, fit_rtol
     result.weights, result.weighting = list(problem.weights), config.weights
     result.baseline, result.margins, result.search = config.baseline, list(problem.margins), report
-    result.verdict.warnings += notes
+    result.baseline_costs = costs
+    result.verdict.warnings += notes + problem.notes
     ends = _train_ends(problem)
     result.long_trains = sum(e is not None for e in ends)
     if not fatigue and not any(problem.params.get(n, 0.0) > 0.0 for n in ("k_sr", "k_fc")):
@@ -249,6 +263,25 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         result.ding = ding.fit(problem)
         result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, result.ding.r2)
     return result
+
+
+def _narrow_baseline(problem: Problem, config: FitConfig, z, cost: float, pool):
+    """--baseline auto: the fit ran with each trial's most general form; at its optimum each
+    trial takes the form the data support (baseline.choose), and where that is another form
+    the fit is refined from there by one local search. Returns (z, cost, worker runs, the
+    candidates' squared errors per trial)."""
+    models = problem.predict(z)
+    chosen, costs = [], []
+    for (_, f), m, spec, tau in zip(problem.data, models, problem.specs, problem.taus):
+        form, c = baseline.choose(spec, f - m, m, tau)
+        chosen.append(form)
+        costs.append(c)
+    problem.auto = False
+    if chosen == problem.forms:
+        return z, cost, 0, costs
+    problem.forms = chosen
+    z, cost, runs, _ = search.run_starts(problem, dataclasses.replace(config, progress=False), [z], pool, math.inf)
+    return z, cost, runs, costs
 
 
 def _given_start(problem: Problem, values: dict, per_trial: list[dict] | None = None) -> np.ndarray:
@@ -290,6 +323,19 @@ def _fatigue_names(config: FitConfig) -> list[str]:
     return names + [n for n in FATIGUE if n in config.fitted and n not in names]
 
 
+def causes(problem: Problem, fits: list[np.ndarray], baselines: list[Baseline], r2: list[float]) -> list[str]:
+    """What the residual shows on each trial the fit does not follow (trust.diagnose)."""
+    out = []
+    for (t, f), fit, b, spec, form, r in zip(problem.data, fits, baselines, problem.specs, problem.forms, r2):
+        if r >= trust.R2_WARN:
+            out.append("")
+            continue
+        evidence = trust.Evidence(t, f, fit, fit - b.curve(t, spec.t_stim), form, spec.tail.note, spec.t_stim,
+                                  spec.t_relax - baseline.RELAX_MIN)
+        out.append(trust.diagnose(evidence))
+    return out
+
+
 def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
     predicted, baselines = problem.fitted(z)
     shared, per = problem.values(z)
@@ -304,8 +350,11 @@ def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
         if min(zi - e.to_z(e.lo), e.to_z(e.hi) - zi) < 1e-3 * span:
             at_bound.append(label)
     parameters = {n: float(shared[n]) for n in PARAMETER_NAMES}
-    verdict = trust.judge(labels, values, stderr, corr, at_bound, [tr.name for tr in problem.trials], r2)
+    verdict = trust.judge(labels, values, stderr, corr, at_bound, [tr.name for tr in problem.trials], r2,
+                          causes(problem, predicted, baselines, r2))
     return FitResult(parameters, labels, per, [b.offset for b in baselines], rmse, r2, stderr, at_bound, runs,
                      seconds, cost, [t for t, _ in problem.data], [f for _, f in problem.data], predicted,
-                     drifts=[b.drift for b in baselines], verdict=verdict,
+                     drifts=[b.drift for b in baselines], verdict=verdict, baselines=baselines,
+                     baseline_forms=list(problem.forms), tails=[s.tail.note for s in problem.specs],
+                     stims=list(problem.stims),
                      correlation=[[float(c) for c in row] for row in corr])

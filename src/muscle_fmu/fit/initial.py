@@ -10,8 +10,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from muscle_fmu import parallel
+from muscle_fmu.fit.baseline import rest_level
 from muscle_fmu.fit.entries import make_entry
-from muscle_fmu.fit.problem import Problem, rest_level
+from muscle_fmu.fit.problem import Problem
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError

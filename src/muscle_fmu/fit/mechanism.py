@@ -83,11 +83,12 @@ def nested(trials, library: bytes, config, fit: Callable):
     (its drain at 0), so its fit must not be worse: its own fit, and a local search that
     starts at the optimum without fatigue (per-trial values too) with the drain a thousandth
     of the own fit's, where the cost is that of no fatigue; the lower cost is kept. With
-    nothing else fitted (--fit none), the own fit alone."""
-    own = fit(trials, library, config)
+    nothing else fitted (--fit none), the own fit alone. Every fit takes the baseline forms
+    the fit without fatigue chose, so their costs compare."""
     if config.fitted == [] and not config.per_trial:
-        return own
+        return fit(trials, library, config)
     base = fit(trials, library, dataclasses.replace(config, fatigue=None, ding=False))
+    own = fit(trials, library, dataclasses.replace(config, baseline_forms=base.baseline_forms))
     drain, recovery = MECHANISMS[config.fatigue]
     near = _refine(config, base, config.fatigue)
     near = dataclasses.replace(near, start={**near.start, drain: NESTED_DRAIN * own.parameters[drain],
@@ -112,4 +113,4 @@ def _refine(config, base, mechanism: str):
     """The config of the two local searches with `mechanism` added."""
     optimum = {n: base.parameters[n] for n in base.fitted if n in base.parameters}
     return dataclasses.replace(config, fatigue=mechanism, start=optimum, start_per_trial=list(base.per_trial),
-                               screen=0, starts=1, ding=False, auto=False)
+                               screen=0, starts=1, ding=False, auto=False, baseline_forms=base.baseline_forms)

@@ -68,3 +68,17 @@ def ding_parameters(path: str | Path) -> dict[str, float] | None:
     block = (json.loads(path.read_text(encoding="utf-8")) or {}).get("ding2003") or {}
     params = block.get("parameters")
     return {k: float(v) for k, v in params.items()} if isinstance(params, dict) else None
+
+
+def step_taus(path: str | Path) -> list[tuple[int, float]] | None:
+    """(pulses, tau) of each fitted trial whose baseline stepped, from FIT.json (None for an
+    .ssv or a fit without one): predict holds an unseen trial's step time constant at these."""
+    path = Path(path)
+    if path.suffix != ".json":
+        return None
+    out = []
+    for tr in (json.loads(path.read_text(encoding="utf-8")) or {}).get("trials", []):
+        b = tr.get("baseline") or {}
+        if isinstance(b.get("tau"), (int, float)) and b.get("tau") > 0:
+            out.append((int(tr.get("pulses") or 1), float(b["tau"])))
+    return out or None

@@ -2,9 +2,10 @@
 
 The parameters come from FIT.json (or .ssv); each trial brings its stimulation and
 settings exactly as for `identify` (columns, gate, sidecar). Per trial the baseline is
-solved as `identify` solves it (problem.py: the offset held to the resting tension, and
-with baseline "drift" a linear drift); nothing else is fitted. Every run is at the
-integrator's default accuracy.
+solved as `identify` solves it (baseline.py): its own resting tension and relaxed tail
+measured, the step's time constant held at the fit's (that of the fitted trial whose pulse
+count is nearest), and with --baseline auto the form the trial supports; nothing else is
+fitted. Every run is at the integrator's default accuracy.
 """
 from __future__ import annotations
 
@@ -13,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from muscle_fmu import parallel
-from muscle_fmu.fit import ding, repeats, trust
+from muscle_fmu.fit import baseline as baselines, ding, repeats, trust
 from muscle_fmu.fit.problem import Problem, score
-from muscle_fmu.fit.trials import Trial
+from muscle_fmu.fit.trials import Trial, pulse_onsets
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 
@@ -33,6 +34,9 @@ class Prediction:
     ding_r2: float | None = None      # the Ding 2003 baseline's, where the fit carries it
     repeat: str | None = None         # the recording with the same stimulation used as the ceiling
     repeat_r2: float | None = None    # its R2 as a "prediction" (repeats.py)
+    baseline: baselines.Baseline | None = None
+    tau_from: str = ""                # where the step's time constant came from
+    stim: float = 0.0                 # s, the first stimulus
 
     @property
     def peak_error(self) -> float:
@@ -47,12 +51,38 @@ class Prediction:
     def as_json(self) -> dict:
         return {"file": self.trial.file, "rmse": self.rmse, "r2": self.r2, "offset": self.offset,
                 "drift": self.drift, "peak_error": self.peak_error, "time_to_peak_error": self.time_to_peak_error,
-                "ding2003_r2": self.ding_r2, "repeat": self.repeat, "repeat_r2": self.repeat_r2}
+                "ding2003_r2": self.ding_r2, "repeat": self.repeat, "repeat_r2": self.repeat_r2,
+                "baseline": _baseline_json(self.baseline), "tau_from": self.tau_from}
+
+
+def _baseline_json(b: baselines.Baseline | None) -> dict | None:
+    if b is None:
+        return None
+    return {"form": b.form, "offset": b.offset, "step": b.step, "tau": b.tau or None, "drift": b.drift}
+
+
+def held_taus(trials: list[Trial], settings: list[dict], fitted: list[tuple[int, float]] | None
+              ) -> tuple[list[float | None], list[str]]:
+    """Per trial the step's time constant from the fit: that of the fitted trial with the
+    nearest pulse count (log scale), and a note of which; None (scanned) if the fit has none."""
+    taus, notes = [], []
+    for tr, s in zip(trials, settings):
+        if not fitted:
+            taus.append(None)
+            notes.append("scanned: the fit has no step baseline")
+            continue
+        n = max(len(pulse_onsets(tr, s)), 1)
+        pulses, tau = min(fitted, key=lambda pt: abs(np.log(max(pt[0], 1) / n)))
+        taus.append(tau)
+        notes.append(f"held at the fit's {tau:.3g} s (its trial of {pulses} pulse{'s' if pulses != 1 else ''})")
+    return taus, notes
 
 
 def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None, dt: float = 5e-4,
-            baseline: str = "rest", offset_margin: float | None = None, ding_parameters: dict | None = None
-            ) -> list[Prediction]:
+            baseline: str = "auto", offset_margin: float | None = None, ding_parameters: dict | None = None,
+            step_taus: list[tuple[int, float]] | None = None) -> list[Prediction]:
+    """Each trial predicted by the parameters; `step_taus` (pulses, tau) of the fit's
+    trials with a step baseline (param_files.step_taus)."""
     shared = {**parameters, **(base or {})}
     for tr in trials:
         settings = {**shared, **tr.settings}
@@ -60,17 +90,22 @@ def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None
             raise ModelError(f"{tr.file}: a stim gate gives the pulse times, not their amplitude: put "
                              "\"amplitude\" in its sidecar JSON or give --set amplitude=VOLTS")
         resolve(settings)
-    problem = Problem(trials, shared, [], parallel.library_bytes(fmu), dt, baseline, offset_margin)
+    taus, tau_notes = held_taus(trials, [{**shared, **tr.settings} for tr in trials], step_taus)
+    problem = Problem(trials, shared, [], parallel.library_bytes(fmu), dt, baseline, offset_margin, taus)
+    models = problem.predict([])
+    if problem.auto:
+        problem.forms = [baselines.choose(spec, f - m, m, tau)[0]
+                         for (_, f), m, spec, tau in zip(problem.data, models, problem.specs, problem.taus)]
     out = []
-    fits, baselines = problem.fitted([])
-    for tr, (t, f), fit, b in zip(trials, problem.data, fits, baselines):
-        out.append(Prediction(tr, t, f, fit, b.offset, *score(f, fit), b.drift))
+    fits, fitted = problem.fitted(None, models)
+    for tr, (t, f), fit, b, note, stim in zip(trials, problem.data, fits, fitted, tau_notes, problem.stims):
+        out.append(Prediction(tr, t, f, fit, b.offset, *score(f, fit), b.drift, baseline=b,
+                              tau_from=note if b.form in baselines.STEPPED else "", stim=stim))
     if ding_parameters:
         for p, r2 in zip(out, ding.predict(problem, ding_parameters).r2):
             p.ding_r2 = r2
     signatures = [repeats.signature(tr, {**shared, **tr.settings}) for tr in trials]
-    for p, found in zip(out, repeats.best_repeats(signatures, problem.data, problem.stims, problem.margins,
-                                                  problem.drift)):
+    for p, found in zip(out, repeats.best_repeats(signatures, problem)):
         if found is not None:
             p.repeat, p.repeat_r2 = trials[found[0]].name, found[1]
     return out
@@ -95,6 +130,8 @@ def table(preds: list[Prediction]) -> str:
              + (f" (Ding 2003: {p.ding_r2:.4f})" if p.ding_r2 is not None else "")
              + (f" (repeat {p.repeat}: {p.repeat_r2:.4f})" if p.repeat is not None else "")
              + f"  peak {p.peak_error:+.3g} N at {p.time_to_peak_error * 1e3:+.3g} ms  offset {p.offset:.4g} N"
+             + (f"  baseline {baselines.describe(p.baseline)} (tau {p.tau_from})" if p.tau_from else
+                f"  baseline {baselines.describe(p.baseline)}" if p.baseline else "")
              for p in preds]
     if len(preds) > 1:
         r2 = np.array([p.r2 for p in preds])
@@ -114,7 +151,7 @@ def plot(preds: list[Prediction], path) -> list:
 
     from muscle_fmu.fit import report
     path = Path(path)
-    panels = [(p.trial.name, p.time, p.measured, p.predicted, f"predicted (R2 {p.r2:.3f})") for p in preds]
+    panels = [(p.trial.name, p.time, p.measured, p.predicted, f"predicted (R2 {p.r2:.3f})", _drawn(p)) for p in preds]
     if path.suffix == ".png":
         report.plot_traces(panels, path)
         return [path]
@@ -126,6 +163,16 @@ def plot(preds: list[Prediction], path) -> list:
     written.append(path / "summary.png")
     _plot_summary(preds, written[-1])
     return written
+
+
+def _drawn(p: Prediction):
+    """The prediction's baseline at the data's level (the model's rest plus b(t))."""
+    if p.baseline is None:
+        return None
+    curve = p.baseline.curve(p.time, p.stim)
+    pre = p.time < p.stim
+    rest = float(np.mean((p.predicted - curve)[pre])) if pre.any() else float(p.predicted[0] - curve[0])
+    return rest + curve, f"baseline ({p.baseline.form})"
 
 
 def _plot_summary(preds: list[Prediction], path) -> None:

@@ -1,41 +1,29 @@
 """The joint residuals of a fit: every trial resampled, run through the batch library and
 weighted so that each counts alike; the data's noise level and the tolerance it allows.
 
-Each trial's baseline (the force the model does not make) is solved in closed form: an
-offset that is the trial's resting tension (the mean before its first stimulus, less the
-model's own rest) and may move from it only by a margin (OFFSET_SIGMAS noise levels, or
-the user's), so that it can never absorb a contraction; with `baseline="drift"` also a
-linear drift of the resting tension over the recording.
+Each trial's baseline (the force the model does not make) is solved in closed form for
+every model run (baseline.py): held to the trial's resting tension, and where the record
+shows a relaxed tail, stepping from it to the tail's level by a first-order change (the
+loss of resting tension a contraction causes), optionally with a drift. "auto" fits with
+the most general form each trial allows and lets identify choose (baseline.choose).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from muscle_fmu import parallel
+from muscle_fmu.fit.baseline import (CHOICES, OFFSET_SIGMAS, RELAX_MIN, STEPPED, Baseline, Spec, rest_level,
+                                     trial_noise)
 from muscle_fmu.fit.entries import Entry
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, resample, stimulation
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import check_values
 
 WEIGHTS = ("range", "noise", "none")
-BASELINES = ("rest", "drift")
-OFFSET_SIGMAS = 3.0      # noise levels an offset may move away from the resting tension
-MIN_REST_SAMPLES = 4     # fewer samples before the stimulus: no resting tension to hold to
 MIN_AFTER = 0.1          # s of recording after the first stimulus: a twitch's rise and most of its fall
 MIN_RISE = 5.0           # noise levels the force must rise after the stimulus to be a contraction
-
-
-@dataclass
-class Baseline:
-    """f = model + offset + drift (t - t_stim): offset [N] at the first stimulus, drift [N/s]."""
-    offset: float
-    drift: float = 0.0
-
-    def curve(self, t: np.ndarray, t_stim: float) -> np.ndarray:
-        return self.offset + self.drift * (t - t_stim)
 
 
 def check_fittable(trial: Trial, settings: dict, t: np.ndarray, f: np.ndarray, t_stim: float) -> None:
@@ -58,38 +46,11 @@ def check_fittable(trial: Trial, settings: dict, t: np.ndarray, f: np.ndarray, t
                          f"stimulus, within {MIN_RISE:g} noise levels ({noise:.3g} N): a flat trial, nothing to fit")
 
 
-def rest_level(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float]:
-    """The resting tension before the first stimulus and the noise of one sample."""
-    pre = f[t < t_stim]
-    if len(pre) < MIN_REST_SAMPLES:
-        return float(f[0]), trial_noise(f)
-    return float(pre.mean()), trial_noise(pre)
-
-
-def solve_baseline(t: np.ndarray, r: np.ndarray, t_stim: float, margin: float, drift: bool) -> Baseline:
-    """The baseline that best explains r = data - model, its offset held within `margin` of
-    the pre-stimulus mean of r (the least squares optimum of a convex quadratic on an
-    interval is the clipped free optimum)."""
-    pre = t < t_stim
-    held = int(pre.sum()) >= MIN_REST_SAMPLES
-    s = t - t_stim
-    if not drift:
-        o = float(r.mean())
-        return Baseline(float(np.clip(o, r[pre].mean() - margin, r[pre].mean() + margin)) if held else o)
-    (o, d), *_ = np.linalg.lstsq(np.column_stack([np.ones_like(s), s]), r, rcond=None)
-    if held:
-        c = float(np.mean(r[pre] - d * s[pre]))
-        if abs(o - c) > margin:
-            o = float(np.clip(o, c - margin, c + margin))
-            d = float(np.dot(s, r - o) / np.dot(s, s))
-    return Baseline(float(o), float(d))
-
-
-def trial_noise(f: np.ndarray) -> float:
-    """The force noise of one trial, from the spread of successive differences (robust for
-    smooth signals: MAD / 0.6745 / sqrt 2)."""
-    d = np.diff(f)
-    return float(np.median(np.abs(d - np.median(d)))) / 0.6745 / math.sqrt(2.0)
+def last_stimulus(trial: Trial, settings: dict) -> float:
+    """When the trial's last stimulus reaches the muscle: its last pulse onset (or voltage
+    step) plus the dead time."""
+    onsets = pulse_onsets(trial, settings) or [t for t, v in trial.v_ext_steps if v != 0.0]
+    return max(onsets) + settings.get("t_0", 0.0)
 
 
 class Problem:
@@ -97,20 +58,46 @@ class Problem:
     batch library's bytes, so a worker process (or a Dask worker elsewhere) can run it."""
 
     def __init__(self, trials: list[Trial], params: dict, entries: list[Entry], library: bytes, dt: float,
-                 baseline: str = "rest", offset_margin: float | None = None):
-        if baseline not in BASELINES:
-            raise ModelError(f"--baseline {baseline}: expected one of {', '.join(BASELINES)}")
+                 baseline: str | list[str] = "rest", offset_margin: float | None = None,
+                 taus: list[float | None] | None = None):
         self.trials, self.params, self.entries, self.library = trials, params, entries, library
         self.data = [resample(tr, dt) for tr in trials]
         self.rtol = 0.0          # 0: the integrator's default accuracy
         self.runs = 0
         self.weights = [1.0] * len(trials)   # each trial's residuals are multiplied by its weight
-        self.drift = baseline == "drift"
         self.stims = [first_stimulus(tr, {**params, **tr.settings}) for tr in trials]
         for tr, (t, f), s in zip(trials, self.data, self.stims):
             check_fittable(tr, {**params, **tr.settings}, t, f, s)
         self.margins = [offset_margin if offset_margin is not None else OFFSET_SIGMAS * rest_level(t, f, s)[1]
                         for (t, f), s in zip(self.data, self.stims)]
+        self.specs = [Spec(t, f, s, last_stimulus(tr, {**params, **tr.settings}) + RELAX_MIN, margin)
+                      for tr, (t, f), s, margin in zip(trials, self.data, self.stims, self.margins)]
+        self.taus = list(taus) if taus is not None else [None] * len(trials)   # held step time constants
+        self.auto, self.forms, self.notes = False, [], []
+        self.set_forms(baseline)
+
+    def set_forms(self, baseline: str | list[str]) -> None:
+        """Each trial's baseline form: one name for all, a list (one per trial), or "auto" (the
+        most general form each trial allows, to be narrowed by baseline.choose). A step form
+        asked of a trial without a relaxed tail falls back to rest (step+drift: drift), and a
+        note says why."""
+        names = [baseline] * len(self.trials) if isinstance(baseline, str) else list(baseline)
+        for name in names:
+            if name not in CHOICES:
+                raise ModelError(f"--baseline {name}: expected one of {', '.join(CHOICES)}")
+        self.auto = isinstance(baseline, str) and baseline == "auto"
+        self.forms, self.notes = [], []
+        for tr, spec, name in zip(self.trials, self.specs, names):
+            if name == "auto":
+                name = "step+drift" if spec.stepped else "rest"
+                if not spec.stepped:
+                    self.notes.append(f"{tr.name}: baseline held to the resting tension: {spec.tail.note}")
+            elif name in STEPPED and not spec.stepped:
+                fallback = "drift" if name == "step+drift" else "rest"
+                self.notes.append(f"{tr.name}: --baseline {name} needs a relaxed tail ({spec.tail.note}); "
+                                  f"using {fallback}")
+                name = fallback
+            self.forms.append(name)
 
     def sse(self, z) -> float | None:
         """Summed squared residual, or None where the model refuses the parameters."""
@@ -138,9 +125,10 @@ class Problem:
         """Per trial the model's force (from `models`, or run at z) with its baseline, and the
         baselines."""
         fits, baselines = [], []
-        for (t, f), m, s, margin in zip(self.data, models or self.predict(z), self.stims, self.margins):
-            baselines.append(solve_baseline(t, f - m, s, margin, self.drift))
-            fits.append(m + baselines[-1].curve(t, s))
+        for (t, f), m, spec, form, tau in zip(self.data, models or self.predict(z), self.specs, self.forms,
+                                              self.taus):
+            baselines.append(spec.solve(f - m, m, form, tau))
+            fits.append(m + baselines[-1].curve(t, spec.t_stim))
         return fits, baselines
 
     def residuals(self, z) -> tuple[np.ndarray, list[Baseline]]:

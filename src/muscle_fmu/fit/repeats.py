@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from muscle_fmu.fit.problem import score, solve_baseline
+from muscle_fmu.fit.baseline import Spec
+from muscle_fmu.fit.problem import score
 from muscle_fmu.fit.trials import Trial, pulse_onsets
 
 DIGITS = 5       # pulse times compared to 10 us
@@ -25,30 +26,31 @@ def signature(trial: Trial, settings: dict) -> tuple | None:
     return relative, round(settings.get("amplitude", 0.0), 6), round(settings.get("pulse_width", 0.0), 7), steps
 
 
-def repeat_r2(t: np.ndarray, f: np.ndarray, s: float, margin: float, drift: bool,
-              t_r: np.ndarray, f_r: np.ndarray, s_r: float) -> float:
-    """R2 of the recording (t_r, f_r) with its first stimulus at s_r as a prediction of
-    (t, f) with its first stimulus at s, over the times both cover."""
-    shifted = t - s + s_r
+def repeat_r2(spec: Spec, form: str, tau: float | None, t_r: np.ndarray, f_r: np.ndarray, s_r: float) -> float:
+    """R2 of the recording (t_r, f_r) with its first stimulus at s_r as a prediction of the
+    trial of `spec` (its baseline of `form`), over the times both cover."""
+    shifted = spec.t - spec.t_stim + s_r
     keep = (shifted >= t_r[0]) & (shifted <= t_r[-1])
     if keep.sum() < 10:
         return float("nan")
-    tk, fk = t[keep], f[keep]
+    part = spec.restricted(keep)
     guess = np.interp(shifted[keep], t_r, f_r)
-    b = solve_baseline(tk, fk - guess, s, margin, drift)
-    return score(fk, guess + b.curve(tk, s))[1]
+    if form in ("step", "step+drift") and not part.stepped:
+        form = "drift" if form == "step+drift" else "rest"    # the repeat does not cover the tail
+    b = part.solve(part.f - guess, guess, form, tau)
+    return score(part.f, guess + b.curve(part.t, part.t_stim))[1]
 
 
-def best_repeats(signatures: list, data: list, stims: list[float], margins: list[float], drift: bool
-                 ) -> list[tuple[int, float] | None]:
-    """Per trial: (index of the repeat, its R2), the best of those with the same signature."""
+def best_repeats(signatures: list, problem) -> list[tuple[int, float] | None]:
+    """Per trial of `problem`: (index of the repeat, its R2), the best of those with the same
+    signature, each baseline of the trial's own form."""
     out = []
     for i, sig in enumerate(signatures):
         found = None
         for j, other in enumerate(signatures):
             if j == i or sig is None or other != sig:
                 continue
-            r2 = repeat_r2(*data[i], stims[i], margins[i], drift, *data[j], stims[j])
+            r2 = repeat_r2(problem.specs[i], problem.forms[i], problem.taus[i], *problem.data[j], problem.stims[j])
             if np.isfinite(r2) and (found is None or r2 > found[1]):
                 found = (j, r2)
         out.append(found)

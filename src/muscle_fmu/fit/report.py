@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -14,8 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from muscle_fmu.model.equations import ModelError  # noqa: E402
 from muscle_fmu.fit.identify import FitResult  # noqa: E402
 from muscle_fmu import files  # noqa: E402
+from muscle_fmu.fit.baseline import STEPPED, describe  # noqa: E402
 from muscle_fmu.fit.param_files import ssv_text  # noqa: E402
-from muscle_fmu.fit.trials import Trial  # noqa: E402
+from muscle_fmu.fit.trials import Trial, pulse_onsets  # noqa: E402
 from muscle_fmu.model.variables import BY_NAME  # noqa: E402
 
 
@@ -35,10 +37,14 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
                         "matrix": [[c if math.isfinite(c) else None for c in row] for row in res.correlation]},
         "t_0_from_lag": res.t0_from_lag,
         "baseline": res.baseline,
-        "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": off, "offset_margin": margin,
-                    **({"drift": drift} if res.baseline == "drift" else {}), "settings": {**tr.settings, **own}}
-                   for tr, rmse, r2, off, margin, drift, own in
-                   zip(trials, res.rmse, res.r2, res.offsets, res.margins, res.drifts, res.per_trial)],
+        "trials": [{"file": tr.file, "rmse": rmse, "r2": r2, "offset": b.offset, "offset_margin": margin,
+                    **({"drift": b.drift} if b.form in ("drift", "step+drift") else {}),
+                    "baseline": baseline_json(b, tail, costs), "pulses": len(pulse_onsets(tr, {**res.parameters,
+                                                                                                **tr.settings})),
+                    "settings": {**tr.settings, **own}}
+                   for tr, rmse, r2, b, margin, own, tail, costs in
+                   zip(trials, res.rmse, res.r2, res.baselines, res.margins, res.per_trial, res.tails,
+                       res.baseline_costs or [None] * len(trials))],
         "model_runs": res.model_runs,
         "search": dataclasses.asdict(res.search),
         "ding2003": res.ding.as_json() if res.ding else None,
@@ -49,6 +55,16 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "weights": {tr.file: w for tr, w in zip(trials, res.weights)},
         "residuals_at": "the integrator's default accuracy (rtol 1e-9)",
     }
+
+
+def baseline_json(b, tail: str, costs: dict | None) -> dict:
+    """One trial's baseline: its form, offset [N], step [N] and tau [s] (a step form), drift
+    [N/s], why it has no relaxed tail, and with --baseline auto each candidate's squared error."""
+    out = {"form": b.form, "offset": b.offset, "step": b.step if b.form in STEPPED else None,
+           "tau": b.tau if b.form in STEPPED else None, "drift": b.drift, "no_relaxed_tail": tail or None}
+    if costs:
+        out["auto_sse"] = costs
+    return out
 
 
 def table(res: FitResult, trials: list[Trial]) -> str:
@@ -64,13 +80,14 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         flag = "  (at bound)" if label in res.at_bound else ""
         lines.append(f"{label:24s} {value:13.6g} {res.stderr[label]:11.3g}  {BY_NAME[name].unit}{flag}")
     lines.append("")
-    drift = res.baseline == "drift"
     ding_r2 = res.ding.r2 if res.ding else [None] * len(trials)
     lines += [f"{tr.name:24s} RMSE {rmse:.4g} N  R2 {r2:.4f}" + (f" (Ding 2003: {dr:.4f})" if dr is not None else "")
-              + f"  offset {off:.4g} N" + (f"  drift {d:.3g} N/s" if drift else "")
-              for tr, rmse, r2, off, d, dr in zip(trials, res.rmse, res.r2, res.offsets, res.drifts, ding_r2)]
-    lines.append("offsets held within " + ", ".join(f"{m:.2g}" for m in res.margins) + " N of each trial's resting "
-                 "tension" + ("; a linear drift of the baseline fitted per trial (--baseline drift)" if drift else ""))
+              + f"  offset {b.offset:.4g} N  baseline {describe(b)}"
+              for tr, rmse, r2, b, dr in zip(trials, res.rmse, res.r2, res.baselines, ding_r2)]
+    lines.append(f"baselines (--baseline {res.baseline}): " + "; ".join(
+        f"{b.form}" + (f" held within {m:.2g} N of the resting tension" if b.form in ("rest", "drift") else
+                       " from the resting tension to the relaxed tail")
+        for b, m in zip(res.baselines, res.margins)))
     lines.append(f"{res.model_runs} model runs in {res.seconds:.1f} s (integrator rtol {res.fit_rtol:.2g} "
                  "during the fit; RMSE and R2 at the default 1e-9)")
     lines.append(res.search.text())
@@ -123,19 +140,33 @@ def _fitted_value(res, trials, label) -> str:
 
 
 def plot(res: FitResult, trials: list[Trial], path: Path) -> None:
-    plot_traces([(tr.name, t, f, m, f"fitted (R2 {r2:.3f})")
-                 for tr, t, f, m, r2 in zip(trials, res.times, res.measured, res.predicted, res.r2)], path)
+    plot_traces([(tr.name, t, f, m, f"fitted (R2 {r2:.3f})", c)
+                 for tr, t, f, m, r2, c in zip(trials, res.times, res.measured, res.predicted, res.r2,
+                                               baseline_curves(res))], path)
+
+
+def baseline_curves(res: FitResult) -> list:
+    """Per trial the fitted baseline at the data's level: the model's rest plus b(t)."""
+    out = []
+    for t, m, b, f in zip(res.times, res.predicted, res.baselines, res.measured):
+        stim = res.stims[len(out)] if res.stims else float(t[0])
+        curve = b.curve(t, stim)
+        rest = float(np.mean((m - curve)[t < stim])) if np.any(t < stim) else float(m[0] - curve[0])
+        out.append((rest + curve, f"baseline ({b.form})"))
+    return out
 
 
 def plot_traces(panels, path: Path, per_row: int | None = None) -> None:
-    """One panel per (title, time, measured, model, model label), `per_row` to a row (default
-    all in one), written whole or not at all."""
+    """One panel per (title, time, measured, model, model label[, (baseline, its label)]),
+    `per_row` to a row (default all in one), written whole or not at all."""
     cols = per_row or len(panels)
     rows = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3.2 * rows), squeeze=False)
-    for ax, (title, t, f, m, label) in zip(axes.flat, panels):
+    for ax, (title, t, f, m, label, *extra) in zip(axes.flat, panels):
         ax.plot(t, f, color="0.5", lw=2, label="measured")
         ax.plot(t, m, color="C3", lw=1, label=label)
+        if extra and extra[0] is not None:
+            ax.plot(t, extra[0][0], color="C0", lw=1, ls="--", label=extra[0][1])
         ax.set_title(title, fontsize=9)
         ax.legend(fontsize=8)
     for ax in axes[-1]:

@@ -24,7 +24,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from muscle_fmu import parallel
-from muscle_fmu.fit.problem import Problem, rest_level
+from muscle_fmu.fit.baseline import rest_level
+from muscle_fmu.fit.problem import Problem
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.variables import BY_NAME
@@ -77,6 +78,18 @@ def k_eff(p: dict) -> float:
     return p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"]) + p["k_p0"]
 
 
+TAU_MECH_START = 0.01   # s: the mechanics' time constant c_0 / k_eff to start from without a twitch
+
+
+def c_0_floor(trials: list[Trial], params: dict, dt: float) -> float:
+    """The smallest viscosity worth fitting: a mechanical time constant c_0 / k_eff of half the
+    data's sampling interval (the fit's resampled one, at least dt), against the stiffest
+    trial's springs. Faster mechanics look the same in the data, and an explicit integrator
+    pays for them: at c_0 / k_eff = 23 us a 3 s tetanus ran 24 ms instead of 3."""
+    step = max(max(float(np.median(np.diff(tr.time))), dt) for tr in trials)
+    return 0.5 * step * max(k_eff({**params, **tr.settings}) for tr in trials)
+
+
 def _in_range(name: str, value: float) -> bool:
     return math.isfinite(value) and BY_NAME[name].in_range(value)
 
@@ -109,6 +122,10 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
         k_rec, tau, _ = shape
         guesses = {"c_0": tau * k_eff({**params, **trials[twitches[0]].settings}), "alpha": math.exp(-k_rec)}
         out.update({n: v for n, v in guesses.items() if n in names and _in_range(n, v)})
+    elif "c_0" in names:      # no twitch to time the mechanics: a typical 10 ms on the trials' springs
+        guess = TAU_MECH_START * max(k_eff({**params, **tr.settings}) for tr in trials)
+        if _in_range("c_0", guess):
+            out["c_0"] = guess
     f_max_guess = 1.1 * max(rises)
     if "f_max" in names and _in_range("f_max", f_max_guess):
         out["f_max"] = f_max_guess

@@ -75,16 +75,17 @@ def _base(label: str) -> str:
 
 
 def judge(labels: list[str], values: dict[str, float], stderr: dict[str, float], corr: np.ndarray,
-          at_bound: list[str], trial_names: list[str], r2: list[float]) -> Verdict:
+          at_bound: list[str], trial_names: list[str], r2: list[float], causes: list[str] | None = None) -> Verdict:
+    """`causes`: per trial what the residual shows (diagnose), named where a trial fails or warns."""
     v = Verdict()
+    causes = causes or ["check its stimulation and units, or the start values (--set, --bounds)"] * len(r2)
     worst = min(range(len(r2)), key=lambda k: r2[k])
     if r2[worst] < R2_FAIL:
         v.status = "failed"
-        v.reason = (f"the model does not follow {trial_names[worst]} (R2 {r2[worst]:.3f} < {R2_FAIL}): "
-                    "check its stimulation and units, or the start values (--set, --bounds)")
-    for name, r in zip(trial_names, r2):
+        v.reason = f"the model does not follow {trial_names[worst]} (R2 {r2[worst]:.3f} < {R2_FAIL}): {causes[worst]}"
+    for name, r, cause in zip(trial_names, r2, causes):
         if r < R2_WARN:
-            v.warnings.append(f"{name}: R2 {r:.3f} < {R2_WARN}: the fit does not follow this trial")
+            v.warnings.append(f"{name}: R2 {r:.3f} < {R2_WARN}: the fit does not follow this trial: {cause}")
     for label in at_bound:
         v.warnings.append(f"{label} = {values[label]:.4g} is at a bound: widen it with --bounds or hold it with --set")
     loose = [lb for lb in labels if not stderr[lb] <= abs(values[lb])]
@@ -102,6 +103,70 @@ def judge(labels: list[str], values: dict[str, float], stderr: dict[str, float],
         if a not in v.undetermined and b not in v.undetermined:
             v.undetermined.append(a if _relative(stderr, values, a) > _relative(stderr, values, b) else b)
     return v
+
+
+STEP_LEFT = 0.05     # of the contraction: a mean residual over the record's end this large is a step
+UNSEEN = 0.3         # of the contraction: a residual this large where the model is at rest is a contraction it misses
+AT_REST = 0.05       # of the contraction: the model this near its rest is at rest
+
+
+@dataclass
+class Evidence:
+    """One trial as the verdict reads it: data, fit (model + baseline), the model's own force
+    (without the baseline), its baseline form, the relaxed tail's note ("" if it has one), the
+    first and the last stimulus reaching the muscle [s]."""
+    t: np.ndarray
+    f: np.ndarray
+    fit: np.ndarray
+    model: np.ndarray
+    form: str
+    tail_note: str
+    first: float
+    last: float
+
+
+def diagnose(e: Evidence) -> str:
+    """What the residual of a trial the fit does not follow shows, and what to do: a
+    contraction the model does not see, a contraction of the model the data lack, a step left
+    after the contraction, a record that ends before the muscle relaxes, or a shape the model
+    cannot make (where)."""
+    pre = e.t < e.first
+    rest = float(e.f[pre].mean()) if pre.sum() >= 4 else float(e.f[0])
+    amp = float(np.max(np.abs(e.f[e.t >= e.first] - rest))) or 1.0
+    r = e.f - e.fit
+    m_rest = float(e.model[pre].mean()) if pre.sum() >= 4 else float(e.model[0])
+    idle = np.abs(e.model - m_rest) < AT_REST * amp
+    missed = idle & (np.abs(r) > UNSEEN * amp)
+    if missed.any():
+        at = float(e.t[np.argmax(np.where(missed, np.abs(r), 0.0))])
+        return (f"the data contract at t = {at:.3g} s where the model is at rest: a stimulus the model does not see; "
+                "check the trial's stimulation (its gate, protocol or voltage, and the pulse amplitude against the "
+                "threshold) and t_0")
+    active = ~idle & (np.abs(e.f - rest) < AT_REST * amp) & (np.abs(r) > UNSEEN * amp)
+    if active.any() or float(np.dot(e.f - rest, e.model - m_rest)) < 0.0:
+        return ("the model contracts where the data do not (or the data fall where the model rises): check the "
+                "force's sign and units, and the stimulation's timing")
+    end = e.t >= e.t[-1] - max(0.1 * (e.t[-1] - e.first), 0.02)
+    left = float(r[end].mean())
+    if abs(left) > STEP_LEFT * amp and abs(left) > 3.0 * float(r[end].std()) / math.sqrt(max(end.sum(), 1)):
+        where = "below" if left < 0 else "above"
+        what = (f"a step left after the contraction: the record ends {abs(left):.3g} N ({100 * abs(left) / amp:.0f} % "
+                f"of its contraction) {where} the fit")
+        if e.tail_note:
+            return f"{what}, and {e.tail_note}; record longer after the last stimulus, so the baseline can follow it"
+        if e.form in ("rest", "drift"):
+            return f"{what}: the muscle loses (or gains) resting tension; fit with --baseline auto or step"
+        return f"{what}: the baseline cannot follow it; check the record's end"
+    if e.tail_note and ("before the muscle relaxes" in e.tail_note or "still changes" in e.tail_note):
+        return f"the record ends before the muscle relaxes ({e.tail_note}): record longer after the last stimulus"
+    phases = {"rise": (e.t >= e.first) & (e.t < e.t[np.argmax(np.abs(e.f - rest))]),
+              "train and peak": (e.t >= e.t[np.argmax(np.abs(e.f - rest))]) & (e.t <= max(e.last, e.first)),
+              "relaxation": e.t > max(e.last, e.t[np.argmax(np.abs(e.f - rest))])}
+    rms = {k: float(np.sqrt(np.mean(r[mask] ** 2))) for k, mask in phases.items() if mask.sum() >= 3}
+    worst = max(rms, key=rms.get) if rms else "whole record"
+    return (f"a shape the model cannot make: its largest misfit is in the {worst} ({rms.get(worst, 0.0):.3g} N RMS, "
+            f"{100 * rms.get(worst, 0.0) / amp:.0f} % of the contraction); a fading train: try --fatigue; a twitch "
+            "much smaller than the tetanus: fit Ca_th too (--fit auto,Ca_th)")
 
 
 def _relative(stderr, values, label) -> float:
