@@ -136,9 +136,14 @@ def diagnose(e: Evidence) -> str:
     r = e.f - e.fit
     m_rest = float(e.model[pre].mean()) if pre.sum() >= 4 else float(e.model[0])
     idle = np.abs(e.model - m_rest) < AT_REST * amp
-    missed = idle & (np.abs(r) > UNSEEN * amp)
+    # a contraction the model misses stands out from the residual's level both before the first
+    # stimulus and after it (a lost resting tension only moves from one level to the other)
+    after = e.t >= e.first
+    levels = [float(np.median(r[idle & side])) if (idle & side).any() else 0.0 for side in (~after, after)]
+    off = np.minimum(np.abs(r - levels[0]), np.abs(r - levels[1]))
+    missed = idle & (off > UNSEEN * amp)
     if missed.any():
-        at = float(e.t[np.argmax(np.where(missed, np.abs(r), 0.0))])
+        at = float(e.t[np.argmax(np.where(missed, off, 0.0))])
         return (f"the data contract at t = {at:.3g} s where the model is at rest: a stimulus the model does not see; "
                 "check the trial's stimulation (its gate, protocol or voltage, and the pulse amplitude against the "
                 "threshold) and t_0")
