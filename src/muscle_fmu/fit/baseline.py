@@ -5,9 +5,11 @@ An isolated muscle loses part of its resting tension when it contracts (stable c
 that a contraction detaches: thixotropy, the short-range elastic component) and regains it
 over minutes. The baseline is therefore
 
-    b(t) = o + D (1 - exp(-s / tau)) H(s) + d s,   s = t - t_stim (the first stimulus)
+    b(t) = o + D (1 - exp(-(s - t_0) / tau)) H(s - t_0) + d s,   s = t - t_stim (the first stimulus)
 
-in four forms: "rest" (o alone), "drift" (o + d s), "step" (o + the first-order change D, tau)
+where the step begins with the contraction, the dead time t_0 after the first stimulus (the
+cross-bridges are detached by the contraction, not by the voltage; starting it at the stimulus
+biased f_max by up to 5 standard errors on the synthetic population), in four forms: "rest" (o alone), "drift" (o + d s), "step" (o + the first-order change D, tau)
 and "step+drift" (all three). Every form holds the baseline to what the data show, so it can
 never absorb a contraction:
 - rest, drift: the offset within `margin` (3 noise levels) of the pre-stimulus mean of the
@@ -46,18 +48,20 @@ SUPPORT = 0.99           # ... and lower the trial's squared error below this fr
 
 @dataclass
 class Baseline:
-    """f = model + offset + step (1 - exp(-s/tau)) + drift s, s = t - t_stim >= 0 for the step."""
+    """f = model + offset + step (1 - exp(-(s - delay)/tau)) + drift s, s = t - t_stim, the step
+    from s = delay (the contraction's onset) on."""
     offset: float
     drift: float = 0.0
     step: float = 0.0
     tau: float = 0.0
     form: str = "rest"
+    delay: float = 0.0
 
     def curve(self, t: np.ndarray, t_stim: float) -> np.ndarray:
         s = t - t_stim
         out = self.offset + self.drift * s
         if self.step != 0.0:
-            out = out - self.step * np.expm1(-np.clip(s, 0.0, None) / self.tau)
+            out = out - self.step * np.expm1(-np.clip(s - self.delay, 0.0, None) / self.tau)
         return out
 
 
@@ -128,10 +132,13 @@ def relaxed_tail(t: np.ndarray, f: np.ndarray, t_stim: float, t_relax: float) ->
 
 class Spec:
     """One trial's baseline problem: its times, first stimulus, the offset's margin, the
-    relaxed tail, and the scan's precomputed sums over the tau grid."""
+    relaxed tail, the step's delay after the stimulus (the dead time t_0), and the scan's
+    precomputed sums over the tau grid."""
 
-    def __init__(self, t: np.ndarray, f: np.ndarray, t_stim: float, t_relax: float, margin: float):
+    def __init__(self, t: np.ndarray, f: np.ndarray, t_stim: float, t_relax: float, margin: float,
+                 delay: float = 0.0):
         self.t, self.f, self.t_stim, self.t_relax, self.margin = t, f, t_stim, t_relax, margin
+        self.delay = delay
         self.pre = t < t_stim
         self.held = int(self.pre.sum()) >= MIN_REST_SAMPLES
         self.tail = relaxed_tail(t, f, t_stim, t_relax) if self.held else \
@@ -142,6 +149,12 @@ class Spec:
     def stepped(self) -> bool:
         """Whether the step forms are open to this trial (a rest and a relaxed tail)."""
         return self.tail.mask is not None
+
+    def follow(self, delay: float) -> None:
+        """Start the step `delay` after the first stimulus (the dead time t_0 of the parameters
+        at hand, which a fit may move); the tau grid's sums are redone when it changes."""
+        if delay != self.delay:
+            self.delay, self._grid = delay, None
 
     def forms(self) -> tuple[str, ...]:
         return FORMS if self.stepped else ("rest", "drift")
@@ -164,7 +177,7 @@ class Spec:
         """Per grid tau: g = 1 - exp(-s/tau) on the samples (n x K), its means over the tail,
         sums of g, g*g, g*s; and the sums of s, s*s, the pre and tail means of s."""
         if self._grid is None:
-            s = np.clip(self.t - self.t_stim, 0.0, None)
+            s = np.clip(self.t - self.t_stim - self.delay, 0.0, None)
             taus = np.geomspace(*TAU_BOUNDS, TAU_GRID)
             G = -np.expm1(-s[:, None] / taus[None, :])
             sfull = self.t - self.t_stim
@@ -214,17 +227,18 @@ class Spec:
 
     def _exact(self, r, P, T, drift, tau) -> Baseline:
         g = self._sums()
-        gv = -np.expm1(-np.clip(g["s"], 0.0, None) / tau)
+        gv = -np.expm1(-np.clip(g["s"] - self.delay, 0.0, None) / tau)
         tail = self.tail.mask
         r_sums = (float(r.sum()), float(r @ r), float(r @ g["s"]))
         D, d, o, _ = self._coefficients(np.array([r @ gv]), np.array([gv.sum()]), np.array([gv @ gv]),
                                         np.array([g["s"] @ gv]), np.array([gv[tail].mean()]), r_sums, P, T, drift)
-        return Baseline(float(o[0]), float(d[0]), float(D[0]), float(tau), "step+drift" if drift else "step")
+        return Baseline(float(o[0]), float(d[0]), float(D[0]), float(tau), "step+drift" if drift else "step",
+                        self.delay)
 
 
     def restricted(self, keep: np.ndarray) -> "Spec":
         """The same trial on the samples `keep` (a repeat covers part of it)."""
-        return Spec(self.t[keep], self.f[keep], self.t_stim, self.t_relax, self.margin)
+        return Spec(self.t[keep], self.f[keep], self.t_stim, self.t_relax, self.margin, self.delay)
 
 
 def describe(b: Baseline) -> str:

@@ -29,7 +29,7 @@ from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, thr
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
 from muscle_fmu.fit import baseline, ding, mechanism, scales, search, trust
 from muscle_fmu.fit.baseline import Baseline
-from muscle_fmu.fit.problem import Problem, fit_tolerance, score, trial_weights
+from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import check_values, resolve
@@ -253,6 +253,9 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     result.baseline, result.margins, result.search = config.baseline, list(problem.margins), report
     result.baseline_costs = costs
     result.verdict.warnings += notes + problem.notes
+    if config.baseline == "auto" and config.baseline_forms:     # the forms auto chose, given again
+        result.verdict.warnings += [held_note(tr, spec) for tr, spec in zip(trials, problem.specs)
+                                    if not spec.stepped]
     ends = _train_ends(problem)
     result.long_trains = sum(e is not None for e in ends)
     if not fatigue and not any(problem.params.get(n, 0.0) > 0.0 for n in ("k_sr", "k_fc")):
@@ -271,6 +274,7 @@ def _narrow_baseline(problem: Problem, config: FitConfig, z, cost: float, pool):
     the fit is refined from there by one local search. Returns (z, cost, worker runs, the
     candidates' squared errors per trial)."""
     models = problem.predict(z)
+    problem.follow_dead_time(z)
     chosen, costs = [], []
     for (_, f), m, spec, tau in zip(problem.data, models, problem.specs, problem.taus):
         form, c = baseline.choose(spec, f - m, m, tau)
@@ -341,6 +345,7 @@ def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:
     shared, per = problem.values(z)
     rmse, r2 = map(list, zip(*(score(f, m) for (_, f), m in zip(problem.data, predicted))))
     se_z, corr = trust.covariance(problem, z)
+    problem.follow_dead_time(z)     # the Jacobian left the step baselines at a perturbed t_0
     labels = [e.label(problem.trials) for e in problem.entries]
     stderr, at_bound, values = {}, [], {}
     for e, zi, s, label in zip(problem.entries, z, se_z, labels):

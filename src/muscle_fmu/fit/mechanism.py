@@ -2,7 +2,9 @@
 
 The fit without fatigue comes first. Where the trials have long trains (identify.LONG_TRAIN
 pulses or more) and none of them ends below that fit (trust.fatigue_hint), they show no
-fatigue, and no mechanism is fitted. Otherwise each mechanism (the SR store, the force
+fatigue, and no mechanism is fitted (unless a trial's baseline steps: a lost resting
+tension also lowers the force through a train, so the train's end cannot tell). Otherwise
+each mechanism (the SR store, the force
 capacity) is added and the whole set fitted by two local searches, in parallel on two
 workers: from the data's start values (which suit a strong fade: f_max from the peak) and
 from the optimum without fatigue (a weak sag), the drain starting from the first pulse or
@@ -12,7 +14,10 @@ chi-square 0.999 quantile with 2 degrees of freedom, 13.8) and by at least 1 - S
 it (so a model's own small misfit is not called fatigue); of those, the lower cost wins,
 and if none is, the fit without fatigue stands. The result says what was chosen, with
 every candidate's cost and R2; the verdict names a recovery time constant the trials do
-not determine (one train shows the drain more than the recovery).
+not determine (one train shows the drain more than the recovery), and where the fit
+without fatigue stands beside a step baseline but the best mechanism's fit moves a
+parameter by more than CONFOUND standard errors, it says that the trials do not tell
+fatigue from the lost resting tension, with both values.
 """
 from __future__ import annotations
 
@@ -20,11 +25,13 @@ import dataclasses
 from typing import Callable
 
 from muscle_fmu.fit import trust
+from muscle_fmu.fit.baseline import STEPPED
 from muscle_fmu.fit.initial import MECHANISMS
 from muscle_fmu.model.equations import ModelError
 
 SUPPORT = 0.99         # a mechanism must bring the cost below this fraction of no fatigue's
 CHI2_2_999 = 13.82     # and lower it by this many residual variances (chi-square, 2 dof, p = 0.001)
+CONFOUND = 2.0         # standard errors a parameter moves with an unsupported mechanism: named
 
 
 @dataclasses.dataclass
@@ -34,6 +41,8 @@ class Choice:
     r2: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     errors: dict[str, str] = dataclasses.field(default_factory=dict)   # a candidate that could not be fitted
     skipped: str = ""                                     # why no mechanism was tried
+    confounded: dict[str, float] = dataclasses.field(default_factory=dict)   # parameter -> its value with
+    #                                     the best unsupported mechanism, where it moved (_confounded)
 
     def text(self) -> str:
         if self.skipped:
@@ -42,8 +51,9 @@ class Choice:
                  + " ".join(f"{r:.4f}" for r in self.r2[n]) for n in self.cost if n != "none"]
         parts += [f"{n}: not fitted ({e})" for n, e in self.errors.items()]
         none = " ".join(f"{r:.4f}" for r in self.r2["none"])
-        return (f"fatigue mechanism chosen: {self.chosen} (supported: a significant drop of the cost, to below "
-                f"{SUPPORT:g} of the fit without fatigue, R2 {none}); " + "; ".join(parts))
+        rule = f"a significant drop of the cost, to below {SUPPORT:g} of the fit without fatigue, R2 {none}"
+        why = f"none supported ({rule})" if self.chosen == "none" else f"supported: {rule}"
+        return f"fatigue mechanism chosen: {self.chosen} ({why}); " + "; ".join(parts)
 
 
 def choose(trials, library: bytes, config, fit: Callable):
@@ -51,7 +61,7 @@ def choose(trials, library: bytes, config, fit: Callable):
     base = fit(trials, library, dataclasses.replace(config, fatigue=None))
     choice = Choice(cost={"none": base.cost}, r2={"none": list(base.r2)})
     results, seconds, runs = {"none": base}, base.seconds, base.model_runs
-    if base.long_trains and not base.tiring:
+    if base.long_trains and not base.tiring and not any(f in STEPPED for f in base.baseline_forms):
         choice.skipped = (f"no mechanism fitted: none of the {base.long_trains} long train(s) ends below the fit "
                           "without fatigue")
         base.fatigue = choice
@@ -68,11 +78,32 @@ def choose(trials, library: bytes, config, fit: Callable):
     choice.chosen = min(supported, key=lambda n: results[n].cost) if supported else "none"
     result = results[choice.chosen]
     result.seconds, result.model_runs, result.fatigue = seconds, runs, choice
+    if choice.chosen == "none" and len(results) > 1 and any(f in STEPPED for f in base.baseline_forms):
+        _confounded(base, results, choice)
     if result is not base:           # the fit without fatigue has its comparison already
         result.ding = base.ding
         if base.ding:
             result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, base.ding.r2)
     return result
+
+
+def _confounded(base, results: dict, choice: Choice) -> None:
+    """A lost resting tension (a step baseline) and fatigue both lower the force through a
+    train; where no mechanism lowers the cost enough to be chosen but the best one moves a
+    parameter by more than CONFOUND standard errors, the trials do not tell them apart:
+    record those values and warn."""
+    name = min((n for n in results if n != "none"), key=lambda n: results[n].cost)
+    other = results[name]
+    moved = {n: other.parameters[n] for n in base.fitted if n in base.parameters
+             and abs(other.parameters[n] - base.parameters[n]) > CONFOUND * base.stderr[n]}
+    if not moved:
+        return
+    choice.confounded = moved
+    values = ", ".join(f"{n} {v:.4g} ({100 * (v / base.parameters[n] - 1):+.1f} %)" for n, v in moved.items())
+    base.verdict.warnings.append(
+        f"fatigue and the lost resting tension are not told apart by these trials: with --fatigue {name} (cost "
+        f"{other.cost / base.cost:.3f} of no fatigue's) {values}; the truth may lie between; a second train "
+        "after a rest separates them")
 
 
 NESTED_DRAIN = 1e-3     # the drain's start for the nested search, relative to its own fit's

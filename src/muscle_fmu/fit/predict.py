@@ -58,7 +58,8 @@ class Prediction:
 def _baseline_json(b: baselines.Baseline | None) -> dict | None:
     if b is None:
         return None
-    return {"form": b.form, "offset": b.offset, "step": b.step, "tau": b.tau or None, "drift": b.drift}
+    return {"form": b.form, "offset": b.offset, "step": b.step, "tau": b.tau or None,
+            "step_from": b.delay if b.step else None, "drift": b.drift}
 
 
 def held_taus(trials: list[Trial], settings: list[dict], fitted: list[tuple[int, float]] | None

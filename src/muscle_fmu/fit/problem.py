@@ -53,6 +53,11 @@ def last_stimulus(trial: Trial, settings: dict) -> float:
     return max(onsets) + settings.get("t_0", 0.0)
 
 
+def held_note(trial: Trial, spec: Spec) -> str:
+    """Why --baseline auto held this trial's baseline to its resting tension."""
+    return f"{trial.name}: baseline held to the resting tension: {spec.tail.note}"
+
+
 class Problem:
     """Residuals of all trials as a function of the scaled vector z. Picklable: it carries the
     batch library's bytes, so a worker process (or a Dask worker elsewhere) can run it."""
@@ -70,7 +75,8 @@ class Problem:
             check_fittable(tr, {**params, **tr.settings}, t, f, s)
         self.margins = [offset_margin if offset_margin is not None else OFFSET_SIGMAS * rest_level(t, f, s)[1]
                         for (t, f), s in zip(self.data, self.stims)]
-        self.specs = [Spec(t, f, s, last_stimulus(tr, {**params, **tr.settings}) + RELAX_MIN, margin)
+        self.specs = [Spec(t, f, s, last_stimulus(tr, {**params, **tr.settings}) + RELAX_MIN, margin,
+                           float({**params, **tr.settings}["t_0"]))
                       for tr, (t, f), s, margin in zip(trials, self.data, self.stims, self.margins)]
         self.taus = list(taus) if taus is not None else [None] * len(trials)   # held step time constants
         self.auto, self.forms, self.notes = False, [], []
@@ -91,7 +97,7 @@ class Problem:
             if name == "auto":
                 name = "step+drift" if spec.stepped else "rest"
                 if not spec.stepped:
-                    self.notes.append(f"{tr.name}: baseline held to the resting tension: {spec.tail.note}")
+                    self.notes.append(held_note(tr, spec))
             elif name in STEPPED and not spec.stepped:
                 fallback = "drift" if name == "step+drift" else "rest"
                 self.notes.append(f"{tr.name}: --baseline {name} needs a relaxed tail ({spec.tail.note}); "
@@ -125,11 +131,19 @@ class Problem:
         """Per trial the model's force (from `models`, or run at z) with its baseline, and the
         baselines."""
         fits, baselines = [], []
-        for (t, f), m, spec, form, tau in zip(self.data, models or self.predict(z), self.specs, self.forms,
-                                              self.taus):
+        models = models or self.predict(z)
+        if z is not None:
+            self.follow_dead_time(z)
+        for (t, f), m, spec, form, tau in zip(self.data, models, self.specs, self.forms, self.taus):
             baselines.append(spec.solve(f - m, m, form, tau))
             fits.append(m + baselines[-1].curve(t, spec.t_stim))
         return fits, baselines
+
+    def follow_dead_time(self, z) -> None:
+        """Each trial's step baseline starts with its contraction: the dead time t_0 at z."""
+        shared, per = self.values(z)
+        for tr, spec, own in zip(self.trials, self.specs, per):
+            spec.follow(float({**shared, **tr.settings, **own}["t_0"]))
 
     def residuals(self, z) -> tuple[np.ndarray, list[Baseline]]:
         """Weighted force residuals with each trial's baseline removed, and the baselines (the

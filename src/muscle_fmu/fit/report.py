@@ -58,10 +58,13 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
 
 
 def baseline_json(b, tail: str, costs: dict | None) -> dict:
-    """One trial's baseline: its form, offset [N], step [N] and tau [s] (a step form), drift
-    [N/s], why it has no relaxed tail, and with --baseline auto each candidate's squared error."""
-    out = {"form": b.form, "offset": b.offset, "step": b.step if b.form in STEPPED else None,
-           "tau": b.tau if b.form in STEPPED else None, "drift": b.drift, "no_relaxed_tail": tail or None}
+    """One trial's baseline: its form, offset [N], step [N], tau [s] and the step's start after
+    the first stimulus [s] (a step form), drift [N/s], why it has no relaxed tail, and with
+    --baseline auto each candidate's squared error."""
+    stepped = b.form in STEPPED
+    out = {"form": b.form, "offset": b.offset, "step": b.step if stepped else None,
+           "tau": b.tau if stepped else None, "step_from": b.delay if stepped else None, "drift": b.drift,
+           "no_relaxed_tail": tail or None}
     if costs:
         out["auto_sse"] = costs
     return out
