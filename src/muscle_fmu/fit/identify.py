@@ -104,6 +104,7 @@ class FitResult:
     ding: ding.DingFit | None = None      # the Ding 2003 baseline fitted to the same trials
     fatigue: mechanism.Choice | None = None   # --fatigue auto: what was chosen, and why
     long_trains: int = 0           # trials with a train of >= LONG_TRAIN pulses
+    long: list[bool] = field(default_factory=list)   # per trial: whether its train is that long
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
 
 
@@ -257,7 +258,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         result.verdict.warnings += [held_note(tr, spec) for tr, spec in zip(trials, problem.specs)
                                     if not spec.stepped]
     ends = _train_ends(problem)
-    result.long_trains = sum(e is not None for e in ends)
+    result.long = [e is not None for e in ends]
+    result.long_trains = sum(result.long)
     if not fatigue and not any(problem.params.get(n, 0.0) > 0.0 for n in ("k_sr", "k_fc")):
         hints = trust.fatigue_hint([tr.name for tr in trials], result.times, result.measured, result.predicted, ends)
         result.tiring = [name for name, _ in hints]

@@ -2,8 +2,8 @@
 
 The fit without fatigue comes first. Where the trials have long trains (identify.LONG_TRAIN
 pulses or more) and none of them ends below that fit (trust.fatigue_hint), they show no
-fatigue, and no mechanism is fitted (unless a trial's baseline steps: a lost resting
-tension also lowers the force through a train, so the train's end cannot tell). Otherwise
+fatigue, and no mechanism is fitted (unless a long train's baseline steps: a lost
+resting tension also lowers the force through the train, so its end cannot tell). Otherwise
 each mechanism (the SR store, the force
 capacity) is added and the whole set fitted by two local searches, in parallel on two
 workers: from the data's start values (which suit a strong fade: f_max from the peak) and
@@ -15,9 +15,9 @@ it (so a model's own small misfit is not called fatigue); of those, the lower co
 and if none is, the fit without fatigue stands. The result says what was chosen, with
 every candidate's cost and R2; the verdict names a recovery time constant the trials do
 not determine (one train shows the drain more than the recovery), and where the fit
-without fatigue stands beside a step baseline but the best mechanism's fit moves a
-parameter by more than CONFOUND standard errors, it says that the trials do not tell
-fatigue from the lost resting tension, with both values.
+a long train has a step baseline and the best fit not chosen moves a parameter by more
+than CONFOUND standard errors, it says that the trials do not tell fatigue from the lost
+resting tension, with both values.
 """
 from __future__ import annotations
 
@@ -41,8 +41,9 @@ class Choice:
     r2: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     errors: dict[str, str] = dataclasses.field(default_factory=dict)   # a candidate that could not be fitted
     skipped: str = ""                                     # why no mechanism was tried
-    confounded: dict[str, float] = dataclasses.field(default_factory=dict)   # parameter -> its value with
-    #                                     the best unsupported mechanism, where it moved (_confounded)
+    confounded: dict[str, float] = dataclasses.field(default_factory=dict)   # parameter -> its value in
+    #                                     the best fit not chosen, where it moved (_confounded)
+    confounded_with: str = ""                             # ... that fit's mechanism (none | store | capacity)
 
     def text(self) -> str:
         if self.skipped:
@@ -61,7 +62,7 @@ def choose(trials, library: bytes, config, fit: Callable):
     base = fit(trials, library, dataclasses.replace(config, fatigue=None))
     choice = Choice(cost={"none": base.cost}, r2={"none": list(base.r2)})
     results, seconds, runs = {"none": base}, base.seconds, base.model_runs
-    if base.long_trains and not base.tiring and not any(f in STEPPED for f in base.baseline_forms):
+    if base.long_trains and not base.tiring and not _stepped_train(base):
         choice.skipped = (f"no mechanism fitted: none of the {base.long_trains} long train(s) ends below the fit "
                           "without fatigue")
         base.fatigue = choice
@@ -78,8 +79,8 @@ def choose(trials, library: bytes, config, fit: Callable):
     choice.chosen = min(supported, key=lambda n: results[n].cost) if supported else "none"
     result = results[choice.chosen]
     result.seconds, result.model_runs, result.fatigue = seconds, runs, choice
-    if choice.chosen == "none" and len(results) > 1 and any(f in STEPPED for f in base.baseline_forms):
-        _confounded(base, results, choice)
+    if len(results) > 1 and _stepped_train(base):
+        _confounded(results, choice)
     if result is not base:           # the fit without fatigue has its comparison already
         result.ding = base.ding
         if base.ding:
@@ -87,23 +88,34 @@ def choose(trials, library: bytes, config, fit: Callable):
     return result
 
 
-def _confounded(base, results: dict, choice: Choice) -> None:
-    """A lost resting tension (a step baseline) and fatigue both lower the force through a
-    train; where no mechanism lowers the cost enough to be chosen but the best one moves a
-    parameter by more than CONFOUND standard errors, the trials do not tell them apart:
-    record those values and warn."""
-    name = min((n for n in results if n != "none"), key=lambda n: results[n].cost)
+def _stepped_train(base) -> bool:
+    """Whether a long train has a step baseline: a lost resting tension then also lowers the
+    force through the train, as fatigue does."""
+    return any(f in STEPPED and long for f, long in zip(base.baseline_forms, base.long))
+
+
+def _confounded(results: dict, choice: Choice) -> None:
+    """Where a long train has a step baseline, the chosen fit (with or without fatigue) and the
+    best other one may differ by less than the choice's test yet move a parameter by more
+    than CONFOUND standard errors of the chosen fit: then the trials do not tell fatigue from
+    the lost resting tension; record the other fit's values and warn (parameters the chosen
+    fit determines only)."""
+    chosen = results[choice.chosen]
+    name = min((n for n in results if n != choice.chosen), key=lambda n: results[n].cost)
     other = results[name]
-    moved = {n: other.parameters[n] for n in base.fitted if n in base.parameters
-             and abs(other.parameters[n] - base.parameters[n]) > CONFOUND * base.stderr[n]}
+    determined = [n for n in chosen.fitted if n in chosen.parameters and n not in chosen.verdict.undetermined
+                  and chosen.stderr[n] <= abs(chosen.parameters[n])]
+    moved = {n: other.parameters[n] for n in determined
+             if abs(other.parameters[n] - chosen.parameters[n]) > CONFOUND * chosen.stderr[n]}
     if not moved:
         return
-    choice.confounded = moved
-    values = ", ".join(f"{n} {v:.4g} ({100 * (v / base.parameters[n] - 1):+.1f} %)" for n, v in moved.items())
-    base.verdict.warnings.append(
-        f"fatigue and the lost resting tension are not told apart by these trials: with --fatigue {name} (cost "
-        f"{other.cost / base.cost:.3f} of no fatigue's) {values}; the truth may lie between; a second train "
-        "after a rest separates them")
+    choice.confounded, choice.confounded_with = moved, name
+    values = ", ".join(f"{n} {v:.4g} ({100 * (v / chosen.parameters[n] - 1):+.1f} %)" for n, v in moved.items())
+    how = "without fatigue" if name == "none" else f"with --fatigue {name}"
+    chosen.verdict.warnings.append(
+        f"fatigue and the lost resting tension are not told apart by these trials: {how} (cost "
+        f"{other.cost / chosen.cost:.3f} of the chosen fit's) {values}; the truth may lie between; a second "
+        "train after a rest separates them")
 
 
 NESTED_DRAIN = 1e-3     # the drain's start for the nested search, relative to its own fit's
