@@ -24,12 +24,13 @@ def _loss(t, size, tau, onset=0.51):
     return -size * -np.expm1(-np.clip(t - onset, 0.0, None) / tau)
 
 
-def _independent(spec, r, m, form, tau):
-    """The same problem by SLSQP on (o, D, d): min |r - b|^2 with mean b over the pre-stimulus
+def _independent(spec, r, m, form, tau, delay=0.0):
+    """The same problem by SLSQP on (o, D, d), the step from `delay` after the stimulus (g
+    computed directly): min |r - b|^2 with mean b over the pre-stimulus
     samples = mean r there, mean b over the tail = the data's tail less the model's rest, and
     D, d of the change's sign (d = 0 for 'step')."""
     s = T - T_STIM
-    g = -np.expm1(-np.clip(s, 0.0, None) / tau)
+    g = -np.expm1(-np.clip(s - delay, 0.0, None) / tau)
     pre, tail = spec.pre, spec.tail.mask
     P, Tl = r[pre].mean(), spec.tail.level - m[pre].mean()
     sign = 1.0 if Tl >= P else -1.0
@@ -48,24 +49,30 @@ def _independent(spec, r, m, form, tau):
     return float(np.sum((r - b(res.x)) ** 2)), res.x
 
 
+@pytest.mark.parametrize("delay", [0.0, 0.0215, 0.1534])
 @pytest.mark.parametrize("form", ["step", "step+drift"])
 @pytest.mark.parametrize("case", range(4))
-def test_pinned_step_equals_an_independent_constrained_solution(form, case):
-    """Residuals with a twitch the model misses partly, a loss, a slow fall and noise: at a
+def test_pinned_step_equals_an_independent_constrained_solution(form, case, delay):
+    """Residuals with a twitch the model misses partly, a loss, a slow fall and noise, the step
+    starting `delay` after the stimulus (0, the published t_0, and off the sample grid): at a
     given tau the closed form has SLSQP's squared error within 1e-8 relative and its
     coefficients within 1e-5 N; with tau scanned, its error is within 1e-4 of the best over
-    tau (scipy's bounded scalar search of the exact optimum)."""
+    tau (scipy's bounded scalar search of the exact optimum). The delay is moved to it from
+    another one first (a fit moves t_0), so nothing of the other delay may stay."""
     rng = np.random.default_rng(case)
     size, tau, slow = [(0.15, 0.2, 0.0), (0.45, 0.4, -0.01), (-0.1, 0.1, 0.005), (0.05, 0.3, -0.02)][case]
     m = 0.3 + _twitch(T)
     f = 0.3 + _twitch(T) + _loss(T, size, tau) + slow * np.clip(T - T_STIM, 0, None) \
         + 0.01 * rng.standard_normal(len(T))
-    spec = bl.Spec(T, f, T_STIM, T_RELAX, 0.03)
+    spec = bl.Spec(T, f, T_STIM, T_RELAX, 0.03, delay=0.05)
     assert spec.stepped
     r = f - 0.95 * m                      # the model a little off, as inside a fit
+    spec.solve(r, m, form)
+    spec.follow(delay)
     for tau_try in (0.05, tau, 1.0):
         b = spec.solve(r, m, form, tau_try)
-        want, x = _independent(spec, r, m, form, tau_try)
+        assert b.delay == delay
+        want, x = _independent(spec, r, m, form, tau_try, delay)
         assert bl.sse(spec, r, b) == pytest.approx(want, rel=1e-8)
         assert [b.offset, b.step, b.drift] == pytest.approx(list(x), abs=1e-5)
     scanned = spec.solve(r, m, form)

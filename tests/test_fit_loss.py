@@ -39,60 +39,56 @@ def _pair(paths):
     return [trials.load(paths["twitch"]), trials.load(paths["tetanus_a"])]
 
 
-def test_a_population_that_loses_resting_tension_is_fitted_and_predicted(lossy, native, fmu_path, tmp_path):
+@pytest.mark.parametrize("k", range(N_MUSCLES))
+def test_a_population_that_loses_resting_tension_is_fitted_and_predicted(k, lossy, native, fmu_path, tmp_path):
     """Eight muscles (the first without a loss; the others losing 0-45 % of a twitch's rise and
     0-12 % of a tetanus's, tau 0.1-0.5 s plus a slow part; m01 and m05 also tire), twitch +
     first tetanus fitted with the defaults (--baseline auto) and --fatigue auto: no fit fails;
-    every twitch R2 >= 0.98 or, where the noise alone keeps a perfect model below that, within
-    0.003 of that ceiling; every tetanus fitted >= 0.999; the second tetanus predicted >= 0.99;
+    the twitch R2 >= 0.98 or, where the noise alone keeps a perfect model below that, within
+    0.003 of that ceiling; the tetanus fitted >= 0.999; the second tetanus predicted >= 0.99;
     auto keeps the resting tension where nothing was lost and takes a step on every trial
     that lost more than 5 % of its rise (and has a relaxed tail).
 
-    The parameters: where every trial relaxes and the fit does not warn that fatigue and the
-    loss are confounded, f_max, a_c2, alpha within 2 standard errors (at least five muscles).
-    Where the fit warns of the confound, the truth lies between its two fits (within 2
-    standard errors of that span). Where a record ends before the muscle relaxes (no relaxed
-    tail: its loss goes into the model, and the fit says why), f_max and a_c2 within 2 %, alpha
-    within 10 %."""
-    rows, determined = [], 0
-    for m in lossy:
-        paths = population.write(native, m, tmp_path / m.name)
-        res = identify.identify(_pair(paths), fmu_path, identify.FitConfig(progress=False, fatigue="auto"))
-        assert res.verdict.status != "failed", (m.name, res.verdict.reason)
-        twitch_ceiling = _ceiling(paths["twitch"], m.trials["twitch"][3])
-        assert res.r2[0] >= min(0.98, twitch_ceiling - 0.003), (m.name, res.r2, twitch_ceiling)
-        assert res.r2[1] >= 0.999, (m.name, res.r2)
-        for kind, form, tail in zip(("twitch", "tetanus_a"), res.baseline_forms, res.tails):
-            fraction = m.loss[kind].fraction
-            if fraction == 0.0:
-                assert form == "rest", (m.name, kind, form)
-            elif fraction > 0.05 and not tail:
-                assert form in ("step", "step+drift"), (m.name, kind, fraction, form)
-        taus = [(100, b.tau) for b in res.baselines if b.form in ("step", "step+drift")] or None
-        p = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu_path, step_taus=taus)[0]
-        assert p.r2 >= 0.99, (m.name, p.r2)
-        z = {n: (res.parameters[n] - m.truth[n]) / res.stderr[n] for n in IDENTIFIED}
-        confounded = res.fatigue.confounded if res.fatigue else {}
-        if confounded:
-            assert any("not told apart" in w for w in res.verdict.warnings), res.verdict.warnings
-            for n in IDENTIFIED:
-                ends = (res.parameters[n], confounded.get(n, res.parameters[n]))
-                assert min(ends) - 2 * res.stderr[n] <= m.truth[n] <= max(ends) + 2 * res.stderr[n], (m.name, n)
-            kind = "confounded"
-        elif any(res.tails):
-            for tail in filter(None, res.tails):
-                assert any(w.endswith("baseline held to the resting tension: " + tail) for w in res.verdict.warnings)
-            for n, tol in (("f_max", 0.02), ("a_c2", 0.02), ("alpha", 0.10)):
-                assert res.parameters[n] == pytest.approx(m.truth[n], rel=tol), (m.name, n)
-            kind = "unrelaxed"
-        else:
-            assert max(map(abs, z.values())) <= 2.0, (m.name, z)
-            determined += 1
-            kind = "determined"
-        rows.append((m.name, kind, res.r2[0], twitch_ceiling, res.r2[1], p.r2, max(map(abs, z.values()))))
-    for row in rows:
-        print("%s %s twitch %.4f (ceiling %.4f) tetanus %.5f predicted %.5f max|z| %.2f" % row)
-    assert determined >= 5, rows
+    The parameters f_max, a_c2, alpha: a muscle that does not tire and whose records all relax
+    has them within 2 standard errors. A muscle that tires may instead be one the fit says
+    it cannot separate from its lost resting tension (the truth then lies between the two
+    fits, within 2 standard errors of that span), or one whose record ends before it
+    relaxes (no relaxed tail: its loss goes into the model, and the fit says why; f_max and
+    a_c2 within 2 %, alpha within 10 %)."""
+    m = lossy[k]
+    paths = population.write(native, m, tmp_path / m.name)
+    res = identify.identify(_pair(paths), fmu_path, identify.FitConfig(progress=False, fatigue="auto"))
+    assert res.verdict.status != "failed", (m.name, res.verdict.reason)
+    twitch_ceiling = _ceiling(paths["twitch"], m.trials["twitch"][3])
+    assert res.r2[0] >= min(0.98, twitch_ceiling - 0.003), (m.name, res.r2, twitch_ceiling)
+    assert res.r2[1] >= 0.999, (m.name, res.r2)
+    for kind, form, tail in zip(("twitch", "tetanus_a"), res.baseline_forms, res.tails):
+        fraction = m.loss[kind].fraction
+        if fraction == 0.0:
+            assert form == "rest", (m.name, kind, form)
+        elif fraction > 0.05 and not tail:
+            assert form in ("step", "step+drift"), (m.name, kind, fraction, form)
+    taus = [(100, b.tau) for b in res.baselines if b.form in ("step", "step+drift")] or None
+    p = predict.predict(res.parameters, [trials.load(paths["tetanus_b"])], fmu_path, step_taus=taus)[0]
+    assert p.r2 >= 0.99, (m.name, p.r2)
+    z = {n: (res.parameters[n] - m.truth[n]) / res.stderr[n] for n in IDENTIFIED}
+    confounded = res.fatigue.confounded if res.fatigue else {}
+    print(f"{m.name}: twitch {res.r2[0]:.4f} (ceiling {twitch_ceiling:.4f}), tetanus {res.r2[1]:.5f}, predicted "
+          f"{p.r2:.5f}, z {z}, confounded {confounded}, tails {res.tails}")
+    if "k_fc" not in m.truth and not any(res.tails):
+        assert max(map(abs, z.values())) <= 2.0, (m.name, z, res.verdict.warnings)
+    elif confounded:
+        assert any("not told apart" in w for w in res.verdict.warnings), res.verdict.warnings
+        for n in IDENTIFIED:
+            ends = (res.parameters[n], confounded.get(n, res.parameters[n]))
+            assert min(ends) - 2 * res.stderr[n] <= m.truth[n] <= max(ends) + 2 * res.stderr[n], (m.name, n)
+    elif any(res.tails):
+        for tail in filter(None, res.tails):
+            assert any(w.endswith("baseline held to the resting tension: " + tail) for w in res.verdict.warnings)
+        for n, tol in (("f_max", 0.02), ("a_c2", 0.02), ("alpha", 0.10)):
+            assert res.parameters[n] == pytest.approx(m.truth[n], rel=tol), (m.name, n)
+    else:
+        assert max(map(abs, z.values())) <= 2.0, (m.name, z)
 
 
 def test_the_held_baseline_refuses_what_auto_fits_and_says_why(lossy, native, fmu_path, tmp_path, capsys):

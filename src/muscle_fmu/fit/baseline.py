@@ -143,7 +143,8 @@ class Spec:
         self.held = int(self.pre.sum()) >= MIN_REST_SAMPLES
         self.tail = relaxed_tail(t, f, t_stim, t_relax) if self.held else \
             Tail(None, note="fewer than 4 samples before the first stimulus: no resting tension to step from")
-        self._grid = None
+        self._grid = None      # _base's tables
+        self._at = None        # (delay, _sums at it)
 
     @property
     def stepped(self) -> bool:
@@ -152,9 +153,8 @@ class Spec:
 
     def follow(self, delay: float) -> None:
         """Start the step `delay` after the first stimulus (the dead time t_0 of the parameters
-        at hand, which a fit may move); the tau grid's sums are redone when it changes."""
-        if delay != self.delay:
-            self.delay, self._grid = delay, None
+        at hand, which a fit may move)."""
+        self.delay = delay
 
     def forms(self) -> tuple[str, ...]:
         return FORMS if self.stepped else ("rest", "drift")
@@ -173,24 +173,44 @@ class Spec:
             tau = self._scan(r, pre_level, tail_level, drift)
         return self._exact(r, pre_level, tail_level, drift, tau)
 
-    def _sums(self):
-        """Per grid tau: g = 1 - exp(-s/tau) on the samples (n x K), its means over the tail,
-        sums of g, g*g, g*s; and the sums of s, s*s, the pre and tail means of s."""
+    def _base(self):
+        """What does not depend on the delay: s = t - t_stim, E = exp(-max(s, 0)/tau) per grid
+        tau (n x K), the suffix sums of E, E*E, s*E and s (a step from sample i on covers a
+        suffix), E's mean over the tail; the sums of s, s*s and its pre and tail means."""
         if self._grid is None:
-            s = np.clip(self.t - self.t_stim - self.delay, 0.0, None)
+            s = self.t - self.t_stim
             taus = np.geomspace(*TAU_BOUNDS, TAU_GRID)
-            G = -np.expm1(-s[:, None] / taus[None, :])
-            sfull = self.t - self.t_stim
+            E = np.exp(-np.clip(s, 0.0, None)[:, None] / taus[None, :])
             tail = self.tail.mask
-            self._grid = dict(taus=taus, G=G, gt=G[tail].mean(axis=0), sg=G.sum(axis=0), gg=(G * G).sum(axis=0),
-                              gs=sfull @ G, s=sfull, ss=float(sfull @ sfull), sum_s=float(sfull.sum()),
-                              sp=float(sfull[self.pre].mean()), st=float(sfull[tail].mean()))
+            self._grid = dict(taus=taus, E=E, SE=_suffix(E), SE2=_suffix(E * E), SsE=_suffix(s[:, None] * E),
+                              Ss=_suffix(s), tail_first=int(np.argmax(tail)), tailE=E[tail].mean(axis=0), s=s,
+                              ss=float(s @ s), sum_s=float(s.sum()), sp=float(s[self.pre].mean()),
+                              st=float(s[tail].mean()))
         return self._grid
+
+    def _sums(self):
+        """Per grid tau at the current delay: with g = 1 - exp(-(s - delay)/tau) after the
+        delay (= 1 - c E, c = exp(delay/tau)) and 0 before, the first sample i0 it covers, c,
+        g's mean over the tail and its sums g, g*g, g*s; O(K) from _base's suffix sums."""
+        g = self._base()
+        if self._at is None or self._at[0] != self.delay:
+            i0 = int(np.searchsorted(g["s"], self.delay, side="right"))
+            c = np.exp(self.delay / g["taus"])
+            n = len(self.t) - i0
+            if g["tail_first"] >= i0:
+                gt = 1.0 - c * g["tailE"]
+            else:                        # a tail that starts before the step does (a short record)
+                cover = (np.arange(len(self.t)) >= i0)[self.tail.mask]
+                gt = np.where(cover[:, None], 1.0 - c * g["E"][self.tail.mask], 0.0).mean(axis=0)
+            self._at = (self.delay, dict(i0=i0, c=c, gt=gt, sg=n - c * g["SE"][i0],
+                                         gg=n - 2 * c * g["SE"][i0] + c * c * g["SE2"][i0],
+                                         gs=g["Ss"][i0] - c * g["SsE"][i0]))
+        return self._at[1]
 
     def _coefficients(self, gr, sg, gg, gs, gt, r_sums, P, T, drift):
         """Closed form of the pinned baseline for each tau (arrays over tau): (D, d, o) and the
         squared error. r_sums: sum r, r.r, r.s."""
-        g = self._sums()
+        g = self._base()
         n = len(self.t)
         sr, rr, rs = r_sums
         D0 = (T - P) / gt
@@ -212,9 +232,11 @@ class Spec:
         return D0 + d * kappa, d, P - d * sp, sse
 
     def _scan(self, r, P, T, drift) -> float:
-        g = self._sums()
+        g, at = self._base(), self._sums()
+        i0 = at["i0"]
         r_sums = (float(r.sum()), float(r @ r), float(r @ g["s"]))
-        _, _, _, sse = self._coefficients(r @ g["G"], g["sg"], g["gg"], g["gs"], g["gt"], r_sums, P, T, drift)
+        gr = float(r[i0:].sum()) - at["c"] * (r[i0:] @ g["E"][i0:])
+        _, _, _, sse = self._coefficients(gr, at["sg"], at["gg"], at["gs"], at["gt"], r_sums, P, T, drift)
         k = int(np.argmin(sse))
         x = np.log(g["taus"])
         if 0 < k < len(x) - 1:          # the parabola through the best point and its neighbours
@@ -226,7 +248,7 @@ class Spec:
         return float(g["taus"][k])
 
     def _exact(self, r, P, T, drift, tau) -> Baseline:
-        g = self._sums()
+        g = self._base()
         gv = -np.expm1(-np.clip(g["s"] - self.delay, 0.0, None) / tau)
         tail = self.tail.mask
         r_sums = (float(r.sum()), float(r @ r), float(r @ g["s"]))
@@ -239,6 +261,13 @@ class Spec:
     def restricted(self, keep: np.ndarray) -> "Spec":
         """The same trial on the samples `keep` (a repeat covers part of it)."""
         return Spec(self.t[keep], self.f[keep], self.t_stim, self.t_relax, self.margin, self.delay)
+
+
+def _suffix(a: np.ndarray) -> np.ndarray:
+    """out[i] = a[i:].sum(axis=0), with out[len(a)] = 0."""
+    out = np.zeros((len(a) + 1,) + a.shape[1:])
+    out[:-1] = np.cumsum(a[::-1], axis=0)[::-1]
+    return out
 
 
 def describe(b: Baseline) -> str:
