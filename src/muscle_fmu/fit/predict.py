@@ -168,12 +168,8 @@ def plot(preds: list[Prediction], path) -> list:
 
 def _drawn(p: Prediction):
     """The prediction's baseline at the data's level (the model's rest plus b(t))."""
-    if p.baseline is None:
-        return None
-    curve = p.baseline.curve(p.time, p.stim)
-    pre = p.time < p.stim
-    rest = float(np.mean((p.predicted - curve)[pre])) if pre.any() else float(p.predicted[0] - curve[0])
-    return rest + curve, f"baseline ({p.baseline.form})"
+    from muscle_fmu.fit import report
+    return None if p.baseline is None else report.drawn_baseline(p.time, p.predicted, p.baseline, p.stim)
 
 
 def _plot_summary(preds: list[Prediction], path) -> None:

@@ -149,14 +149,18 @@ def plot(res: FitResult, trials: list[Trial], path: Path) -> None:
 
 
 def baseline_curves(res: FitResult) -> list:
-    """Per trial the fitted baseline at the data's level: the model's rest plus b(t)."""
-    out = []
-    for t, m, b, f in zip(res.times, res.predicted, res.baselines, res.measured):
-        stim = res.stims[len(out)] if res.stims else float(t[0])
-        curve = b.curve(t, stim)
-        rest = float(np.mean((m - curve)[t < stim])) if np.any(t < stim) else float(m[0] - curve[0])
-        out.append((rest + curve, f"baseline ({b.form})"))
-    return out
+    """Per trial the fitted baseline as drawn (drawn_baseline)."""
+    return [drawn_baseline(t, m, b, res.stims[k] if res.stims else float(t[0]))
+            for k, (t, m, b) in enumerate(zip(res.times, res.predicted, res.baselines))]
+
+
+def drawn_baseline(t: np.ndarray, fit: np.ndarray, b, stim: float) -> tuple[np.ndarray, str]:
+    """A baseline at the data's level (the model's rest plus b(t); `fit` is the model with its
+    baseline) and its legend: the form, change, time constant and drift."""
+    curve = b.curve(t, stim)
+    pre = t < stim
+    rest = float(np.mean((fit - curve)[pre])) if pre.any() else float(fit[0] - curve[0])
+    return rest + curve, f"baseline ({describe(b)})"
 
 
 def plot_traces(panels, path: Path, per_row: int | None = None) -> None:
