@@ -124,6 +124,27 @@ def test_a_record_without_a_relaxed_tail_has_no_step_and_says_why():
     assert bl.choose(spec, stuck - 0.3, stuck)[0] == "rest"
 
 
+def test_a_preparation_that_drifts_on_its_own_still_has_a_relaxed_tail():
+    """A 0.05 N twitch on a preparation that drifts at -0.02 N/s over the whole record: the
+    drift alone moves the last 0.3 s by 6 mN (12 % of the twitch) and the end 50 % of it away
+    from the rest, yet the force before the stimulus drifts alike, so the tail counts as
+    relaxed (its level the data's own mean there), auto takes step+drift and its drift comes
+    out within 3 % of the truth. The same fall starting only with the contraction is not
+    the preparation's: there is no relaxed tail."""
+    rng = np.random.default_rng(7)
+    m = 0.3 + _twitch(T, amp=0.05)
+    noise = 0.002 * rng.standard_normal(len(T))
+    f = m - 0.02 * (T - T_STIM) + noise
+    spec = bl.Spec(T, f, T_STIM, T_RELAX, 0.006)
+    assert spec.stepped, spec.tail.note
+    assert spec.tail.level == pytest.approx(f[T >= T[-1] - bl.TAIL_MAX].mean(), abs=1e-15)
+    form, _ = bl.choose(spec, f - m, m)
+    assert form == "step+drift"
+    assert spec.solve(f - m, m, form).drift == pytest.approx(-0.02, rel=0.03)
+    late = m - 0.02 * np.clip(T - 0.51, 0.0, None) + noise
+    assert "still changes by" in bl.Spec(T, late, T_STIM, T_RELAX, 0.006).tail.note
+
+
 @pytest.mark.parametrize("size", [0.0, 0.02, 0.15, 0.45])
 def test_auto_takes_the_step_only_where_the_data_show_it(size):
     """At the true model, 1 % noise on a 1 N twitch, five noise draws each: without a loss auto

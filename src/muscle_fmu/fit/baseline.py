@@ -44,6 +44,7 @@ TAIL_CHANGE = 0.1        # the force may change across the tail by this much of 
 TAIL_NEAR = 0.6          # ... and lie this near the resting tension (of the contraction)
 CHI2 = {1: 10.83, 2: 13.82}   # chi-square 0.999 quantiles: a form's extra terms must beat these
 SUPPORT = 0.99           # ... and lower the trial's squared error below this fraction
+DRIFT_SIGMAS = 3.0       # standard errors of the pre-stimulus slope that make it a drift (pre_drift)
 
 
 @dataclass
@@ -107,24 +108,40 @@ class Tail:
     note: str = ""
 
 
+def pre_drift(t: np.ndarray, f: np.ndarray, t_stim: float) -> np.ndarray:
+    """The drift the force shows before the first stimulus, as a line through the whole record
+    (zero mean over the pre-stimulus samples); zero unless its slope exceeds DRIFT_SIGMAS
+    standard errors (a preparation that drifts on its own)."""
+    pre = t < t_stim
+    if pre.sum() < MIN_REST_SAMPLES or np.ptp(t[pre]) <= 0.0:
+        return np.zeros_like(f)
+    tp = t[pre] - t[pre].mean()
+    slope = float(tp @ (f[pre] - f[pre].mean()) / (tp @ tp))
+    if not abs(slope) > DRIFT_SIGMAS * trial_noise(f[pre]) / math.sqrt(float(tp @ tp)):
+        return np.zeros_like(f)
+    return slope * (t - t[pre].mean())
+
+
 def relaxed_tail(t: np.ndarray, f: np.ndarray, t_stim: float, t_relax: float) -> Tail:
     """The last TAIL_MAX s of the record (from t_relax on, at least TAIL_MIN s) if the force
-    there has relaxed: it changes across the window by less than TAIL_CHANGE of the
-    contraction, and lies nearer the resting tension than TAIL_NEAR of it."""
+    there has relaxed: less the drift the force shows before the stimulus (pre_drift), it
+    changes across the window by less than TAIL_CHANGE of the contraction, and lies nearer
+    the resting tension than TAIL_NEAR of it. The level is the data's own mean there."""
     start = max(t_relax, float(t[-1]) - TAIL_MAX)
     if float(t[-1]) - start < TAIL_MIN:
         return Tail(None, note=f"the record ends {float(t[-1]) - t_relax + RELAX_MIN:.3g} s after the last "
                                f"stimulus reaches the muscle; a relaxed tail needs {RELAX_MIN + TAIL_MIN:g} s")
     mask = t >= start
+    level = float(f[mask].mean())
+    f = f - pre_drift(t, f, t_stim)
     rest, _ = rest_level(t, f, t_stim)
     contraction = float(np.max(np.abs(f[t >= t_stim] - rest)))
     slope = float(np.polyfit(t[mask] - start, f[mask], 1)[0])
     change = abs(slope) * float(t[-1] - start)
-    level = float(f[mask].mean())
     if change > TAIL_CHANGE * contraction:
         return Tail(None, note=f"the force still changes by {100 * change / contraction:.0f} % of its "
                                f"contraction over the record's last {float(t[-1]) - start:.2g} s: no relaxed tail")
-    if abs(level - rest) > TAIL_NEAR * contraction:
+    if abs(float(f[mask].mean()) - rest) > TAIL_NEAR * contraction:
         return Tail(None, note=f"the record ends {100 * abs(level - rest) / contraction:.0f} % of its "
                                "contraction away from its resting tension: it ends before the muscle relaxes")
     return Tail(mask, level)
