@@ -8,9 +8,10 @@ over minutes. The baseline is therefore
     b(t) = o + D (1 - exp(-(s - t_0) / tau)) H(s - t_0) + d s,   s = t - t_stim (the first stimulus)
 
 where the step begins with the contraction, the dead time t_0 after the first stimulus (the
-cross-bridges are detached by the contraction, not by the voltage; starting it at the stimulus
-biased f_max by up to 5 standard errors on the synthetic population), in four forms: "rest" (o alone), "drift" (o + d s), "step" (o + the first-order change D, tau)
-and "step+drift" (all three). Every form holds the baseline to what the data show, so it can
+contraction, not the voltage, detaches the cross-bridges; starting it at the stimulus biased
+f_max by up to 5 standard errors on the synthetic population), in four forms: "rest" (o
+alone), "drift" (o + d s), "step" (o + the first-order change D, tau) and "step+drift" (all
+three). Every form holds the baseline to what the data show, so it can
 never absorb a contraction:
 - rest, drift: the offset within `margin` (3 noise levels) of the pre-stimulus mean of the
   residual, as before;
@@ -132,17 +133,18 @@ def relaxed_tail(t: np.ndarray, f: np.ndarray, t_stim: float, t_relax: float) ->
         return Tail(None, note=f"the record ends {float(t[-1]) - t_relax + RELAX_MIN:.3g} s after the last "
                                f"stimulus reaches the muscle; a relaxed tail needs {RELAX_MIN + TAIL_MIN:g} s")
     mask = t >= start
-    level = float(f[mask].mean())
+    level = float(f[mask].mean())          # the data's own, which the step is pinned to
     f = f - pre_drift(t, f, t_stim)
     rest, _ = rest_level(t, f, t_stim)
     contraction = float(np.max(np.abs(f[t >= t_stim] - rest)))
     slope = float(np.polyfit(t[mask] - start, f[mask], 1)[0])
     change = abs(slope) * float(t[-1] - start)
+    away = abs(float(f[mask].mean()) - rest)
     if change > TAIL_CHANGE * contraction:
         return Tail(None, note=f"the force still changes by {100 * change / contraction:.0f} % of its "
                                f"contraction over the record's last {float(t[-1]) - start:.2g} s: no relaxed tail")
-    if abs(float(f[mask].mean()) - rest) > TAIL_NEAR * contraction:
-        return Tail(None, note=f"the record ends {100 * abs(level - rest) / contraction:.0f} % of its "
+    if away > TAIL_NEAR * contraction:
+        return Tail(None, note=f"the record ends {100 * away / contraction:.0f} % of its "
                                "contraction away from its resting tension: it ends before the muscle relaxes")
     return Tail(mask, level)
 

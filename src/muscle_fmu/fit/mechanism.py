@@ -3,9 +3,8 @@
 The fit without fatigue comes first. Where the trials have long trains (identify.LONG_TRAIN
 pulses or more) and none of them ends below that fit (trust.fatigue_hint), they show no
 fatigue, and no mechanism is fitted (unless a long train's baseline steps: a lost
-resting tension also lowers the force through the train, so its end cannot tell). Otherwise
-each mechanism (the SR store, the force
-capacity) is added and the whole set fitted by two local searches, in parallel on two
+resting tension also lowers the force through the train, so its end cannot tell).
+Otherwise each mechanism (the SR store, the force capacity) is added and the whole set fitted by two local searches, in parallel on two
 workers: from the data's start values (which suit a strong fade: f_max from the peak) and
 from the optimum without fatigue (a weak sag), the drain starting from the first pulse or
 the measured sag in both. A mechanism is supported when it lowers the cost by more than
@@ -14,10 +13,10 @@ chi-square 0.999 quantile with 2 degrees of freedom, 13.8) and by at least 1 - S
 it (so a model's own small misfit is not called fatigue); of those, the lower cost wins,
 and if none is, the fit without fatigue stands. The result says what was chosen, with
 every candidate's cost and R2; the verdict names a recovery time constant the trials do
-not determine (one train shows the drain more than the recovery), and where the fit
-a long train has a step baseline and the best fit not chosen moves a parameter by more
-than CONFOUND standard errors, it says that the trials do not tell fatigue from the lost
-resting tension, with both values.
+not determine (one train shows the drain more than the recovery), and where a long train
+has a step baseline and the best fit not chosen moves a parameter by more than CONFOUND
+standard errors, it says that the trials do not tell fatigue from the lost resting tension,
+with both values.
 """
 from __future__ import annotations
 
