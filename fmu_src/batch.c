@@ -67,7 +67,8 @@ static int fail(MuscleBatch *b, char *message, size_t size, const char *text)
 }
 
 static const char *check_arguments(const MuscleBatch *b, const unsigned int *vr, size_t n_set,
-                                   const double *step_t, size_t n_steps, const double *t_out, size_t n_out,
+                                   const double *step_t, size_t n_steps, const double *len_t,
+                                   const double *len_x, size_t n_len, const double *t_out, size_t n_out,
                                    const unsigned int *vr_out, size_t n_vr, double rtol)
 {
     if (!b)
@@ -84,24 +85,45 @@ static const char *check_arguments(const MuscleBatch *b, const unsigned int *vr,
     for (size_t k = 0; k < n_steps; k++)
         if (!(step_t[k] >= 0.0 && isfinite(step_t[k])) || (k > 0 && !(step_t[k] > step_t[k - 1])))
             return "v_ext step times must be finite, >= 0 and strictly increasing";
+    for (size_t k = 0; k < n_len; k++)
+        if (!(len_t[k] >= 0.0 && isfinite(len_t[k]) && isfinite(len_x[k])) || (k > 0 && !(len_t[k] > len_t[k - 1])))
+            return "length knots must be finite, at times >= 0 and strictly increasing";
     if (!(rtol >= 0.0 && rtol <= MODEL_MAX_RTOL))
         return "rtol must be 0 (the default) or in (0, 1e-2]";
     return NULL;
 }
 
+/* The imposed length from knot k on: x_in there, v_in the slope to the next knot (0 after the last). */
+static void set_length(Model *m, const double *len_t, const double *len_x, size_t n_len, size_t k)
+{
+    m->r[VR_x_in] = len_x[k];
+    m->r[VR_v_in] = k + 1 < n_len ? (len_x[k + 1] - len_x[k]) / (len_t[k + 1] - len_t[k]) : 0.0;
+    m->t_in = m->time;
+}
+
 int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *values, size_t n_set,
                      const double *step_t, const double *step_v, size_t n_steps,
+                     const double *len_t, const double *len_x, size_t n_len,
                      const double *t_out, size_t n_out, const unsigned int *vr_out, size_t n_vr,
                      double rtol, double *out, char *message, size_t message_size)
 {
-    const char *bad = check_arguments(b, vr, n_set, step_t, n_steps, t_out, n_out, vr_out, n_vr, rtol);
+    const char *bad = check_arguments(b, vr, n_set, step_t, n_steps, len_t, len_x, n_len, t_out, n_out, vr_out,
+                                      n_vr, rtol);
     if (bad)
         return fail(b, message, message_size, bad);
     Model *m = &b->m;
     model_defaults(m);
+    m->ramp = 1;
     m->rtol = rtol > 0.0 ? fmax(rtol, MODEL_MIN_RTOL) : MODEL_DEFAULT_RTOL;
     for (size_t k = 0; k < n_set; k++)
         m->r[vr[k]] = values[k];
+    if (n_len > 0 && m->r[VR_mechanics] != 1.0)
+        return fail(b, message, message_size, "an imposed length needs mechanics = 1 (the load spring is 0)");
+    size_t kl = 0;     /* the next knot; before the first the length is held at its value */
+    if (n_len > 0) {
+        m->r[VR_x_in] = len_x[0];
+        m->r[VR_v_in] = 0.0;
+    }
     if (model_check(m) || model_start(m, 0.0) || model_events(m) < 0)
         return fail(b, message, message_size, NULL);
     int charge = 0;
@@ -116,7 +138,11 @@ int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *value
         while (k < n_steps && step_t[k] <= m->time)          /* v_ext from this time on */
             if (stim_set_v_ext(&m->stim, m->r, (m->r[VR_v_ext] = step_v[k++]), m->time))
                 return fail(b, message, message_size, "delay history full");
+        for (; kl < n_len && len_t[kl] <= m->time; kl++)
+            set_length(m, len_t, len_x, n_len, kl);
         double t_next = k < n_steps ? fmin(step_t[k], t_end) : t_end;
+        if (kl < n_len)
+            t_next = fmin(t_next, len_t[kl]);
         int status = cosim_step(m, t_next, &c.s);
         if (status == COSIM_BUDGET)
             return fail(b, message, message_size, "more than 500,000 internal steps between two v_ext "

@@ -20,11 +20,14 @@ MUSCLE_BATCH_EXPORT void muscle_batch_free(MuscleBatch *b);
 
 /* Run from rest at t = 0 with the table's defaults plus n_set settings (value
  * references of parameters or inputs), v_ext = step_v[k] from step_t[k] on, to the
- * last sample time; out[i * n_vr + j] is output vr_out[j] at t_out[i]. rtol: the
+ * last sample time; out[i * n_vr + j] is output vr_out[j] at t_out[i]. With n_len > 0
+ * (and mechanics = 1) the end displacement x_in is imposed, piecewise linear through the
+ * knots (len_t[k], len_x[k]) and held outside them, v_in its slope. rtol: the
  * integrator's relative tolerance, 0 for the default (1e-9). Returns 0, or -1 with
  * the reason in message (nothing is written to out after the failing sample). */
 MUSCLE_BATCH_EXPORT int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *values, size_t n_set,
                                          const double *step_t, const double *step_v, size_t n_steps,
+                                         const double *len_t, const double *len_x, size_t n_len,
                                          const double *t_out, size_t n_out,
                                          const unsigned int *vr_out, size_t n_vr, double rtol,
                                          double *out, char *message, size_t message_size);

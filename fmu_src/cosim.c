@@ -11,7 +11,7 @@ static int rhs(Model *m, CaPiece *pc, double t, double x_ce, double *dx_ce)
 {
     PieceValues c;
     ca_piece_eval(m, pc, t, &c);
-    return model_ce_rate(m, &c, x_ce, dx_ce, NULL);
+    return model_ce_rate(m, &c, t, x_ce, dx_ce, NULL);
 }
 
 static int speed(Model *m, CaPiece *pc, double t, double x_ce, double *u)
@@ -19,14 +19,14 @@ static int speed(Model *m, CaPiece *pc, double t, double x_ce, double *u)
     PieceValues c;
     double v;
     ca_piece_eval(m, pc, t, &c);
-    return model_ce_rate(m, &c, x_ce, &v, u);
+    return model_ce_rate(m, &c, t, x_ce, &v, u);
 }
 
 static double piece_x(Model *m, CaPiece *pc, double t, double x_ce)
 {
     PieceValues c;
     ca_piece_eval(m, pc, t, &c);
-    return model_x(m, c.ca, c.fc, x_ce);
+    return model_x(m, c.ca, c.fc, t, x_ce);
 }
 
 /* Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner, Solving ODEs I). */

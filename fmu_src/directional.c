@@ -1,7 +1,7 @@
 /* Directional derivatives (instance.h): sensitivity = J seed, with J the exact partial
  * derivatives at this instant (model_partials). At one instant the outputs and der(x_ce)
  * depend on the state x_ce and the inputs as fmu/structure.py lists: f, x and der(x_ce) on
- * x_ce and f_load; v and i on v_ext; every other unknown on none of them (charge, calcium
+ * x_ce, f_load (the load spring) and x_in, v_in (the imposed length); v and i on v_ext; every other unknown on none of them (charge, calcium
  * and the stores are functions of time between events; amplitude and frequency act at
  * onsets). */
 #include <math.h>
@@ -16,7 +16,7 @@ static int is_known(unsigned vr)
 /* d unknown / d known. */
 static double partial(const Model *m, const Partials *p, unsigned unknown, unsigned known)
 {
-    int j = known == VR_x_ce ? 0 : known == VR_f_load ? 1 : -1;
+    int j = known == VR_x_ce ? 0 : known == VR_f_load ? 1 : known == VR_x_in ? 2 : known == VR_v_in ? 3 : -1;
     switch (unknown) {
     case VR_f: return j < 0 ? 0.0 : p->f[j];
     case VR_x: return j < 0 ? 0.0 : p->x[j];

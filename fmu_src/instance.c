@@ -87,6 +87,7 @@ void inst_init(Instance *inst, const HostHooks *host, const char *name, int kind
     snprintf(inst->name, sizeof inst->name, "%s", name);
     inst->log_mask = logging_on ? (LOG_EVENTS | LOG_WARNING | LOG_ERROR) : 0;
     model_defaults(&inst->m);
+    inst->m.ramp = kind != KIND_ME;   /* co-simulation: x_in ramps at v_in within a step */
     inst->state = S_INSTANTIATED;
 }
 
@@ -141,6 +142,7 @@ int inst_exit_init(Instance *inst, const char *fn)
 void inst_reset(Instance *inst)
 {
     model_defaults(&inst->m);
+    inst->m.ramp = inst->kind != KIND_ME;
     inst->start_time = 0.0;
     inst->time_unused = inst->time_set_back = 0;
     inst->rhs_changed = inst->nominal_changed = 0;
@@ -228,7 +230,9 @@ static void apply_change(Instance *inst, unsigned vr, double value)
     m->r[vr] = value;
     if (!running)
         return;
-    if (vr == VR_v_ext)
+    if (vr == VR_x_in)   /* co-simulation: the ramp x_in + v_in (t - t_in) starts from the value set, now */
+        m->t_in = m->time;
+    else if (vr == VR_v_ext)
         stim_set_v_ext(&m->stim, m->r, value, m->time);
     else if (vr == VR_frequency || var_info(vr)->variability == VAR_TUNABLE)
         stim_reschedule(&m->stim, m->r, m->time);

@@ -38,10 +38,11 @@ static double decay(double z)
     return z < 1e-5 ? 1.0 - z * (1.0 - z * (0.5 - z / 6.0)) : exp(-z);
 }
 
-/* f_ce of eq. (8) and its slope df_ce/dCa, from the same two exponentials. */
-static double f_ce_slope(const Model *m, double ca, double *slope)
+/* f_ce of eq. (8) with threshold th (Ca_th, or its value at the CE length) and its slope
+ * df_ce/dCa (= -df_ce/dth), from the same two exponentials. */
+static double f_ce_at(const Model *m, double ca, double th, double *slope)
 {
-    double d = ca - P(Ca_th), a = P(a_c2), s = P(s_Ca);
+    double d = ca - th, a = P(a_c2), s = P(s_Ca);
     if (d >= 0.0) {
         double e_a = exp(-a * d), sg = sigmoid(s * d);
         *slope = P(f_max) * (a * e_a * sg + (1.0 - e_a) * s * sg * (1.0 - sg));
@@ -53,10 +54,63 @@ static double f_ce_slope(const Model *m, double ca, double *slope)
     return P(f_max) * (e_s - e_as) / (e_s + 1.0);
 }
 
+static double f_ce_slope(const Model *m, double ca, double *slope)
+{
+    return f_ce_at(m, ca, P(Ca_th), slope);
+}
+
 static double f_ce(const Model *m, double ca)
 {
     double slope;
     return f_ce_slope(m, ca, &slope);
+}
+
+/* --- force-length (docs/model.md, section 6); with fl_w = a_cl = f_pe = 0 the paper's model */
+
+static int length_on(const Model *m)
+{
+    return P(fl_w) > 0.0 || P(a_cl) != 0.0;
+}
+
+/* The contractile force fc FL(x_ce) f_ce(Ca; Ca_th(x_ce)) and its slopes (model.h: Active). */
+static void active(const Model *m, double ca, double fc, double x_ce, Active *a)
+{
+    double fl = 1.0, dfl = 0.0, th = P(Ca_th), dth = 0.0, slope;
+    if (P(fl_w) > 0.0) {
+        double z = (x_ce - P(x_opt)) / P(fl_w);
+        fl = fabs(z) < 27.0 ? exp(-z * z) : 0.0;
+        dfl = -2.0 * z / P(fl_w) * fl;
+    }
+    if (P(a_cl) != 0.0) {
+        th = P(Ca_th) * exp(fmin(P(a_cl) * (x_ce - P(x_opt)), EXP_MAX));
+        dth = P(a_cl) * th;
+    }
+    double base = f_ce_at(m, ca, th, &slope);
+    a->fresh = fl * base;
+    a->f = fc * a->fresh;
+    a->by_ca = fc * fl * slope;
+    a->by_x = fc * (dfl * base - fl * slope * dth);
+}
+
+/* The parallel element's passive force f_pe exp(-x_ce/l_pe) and its slope by x_ce. */
+static double passive(const Model *m, double x_ce, double *slope)
+{
+    if (!(P(f_pe) > 0.0)) {
+        *slope = 0.0;
+        return 0.0;
+    }
+    double f = P(f_pe) * exp(fmin(-x_ce / P(l_pe), EXP_MAX));
+    *slope = -f / P(l_pe);
+    return f;
+}
+
+/* The imposed end displacement and velocity at time t (mechanics = 1): in co-simulation the
+ * input ramps from the time it was set (x_in + v_in (t - t_in)); in Model Exchange it is
+ * the value set. */
+void model_end(const Model *m, double t, double *x, double *v)
+{
+    *v = P(v_in);
+    *x = P(x_in) + (m->ramp ? P(v_in) * (t - m->t_in) : 0.0);
 }
 
 /* --- mechanical stage (eqs. 10-16) */
@@ -72,6 +126,11 @@ static int k_s(Model *m, double fce, double *ks)
 static double tension(const Model *m, double x_ce, double ks)
 {
     return (P(k_l) * x_ce + P(f_load)) / (1.0 + P(k_l) / ks);
+}
+
+static int imposed(const Model *m)
+{
+    return P(mechanics) == 1.0;
 }
 
 static double k_p(const Model *m, double x)
@@ -132,37 +191,98 @@ static int ce_velocity(Model *m, double net, double fce, double g, double beta, 
     return 0;
 }
 
-int model_ce_rate(Model *m, const PieceValues *c, double x_ce, double *dx_ce, double *speed)
+/* The load spring's rates: dx/dt = beta v_ce + gw w, w = k_l x_ce + f_load (eqs. 10-16
+ * differentiated in time): gw from calcium's and the capacity's rates through k_s, beta with
+ * the force-length slope of k_s. */
+static void spring_rates(const Model *m, const PieceValues *c, const Active *a, double x_ce, double ks,
+                         double *beta, double *gw)
 {
-    double slope, fresh = f_ce_slope(m, c->ca, &slope), ks;
-    double fce = fresh * c->fc;    /* the force capacity scales f_max (exact when it is 1) */
-    slope *= c->fc;
-    if (k_s(m, fce, &ks))
-        return -1;
-    double f = tension(m, x_ce, ks), x = x_ce - f / ks;
-    double net = fce - k_p(m, x) * x_ce - f;
     double s = ks + P(k_l);
-    double g = (P(k_l) * x_ce + P(f_load)) * P(a_ms) * slope * c->dca / (s * s);
+    *gw = P(a_ms) * a->by_ca * c->dca / (s * s);
     if (P(k_fc) > 0.0)   /* k_s also moves with the capacity: d f_ce/dt = fc f' dCa/dt + f dfc/dt */
-        g += (P(k_l) * x_ce + P(f_load)) * P(a_ms) * fresh * c->dfc / (s * s);
-    if (ce_velocity(m, net, fce, g, ks / s, dx_ce))
+        *gw += P(a_ms) * a->fresh * c->dfc / (s * s);
+    *beta = ks / s;
+    if (length_on(m))
+        *beta += (P(k_l) * x_ce + P(f_load)) * P(a_ms) * a->by_x / (s * s);
+}
+
+/* beta and gw at x_ce for the calcium c (the same as above, with f_ce and k_s recomputed). */
+static void spring_rates_at(const Model *m, const PieceValues *c, double x_ce, double *beta, double *gw)
+{
+    Active a;
+    active(m, c->ca, c->fc, x_ce, &a);
+    spring_rates(m, c, &a, x_ce, P(a_ms) * a.f + P(k_s0), beta, gw);
+}
+
+int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double *dx_ce, double *speed)
+{
+    Active a;
+    double ks, dpe;
+    active(m, c->ca, c->fc, x_ce, &a);
+    if (k_s(m, a.f, &ks))
+        return -1;
+    double fpe = passive(m, x_ce, &dpe);
+    if (imposed(m)) {   /* eq. (13) at the imposed speed: explicit */
+        double x, v;
+        model_end(m, t, &x, &v);
+        double visc = P(a_mc1) * a.f * decay(P(a_mc2) * fabs(v)) + P(c_0);
+        if (!(visc > 0.0))
+            return fail(m, "viscosity c = a_mc1*f_ce*exp(-a_mc2|v_in|) + c_0 = %g N.s/m; expected > 0", visc);
+        *dx_ce = (a.f + fpe - k_p(m, x) * x_ce - ks * (x_ce - x)) / visc;
+        if (speed)
+            *speed = v;
+        return 0;
+    }
+    double f = tension(m, x_ce, ks), x = x_ce - f / ks;
+    double net = a.f + fpe - k_p(m, x) * x_ce - f, beta, gw;
+    spring_rates(m, c, &a, x_ce, ks, &beta, &gw);
+    double g = (P(k_l) * x_ce + P(f_load)) * gw;
+    if (!(beta > 0.0))
+        return fail(m, "the force-length slope makes the muscle's speed fall as its CE shortens "
+                    "(dx/dx_ce = %g); expected > 0: lower a_ms or widen fl_w", beta);
+    if (ce_velocity(m, net, a.f, g, beta, dx_ce))
         return -1;
     if (speed)
-        *speed = ks / s * *dx_ce + g;
+        *speed = beta * *dx_ce + g;
     return 0;
 }
 
-/* d(dx_ce/dt) from the differentials of net and g (eqs. 13-14), at the solved rate v:
- * implicit differentiation of (A e^{-b|u|} + c_0)(u - g) = beta net, u = beta v + g. */
-static double ce_velocity_change(const Model *m, double fce, double g, double beta, double v, double dnet,
-                                 double dg)
+/* d(dx_ce/dt) from the differentials of net, A = a_mc1 f_ce, beta and g (eqs. 13-14), at the
+ * solved rate v: implicit differentiation of (A e^{-b|u|} + c_0)(u - g) = beta net, u = beta v + g. */
+static double ce_velocity_change(const Model *m, double fce, double g, double beta, double v, double net,
+                                 const double d[4])
 {
+    double dnet = d[0], dA = d[1], dbeta = d[2], dg = d[3];
     double A = P(a_mc1) * fce, b = P(a_mc2), c0 = P(c_0);
     if (b == 0.0)
-        return dnet / (A + c0);
+        return dnet / (A + c0) - (dA != 0.0 ? net * dA / ((A + c0) * (A + c0)) : 0.0);
     double u = beta * v + g, e = decay(b * fabs(u));
-    double du = ((A * e + c0) * dg + beta * dnet) / (c0 + A * e * (1.0 - b * copysign(1.0, u) * (u - g)));
-    return (du - dg) / beta;
+    double num = (A * e + c0) * dg + beta * dnet;
+    if (dbeta != 0.0 || dA != 0.0)
+        num += net * dbeta - e * (u - g) * dA;
+    double du = num / (c0 + A * e * (1.0 - b * copysign(1.0, u) * (u - g)));
+    return (du - dg) / beta - (dbeta != 0.0 ? (u - g) * dbeta / (beta * beta) : 0.0);
+}
+
+/* Imposed mechanics: f = k_s (x_ce - x), der = net / c(v), by x_ce, f_load, x_in, v_in. */
+static void imposed_partials(const Model *m, const Active *a, double ks, double x_ce, double t, Partials *p)
+{
+    double x, v, dpe, kp_slope = 0.0;
+    model_end(m, t, &x, &v);
+    double fpe = passive(m, x_ce, &dpe), kp = k_p(m, x);
+    if (P(k_p0) > 0.0)
+        kp_slope = -P(s_x) * kp * (1.0 - sigmoid(-P(s_x) * x));
+    double e = decay(P(a_mc2) * fabs(v)), visc = P(a_mc1) * a->f * e + P(c_0);
+    double f = ks * (x_ce - x), net = a->f + fpe - kp * x_ce - f, dks = P(a_ms) * a->by_x;
+    double df[4] = {ks + dks * (x_ce - x), 0.0, -ks, 0.0};
+    double dnet[4] = {a->by_x + dpe - kp - df[0], 0.0, -kp_slope * x_ce - df[2], 0.0};
+    double dvisc[4] = {P(a_mc1) * a->by_x * e, 0.0, 0.0,
+                       -P(a_mc1) * a->f * P(a_mc2) * copysign(1.0, v) * e};
+    for (int j = 0; j < 4; j++) {
+        p->f[j] = df[j];
+        p->x[j] = j == 2 ? 1.0 : 0.0;
+        p->der[j] = dnet[j] / visc - net * dvisc[j] / (visc * visc);
+    }
 }
 
 int model_partials(Model *m, Partials *p)
@@ -170,36 +290,65 @@ int model_partials(Model *m, Partials *p)
     StageValues sv;
     stages_at(m, m->time, &sv);
     const PieceValues *c = &sv.c;
-    double slope, fresh = f_ce_slope(m, c->ca, &slope), ks, v;
-    double fce = fresh * c->fc;
-    if (k_s(m, fce, &ks) || model_ce_rate(m, c, P(x_ce), &v, NULL))
+    double x_ce = P(x_ce), ks, v;
+    Active a;
+    active(m, c->ca, c->fc, x_ce, &a);
+    if (k_s(m, a.f, &ks) || model_ce_rate(m, c, m->time, x_ce, &v, NULL))
         return -1;
-    double kl = P(k_l), s = ks + kl, beta = ks / s, x_ce = P(x_ce);
-    double w = kl * x_ce + P(f_load);          /* the springs' load: f = beta w */
-    double x = x_ce - w / s;
-    double gw = P(a_ms) * slope * c->fc * c->dca / (s * s);   /* g = gw w (model_ce_rate) */
-    if (P(k_fc) > 0.0)
-        gw += P(a_ms) * fresh * c->dfc / (s * s);
-    double kp = k_p(m, x), dkp = P(k_p0) > 0.0 ? -P(s_x) * kp * (1.0 - sigmoid(-P(s_x) * x)) : 0.0;
-    const double dw[2] = {kl, 1.0}, dx_ce[2] = {1.0, 0.0};
-    for (int j = 0; j < 2; j++) {
-        p->f[j] = beta * dw[j];
-        p->x[j] = dx_ce[j] - dw[j] / s;
-        double dnet = -dkp * p->x[j] * x_ce - kp * dx_ce[j] - p->f[j];
-        p->der[j] = ce_velocity_change(m, fce, gw * w, beta, v, dnet, gw * dw[j]);
+    if (imposed(m)) {
+        imposed_partials(m, &a, ks, x_ce, m->time, p);
+        return 0;
     }
+    double kl = P(k_l), s = ks + kl, beta, gw, dpe;
+    spring_rates(m, c, &a, x_ce, ks, &beta, &gw);
+    double w = kl * x_ce + P(f_load);          /* the springs' load: f = (ks/s) w */
+    double x = x_ce - w / s, fpe = passive(m, x_ce, &dpe);
+    double kp = k_p(m, x), dkp = P(k_p0) > 0.0 ? -P(s_x) * kp * (1.0 - sigmoid(-P(s_x) * x)) : 0.0;
+    double net = a.f + fpe - kp * x_ce - tension(m, x_ce, ks);
+    /* with the force-length on, f_ce moves with x_ce, so do k_s and s, and beta and gw through
+     * second derivatives of f_ce: those two come from a central difference (they carry a_ms,
+     * 3e-9 1/m by default); with it off they do not depend on x_ce */
+    double dbeta_x = 0.0, dgw_x = 0.0, dks = P(a_ms) * a.by_x;
+    if (length_on(m)) {
+        double hx = 1e-5 * (fabs(x_ce) + P(fl_w) + (P(a_cl) != 0.0 ? 1.0 / fabs(P(a_cl)) : 0.0));
+        double bp, gp, bm, gm;
+        spring_rates_at(m, c, x_ce + hx, &bp, &gp);
+        spring_rates_at(m, c, x_ce - hx, &bm, &gm);
+        dbeta_x = (bp - bm) / (2.0 * hx);
+        dgw_x = (gp - gm) / (2.0 * hx);
+    }
+    const double dw[2] = {kl, 1.0}, dxc[2] = {1.0, 0.0};
+    const double ds[2] = {dks, 0.0};
+    const double dbeta[2] = {dbeta_x, length_on(m) ? P(a_ms) * a.by_x / (s * s) : 0.0};
+    for (int j = 0; j < 2; j++) {
+        p->f[j] = ks / s * dw[j] + (ds[j] != 0.0 ? ds[j] * w * kl / (s * s) : 0.0);
+        p->x[j] = dxc[j] - dw[j] / s + (ds[j] != 0.0 ? w * ds[j] / (s * s) : 0.0);
+        double dnet = (j == 0 ? a.by_x + dpe : 0.0) - dkp * p->x[j] * x_ce - kp * dxc[j] - p->f[j];
+        const double d[4] = {dnet, j == 0 ? P(a_mc1) * a.by_x : 0.0, dbeta[j],
+                             gw * dw[j] + (j == 0 ? w * dgw_x : 0.0)};
+        p->der[j] = ce_velocity_change(m, a.f, gw * w, beta, v, net, d);
+    }
+    p->f[2] = p->f[3] = p->x[2] = p->x[3] = p->der[2] = p->der[3] = 0.0;
     return 0;
 }
 
 double model_x_scale(const Model *m, double force)
 {
-    double k_eff = P(k_l) * P(k_s0) / (P(k_l) + P(k_s0)) + P(k_p0);
+    double k_eff = imposed(m) ? P(k_s0) : P(k_l) * P(k_s0) / (P(k_l) + P(k_s0));
+    k_eff += P(k_p0) + (P(f_pe) > 0.0 ? P(f_pe) / P(l_pe) : 0.0);
     return force / k_eff;
 }
 
-double model_x(const Model *m, double ca, double fc, double x_ce)
+double model_x(const Model *m, double ca, double fc, double t, double x_ce)
 {
-    double ks = P(a_ms) * f_ce(m, ca) * fc + P(k_s0);
+    if (imposed(m)) {
+        double x, v;
+        model_end(m, t, &x, &v);
+        return x;
+    }
+    Active a;
+    active(m, ca, fc, x_ce, &a);
+    double ks = P(a_ms) * a.f + P(k_s0);
     return x_ce - tension(m, x_ce, ks) / ks;
 }
 
@@ -262,9 +411,14 @@ int model_check(Model *m)
     if (P(frequency) > 0.0 && !(P(pulse_width) < 1.0 / P(frequency)))
         return fail(m, "pulse_width = %g s must be shorter than the pulse period 1/frequency = %g s",
                     P(pulse_width), 1.0 / P(frequency));
+    if (P(a_cl) != 0.0 && P(a_c2) > P(s_Ca))
+        return fail(m, "a_c2 = %g L/mol with a_cl = %g 1/m: the length-dependent threshold needs a_c2 <= s_Ca "
+                    "= %g L/mol, or eq. (8) overflows at short lengths", P(a_c2), P(a_cl), P(s_Ca));
     if ((P(a_c2) - P(s_Ca)) * P(Ca_th) > 700.0)
         return fail(m, "(a_c2 - s_Ca)*Ca_th = %g overflows eq. (8) at rest; expected <= 700",
                     (P(a_c2) - P(s_Ca)) * P(Ca_th));
+    if (P(mechanics) != 0.0 && P(mechanics) != 1.0)
+        return fail(m, "mechanics = %g; expected 0 (the load spring) or 1 (the imposed length)", P(mechanics));
     double fce0 = f_ce(m, 0.0), ks;
     if (k_s(m, fce0, &ks))
         return -1;
@@ -273,11 +427,38 @@ int model_check(Model *m)
     return check_viscosity(m, P(a_mc1) * fce0, 0.0);
 }
 
-/* Net force on the damper at rest (Ca = 0) as a function of x_ce. */
-static double rest_net(Model *m, double x_ce, double fce0, double ks)
+/* Net force on the damper at rest (Ca = 0) as a function of x_ce, in either mechanics. */
+static double rest_net(Model *m, double x_ce, double t)
 {
+    Active a;
+    double dpe;
+    active(m, 0.0, 1.0, x_ce, &a);
+    double ks = P(a_ms) * a.f + P(k_s0), fpe = passive(m, x_ce, &dpe);
+    if (imposed(m)) {
+        double x, v;
+        model_end(m, t, &x, &v);
+        return a.f + fpe - k_p(m, x) * x_ce - ks * (x_ce - x);
+    }
     double f = tension(m, x_ce, ks);
-    return fce0 - k_p(m, x_ce - f / ks) * x_ce - f;
+    return a.f + fpe - k_p(m, x_ce - f / ks) * x_ce - f;
+}
+
+/* The root of rest_net in [lo, hi] (widened until it brackets one), by bisection. */
+static double rest_root(Model *m, double lo, double hi, double t)
+{
+    double s_lo = rest_net(m, lo, t);
+    for (int k = 0; k < 60 && (s_lo < 0.0) == (rest_net(m, hi, t) < 0.0); k++) {
+        double w = hi - lo;
+        lo -= w;
+        hi += w;
+        s_lo = rest_net(m, lo, t);
+    }
+    for (int k = 0; k < 2000 && hi - lo > 4e-16 * fmax(fabs(lo), fabs(hi)); k++) {
+        double mid = 0.5 * (lo + hi), s = rest_net(m, mid, t);
+        if (s == 0.0) return mid;
+        if ((s < 0.0) == (s_lo < 0.0)) { lo = mid; s_lo = s; } else hi = mid;
+    }
+    return 0.5 * (lo + hi);
 }
 
 int model_start(Model *m, double t)
@@ -285,17 +466,26 @@ int model_start(Model *m, double t)
     double fce0 = f_ce(m, 0.0), ks;
     if (k_s(m, fce0, &ks))
         return -1;
-    double x_ce = (fce0 * (1.0 + P(k_l) / ks) - P(f_load)) / P(k_l);
-    if (P(k_p0) > 0.0) {   /* bisection on a bracket wide enough for any k_p in [0, k_p0] */
-        double span = fabs(x_ce) + fabs(fce0 - P(f_load)) / P(k_l) + 1e-12;
-        double lo = -10.0 * span, hi = 10.0 * span;
-        double s_lo = rest_net(m, lo, fce0, ks);
-        for (int k = 0; k < 2000 && hi - lo > 4e-16 * fmax(fabs(lo), fabs(hi)); k++) {
-            double mid = 0.5 * (lo + hi), s = rest_net(m, mid, fce0, ks);
-            if (s == 0.0) { lo = hi = mid; break; }
-            if ((s < 0.0) == (s_lo < 0.0)) { lo = mid; s_lo = s; } else hi = mid;
+    m->t_in = t;
+    double x_ce;
+    int extended = length_on(m) || P(f_pe) > 0.0;
+    if (imposed(m)) {
+        double x, v;
+        model_end(m, t, &x, &v);
+        x_ce = x + fce0 / ks;
+        if (extended || P(k_p0) > 0.0) {
+            double span = fabs(fce0) / ks + 1e-3 * fabs(x) + 1e-12 + (P(fl_w) > 0.0 ? P(fl_w) : 0.0);
+            x_ce = rest_root(m, x_ce - 10.0 * span, x_ce + 10.0 * span, t);
         }
-        x_ce = 0.5 * (lo + hi);
+    } else {
+        x_ce = (fce0 * (1.0 + P(k_l) / ks) - P(f_load)) / P(k_l);
+        if (P(k_p0) > 0.0 && !extended) {   /* bisection on a bracket wide enough for any k_p in [0, k_p0] */
+            double span = fabs(x_ce) + fabs(fce0 - P(f_load)) / P(k_l) + 1e-12;
+            x_ce = rest_root(m, -10.0 * span, 10.0 * span, t);
+        } else if (extended) {
+            double span = fabs(x_ce) + fabs(fce0 - P(f_load)) / P(k_l) + 1e-12;
+            x_ce = rest_root(m, x_ce - 10.0 * span, x_ce + 10.0 * span, t);
+        }
     }
     m->time = t;
     m->h = 0.0;
@@ -347,13 +537,22 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(Ca) = sv->c.ca;
     P(sr) = sv->c.sr;
     P(fc) = sv->c.fc;
-    double fce = f_ce(m, sv->c.ca) * sv->c.fc, ks;
-    if (k_s(m, fce, &ks))
+    Active a;
+    active(m, sv->c.ca, sv->c.fc, P(x_ce), &a);
+    double ks;
+    if (k_s(m, a.f, &ks))
         return -1;
     double v = m->stim.v;
-    P(f_ce) = fce;
-    P(f) = tension(m, P(x_ce), ks);
-    P(x) = P(x_ce) - P(f) / ks;
+    P(f_ce) = a.f;
+    if (imposed(m)) {
+        double x_end, v_end;
+        model_end(m, m->time, &x_end, &v_end);
+        P(x) = x_end;
+        P(f) = ks * (P(x_ce) - x_end);
+    } else {
+        P(f) = tension(m, P(x_ce), ks);
+        P(x) = P(x_ce) - P(f) / ks;
+    }
     P(v) = v;
     P(i) = (v - sv->q / P(C)) / P(R_in) + v / P(R_ex);
     P(q_c) = fabs(sv->q);
@@ -375,7 +574,7 @@ int model_evaluate(Model *m)
     stages_at(m, m->time, &sv);
     if (model_outputs_from(m, &sv))
         return -1;
-    return model_ce_rate(m, &sv.c, P(x_ce), &P(der_x_ce), NULL);
+    return model_ce_rate(m, &sv.c, m->time, P(x_ce), &P(der_x_ce), NULL);
 }
 
 double model_next_event(const Model *m, double after)

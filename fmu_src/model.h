@@ -22,6 +22,8 @@ typedef struct Model {
     double h;             /* last step of the co-simulation integrator */
     double rtol;          /* its relative tolerance (cosim.h: COSIM_RTOL unless a host asks) */
     Stages st;            /* charge, delayed charge and calcium at the last event */
+    int ramp;             /* mechanics = 1: 1 in co-simulation, where x_in ramps at v_in from t_in */
+    double t_in;          /* when x_in or v_in was last set (or the start) */
     char message[MODEL_MESSAGE_SIZE];   /* why the last call failed */
     Stimulus stim;        /* last: its delay ring is most of the struct */
 } Model;
@@ -36,9 +38,18 @@ MUSCLE_INTERNAL int model_start(Model *m, double t);       /* resting equilibriu
  * message set (delay history full, or the SR store depleted faster than it is resolved). */
 MUSCLE_INTERNAL int model_events(Model *m);
 
-/* dx_ce/dt for calcium ca, its rate dca and the state x_ce (eqs. 10-16); with speed not
- * NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt| kink. */
-MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double x_ce, double *dx_ce, double *speed);
+/* The contractile force fc FL(x_ce) f_ce(Ca; a(x_ce)) (f), its slopes by Ca and by x_ce, and
+ * FL f_ce at unit capacity (fresh; the capacity's rate term of k_s). */
+typedef struct {
+    double f, by_ca, by_x, fresh;
+} Active;
+
+/* dx_ce/dt at time t for calcium ca, its rate dca and the state x_ce (eqs. 10-16); with speed
+ * not NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt| kink. */
+MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double *dx_ce,
+                                  double *speed);
+/* The imposed end displacement and velocity at time t (mechanics = 1). */
+MUSCLE_INTERNAL void model_end(const Model *m, double t, double *x, double *v);
 /* Stages at m->time, then every output and der(x_ce) into r[] (for the state x_ce in r[]). */
 MUSCLE_INTERNAL int model_evaluate(Model *m);
 MUSCLE_INTERNAL int model_outputs(Model *m);               /* the same without der(x_ce) */
@@ -50,10 +61,10 @@ MUSCLE_INTERNAL double model_next_event(const Model *m, double after);
 MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS]);
 
 /* The partial derivatives at this instant (stages at m->time, the state x_ce in r[]) of the
- * force f, the displacement x and der(x_ce), by x_ce ([0]) and by f_load ([1]): the
- * Jacobian of the Model Exchange right-hand side and outputs (instance.h). 0 or -1. */
+ * force f, the displacement x and der(x_ce), by x_ce ([0]), f_load ([1]), x_in ([2]) and
+ * v_in ([3]): the Jacobian of the Model Exchange right-hand side and outputs (instance.h). */
 typedef struct {
-    double f[2], x[2], der[2];
+    double f[4], x[4], der[4];
 } Partials;
 MUSCLE_INTERNAL int model_partials(Model *m, Partials *p);
 
@@ -61,7 +72,7 @@ MUSCLE_INTERNAL int model_partials(Model *m, Partials *p);
 MUSCLE_INTERNAL double model_charge_after(const Model *m, double q0, double v, double dt);
 /* First time in (0, dt) at which |charge| crosses q_th, or INFINITY. */
 MUSCLE_INTERNAL double model_threshold_time(const Model *m, double q0, double v, double dt);
-MUSCLE_INTERNAL double model_x(const Model *m, double ca, double fc, double x_ce);   /* displacement */
+MUSCLE_INTERNAL double model_x(const Model *m, double ca, double fc, double t, double x_ce);   /* displacement */
 /* The shortening x_ce that makes `force` in the springs at rest (scale of x_ce). */
 MUSCLE_INTERNAL double model_x_scale(const Model *m, double force);
 #define FORCE_NOMINAL 0.1   /* N: x_ce's nominal is model_x_scale(FORCE_NOMINAL) */

@@ -29,8 +29,8 @@ def _load(path: Path):
     lib.muscle_batch_new.restype = c_void_p
     lib.muscle_batch_free.argtypes = [c_void_p]
     lib.muscle_batch_run.restype = c_int
-    lib.muscle_batch_run.argtypes = [c_void_p, _U, _D, c_size_t, _D, _D, c_size_t, _D, c_size_t, _U, c_size_t,
-                                     c_double, _D, c_char_p, c_size_t]
+    lib.muscle_batch_run.argtypes = [c_void_p, _U, _D, c_size_t, _D, _D, c_size_t, _D, _D, c_size_t, _D, c_size_t,
+                                     _U, c_size_t, c_double, _D, c_char_p, c_size_t]
     return lib
 
 
@@ -56,18 +56,23 @@ class NativeModel:
         self.runs = 0
         self._message = ctypes.create_string_buffer(MESSAGE_SIZE)
 
-    def run(self, settings: dict, times, v_ext_steps=(), outputs=("f",), rtol: float | None = None) -> np.ndarray:
-        """Outputs at `times` (increasing, >= 0); v_ext steps [(t, volts)] hold from t on."""
+    def run(self, settings: dict, times, v_ext_steps=(), outputs=("f",), rtol: float | None = None,
+            length=None) -> np.ndarray:
+        """Outputs at `times` (increasing, >= 0); v_ext steps [(t, volts)] hold from t on;
+        length (times, x): the imposed end displacement, piecewise linear (mechanics = 1)."""
         resolve(settings)     # clear errors here, not a failure inside a fit
         names = list(settings)
         vr, values = _uints([VR[n] for n in names]), _doubles([settings[n] for n in names])
         steps = sorted((float(t), float(v)) for t, v in v_ext_steps)
         step_t, step_v = _doubles([t for t, _ in steps]), _doubles([v for _, v in steps])
+        len_t, len_x = (_doubles(length[0]), _doubles(length[1])) if length is not None else (_doubles([]),) * 2
+        if len(len_t) != len(len_x):
+            raise ModelError(f"the imposed length has {len(len_t)} times and {len(len_x)} displacements")
         t_out, vr_out = _doubles(times), _uints([VR[o] for o in outputs])
         out = np.empty((len(t_out), len(outputs)))
         status = self.lib.muscle_batch_run(
             self.handle, _ptr(vr, _U), _ptr(values, _D), len(vr), _ptr(step_t, _D), _ptr(step_v, _D), len(steps),
-            _ptr(t_out, _D), len(t_out), _ptr(vr_out, _U), len(vr_out), self.rtol if rtol is None else rtol,
+            _ptr(len_t, _D), _ptr(len_x, _D), len(len_t), _ptr(t_out, _D), len(t_out), _ptr(vr_out, _U), len(vr_out), self.rtol if rtol is None else rtol,
             _ptr(out, _D), self._message, MESSAGE_SIZE)
         if status != 0:
             raise ModelError(f"the model failed: {self._message.value.decode(errors='replace')}")

@@ -14,32 +14,33 @@ from __future__ import annotations
 
 from muscle_fmu.model.variables import OUTPUT_NAMES
 
-MECH = ["Ca_th", "a_c2", "f_max", "s_Ca", "k_s0", "a_ms", "k_l", "k_p0", "s_x"]
+LENGTH = ["fl_w", "x_opt", "a_cl", "f_pe", "l_pe", "mechanics"]
+MECH = ["Ca_th", "a_c2", "f_max", "s_Ca", "k_s0", "a_ms", "k_l", "k_p0", "s_x"] + LENGTH
 PULSES = ["amplitude", "frequency", "train_start", "train_duration"]   # a pulse at the start time
 
 CONTINUOUS = {
-    "f": ["x_ce", "f_load"],
-    "x": ["x_ce", "f_load"],
+    "f": ["x_ce", "f_load", "x_in"],        # f_load: the load spring; x_in: the imposed length
+    "x": ["x_ce", "f_load", "x_in"],
     "v": ["v_ext"],
     "i": ["v_ext"],
     "q_c": [],
     "Ca": [],
-    "f_ce": [],
+    "f_ce": ["x_ce"],                        # through the force-length extension
     "sr": [],
     "fc": [],
-    "der(x_ce)": ["x_ce", "f_load"],
-    "stretch": ["x_ce", "f_load"],
+    "der(x_ce)": ["x_ce", "f_load", "x_in", "v_in"],
+    "stretch": ["x_ce", "f_load", "x_in"],
 }
 
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
-    "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"], "sr": [], "fc": [],
+    "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"] + LENGTH[:3], "sr": [], "fc": [],
     "der(x_ce)": MECH + ["a_mc1", "a_mc2", "c_0"],
     "stretch": MECH,
 }
 
 # Initial values of the states: x_ce starts at the resting equilibrium.
-STATE_INITIAL = {"x_ce": MECH + ["f_load"]}
+STATE_INITIAL = {"x_ce": MECH + ["f_load", "x_in"]}
 
 OUTPUTS = OUTPUT_NAMES
 DERIVATIVES = ["der(x_ce)"]

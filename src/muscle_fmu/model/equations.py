@@ -83,9 +83,10 @@ def capacity_rate(release_full: float, fc: float, p) -> float:
 EXP_MAX = 700.0   # exp() arguments are capped here: only unphysical states get that far
 
 
-def f_ce(ca: float, p) -> float:
-    """Eq. (8)-(9), written so that no exponential can overflow below Ca_th."""
-    d = ca - p["Ca_th"]
+def f_ce(ca: float, p, th: float | None = None) -> float:
+    """Eq. (8)-(9), written so that no exponential can overflow below Ca_th; `th` replaces Ca_th
+    (the force-length extension's length-dependent threshold)."""
+    d = ca - (p["Ca_th"] if th is None else th)
     a, s = p["a_c2"], p["s_Ca"]
     if d >= 0.0:
         return p["f_max"] * (1.0 - math.exp(-a * d)) * sigmoid(s * d)
@@ -94,8 +95,8 @@ def f_ce(ca: float, p) -> float:
     return p["f_max"] * (e_s - e_as) / (e_s + 1.0)
 
 
-def df_ce_dCa(ca: float, p) -> float:
-    d = ca - p["Ca_th"]
+def df_ce_dCa(ca: float, p, th: float | None = None) -> float:
+    d = ca - (p["Ca_th"] if th is None else th)
     a, s = p["a_c2"], p["s_Ca"]
     if d >= 0.0:
         sg = sigmoid(s * d)
@@ -103,6 +104,49 @@ def df_ce_dCa(ca: float, p) -> float:
     u = -d   # the same scaling as f_ce
     e_s, e_as = math.exp(-s * u), math.exp(min((a - s) * u, EXP_MAX))
     return p["f_max"] * (a * e_as / (1.0 + e_s) + s * (e_s - e_as) / (1.0 + e_s) ** 2)
+
+
+# --- force-length (docs/model.md, section 6): off by default, the paper's model unchanged
+
+def imposed(p) -> bool:
+    """The mechanics: the end displacement imposed (1) or the paper's load spring (0)."""
+    return p["mechanics"] == 1.0
+
+
+def length_factor(x_ce: float, p) -> tuple[float, float]:
+    """The active force-length factor exp(-z^2), z = (x_ce - x_opt)/fl_w, and its x_ce slope."""
+    w = p["fl_w"]
+    if w == 0.0:
+        return 1.0, 0.0
+    z = (x_ce - p["x_opt"]) / w
+    e = math.exp(-z * z) if abs(z) < 27.0 else 0.0
+    return e, -2.0 * z / w * e
+
+
+def threshold(x_ce: float, p) -> tuple[float, float]:
+    """Ca_th at the CE length, Ca_th exp(a_cl (x_ce - x_opt)), and its x_ce slope."""
+    if p["a_cl"] == 0.0:
+        return p["Ca_th"], 0.0
+    th = p["Ca_th"] * math.exp(min(p["a_cl"] * (x_ce - p["x_opt"]), EXP_MAX))
+    return th, p["a_cl"] * th
+
+
+def active(ca: float, x_ce: float, fc: float, p) -> tuple[float, float, float, float]:
+    """The contractile force fc FL(x_ce) f_ce(Ca; Ca_th(x_ce)), its slopes by Ca and x_ce, and
+    FL f_ce at unit capacity (the capacity's rate term)."""
+    fl, dfl = length_factor(x_ce, p)
+    th, dth = threshold(x_ce, p)
+    base, slope = f_ce(ca, p, th), df_ce_dCa(ca, p, th)
+    by_x = fc * (dfl * base - (fl * slope * dth if dth else 0.0))
+    return fc * fl * base, fc * fl * slope, by_x, fl * base
+
+
+def passive(x_ce: float, p) -> tuple[float, float]:
+    """The parallel element's passive force f_pe exp(-x_ce/l_pe), rising on stretch, and its slope."""
+    if p["f_pe"] == 0.0:
+        return 0.0, 0.0
+    f = p["f_pe"] * math.exp(min(-x_ce / p["l_pe"], EXP_MAX))
+    return f, -f / p["l_pe"]
 
 
 # --- mechanical stage (eqs. 10-16)
@@ -122,6 +166,11 @@ def k_p(x: float, p) -> float:
 def tension(x_ce: float, ks: float, p, f_load: float) -> float:
     """f = (k_l x_ce + f_load) / (1 + k_l/k_s): series spring against load spring + force."""
     return (p["k_l"] * x_ce + f_load) / (1.0 + p["k_l"] / ks)
+
+
+def end_tension(x_ce: float, ks: float, x: float) -> float:
+    """Imposed mechanics: the series spring between the CE and the imposed end, k_s (x_ce - x)."""
+    return ks * (x_ce - x)
 
 
 def displacement(x_ce: float, f: float, ks: float) -> float:
@@ -175,22 +224,42 @@ def check_viscosity(A: float, kappa: float, c0: float) -> None:
             f"|a_mc1*f_ce|*(1 + a_mc2*|g|) = {-A * (1.0 + kappa):g} N.s/m")
 
 
-def net_force(x_ce: float, fce: float, f: float, x: float, p) -> float:
-    """Force on the damper: f_ce - k_p x_ce - f (eq. 14 with the parallel spring)."""
-    return fce - k_p(x, p) * x_ce - f
+def net_force(x_ce: float, fce: float, f: float, x: float, p, fpe: float = 0.0) -> float:
+    """Force on the damper: f_ce + f_pe - k_p x_ce - f (eq. 14 with the parallel elements)."""
+    return fce + fpe - k_p(x, p) * x_ce - f
 
 
-def rest_x_ce(p, f_load: float) -> float:
-    """x_ce at the resting equilibrium (no charge, no calcium): net force zero."""
+def imposed_viscosity(fce: float, v: float, p) -> float:
+    """Eq. (13) at the imposed speed dx/dt = v: explicit, so it need only be positive."""
+    c = p["a_mc1"] * fce * math.exp(-p["a_mc2"] * abs(v)) + p["c_0"]
+    if not c > 0.0:
+        raise ModelError(f"viscosity c = a_mc1*f_ce*exp(-a_mc2|v_in|) + c_0 = {c:g} N.s/m; expected > 0")
+    return c
+
+
+def rest_x_ce(p, f_load: float, x_in: float = 0.0) -> float:
+    """x_ce at the resting equilibrium (no charge, no calcium): net force zero. With the
+    mechanics imposed, at the end displacement x_in; else under the load spring and f_load."""
+    def net(xc):
+        fce = active(0.0, xc, 1.0, p)[0]
+        ks = k_s(fce, p)
+        if imposed(p):
+            return net_force(xc, fce, end_tension(xc, ks, x_in), x_in, p, passive(xc, p)[0])
+        f = tension(xc, ks, p, f_load)
+        return net_force(xc, fce, f, displacement(xc, f, ks), p, passive(xc, p)[0])
+
     fce0 = f_ce(0.0, p)
     ks = k_s(fce0, p)
-
-    def net(xc):
-        f = tension(xc, ks, p, f_load)
-        return net_force(xc, fce0, f, displacement(xc, f, ks), p)
-
-    guess = (fce0 * (1.0 + p["k_l"] / ks) - f_load) / p["k_l"]
-    if p["k_p0"] == 0.0:
+    if imposed(p):
+        guess = x_in + fce0 / ks
+        k_eff = ks
+    else:
+        guess = (fce0 * (1.0 + p["k_l"] / ks) - f_load) / p["k_l"]
+        k_eff = p["k_l"] * ks / (p["k_l"] + ks)
+    if p["k_p0"] == 0.0 and p["fl_w"] == 0.0 and p["f_pe"] == 0.0 and p["a_cl"] == 0.0:
         return guess
-    span = abs(guess) + abs(fce0 - f_load) / p["k_l"] + 1e-12
-    return brentq(net, -10 * span, 10 * span, xtol=1e-300, rtol=_RTOL_ROOT, maxiter=500)
+    span = abs(guess) + abs(fce0) / k_eff + (abs(f_load) / p["k_l"] if not imposed(p) else 0.0) + 1e-12
+    lo, hi = guess - 10 * span, guess + 10 * span
+    while net(lo) * net(hi) > 0.0 and hi - lo < 10.0:   # the passive force can need a wider bracket
+        lo, hi = lo - (hi - lo), hi + (hi - lo)
+    return brentq(net, lo, hi, xtol=1e-300, rtol=_RTOL_ROOT, maxiter=500)

@@ -12,7 +12,7 @@ import numpy as np
 
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.params import resolve
-from muscle_fmu.model.reference import ce_speed, outputs_trace
+from muscle_fmu.model.reference import Length, ce_speed, outputs_trace
 from muscle_fmu.model.stimulus import Charge, voltage_steps
 from muscle_fmu.model.traces import COLUMNS, Trace, output_times
 
@@ -20,15 +20,21 @@ DT = 1e-5
 
 
 def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float = 1e-4,
-             v_ext_steps=(), dt: float = DT) -> Trace:
+             v_ext_steps=(), dt: float = DT, length=None) -> Trace:
+    """length (times, x): the imposed end displacement (mechanics = 1), as in reference.simulate."""
     p = resolve(overrides)
+    end = None
+    if eq.imposed(p):
+        end = Length(*length) if length is not None else Length([0.0], [p["x_in"]])
+    elif length is not None:
+        raise eq.ModelError("an imposed length needs mechanics = 1 (the load spring is mechanics = 0)")
     volts = Charge.build(p, voltage_steps(p, v_ext_steps)).voltage
     n = int(round(t_stop / dt))
     lag = int(round(p["t_0"] / dt))
     decay = p["alpha"] ** dt
     q = np.zeros(n + 1)
     ca, x_ce, sr, fc = np.zeros(n + 1), np.zeros(n + 1), np.ones(n + 1), np.ones(n + 1)
-    x_ce[0] = eq.rest_x_ce(p, p["f_load"])
+    x_ce[0] = eq.rest_x_ce(p, p["f_load"], end.at(0.0)[0] if end else 0.0)
     for k in range(1, n + 1):
         v = volts((k - 1) * dt)
         q[k] = q[k - 1] + dt * (v - q[k - 1] / p["C"]) / p["R_in"]
@@ -40,15 +46,17 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
         fc[k] = fc[k - 1] + dt * dfc
         ca[k] = rate * sr[k - 1] * dt + decay * ca[k - 1]
         dca = (ca[k] - ca[k - 1]) / dt
-        x_ce[k] = x_ce[k - 1] + dt * ce_speed(ca[k], x_ce[k - 1], dca, p, p["f_load"], fc[k], dfc)
+        at = end.at((k - 1) * dt) if end else None
+        x_ce[k] = x_ce[k - 1] + dt * ce_speed(ca[k], x_ce[k - 1], dca, p, p["f_load"], fc[k], dfc, at)
     states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc}
-    return _sampled(p, volts, q, states, output_times(t_stop, dt_out), dt)
+    return _sampled(p, volts, q, states, output_times(t_stop, dt_out), dt, end)
 
 
-def _sampled(p, volts, q, states, t_out, dt) -> Trace:
+def _sampled(p, volts, q, states, t_out, dt, end=None) -> Trace:
     idx = np.minimum(np.rint(t_out / dt).astype(int), len(q) - 1)
     y = np.column_stack([states[n][idx] for n in eq.state_names(p)])
-    trace = outputs_trace(p, t_out, q[idx], [volts(t) for t in t_out], y)
+    ends = [end.at(t)[0] for t in idx * dt] if end else None
+    trace = outputs_trace(p, t_out, q[idx], [volts(t) for t in t_out], y, ends)
     if not all(np.isfinite(trace[c]).all() for c in COLUMNS):
         raise eq.ModelError("the paper's fixed-step scheme diverged; use the reference solver")
     return trace

@@ -50,6 +50,11 @@ def check(p: dict[str, float]) -> None:
     if p["frequency"] > 0.0 and not p["pulse_width"] < 1.0 / p["frequency"]:
         raise ModelError(f"pulse_width = {p['pulse_width']:g} s must be shorter than the pulse "
                          f"period 1/frequency = {1.0 / p['frequency']:g} s")
+    if p["mechanics"] not in (0.0, 1.0):
+        raise ModelError(f"mechanics = {p['mechanics']:g}; expected 0 (the load spring) or 1 (the imposed length)")
+    if p["a_cl"] != 0.0 and p["a_c2"] > p["s_Ca"]:
+        raise ModelError(f"a_c2 = {p['a_c2']:g} L/mol with a_cl = {p['a_cl']:g} 1/m: the length-dependent "
+                         f"threshold needs a_c2 <= s_Ca = {p['s_Ca']:g} L/mol, or eq. (8) overflows at short lengths")
     if (p["a_c2"] - p["s_Ca"]) * p["Ca_th"] > 700.0:
         raise ModelError(f"(a_c2 - s_Ca)*Ca_th = {(p['a_c2'] - p['s_Ca']) * p['Ca_th']:g} overflows "
                          "eq. (8) at rest; expected <= 700")

@@ -22,8 +22,9 @@ from muscle_fmu.model.traces import Trace, output_times
 RTOL = 1e-12
 
 
-def rhs_factory(p, charge: Charge):
-    """y = [Ca, x_ce], then sr (store on, k_sr > 0) and fc (capacity on, k_fc > 0)."""
+def rhs_factory(p, charge: Charge, length: "Length | None" = None):
+    """y = [Ca, x_ce], then sr (store on, k_sr > 0) and fc (capacity on, k_fc > 0). With the
+    mechanics imposed, `length` gives the end displacement and velocity at each time."""
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
     store, capacity = eq.store_on(p), eq.capacity_on(p)
 
@@ -34,7 +35,8 @@ def rhs_factory(p, charge: Charge):
         fc = y[-1] if capacity else 1.0
         dca = release * sr - kr * ca
         dfc = eq.capacity_rate(release, fc, p) if capacity else 0.0
-        out = [dca, ce_speed(ca, x_ce, dca, p, f_load, fc, dfc)]
+        end = length.at(t) if length is not None else None
+        out = [dca, ce_speed(ca, x_ce, dca, p, f_load, fc, dfc, end)]
         if store:
             out.append(eq.store_rate(release, sr, p))
         if capacity:
@@ -43,27 +45,69 @@ def rhs_factory(p, charge: Charge):
     return rhs
 
 
-def ce_speed(ca, x_ce, dca, p, f_load, fc=1.0, dfc=0.0):
+def ce_speed(ca, x_ce, dca, p, f_load, fc=1.0, dfc=0.0, end=None):
     """dx_ce/dt from the force balance, eq. (14), with c from eq. (13); the force capacity fc
-    scales f_ce (and so k_s, whose rate gets the term of dfc/dt)."""
-    fresh = eq.f_ce(ca, p)
-    fce = fresh * fc
+    scales f_ce (and so k_s, whose rate gets the term of dfc/dt). end = (x, v): the imposed
+    end displacement and velocity (mechanics = 1), where eq. (13) is explicit."""
+    fce, by_ca, by_x, fresh = eq.active(ca, x_ce, fc, p)
     ks = eq.k_s(fce, p)
+    fpe = eq.passive(x_ce, p)[0]
+    if end is not None:
+        x, v = end
+        net = eq.net_force(x_ce, fce, eq.end_tension(x_ce, ks, x), x, p, fpe)
+        return net / eq.imposed_viscosity(fce, v, p)
     f = eq.tension(x_ce, ks, p, f_load)
     x = eq.displacement(x_ce, f, ks)
-    net = eq.net_force(x_ce, fce, f, x, p)
-    dks = p["a_ms"] * eq.df_ce_dCa(ca, p) * dca * fc       # the paper's, exactly, with fc = 1
+    net = eq.net_force(x_ce, fce, f, x, p, fpe)
+    dks = p["a_ms"] * by_ca * dca                      # the paper's, exactly, with fc = 1
     if dfc:
         dks += p["a_ms"] * fresh * dfc
     s = ks + p["k_l"]
-    g = (p["k_l"] * x_ce + f_load) * dks / (s * s)     # dx/dt = beta*v_ce + g
-    return eq.ce_velocity(net, fce, g, ks / s, p)
+    w = p["k_l"] * x_ce + f_load
+    g = w * dks / (s * s)                              # dx/dt = beta*v_ce + g
+    beta = ks / s + (w * p["a_ms"] * by_x / (s * s) if by_x else 0.0)
+    if not beta > 0.0:
+        raise eq.ModelError(f"the force-length slope makes the muscle's speed fall as its CE shortens "
+                            f"(dx/dx_ce = {beta:g}); expected > 0: lower a_ms or widen fl_w")
+    return eq.ce_velocity(net, fce, g, beta, p)
+
+
+class Length:
+    """The imposed end displacement: piecewise linear through knots (t, x), held outside them."""
+
+    def __init__(self, times, values):
+        self.t = np.asarray(times, dtype=float)
+        self.x = np.asarray(values, dtype=float)
+        if self.t.ndim != 1 or len(self.t) != len(self.x) or len(self.t) < 1:
+            raise eq.ModelError("the imposed length needs matching 1-D arrays of times and displacements")
+        if len(self.t) > 1 and not np.all(np.diff(self.t) > 0.0):
+            raise eq.ModelError("the imposed length's times must be strictly increasing")
+        self.slope = np.diff(self.x) / np.diff(self.t) if len(self.t) > 1 else np.zeros(0)
+
+    def at(self, t: float) -> tuple[float, float]:
+        k = int(np.searchsorted(self.t, t, side="right")) - 1
+        if k < 0:
+            return float(self.x[0]), 0.0
+        if k >= len(self.slope):
+            return float(self.x[-1]), 0.0
+        return float(self.x[k] + self.slope[k] * (t - self.t[k])), float(self.slope[k])
+
+    def breaks(self, t_stop: float, stretch: bool) -> list[float]:
+        """The knots, and with k_p's switch on the times where x crosses 0."""
+        pts = [t for t in self.t if 0.0 < t < t_stop]
+        if stretch:
+            for k, v in enumerate(self.slope):
+                if v != 0.0:
+                    tc = self.t[k] - self.x[k] / v
+                    if self.t[k] < tc < self.t[k + 1] and 0.0 < tc < t_stop:
+                        pts.append(float(tc))
+        return pts
 
 
 def stiffness_rate(p) -> float:
     """Largest mechanical rate (1/s): (stiffest spring path) / (smallest viscosity)."""
-    k = p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"]) + p["k_p0"]
-    return k / p["c_0"]
+    spring = p["k_s0"] if eq.imposed(p) else p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"])
+    return (spring + p["k_p0"] + p["f_pe"] / p["l_pe"]) / p["c_0"]
 
 
 SIGMOID_WINDOW = 60.0   # zeta_q differs from a step by < e^-60 where s_q |q' - q_th| > 60
@@ -81,18 +125,32 @@ def breakpoints(p, charge: Charge, t_stop: float) -> list[float]:
 
 
 def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float = 1e-4,
-             v_ext_steps=(), rtol: float = RTOL, method: str | None = None, f_load_steps=()) -> Trace:
+             v_ext_steps=(), rtol: float = RTOL, method: str | None = None, f_load_steps=(),
+             length=None) -> Trace:
     """Reference trace on the grid k*dt_out, k = 0..t_stop/dt_out. f_load_steps [(t, N)]: the
     load force from t on (before the first: the settings' f_load; the muscle starts at rest
-    under it)."""
+    under it). length (times, x): the imposed end displacement, piecewise linear (mechanics = 1;
+    without it the settings' x_in is held)."""
     p = resolve(overrides)
     charge = Charge.build(p, voltage_steps(p, v_ext_steps))
     if method is None:
-        method = "Radau" if stiffness_rate(p) * t_stop > 1e4 else "DOP853"
+        # imposed: the series spring alone holds x_ce (rate k_s/c, 1e4/s for a rat muscle), where
+        # DOP853's step control loses 1e-5 N that Radau and LSODA agree on within 1e-10
+        method = "Radau" if eq.imposed(p) or stiffness_rate(p) * t_stop > 1e4 else "DOP853"
     t_out = output_times(t_stop, dt_out)
     t_end = max(t_stop, t_out[-1])       # k*dt_out may round above t_stop
+    pts = set(breakpoints(p, charge, t_end))
+    if eq.imposed(p):
+        if f_load_steps:
+            raise eq.ModelError("f_load steps act on the load spring; with mechanics = 1 impose a length")
+        length = Length(*length) if length is not None else Length([0.0], [p["x_in"]])
+        pts |= set(length.breaks(t_end, p["k_p0"] > 0.0))
+        y_out = _integrate(p, charge, sorted(pts), t_out, rtol, method, length=length)
+        return _outputs(p, charge, t_out, y_out, length=length)
+    if length is not None:
+        raise eq.ModelError("an imposed length needs mechanics = 1 (the load spring is mechanics = 0)")
     load = _load(p, f_load_steps)
-    pts = sorted(set(breakpoints(p, charge, t_end)) | {t for t, _ in f_load_steps if 0.0 < t < t_end})
+    pts = sorted(pts | {t for t, _ in f_load_steps if 0.0 < t < t_end})
     y_out = _integrate(p, charge, pts, t_out, rtol, method, load)
     return _outputs(p, charge, t_out, y_out, load)
 
@@ -116,13 +174,13 @@ def _load(p, steps):
     return _Load(p, steps) if steps else None
 
 
-def _integrate(p, charge, pts, t_out, rtol, method, load=None):
-    rhs = rhs_factory(p, charge)
+def _integrate(p, charge, pts, t_out, rtol, method, load=None, length=None):
+    rhs = rhs_factory(p, charge, length)
     atol = tolerances(p, rtol)
-    y = rest_state(p)
+    y = rest_state(p, length.at(0.0)[0] if length is not None else 0.0)
     y_out = np.empty((len(t_out), len(y)))
     y_out[0] = y
-    events = _stretch_event(p)
+    events = _stretch_event(p) if length is None else None   # imposed: the switch is a breakpoint
     for a, b in zip(pts[:-1], pts[1:]):
         if load is not None:                 # each piece under the load in effect in it
             pp = load(0.5 * (a + b))
@@ -134,9 +192,9 @@ def _integrate(p, charge, pts, t_out, rtol, method, load=None):
     return y_out
 
 
-def rest_state(p) -> np.ndarray:
+def rest_state(p, x_in: float = 0.0) -> np.ndarray:
     """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole."""
-    rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"]), "sr": 1.0, "fc": 1.0}
+    rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0}
     return np.array([rest[n] for n in eq.state_names(p)])
 
 
@@ -179,39 +237,46 @@ def _stretch_event(p):
 
     def x_event(t, y):
         ca, x_ce = y[0], y[1]
-        fce = eq.f_ce(ca, p)
-        ks = eq.k_s(fce, p)
+        fc = y[-1] if eq.capacity_on(p) else 1.0
+        ks = eq.k_s(eq.active(ca, x_ce, fc, p)[0], p)
         return eq.displacement(x_ce, eq.tension(x_ce, ks, p, p["f_load"]), ks)
     x_event.terminal = True
     x_event.direction = 0.0
     return x_event
 
 
-def _outputs(p, charge, t_out, y_out, load=None) -> Trace:
+def _outputs(p, charge, t_out, y_out, load=None, length=None) -> Trace:
     q = [charge.q(t) for t in t_out]
     v = [charge.voltage(t) for t in t_out]
     if load is None:
-        return outputs_trace(p, t_out, q, v, y_out)
+        ends = [length.at(t)[0] for t in t_out] if length is not None else None
+        return outputs_trace(p, t_out, q, v, y_out, ends)
     seg, q, v = load.segment(t_out), np.asarray(q), np.asarray(v)
     parts = [outputs_trace({**p, "f_load": load.values[s]}, t_out[seg == s], q[seg == s], v[seg == s],
                            y_out[seg == s]) for s in np.unique(seg)]
     return Trace({c: np.concatenate([r[c] for r in parts]) for c in parts[0].data})
 
 
-def outputs_trace(p, t_out, q, v, y) -> Trace:
+def outputs_trace(p, t_out, q, v, y, ends=None) -> Trace:
     """All outputs from charge, voltage and the states y (columns eq.state_names(p)) at each
-    output time."""
+    output time; ends: the imposed end displacement there (mechanics = 1; else p's x_in)."""
     y = np.atleast_2d(np.asarray(y, dtype=float))
     states = dict(zip(eq.state_names(p), y.T))
     ca, x_ce = states["Ca"], states["x_ce"]
     cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
     for name in ("sr", "fc"):
         cols[name] = states[name] if name in states else np.ones(len(t_out))
+    imposed = eq.imposed(p)
     for n in range(len(t_out)):
-        fce = eq.f_ce(ca[n], p) * cols["fc"][n]
+        fce = eq.active(ca[n], x_ce[n], cols["fc"][n], p)[0]
         ks = eq.k_s(fce, p)
-        f = eq.tension(x_ce[n], ks, p, p["f_load"])
-        cols["f"][n], cols["x"][n] = f, eq.displacement(x_ce[n], f, ks)
+        if imposed:
+            x = ends[n] if ends is not None else p["x_in"]
+            f = eq.end_tension(x_ce[n], ks, x)
+        else:
+            f = eq.tension(x_ce[n], ks, p, p["f_load"])
+            x = eq.displacement(x_ce[n], f, ks)
+        cols["f"][n], cols["x"][n] = f, x
         cols["v"][n], cols["i"][n], cols["q_c"][n] = v[n], eq.current(q[n], v[n], p), abs(q[n])
         cols["Ca"][n], cols["f_ce"][n] = ca[n], fce
     return Trace({"time": t_out, **cols})

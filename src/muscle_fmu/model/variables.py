@@ -15,6 +15,8 @@ TABLE_I = "Table I"
 PROJECT = "project default"
 EXTENSION = "extension (fatigue; docs/model.md, section 4)"
 CAPACITY = "extension (force-capacity fatigue; docs/model.md, section 5)"
+LENGTH = "extension (force-length; docs/model.md, section 6)"
+PORT = "extension (imposed length; docs/model.md, section 6)"
 
 
 def reading(n: int) -> str:
@@ -100,6 +102,18 @@ PARAMETERS = [
        "(0: off, the paper's model)", CAPACITY, low=0.0, high=1e6),
     _p("tau_fc", "s", 10.0, "fatigue: recovery time constant of the force capacity", CAPACITY,
        low=1e-3, high=1e5),
+    _p("fl_w", "m", 0.0, "force-length: width of the active relation exp(-((x_ce - x_opt)/fl_w)^2) "
+       "scaling f_max (0: off, the paper's model)", LENGTH, **NONNEG),
+    _p("x_opt", "m", 0.0, "force-length: contractile-element shortening x_ce at which the active force "
+       "is largest (and a_c2 is a_c2)", LENGTH, low=-1.0, high=1.0),
+    _p("a_cl", "1/m", 0.0, "force-length: length dependence of the calcium threshold, Ca_th exp(a_cl (x_ce - "
+       "x_opt)): > 0, a longer muscle is more sensitive (0: off)", LENGTH, low=-1e5, high=1e5),
+    _p("f_pe", "N", 0.0, "force-length: passive force of the parallel element at x_ce = 0, "
+       "f_pe exp(-x_ce/l_pe) (0: off)", LENGTH, **NONNEG),
+    _p("l_pe", "m", 1e-3, "force-length: length over which the passive force rises e-fold on stretch",
+       LENGTH, low=1e-6, high=1.0),
+    _p("mechanics", "1", 0.0, "0: the paper's load spring k_l under f_load; 1: the end displacement "
+       "x_in and its velocity v_in are imposed", PORT, low=0.0, high=1.0),
     _p("k_l", "N/m", 100.0, "stiffness of the external load spring", "paper, section III.A",
        tunable=True, **POSITIVE),
     _p("pulse_width", "s", 4e-4, "width of each generated pulse", "paper, section III.A",
@@ -120,7 +134,11 @@ INPUTS = [
     _in("frequency", "Hz", 35.0, "pulse frequency, read at each pulse onset (<= 0: no pulses)", -INF, 1e4),
     _in("v_ext", "V", 0.0, "external voltage added to the generated pulses (delayed by t_0 like them)",
         -INPUT_VOLTS, INPUT_VOLTS),
-    _in("f_load", "N", 0.0, "external force on the free end of the muscle (positive stretches it)", -1e4, 1e4),
+    _in("f_load", "N", 0.0, "external force on the free end of the muscle (positive stretches it; "
+        "mechanics = 0)", -1e4, 1e4),
+    _in("x_in", "m", 0.0, "imposed displacement of the free end, shortening positive, as the output x "
+        "(mechanics = 1; in co-simulation x_in + v_in (t - t_k) within a step)", -1.0, 1.0),
+    _in("v_in", "m/s", 0.0, "imposed velocity dx_in/dt, shortening positive (mechanics = 1)", -100.0, 100.0),
 ]
 
 OUTPUTS = [
