@@ -92,14 +92,14 @@ static void active(const Model *m, double ca, double fc, double x_ce, Active *a)
     a->by_x = fc * (dfl * base - fl * slope * dth);
 }
 
-/* The parallel element's passive force f_pe exp(-x_ce/l_pe) and its slope by x_ce. */
+/* The parallel element's passive force f_pe exp(-(x_ce - x_opt)/l_pe) and its slope by x_ce. */
 static double passive(const Model *m, double x_ce, double *slope)
 {
     if (!(P(f_pe) > 0.0)) {
         *slope = 0.0;
         return 0.0;
     }
-    double f = P(f_pe) * exp(fmin(-x_ce / P(l_pe), EXP_MAX));
+    double f = P(f_pe) * exp(fmin(-(x_ce - P(x_opt)) / P(l_pe), EXP_MAX));
     *slope = -f / P(l_pe);
     return f;
 }

@@ -5,7 +5,8 @@ from muscle_fmu.model import protocols, reference
 
 @pytest.fixture(scope="session")
 def protos():
-    return protocols.load_all()
+    """The load-spring protocols (the imposed-length ones: test_imposed.py, validate)."""
+    return protocols.load_spring()
 
 
 @pytest.fixture(scope="session")

@@ -21,8 +21,9 @@ def test_batch_equals_the_fmu_cs_run(native, unzipped, name):
     the integrator at rtol 1e-11 (the FMU takes a tenth of the tolerance it is given)."""
     p = PROTOCOLS[name]
     t = np.arange(1, 6001) * 1e-4
-    batch = native.run(p.settings, t, p.v_ext, outputs=("f", "x", "Ca"), rtol=1e-11)
-    cs = simulate_fmu(unzipped, p.settings, 0.6, "CoSimulation", 1e-4, p.v_ext, relative_tolerance=1e-10)
+    batch = native.run(p.settings, t, p.v_ext, outputs=("f", "x", "Ca"), rtol=1e-11, length=p.length)
+    cs = simulate_fmu(unzipped, p.settings, 0.6, "CoSimulation", 1e-4, p.v_ext, relative_tolerance=1e-10,
+                      length=p.length)
     assert np.abs(batch[:, 0] - cs["f"][1:]).max() <= 1e-9
     assert np.abs(batch[:, 1] - cs["x"][1:]).max() <= 1e-11
     assert np.abs(batch[:, 2] - cs["Ca"][1:]).max() <= 1e-12 * max(1.0, cs["Ca"].max())
@@ -36,7 +37,7 @@ def test_error_falls_with_the_tolerance(native):
         ref = Trace.read_csv(reference_files.path_for(name))
         errors = []
         for rtol in (1e-5, 1e-7, 1e-9, 1e-11):
-            f = native.run(p.settings, ref.time, p.v_ext, rtol=rtol)
+            f = native.run(p.settings, ref.time, p.v_ext, rtol=rtol, length=p.length)
             errors.append(float(np.abs(f - ref["f"]).max()))
         if name == "subthreshold":
             assert max(errors) < 1e-13

@@ -99,8 +99,8 @@ def test_directional_derivative_refuses_what_it_cannot_give(unzipped3):
         me.getDirectionalDerivative([VR["f"]], [VR["x_ce"]], [1.0])
     assert "in Initialization Mode" in me.log.text()
     me.exitInitializationMode()
-    for unknowns, knowns, seed, what in (([VR["f"]], [VR["k_l"]], [1.0], "known 23 is not the state x_ce"),
-                                        ([VR["k_l"]], [VR["x_ce"]], [1.0], "unknown 23 is not an output"),
+    for unknowns, knowns, seed, what in (([VR["f"]], [VR["k_l"]], [1.0], f"known {VR['k_l']} is not the state x_ce"),
+                                        ([VR["k_l"]], [VR["x_ce"]], [1.0], f"unknown {VR['k_l']} is not an output"),
                                         ([VR["f"]], [VR["x_ce"]], [float("nan")], "seed[0] = nan"),
                                         ([999], [VR["x_ce"]], [1.0], "unknown 999")):
         me.log.clear()

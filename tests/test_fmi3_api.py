@@ -48,8 +48,8 @@ BEFORE_START = [     # (call on an Instantiated CS instance, message)
     (lambda f: f.getFloat64([VR["f"]]), "fmi3GetFloat64: not allowed in state Instantiated"),
     (lambda f: f.enterConfigurationMode(), "fmi3EnterConfigurationMode: this FMU has no structural parameters"),
     (lambda f: f.updateDiscreteStates(), "fmi3UpdateDiscreteStates: not allowed in state Instantiated"),
-    (lambda f: f.setFloat64([VR["f"]], [1.0]), "fmi3SetFloat64: f (value reference 31) is calculated by the model"),
-    (lambda f: f.setFloat64([VR["time"]], [1.0]), "time (value reference 45) is the independent variable"),
+    (lambda f: f.setFloat64([VR["f"]], [1.0]), f"fmi3SetFloat64: f (value reference {VR['f']}) is calculated by the model"),
+    (lambda f: f.setFloat64([VR["time"]], [1.0]), f"time (value reference {VR['time']}) is the independent variable"),
     (lambda f: f.fmi3SetFloat64(f.component, (fmi3ValueReference * 1)(VR["k_l"]), 1, (c_double * 2)(1, 2), 2),
      "fmi3SetFloat64: nValues = 2; expected 1"),
     (lambda f: f.setFloat64([999], [1.0]), f"fmi3SetFloat64: unknown value reference 999; expected 0..{N - 1}"),
@@ -105,7 +105,7 @@ def test_refused_in_step_mode_and_still_usable(unzipped3, undisturbed, k):
 
 
 IN_CONTINUOUS_TIME = [   # (call on an ME instance in Continuous-Time Mode, message)
-    (lambda f: f.setFloat64([VR["k_l"]], [50.0]), "fmi3SetFloat64: k_l (value reference 23) is a tunable parameter; "
+    (lambda f: f.setFloat64([VR["k_l"]], [50.0]), f"fmi3SetFloat64: k_l (value reference {VR['k_l']}) is a tunable parameter; "
                                                   "it can only be set in Event Mode or between steps"),
     (lambda f: f.setContinuousStates((c_double * 2)(0.0, 0.0), 2), "fmi3SetContinuousStates: nx = 2; expected 1"),
     (lambda f: f.setContinuousStates((c_double * 1)(float("inf")), 1), "x_ce = inf; expected a finite value"),

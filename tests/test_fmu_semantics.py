@@ -18,8 +18,10 @@ def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
     time; `muscle-fmu validate` runs it)."""
     steps = validate.CS_STEPS[1:]
     rows = validate.validate(fmu_path, report=tmp_path, steps=steps)
-    n = len(protocols.load_all())
-    assert len(rows) == n * (len(validate.ME_TOLERANCES) + len(steps))
+    protos = protocols.load_all()
+    n = len(protos)
+    cs_runs = sum(validate.lands_on_grid(p, h) for p in protos.values() for h in steps)
+    assert len(rows) == n * len(validate.ME_TOLERANCES) + cs_runs
     bad = [r.line() for r in rows if not r.ok]
     assert not bad, "\n".join(bad)
     # CS at fmpy's default, the DefaultExperiment tolerance 1e-6 (1e-7 inside): <= 1e-6 N
@@ -38,8 +40,10 @@ def test_every_protocol_validates_through_the_fmi3_fmu(fmu3_path, tmp_path):
     """The FMI 3.0 FMU under the same limits, its CS with and without Event Mode (CI runs
     one communication step of the four; `muscle-fmu validate` runs all of them)."""
     rows = validate.validate(fmu3_path, report=tmp_path, steps=(1e-3,))
-    n = len(protocols.load_all())
-    assert len(rows) == n * (len(validate.ME_TOLERANCES) + 2) and {r.fmi for r in rows} == {"3.0"}
+    protos = protocols.load_all()
+    n = len(protos)
+    cs_runs = sum(validate.lands_on_grid(p, 1e-3) for p in protos.values())
+    assert len(rows) == n * len(validate.ME_TOLERANCES) + 2 * cs_runs and {r.fmi for r in rows} == {"3.0"}
     bad = [r.line() for r in rows if not r.ok]
     assert not bad, "\n".join(bad)
     assert {r.mode for r in rows} == {"ME", "CS", "CS+E"}

@@ -10,11 +10,11 @@ from cvode_host import simulate_me
 from fmu_util import get, open_fmu, start
 from muscle_fmu.fmu.validate import LIMIT_F
 from muscle_fmu.model import reference_files
-from muscle_fmu.model.protocols import load_all
+from muscle_fmu.model.protocols import load_spring
 from muscle_fmu.model.traces import Trace
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
-PROTOCOLS = load_all()
+PROTOCOLS = load_spring()   # this host sets no inputs: the imposed length is test_imposed.py's
 
 
 def max_df(trace: Trace, ref: Trace) -> float:

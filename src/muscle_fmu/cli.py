@@ -66,12 +66,14 @@ def cmd_simulate(args) -> int:
     t_stop = args.stop_time or proto.stop_time
     if args.fmu:
         from muscle_fmu.fmu.run import simulate_fmu
-        trace = simulate_fmu(args.fmu, settings, t_stop, v_ext_steps=proto.v_ext)
+        trace = simulate_fmu(args.fmu, settings, t_stop, v_ext_steps=proto.v_ext, length=proto.length)
         source = f"FMU {args.fmu}"
     elif args.scheme == "paper":
-        trace, source = paper_scheme.simulate(settings, t_stop, v_ext_steps=proto.v_ext), "paper scheme"
+        trace = paper_scheme.simulate(settings, t_stop, v_ext_steps=proto.v_ext, length=proto.length)
+        source = "paper scheme"
     else:
-        trace, source = reference.simulate(settings, t_stop, v_ext_steps=proto.v_ext), "reference model"
+        trace = reference.simulate(settings, t_stop, v_ext_steps=proto.v_ext, length=proto.length)
+        source = "reference model"
     print(f"{proto.name} ({source}): {proto.description}")
     print(format_summary(summarize(trace, p)))
     if args.out:

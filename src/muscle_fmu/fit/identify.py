@@ -27,7 +27,7 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import baseline, ding, mechanism, scales, search, trust
+from muscle_fmu.fit import baseline, ding, lengths, mechanism, scales, search, trust
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
@@ -186,6 +186,7 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     params = {**defaults(), **config.base}
     params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
+    params.update(lengths.starts(trials, params, movable))   # before the scales: they run the model
     estimates, notes = scales.from_data(trials, params, library, config.dt, movable)
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))

@@ -104,7 +104,7 @@ def first_release(problem: Problem) -> float:
     settings, steps = stimulation(trial, {**shared, **trial.settings, **per[0], "k_sr": 0.0})
     t_on = first_stimulus(trial, settings) + settings["t_0"]
     t = t_on + np.linspace(0.0, 3e-3, 301)
-    ca = parallel.native_for(problem.library).run(settings, t, steps, outputs=("Ca",))
+    ca = parallel.native_for(problem.library).run(settings, t, steps, outputs=("Ca",), length=trial.length)
     return float(np.max(ca))
 
 

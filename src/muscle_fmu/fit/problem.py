@@ -123,7 +123,7 @@ class Problem:
         out = []
         for tr, (t, _), own in zip(self.trials, self.data, per):
             settings, steps = stimulation(tr, {**shared, **tr.settings, **own})
-            out.append(parallel.native_for(self.library).run(settings, t, steps, rtol=self.rtol))
+            out.append(parallel.native_for(self.library).run(settings, t, steps, rtol=self.rtol, length=tr.length))
             self.runs += 1
         return out
 

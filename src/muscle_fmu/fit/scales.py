@@ -73,9 +73,11 @@ def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, fl
     return (k_rec, tau, float(sol.x[2])) if unexplained < 0.2 or within_noise else raw
 
 
-def k_eff(p: dict) -> float:
-    """The stiffness the contractile element works against at rest: series and load springs."""
-    return p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"]) + p["k_p0"]
+def k_eff(p: dict, imposed: bool = False) -> float:
+    """The stiffness the contractile element works against at rest: series and load springs
+    (at an imposed length the series spring alone)."""
+    spring = p["k_s0"] if imposed else p["k_l"] * p["k_s0"] / (p["k_l"] + p["k_s0"])
+    return spring + p["k_p0"]
 
 
 TAU_MECH_START = 0.01   # s: the mechanics' time constant c_0 / k_eff to start from without a twitch
@@ -87,7 +89,7 @@ def c_0_floor(trials: list[Trial], params: dict, dt: float) -> float:
     trial's springs. Faster mechanics look the same in the data, and an explicit integrator
     pays for them: at c_0 / k_eff = 23 us a 3 s tetanus ran 24 ms instead of 3."""
     step = max(max(float(np.median(np.diff(tr.time))), dt) for tr in trials)
-    return 0.5 * step * max(k_eff({**params, **tr.settings}) for tr in trials)
+    return 0.5 * step * max(k_eff({**params, **tr.settings}, tr.length is not None) for tr in trials)
 
 
 def _in_range(name: str, value: float) -> bool:
@@ -120,10 +122,11 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
         shape = twitch_shape(*probe.data[k], stims[k])
     if shape is not None:
         k_rec, tau, _ = shape
-        guesses = {"c_0": tau * k_eff({**params, **trials[twitches[0]].settings}), "alpha": math.exp(-k_rec)}
+        tw = trials[twitches[0]]
+        guesses = {"c_0": tau * k_eff({**params, **tw.settings}, tw.length is not None), "alpha": math.exp(-k_rec)}
         out.update({n: v for n, v in guesses.items() if n in names and _in_range(n, v)})
     elif "c_0" in names:      # no twitch to time the mechanics: a typical 10 ms on the trials' springs
-        guess = TAU_MECH_START * max(k_eff({**params, **tr.settings}) for tr in trials)
+        guess = TAU_MECH_START * max(k_eff({**params, **tr.settings}, tr.length is not None) for tr in trials)
         if _in_range("c_0", guess):
             out["c_0"] = guess
     f_max_guess = 1.1 * max(rises)
@@ -184,4 +187,4 @@ def _calcium_peak(probe: Problem, params: dict, k: int) -> float:
     """The largest calcium of trial k under `params` (for a twitch: one pulse's calcium)."""
     tr, (t, _) = probe.trials[k], probe.data[k]
     settings, steps = stimulation(tr, {**params, **tr.settings})
-    return float(np.max(parallel.native_for(probe.library).run(settings, t, steps, outputs=("Ca",))))
+    return float(np.max(parallel.native_for(probe.library).run(settings, t, steps, outputs=("Ca",), length=tr.length)))

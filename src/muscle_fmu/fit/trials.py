@@ -1,8 +1,10 @@
 """Measured trials for identification: CSV + optional sidecar JSON, checked line by line.
 
 A trial CSV has a header line and columns `time` [s] and `f` [N], optionally
-`x` [m], `v` [V], `i` [A] and `stim` (a 0/1 stimulator gate); other names map
-onto these with `columns` ({"f": "force_N", ...}). Stimulation comes from, in
+`x` [m], `v` [V], `i` [A], `stim` (a 0/1 stimulator gate) and `L` [m], the
+imposed muscle(-tendon) length (larger is longer; it drives the model at an
+imposed length, mechanics = 1, as x_in = -L); other names map onto these with
+`columns` ({"f": "force_N", "L": "Lmtc [m]", ...}). Stimulation comes from, in
 this order: a `v` column (the recorded electrode voltage), a `stim` gate
 (pulse onsets and widths from its edges, amplitude from the sidecar or
 fitted), or protocol fields in the sidecar (amplitude, frequency,
@@ -25,7 +27,8 @@ from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import parse_number
 from muscle_fmu.model.variables import SETTABLE
 
-COLUMNS = ("time", "f", "x", "v", "i", "stim")
+COLUMNS = ("time", "f", "x", "v", "i", "stim", "L")
+LENGTH_KNOT_DT = 2.5e-3   # s: the imposed length's knots are block means over this (5 samples at 2 kHz)
 PROTOCOL_KEYS = ("amplitude", "frequency", "pulse_width", "train_start", "train_duration")
 
 
@@ -39,6 +42,7 @@ class Trial:
     ignored_keys: list[str] = field(default_factory=list)
     metadata: dict = field(default_factory=dict)       # the sidecar's other keys, as recorded
     amplitude_known: bool = True
+    length: tuple[np.ndarray, np.ndarray] | None = None   # knots (t, x_in) of the imposed length
 
     @property
     def name(self) -> str:
@@ -146,6 +150,8 @@ def load(path: str | Path, columns: dict[str, str] | None = None) -> Trial:
     settings, ignored, metadata = read_sidecar(path)
     time = table.pop("time")
     trial = Trial(str(path), time, table, settings, ignored_keys=ignored, metadata=metadata)
+    if "L" in table:
+        trial.length = length_knots(time, table["L"])
     if "v" in table:
         trial.v_ext_steps = voltage_steps(time, table["v"])   # the recorded voltage is all the stimulation
     elif "stim" in table:
@@ -158,6 +164,23 @@ def load(path: str | Path, columns: dict[str, str] | None = None) -> Trial:
         raise ModelError(f"{path}: no stimulation information: expected a 'v' or 'stim' column, or "
                          f"protocol fields ({', '.join(PROTOCOL_KEYS)}) in {path.with_suffix('.json').name}")
     return trial
+
+
+def length_knots(time: np.ndarray, length: np.ndarray, dt: float = LENGTH_KNOT_DT):
+    """Knots (t, x_in) of the imposed length: block means of -L over about dt, with the first
+    and last samples' blocks pinned to the record's ends, so the model starts at rest at the
+    trial's first length and the motor's 1 um sample noise does not become a velocity."""
+    step = float(np.median(np.diff(time)))
+    n = max(1, int(round(dt / step)))
+    m = (len(time) // n) * n
+    tb = time[:m].reshape(-1, n).mean(axis=1)
+    xb = -length[:m].reshape(-1, n).mean(axis=1)
+    t = np.concatenate([[time[0]], tb, [time[-1]]]) if m else np.array([time[0], time[-1]])
+    x = np.concatenate([[xb[0]], xb, [-length[-n:].mean()]]) if m else -np.array([length[0], length[-1]])
+    keep = np.concatenate([[True], np.diff(t) > 0.0])
+    t, x = t[keep], x[keep]
+    t[0] = max(t[0], 0.0)
+    return t, x
 
 
 def group_by(trials: list[Trial], key: str | None) -> list[tuple[str, list[Trial]]]:
@@ -177,6 +200,8 @@ def group_by(trials: list[Trial], key: str | None) -> list[tuple[str, list[Trial
 def stimulation(trial: Trial, settings: dict) -> tuple[dict[str, float], list[tuple[float, float]]]:
     """Settings and v_ext steps for one model run of this trial: a recorded voltage or a
     gate drives v_ext (the gate's unit pulses scaled by `amplitude`) with the generator off."""
+    if trial.length is not None:
+        settings = {**settings, "mechanics": 1.0}
     if "v" in trial.data:
         return {**settings, "amplitude": 0.0}, list(trial.v_ext_steps)
     if "stim" in trial.data:

@@ -89,6 +89,13 @@ def runs(model_exchange: bool = True, steps=CS_STEPS, event_mode: bool = False):
             yield mode, step, LIMIT_F
 
 
+def lands_on_grid(proto, step: float) -> bool:
+    """Do the protocol's input changes (v_ext steps, length knots) fall on communication
+    points of `step`? A CS host sets inputs only there (docs/model.md: the CS contract)."""
+    times = [t for t, _ in proto.v_ext] + (list(proto.length[0]) if proto.length else [])
+    return all(abs(t / step - round(t / step)) < 1e-6 for t in times)
+
+
 def validate(fmu: Path, names=None, report: Path | None = None, steps=CS_STEPS) -> list[Row]:
     """Every protocol (or `names`) in ME (if the FMU has it) and CS at `steps`; an FMI 3.0
     FMU with Event Mode also in CS+E at `steps`."""
@@ -107,12 +114,14 @@ def validate(fmu: Path, names=None, report: Path | None = None, steps=CS_STEPS) 
             curves = {"reference": ref}
             for mode, setting, limit in runs(model_exchange, steps, event_mode):
                 me = mode == "ME"
+                if not me and not lands_on_grid(proto, setting):
+                    continue
                 t0 = time.perf_counter()
                 try:
                     tr = simulate_fmu(unzipped, proto.settings, proto.stop_time,
                                       "ModelExchange" if me else "CoSimulation", 1e-4 if me else setting,
                                       proto.v_ext, relative_tolerance=setting if me else None,
-                                      event_mode=mode == "CS+E")
+                                      event_mode=mode == "CS+E", length=proto.length)
                 except FMICallException as e:      # a failing FMU is a failed row, not a crash
                     rows.append(Row(proto.name, mode, setting, math.inf, math.inf, time.perf_counter() - t0, limit,
                                     fmi=fmi))

@@ -142,10 +142,11 @@ def active(ca: float, x_ce: float, fc: float, p) -> tuple[float, float, float, f
 
 
 def passive(x_ce: float, p) -> tuple[float, float]:
-    """The parallel element's passive force f_pe exp(-x_ce/l_pe), rising on stretch, and its slope."""
+    """The parallel element's passive force f_pe exp(-(x_ce - x_opt)/l_pe), rising on stretch, and
+    its slope."""
     if p["f_pe"] == 0.0:
         return 0.0, 0.0
-    f = p["f_pe"] * math.exp(min(-x_ce / p["l_pe"], EXP_MAX))
+    f = p["f_pe"] * math.exp(min(-(x_ce - p["x_opt"]) / p["l_pe"], EXP_MAX))
     return f, -f / p["l_pe"]
 
 

@@ -17,7 +17,7 @@ def path_for(name: str) -> Path:
 
 def compute(proto: Protocol) -> Trace:
     """The trace; sr and fc only where their extension is on (otherwise they are 1 throughout)."""
-    trace = reference.simulate(proto.settings, proto.stop_time, DT_OUT, proto.v_ext)
+    trace = reference.simulate(proto.settings, proto.stop_time, DT_OUT, proto.v_ext, length=proto.length)
     p = proto.params()
     for name, on in (("sr", store_on(p)), ("fc", capacity_on(p))):
         if not on:
@@ -28,6 +28,8 @@ def compute(proto: Protocol) -> Trace:
 def comment(proto: Protocol) -> str:
     sets = ", ".join(f"{k}={v:g}" for k, v in proto.settings.items()) or "defaults"
     ext = f"; v_ext steps {proto.v_ext}" if proto.v_ext else ""
+    if proto.length:
+        ext += f"; imposed x_in knots {list(zip(*proto.length))}"
     return (f"protocol {proto.name}: {proto.description}\n"
             f"made by `muscle-fmu reference` (muscle_fmu.model.reference.simulate, rtol {reference.RTOL:g}); "
             f"settings {sets}{ext}; output every {DT_OUT:g} s")

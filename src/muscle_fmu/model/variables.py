@@ -108,8 +108,8 @@ PARAMETERS = [
        "is largest (and a_c2 is a_c2)", LENGTH, low=-1.0, high=1.0),
     _p("a_cl", "1/m", 0.0, "force-length: length dependence of the calcium threshold, Ca_th exp(a_cl (x_ce - "
        "x_opt)): > 0, a longer muscle is more sensitive (0: off)", LENGTH, low=-1e5, high=1e5),
-    _p("f_pe", "N", 0.0, "force-length: passive force of the parallel element at x_ce = 0, "
-       "f_pe exp(-x_ce/l_pe) (0: off)", LENGTH, **NONNEG),
+    _p("f_pe", "N", 0.0, "force-length: passive force of the parallel element at x_ce = x_opt, "
+       "f_pe exp(-(x_ce - x_opt)/l_pe) (0: off)", LENGTH, **NONNEG),
     _p("l_pe", "m", 1e-3, "force-length: length over which the passive force rises e-fold on stretch",
        LENGTH, low=1e-6, high=1.0),
     _p("mechanics", "1", 0.0, "0: the paper's load spring k_l under f_load; 1: the end displacement "

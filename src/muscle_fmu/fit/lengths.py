@@ -1,0 +1,99 @@
+"""Start values of the force-length extension (docs/model.md, section 6) from trials at an
+imposed length: per trial its resting length, its passive force before the first stimulus
+and its peak active force above that; then, among the trials with the most pulses,
+- the active relation exp(-((x - x_opt)/fl_w)^2): a parabola through log(peak) against the
+  length gives the optimum and the width (where the peaks only rise, as on the ascending
+  limb, the optimum is put just past the longest length and the width from the rise);
+- the passive force f_pe exp(-(x - x_opt)/l_pe): a line through log(passive) against the
+  length, weighted to the trials whose passive force stands out from zero.
+- the series stiffness k_s0 from the quickest length change while the muscle is active (a
+  quick release: the force falls by k_s times the step, before the CE can move); without
+  one, from a series spring stretched 4 % of the muscle-tendon length at the largest force.
+Lengths enter as x = -L (the imposed-length port's sign: shortening positive).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from muscle_fmu.fit.baseline import rest_level
+from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets
+
+NAMES = ("fl_w", "x_opt", "f_pe", "l_pe", "k_s0")
+SERIES_STRAIN = 0.04      # the series spring's stretch at the largest force, without a quick release
+STEP_WINDOW = 0.004       # s: a quick release's force drop is read over this
+
+
+def per_trial(tr: Trial, settings: dict) -> tuple[float, float, float, int]:
+    """(resting length L [m], passive force [N], active peak [N], pulse count) of one trial."""
+    s = first_stimulus(tr, settings)
+    before = (tr.time < s) & (tr.time >= s - 0.1)
+    length = float(np.interp(s, tr.length[0], -tr.length[1]))
+    passive, _ = rest_level(tr.time, tr.data["f"], s)
+    return length, passive, float(tr.data["f"].max() - passive) if before.any() else 0.0, \
+        len(pulse_onsets(tr, settings))
+
+
+def _active(lengths: np.ndarray, peaks: np.ndarray) -> tuple[float, float] | None:
+    """(L_opt, width) of a Gaussian through the peaks, or None with fewer than two lengths."""
+    if len(np.unique(lengths)) < 2:
+        return None
+    span = float(np.ptp(lengths))
+    if len(np.unique(lengths)) >= 3:
+        c2, c1, _ = np.polyfit(lengths, np.log(peaks), 2)
+        if c2 < 0.0:
+            opt = -c1 / (2.0 * c2)
+            if lengths.min() - span <= opt <= lengths.max() + span:
+                return float(opt), float(math.sqrt(-1.0 / c2))
+    # rising (or falling) throughout: the optimum just past the end it rises towards
+    hi, lo = lengths.argmax(), lengths.argmin()
+    rising = peaks[hi] > peaks[lo]
+    opt = float(lengths.max() + 0.1 * span if rising else lengths.min() - 0.1 * span)
+    near, far = (hi, lo) if rising else (lo, hi)
+    drop = math.log(max(peaks[near] / max(peaks[far], 1e-30), 1.0 + 1e-6))
+    dist = abs(opt - lengths[far]) ** 2 - abs(opt - lengths[near]) ** 2
+    return opt, float(math.sqrt(max(dist, 1e-12) / drop))
+
+
+def quick_stiffness(tr: Trial) -> float | None:
+    """|df/dL| across the trial's fastest length change while its force is above half its
+    peak, over STEP_WINDOW; None where the length moves less than 0.5 mm there."""
+    t, f = tr.time, tr.data["f"]
+    L = np.interp(t, tr.length[0], -tr.length[1])
+    active = f > 0.5 * f.max()
+    if active.sum() < 10:
+        return None
+    speed = np.abs(np.gradient(L, t))
+    k = int(np.argmax(np.where(active, speed, 0.0)))
+    a, b = np.searchsorted(t, [t[k] - STEP_WINDOW / 2, t[k] + STEP_WINDOW / 2])
+    b = min(b, len(t) - 1)
+    dL, df = L[b] - L[a], f[b] - f[a]
+    return abs(df / dL) if abs(dL) > 5e-4 else None
+
+
+def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, float]:
+    """Start values of those of NAMES in `names`, from the imposed-length trials; {} without
+    trials at two lengths."""
+    rows = [per_trial(tr, {**params, **tr.settings}) for tr in trials if tr.length is not None]
+    if not rows or not names & set(NAMES):
+        return {}
+    most = max(r[3] for r in rows)
+    top = [r for r in rows if r[3] == most and r[2] > 0.0]
+    out: dict[str, float] = {}
+    found = _active(np.array([r[0] for r in top]), np.array([r[2] for r in top])) if top else None
+    if found is None:
+        return {}
+    l_opt, width = found
+    out["x_opt"], out["fl_w"] = -l_opt, width
+    lengths, passive = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    use = passive > 0.05 * passive.max()
+    if len(np.unique(lengths[use])) >= 2 and passive.max() > 0.0:
+        slope, icpt = np.polyfit(lengths[use], np.log(passive[use]), 1)
+        if slope > 0.0:
+            out["l_pe"] = float(1.0 / slope)
+            out["f_pe"] = float(math.exp(icpt + slope * l_opt))
+    quick = [k for tr in trials if tr.length is not None and (k := quick_stiffness(tr)) is not None]
+    biggest = max(r[1] + r[2] for r in rows)
+    out["k_s0"] = float(np.median(quick)) if quick else biggest / (SERIES_STRAIN * float(np.max(lengths)))
+    return {n: v for n, v in out.items() if n in names}

@@ -1,0 +1,244 @@
+"""The imposed-length port and the force-length extension (docs/model.md, section 6).
+
+- The load-spring mode (mechanics = 0, the default) is the FMU it was before the port, bit
+  for bit: golden traces from commit d64c4e0 (tests/data/make_spring_golden.py).
+- At an imposed length the batch library and the FMUs follow the reference model (scipy,
+  an independent integration of the same equations), and steady states follow from the
+  equations solved by hand here.
+- A master that closes the imposed length through a spring is the load-spring mode: in
+  Model Exchange exactly (the same ODE), in Co-Simulation at first order in the step.
+- Bad settings are refused with the name and the expected value.
+"""
+from __future__ import annotations
+
+import math
+from ctypes import c_double
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from fmu_util import open_fmu, start
+from muscle_fmu.model import equations as eq
+from muscle_fmu.model import reference
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.protocols import load_all
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+
+GOLDEN = Path(__file__).parent / "data" / "spring_golden.npz"
+RAT = dict(mechanics=1.0, f_max=15.0, k_s0=2.0e4, c_0=50.0, a_mc1=2.0, amplitude=6.6, frequency=100.0)
+FL = dict(fl_w=3e-3, x_opt=0.0, a_cl=100.0, f_pe=0.2, l_pe=1e-3)
+
+
+def _golden_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("make_spring_golden", GOLDEN.with_name("make_spring_golden.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("version", ["fmi2", "fmi3"])
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_load_spring_mode_is_bit_for_bit_the_fmu_before_the_port(fmu_path, fmu3_path, version, kind):
+    golden = _golden_module()
+    fmu = fmu_path if version == "fmi2" else fmu3_path
+    data = np.load(GOLDEN)
+    for k, case in enumerate(golden.CASES):
+        now = golden.run(str(fmu), kind, case)
+        assert np.array_equal(now, data[f"{version}_{kind}_{k}"]), (version, kind, case)
+
+
+CASES = {   # name: settings, length knots (t, x_in)
+    "triangle": ({**RAT, "train_duration": 0.2, "train_start": 0.05},
+                 ([0.0, 0.1, 0.2, 0.3], [0.0, 1e-3, -1e-3, 0.0])),
+    "force_length": ({**RAT, **FL, "train_duration": 0.2, "k_p0": 100.0, "a_mc2": 0.5, "a_ms": 50.0},
+                     ([0.0, 0.05, 0.25, 0.3], [-1e-3, -1e-3, 2e-3, 2e-3])),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_batch_follows_the_reference_at_an_imposed_length(native, name):
+    """The C core (batch library, default rtol 1e-9) against scipy's Radau at rtol 1e-12:
+    within 1e-7 N (measured 1.6e-8 N and 9.6e-9 N), x exactly the imposed length."""
+    settings, length = CASES[name]
+    ref = reference.simulate(settings, 0.35, 1e-3, length=length)
+    out = native.run(settings, ref.time, outputs=("f", "x", "f_ce"), length=length)
+    assert np.abs(out[:, 0] - ref["f"]).max() <= 1e-7
+    assert np.abs(out[:, 1] - np.interp(ref.time, *length)).max() <= 1e-15
+    assert np.abs(out[:, 2] - ref["f_ce"]).max() <= 1e-7
+    assert ref["f"].max() > 10.0                        # a real contraction
+
+
+def steady_isometric(p: dict, x: float) -> float:
+    """The plateau of a fused tetanus held at x, solved here: calcium's plateau saturates
+    f_ce(Ca) at f_max, so with v_ce = 0 the force balance is f_max FL(x_ce) + f_pe(x_ce) =
+    k_s (x_ce - x), k_s = a_ms f_ce + k_s0: one equation in x_ce."""
+    def balance(xc):
+        fl = math.exp(-((xc - p["x_opt"]) / p["fl_w"]) ** 2)
+        fce = p["f_max"] * fl
+        return fce + p["f_pe"] * math.exp(-(xc - p["x_opt"]) / p["l_pe"]) - (p["a_ms"] * fce + p["k_s0"]) * (xc - x)
+    xc = brentq(balance, x - 1e-2, x + 1e-2, xtol=1e-16)
+    return (p["a_ms"] * p["f_max"] * math.exp(-((xc - p["x_opt"]) / p["fl_w"]) ** 2) + p["k_s0"]) * (xc - x)
+
+
+@pytest.mark.parametrize("x", [2e-3, 0.0, -2e-3])
+def test_isometric_plateau_follows_the_force_length_relation(native, x):
+    """A 1 s, 300 Hz tetanus saturates calcium (f_ce within 1e-9 of f_max FL); its plateau is
+    the balance of active, passive and series forces, solved independently."""
+    settings = {**RAT, **FL, "a_cl": 0.0, "frequency": 300.0, "train_duration": 1.0, "x_in": x, "a_c2": 50.0}
+    p = resolve(settings)
+    f = native.run(settings, [0.9], length=([0.0], [x]))[0]
+    assert f == pytest.approx(steady_isometric(p, x), rel=1e-6)
+    # and the resting (passive) force before any pulse: f_ce(0) FL + f_pe at the balance
+    rest = native.run({**settings, "amplitude": 0.0}, [0.1], length=([0.0], [x]))[0]
+    xc = eq.rest_x_ce(p, 0.0, x)
+    assert rest == pytest.approx(eq.k_s(eq.active(0.0, xc, 1.0, p)[0], p) * (xc - x), rel=1e-9, abs=1e-12)
+
+
+def test_quick_release_drops_the_force_by_the_series_stiffness(native):
+    """A release much faster than the CE (0.2 mm in 20 us, against c/k_s = 2.5 ms) drops the
+    force by k_s times the step, before the CE moves (within 2 %: the CE moves 0.8 % of the
+    time constant)."""
+    settings = {**RAT, "train_duration": 0.3, "a_c2": 50.0}
+    step = 2e-4
+    length = ([0.0, 0.2, 0.2 + 2e-5], [0.0, 0.0, step])
+    f = native.run(settings, [0.2, 0.2 + 2e-5], length=length)
+    ks = settings["k_s0"] + resolve(settings)["a_ms"] * settings["f_max"]
+    assert f[0] - f[1] == pytest.approx(ks * step, rel=0.02)
+
+
+SPRING = dict(frequency=35.0, amplitude=6.6, train_duration=0.3, a_mc2=0.0, f_load=0.05)   # k_l 100 N/m
+T_OUT = np.arange(1, 401) * 1e-3
+
+
+def spring_mode_force(unzipped, settings):
+    """The built-in load spring (mechanics = 0), CS at 1e-4 s (its own rtol 1e-9)."""
+    from muscle_fmu.fmu.run import simulate_fmu
+    tr = simulate_fmu(unzipped, settings, T_OUT[-1], "CoSimulation", 1e-4)
+    return np.interp(T_OUT, tr.time, tr["f"]), tr["x"][0]
+
+
+def consistent_end(fmu, k_l, f_load):
+    """x_in with k_l x_in + f_load = f(x_in): f is affine in x_in at a fixed state, so two
+    evaluations solve it."""
+    x0 = fmu.getReal([VR["x_in"]])[0]
+    fmu.setReal([VR["x_in"]], [x0])
+    f0 = fmu.getReal([VR["f"]])[0]
+    fmu.setReal([VR["x_in"]], [x0 + 1e-6])
+    slope = (fmu.getReal([VR["f"]])[0] - f0) / 1e-6
+    x = x0 + (k_l * x0 + f_load - f0) / (slope - k_l)
+    fmu.setReal([VR["x_in"]], [x])
+    return x
+
+
+def closure_me(unzipped, settings, x_rest):
+    """A Model Exchange master closing the imposed length through the load spring: at every
+    evaluation x_in solves the spring's equation; scipy's Radau (rtol 1e-10) between the
+    FMU's time events, Event Mode at each. (a_mc2 = 0: v_in does not enter eq. 13.)"""
+    from scipy.integrate import solve_ivp
+    k_l, f_load = resolve(settings)["k_l"], settings["f_load"]
+    me = open_fmu(unzipped, "ME", name="closure")
+    start(me, {**settings, "mechanics": 1.0, "x_in": x_rest})
+    state = (c_double * 1)()
+
+    def event_mode():
+        while True:
+            r = me.newDiscreteStates()
+            if not r[0]:
+                return r[5] if r[4] else math.inf
+
+    def at(t, x_ce):
+        me.setTime(t)
+        state[0] = x_ce
+        me.setContinuousStates(state, 1)
+        consistent_end(me, k_l, f_load)
+
+    def rhs(t, y):
+        at(t, y[0])
+        d = (c_double * 1)()
+        me.getDerivatives(d, 1)
+        return [d[0]]
+
+    nxt = event_mode()
+    me.enterContinuousTimeMode()
+    me.getContinuousStates(state, 1)
+    t, y, f = 0.0, state[0], []
+    while t < T_OUT[-1]:
+        t_b = min(nxt, T_OUT[-1])
+        grid = T_OUT[(T_OUT > t) & (T_OUT <= t_b)]
+        sol = solve_ivp(rhs, (t, t_b), [y], method="Radau", rtol=1e-10, atol=1e-18,
+                        t_eval=np.unique(np.append(grid, t_b)))
+        for tk, yk in zip(sol.t, sol.y[0]):
+            if tk in grid:
+                at(tk, yk)
+                f.append(me.getReal([VR["f"]])[0])
+        t, y = t_b, sol.y[0, -1]
+        at(t, y)
+        me.enterEventMode()
+        nxt = event_mode()
+        me.enterContinuousTimeMode()
+        me.getContinuousStates(state, 1)
+        y = state[0]
+    return np.array(f)
+
+
+def test_a_model_exchange_master_closing_the_length_through_a_spring_is_the_load_spring_mode(unzipped):
+    """The same ODE through the other port: within 1e-6 N of the built-in load spring on a
+    tetanus (measured in the note)."""
+    spring, x_rest = spring_mode_force(unzipped, SPRING)
+    closed = closure_me(unzipped, SPRING, x_rest)
+    assert np.abs(closed - spring).max() <= 1e-6
+    assert spring.max() > 0.5
+
+
+def closure_cs(unzipped, settings, x_rest, h):
+    """A Co-Simulation master: at each communication point x_in solves the spring's equation
+    and v_in is its backward difference; within the step the FMU ramps x_in at v_in."""
+    k_l, f_load = resolve(settings)["k_l"], settings["f_load"]
+    cs = open_fmu(unzipped, "CS", name="closure_cs")
+    start(cs, {**settings, "mechanics": 1.0, "x_in": x_rest})
+    n = int(round(T_OUT[-1] / h))
+    every = int(round(1e-3 / h))
+    x_prev, f = x_rest, []
+    for k in range(n):
+        x = consistent_end(cs, k_l, f_load)
+        cs.setReal([VR["v_in"]], [(x - x_prev) / h if k else 0.0])
+        x_prev = x
+        cs.doStep(k * h, h)
+        if (k + 1) % every == 0:
+            consistent_end(cs, k_l, f_load)
+            f.append(cs.getReal([VR["f"]])[0])
+    return np.array(f)
+
+
+def test_a_co_simulation_master_closing_the_length_converges_to_the_load_spring_mode(unzipped):
+    """In CS the length is a ramp within each step (x_in + v_in (t - t_k)) while the spring's x
+    curves: the CE's damper sees the ramp's speed, so the force errs by about c * dv, first
+    order in the step or better: 0.19 N at 1e-4 s, 2.3e-3 N at 1e-5 s (measured; c ~ 4.8 N.s/m,
+    dv ~ a h / 2 with a ~ 20 m/s^2). The 1e-6 N of the ME closure is out of reach of a ramp
+    contract in CS (h ~ 1e-8 s): couple a massless spring in ME, or a body with a state."""
+    spring, x_rest = spring_mode_force(unzipped, SPRING)
+    errors = [float(np.abs(closure_cs(unzipped, SPRING, x_rest, h) - spring).max()) for h in (1e-4, 1e-5)]
+    assert errors[0] > 5 * errors[1], errors
+    assert errors[1] < 5e-3, errors
+
+
+def test_refusals_name_the_setting_and_the_expected_value(native):
+    with pytest.raises(ModelError, match=r"mechanics = 0.5; expected 0 \(the load spring\) or 1"):
+        resolve({"mechanics": 0.5})
+    with pytest.raises(ModelError, match="mechanics = 0.5; expected 0"):
+        native.run({"mechanics": 0.5}, [0.1])
+    with pytest.raises(ModelError, match="an imposed length needs mechanics = 1"):
+        native.run({}, [0.1], length=([0.0, 1.0], [0.0, 1e-3]))
+    with pytest.raises(ModelError, match="an imposed length needs mechanics = 1"):
+        reference.simulate({}, 0.01, length=([0.0, 1.0], [0.0, 1e-3]))
+    with pytest.raises(ModelError, match=r"x_in = 2 m is outside its range \[-1, 1\]"):
+        resolve({"x_in": 2.0})
+    with pytest.raises(ModelError, match="a_c2 = 200 L/mol with a_cl = 10 1/m: the length-dependent threshold "
+                                         "needs a_c2 <= s_Ca = 100"):
+        native.run({"a_c2": 200.0, "a_cl": 10.0, "mechanics": 1.0}, [0.1])
+    with pytest.raises(ModelError, match="length knots must be finite"):
+        native.run({"mechanics": 1.0}, [0.1], length=([0.0, 0.0], [0.0, 1e-3]))
