@@ -47,6 +47,19 @@ static double atol_x(const Model *m)
     return model_x_scale(m, COSIM_ATOL_PER_RTOL * m->rtol);
 }
 
+/* The scale of x_ce the relative tolerance applies to: x_ce itself, or with the length imposed
+ * the series spring's stretch x_ce - x_in, which makes the force (x_in may be a muscle's
+ * absolute length, 1e4 times the stretch). */
+static double stretch_scale(const Model *m, double t, double y, double h, double yt)
+{
+    if (P(mechanics) != 1.0)
+        return fmax(fabs(y), fabs(yt));
+    double x0, x1, v;
+    model_end(m, t, &x0, &v);
+    model_end(m, t + h, &x1, &v);
+    return fmax(fabs(y - x0), fabs(yt - x1));
+}
+
 /* One step of size h from (t, y) with k[0] = f(t, y): y_new, k[6] = f(t+h, y_new), error norm. */
 static int dopri_step(Model *m, CaPiece *pc, double t, double y, double h, double k[7],
                       double *y_new, double *err)
@@ -66,7 +79,7 @@ static int dopri_step(Model *m, CaPiece *pc, double t, double y, double h, doubl
     double e = 0.0;
     for (int j = 0; j < 7; j++)
         e += E[j] * k[j];
-    double sc = atol_x(m) + m->rtol * fmax(fabs(y), fabs(yt));
+    double sc = atol_x(m) + m->rtol * stretch_scale(m, t, y, h, yt);
     *err = isfinite(yt) ? fabs(h * e / sc) : INFINITY;
     return 0;
 }

@@ -28,8 +28,11 @@ def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
     cs = [r for r in rows if r.mode == "CS"]
     assert max(r.df for r in cs) < 1e-6      # measured 1.6e-7 N
     me = [r for r in rows if r.mode == "ME" and r.setting == 1e-6]
-    paper = [r.df for r in me if not r.protocol.startswith("fatigue")]
+    paper = [r.df for r in me if not r.protocol.startswith(("fatigue", "imposed"))]
     assert max(paper) < 1e-5                 # the goal at the DefaultExperiment tolerance
+    # at an imposed length (length_host.py sets x_in at every evaluation) the host's own error
+    # (measured 2.2e-5 N at most, on the work-loop sine; 1.0e-5 N or less on the others)
+    assert max(r.df for r in me if r.protocol.startswith("imposed")) < 3e-5
     # with the fatigue extension the tetanus ripples down the steep part of f_ce(Ca), and
     # the host's error grows with it (measured 2.5e-5 and 2.6e-5 N; it falls 8x per decade of rtol)
     assert max(r.df for r in me) < 5e-5

@@ -23,6 +23,7 @@ from muscle_fmu import files
 from muscle_fmu import plots
 
 from muscle_fmu.model import reference_files
+from muscle_fmu.fmu.length_host import simulate_length
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model.protocols import load_all, project_root
 from muscle_fmu.model.traces import Trace
@@ -118,10 +119,14 @@ def validate(fmu: Path, names=None, report: Path | None = None, steps=CS_STEPS) 
                     continue
                 t0 = time.perf_counter()
                 try:
-                    tr = simulate_fmu(unzipped, proto.settings, proto.stop_time,
-                                      "ModelExchange" if me else "CoSimulation", 1e-4 if me else setting,
-                                      proto.v_ext, relative_tolerance=setting if me else None,
-                                      event_mode=mode == "CS+E", length=proto.length)
+                    if me and proto.length:      # fmpy's ME holds inputs between its steps: length_host.py
+                        tr = simulate_length(unzipped, proto.settings, proto.stop_time, setting, proto.length,
+                                             proto.v_ext)
+                    else:
+                        tr = simulate_fmu(unzipped, proto.settings, proto.stop_time,
+                                          "ModelExchange" if me else "CoSimulation", 1e-4 if me else setting,
+                                          proto.v_ext, relative_tolerance=setting if me else None,
+                                          event_mode=mode == "CS+E", length=proto.length)
                 except FMICallException as e:      # a failing FMU is a failed row, not a crash
                     rows.append(Row(proto.name, mode, setting, math.inf, math.inf, time.perf_counter() - t0, limit,
                                     fmi=fmi))

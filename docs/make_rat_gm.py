@@ -1,0 +1,147 @@
+"""The rat gastrocnemius at imposed lengths (issue 25): per rat of ../shared/data/rat_gm, fit
+the quick-release, step-ramp and isometric trials (QR + SR + ISOM) with the length imposed,
+predict every stretch-shortening cycle (SSC), and report the RMSD as a percentage of the
+maximal isometric force on the anchor's interval, beside the data authors' Hill-type model.
+Run by hand (about 15 min per rat on 2 cores):
+
+    .venv/bin/python docs/make_rat_gm.py [GMe1 GMe2] [--fit extra,names] [--out DIR]
+
+Writes DIR/<rat>_summary.json (parameters, RMSD per trial), DIR/table.md and the figure docs/identification/rat_ssc.png.
+
+The interval (the anchor's): from the first stimulus to 0.1 s after the last for ISOM and
+SSC; over the maximally stimulated interval (first to last pulse) for QR and SR. The
+maximal isometric force: the largest active force (peak less the resting force) of the
+rat's ISOM trials (the anchor divides by its model's fitted maximal isometric force, not
+published per rat; ours is the measured one, never larger than a fitted plateau, so the
+percentages here are, if anything, the larger). Nerve stimulation has no recorded voltage:
+every pulse is taken at a fixed 6.6 V (supramaximal for the model's threshold of 3.4 V),
+as the workloopR and frog trials are.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "rat_gm"
+COLUMNS = {"time": "Time [s]", "L": "Lmtc [m]", "stim": "STIM [ ]", "f": "fGM [N]"}
+FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0", "fl_w", "x_opt", "f_pe", "l_pe", "a_ms"]
+# s_Ca 1000 L/mol: the calcium sigmoid's slope, 10x the reading-7 default, so that f_ce at rest
+# is 0 (at 100 L/mol it is -1.9 % of f_max: -0.34 N on a 18 N muscle, which a length change
+# would scale with the force-length factor)
+BASE = {"amplitude": 6.6, "s_Ca": 1000.0}
+ANCHOR = {"QR": 3.4, "SR": 2.5, "ISOM": 4.8, "SSC": 4.9}          # % of maximal isometric force, 3 rats
+ANCHOR_SSC = {"GMe1": 5.4, "GMe2": 4.2}
+TAIL = 0.1   # s after the last pulse (ISOM, SSC)
+
+
+def trials(rat: str, kind: str):
+    from muscle_fmu.fit import trials as tr
+    return [tr.load(p, COLUMNS) for p in sorted((DATA / rat / kind).glob("*.csv"))]
+
+
+def interval(trial, kind: str, t: np.ndarray) -> np.ndarray:
+    """The anchor's RMSD interval on the times t."""
+    onsets = [a for a, v in trial.v_ext_steps if v != 0.0]
+    end = max(onsets) + (TAIL if kind in ("ISOM", "SSC") else 0.0)
+    return (t >= min(onsets)) & (t <= end)
+
+
+def max_isometric(isom) -> float:
+    from muscle_fmu.fit.lengths import per_trial
+    return max(per_trial(tr, BASE)[2] for tr in isom)
+
+
+def rmsd(pred, kind: str, fmax: float, offset: bool = True) -> float:
+    """RMSD [% of fmax] on the anchor's interval; offset False: the model's own resting force
+    (no baseline from the trial's data)."""
+    w = interval(pred.trial, kind, pred.time)
+    model = pred.predicted if offset else pred.predicted - pred.offset
+    return 100.0 * float(np.sqrt(np.mean((model[w] - pred.measured[w]) ** 2))) / fmax
+
+
+def run(rat: str, fitted: list[str], out: Path, fmu) -> dict:
+    from muscle_fmu.fit import identify, predict
+    kinds = {k: trials(rat, k) for k in ("QR", "SR", "ISOM", "SSC")}
+    fit_set = kinds["QR"] + kinds["SR"] + kinds["ISOM"]
+    t0 = time.perf_counter()
+    config = identify.FitConfig(fitted=fitted, base=BASE, baseline="rest", ding=False, progress=False)
+    res = identify.identify(fit_set, fmu, config)
+    fit_seconds = time.perf_counter() - t0
+    fmax = max_isometric(kinds["ISOM"])
+    rows = {}
+    for kind, group in kinds.items():
+        preds = predict.predict(res.parameters, group, fmu, BASE, baseline="rest")
+        rows[kind] = {"rmsd": [rmsd(p, kind, fmax) for p in preds],
+                      "rmsd_no_offset": [rmsd(p, kind, fmax, False) for p in preds],
+                      "r2": [p.r2 for p in preds], "names": [p.trial.name for p in preds]}
+        if kind == "SSC":
+            rows[kind]["preds"] = preds
+    summary = {"rat": rat, "fit_seconds": fit_seconds, "model_runs": res.model_runs, "f_iso_max": fmax,
+               "parameters": res.parameters, "stderr": res.stderr, "fitted": fitted,
+               "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
+               "rmsd_no_offset_mean": {k: float(np.mean(v["rmsd_no_offset"])) for k, v in rows.items()},
+               "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()}}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    summary["ssc_preds"] = rows["SSC"]["preds"]
+    return summary
+
+
+def table(summaries: list[dict]) -> str:
+    lines = ["| rat | trials | QR | SR | ISOM | SSC (predicted) | SSC without the rest offset | fit time |",
+             "|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        m, n = s["rmsd_mean"], s["rmsd_no_offset_mean"]
+        counts = "/".join(str(len(s["per_trial"][k])) for k in ("QR", "SR", "ISOM", "SSC"))
+        lines.append(f"| {s['rat']} (this model) | {counts} | {m['QR']:.2f} | {m['SR']:.2f} | {m['ISOM']:.2f} | "
+                     f"{m['SSC']:.2f} | {n['SSC']:.2f} | {s['fit_seconds']:.0f} s |")
+        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | |")
+    lines.append(f"| 3 rats (Hill-type, anchor) | | {ANCHOR['QR']} | {ANCHOR['SR']} | {ANCHOR['ISOM']} | "
+                 f"{ANCHOR['SSC']} | | |")
+    return "\n".join(lines)
+
+
+def figure(summaries: list[dict], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(summaries), 2, figsize=(10, 3.2 * len(summaries)), squeeze=False)
+    for row, s in zip(axes, summaries):
+        preds = sorted(s["ssc_preds"], key=lambda p: s["per_trial"]["SSC"][p.trial.name])
+        for ax, p in zip(row, (preds[len(preds) // 2], preds[-1])):
+            ax.plot(p.time, p.measured, color="0.3", lw=1, label="measured")
+            ax.plot(p.time, p.predicted, color="C3", lw=1, label="predicted")
+            w = interval(p.trial, "SSC", p.time)
+            ax.set_xlim(p.time[w][0] - 0.1, p.time[w][-1] + 0.1)
+            ax.set_title(f"{p.trial.name}: RMSD {s['per_trial']['SSC'][p.trial.name]:.1f} % "
+                         f"(median and worst of {len(preds)})", fontsize=8)
+            ax.set_xlabel("time [s]")
+            ax.set_ylabel("force [N]")
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("rats", nargs="*", default=["GMe1", "GMe2"])
+    ap.add_argument("--fit", default="", help="extra fitted names, e.g. a_cl")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
+    args = ap.parse_args()
+    from muscle_fmu.fmu.build import build
+    fmu = build()
+    fitted = FITTED + [n for n in args.fit.split(",") if n]
+    summaries = [run(rat, fitted, Path(args.out), fmu) for rat in args.rats]
+    print(table(summaries))
+    (Path(args.out) / "table.md").write_text(table(summaries) + "\n")
+    figure(summaries, ROOT / "docs" / "identification" / "rat_ssc.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""A Model Exchange host for the imposed length, on fmpy's CVode wrapper (fmpy.sundials).
+
+fmpy.simulate_fmu holds an input between its solver calls (its right-hand side does not
+apply the input table), so a length that moves makes its ME runs wrong by k_s times the
+length's change over an output interval (0.04 N for 20 mm/s at 1e-4 s on a 2e4 N/m
+tendon): a host of the FMU, not the FMU. A simulator that connects a continuous input
+(Modelica tools, Simulink) sets it at every evaluation; this host does the same: x_in
+interpolated at every right-hand side, v_in its slope, the integrator stopping at every
+knot (v_in steps there; x_in only kinks, so it is not restarted). FMI 2.0 and 3.0; v_ext
+steps are time events.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from fmpy import read_model_description
+from fmpy.sundials import CVodeSolver
+
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.traces import COLUMNS, Trace
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+
+
+class _NoInput:
+    def apply(self, *args, **kwargs):
+        pass
+
+
+class _Fmu:
+    """The calls this host makes, over fmpy's FMU2Model or FMU3Model."""
+
+    def __init__(self, unzipped: str, settings: dict, rtol: float):
+        md = read_model_description(unzipped)
+        self.three = md.fmiVersion.startswith("3")
+        if self.three:
+            from fmpy.fmi3 import FMU3Model
+            f = FMU3Model(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.modelExchange.modelIdentifier,
+                          instanceName="length_host")
+            f.instantiate()
+            f.enterInitializationMode(tolerance=rtol, startTime=0.0)
+        else:
+            from fmpy.fmi2 import FMU2Model
+            f = FMU2Model(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.modelExchange.modelIdentifier,
+                          instanceName="length_host")
+            f.instantiate()
+            f.setupExperiment(tolerance=rtol, startTime=0.0)
+            f.enterInitializationMode()
+        self.f, self.nz = f, md.numberOfEventIndicators
+        for name, value in settings.items():
+            self.set(name, value)
+        f.exitInitializationMode()
+
+    def set(self, name: str, value: float) -> None:
+        (self.f.setFloat64 if self.three else self.f.setReal)([VR[name]], [float(value)])
+
+    def get(self, names) -> list[float]:
+        return (self.f.getFloat64 if self.three else self.f.getReal)([VR[n] for n in names])
+
+    def events(self) -> float:
+        """The event iteration; the next time event (or inf)."""
+        while True:
+            r = self.f.updateDiscreteStates() if self.three else self.f.newDiscreteStates()
+            if not r[0]:
+                return r[5] if r[4] else math.inf
+
+    def derivatives(self, dx, nx):
+        return (self.f.getContinuousStateDerivatives if self.three else self.f.getDerivatives)(dx, nx)
+
+    def completed(self) -> bool:
+        r = self.f.completedIntegratorStep() if self.three else self.f.completedIntegratorStep()
+        return bool(r[0])
+
+
+def simulate_length(unzipped: str, settings: dict, t_stop: float, rtol: float, length, v_ext_steps=(),
+                    output_interval: float = 1e-4) -> Trace:
+    """ME with CVode (BDF) at rtol; length knots (t, x_in) applied at every evaluation."""
+    resolve(settings)
+    kt, kx = (np.asarray(length[0], float), np.asarray(length[1], float))
+    slopes = np.diff(kx) / np.diff(kt) if len(kt) > 1 else np.zeros(0)
+    fmu = _Fmu(unzipped, {**settings, "x_in": float(kx[0]), "v_in": 0.0}, rtol)
+    f = fmu.f
+
+    def apply(t: float) -> None:
+        k = int(np.searchsorted(kt, t, side="right")) - 1
+        fmu.set("x_in", float(np.interp(t, kt, kx)))
+        fmu.set("v_in", float(slopes[k]) if 0 <= k < len(slopes) else 0.0)
+
+    def set_time(t):
+        f.setTime(t)
+        apply(t)
+
+    nxt = fmu.events()
+    f.enterContinuousTimeMode()
+    solver = CVodeSolver(nx=1, nz=fmu.nz, get_x=f.getContinuousStates, set_x=f.setContinuousStates,
+                         get_dx=fmu.derivatives, get_z=f.getEventIndicators,
+                         get_nominals=f.getNominalsOfContinuousStates, set_time=set_time,
+                         input=_NoInput(), startTime=0.0, relativeTolerance=rtol, maxNumSteps=100000)
+    pending = sorted((float(t), float(v)) for t, v in v_ext_steps)
+    knots = [float(t) for t in kt if 0.0 < t < t_stop]
+    rows, n_out, t = [[0.0, *fmu.get(COLUMNS[1:])]], 1, 0.0
+    while t < t_stop * (1 - 1e-12):
+        t_out = min(n_out * output_interval, t_stop)
+        t_knot = next((k for k in knots if k > t + 1e-13), math.inf)
+        t_ext = pending[0][0] if pending else math.inf
+        t_next = min(t_out, nxt, t_knot, t_ext)
+        state_event, _, t = solver.step(t, t_next)
+        set_time(t)
+        step_event = fmu.completed()
+        due = [abs(t - e) <= 1e-13 for e in (nxt, t_knot, t_ext)]
+        if due[1]:
+            apply(t + 1e-15)      # the slope after the knot; the integrator goes on (a kink of x_in only)
+        if state_event or step_event or due[0] or due[2]:
+            f.enterEventMode()
+            apply(t + 1e-15)
+            while pending and pending[0][0] <= t + 1e-13:
+                fmu.set("v_ext", pending.pop(0)[1])
+            nxt = fmu.events()
+            f.enterContinuousTimeMode()
+            solver.reset(t)
+        if abs(t - t_out) <= 1e-13:
+            rows.append([t, *fmu.get(COLUMNS[1:])])
+            n_out += 1
+    f.terminate()
+    f.freeInstance()
+    table = np.array(rows)
+    return Trace({c: table[:, k] for k, c in enumerate(COLUMNS)})
