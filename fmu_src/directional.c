@@ -22,6 +22,7 @@ static double partial(const Model *m, const Partials *p, unsigned unknown, unsig
     case VR_x: return j < 0 ? 0.0 : p->x[j];
     case VR_stretch: return j < 0 || !(m->r[VR_k_p0] > 0.0) ? 0.0 : p->x[j];
     case VR_der_x_ce: return j < 0 ? 0.0 : p->der[j];
+    case VR_f_ce: return j < 0 ? 0.0 : p->fce[j];
     case VR_v: return known == VR_v_ext ? 1.0 : 0.0;
     case VR_i: return known == VR_v_ext ? 1.0 / m->r[VR_R_in] + 1.0 / m->r[VR_R_ex] : 0.0;
     default: return unknown == known ? 1.0 : 0.0;   /* a known by itself */

@@ -295,6 +295,8 @@ int model_partials(Model *m, Partials *p)
     active(m, c->ca, c->fc, x_ce, &a);
     if (k_s(m, a.f, &ks) || model_ce_rate(m, c, m->time, x_ce, &v, NULL))
         return -1;
+    p->fce[0] = a.by_x;   /* f_ce moves with x_ce only through the force-length */
+    p->fce[1] = p->fce[2] = p->fce[3] = 0.0;
     if (imposed(m)) {
         imposed_partials(m, &a, ks, x_ce, m->time, p);
         return 0;

@@ -61,10 +61,10 @@ MUSCLE_INTERNAL double model_next_event(const Model *m, double after);
 MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS]);
 
 /* The partial derivatives at this instant (stages at m->time, the state x_ce in r[]) of the
- * force f, the displacement x and der(x_ce), by x_ce ([0]), f_load ([1]), x_in ([2]) and
+ * force f, the displacement x, der(x_ce) and f_ce, by x_ce ([0]), f_load ([1]), x_in ([2]) and
  * v_in ([3]): the Jacobian of the Model Exchange right-hand side and outputs (instance.h). */
 typedef struct {
-    double f[4], x[4], der[4];
+    double f[4], x[4], der[4], fce[4];
 } Partials;
 MUSCLE_INTERNAL int model_partials(Model *m, Partials *p);
 

@@ -44,6 +44,7 @@ int inst_set_state(Instance *inst, const char *fn, const void *state)
     if (!state)
         return inst_refuse(inst, "%s: the FMU state must not be NULL", fn);
     inst->m = *(const Model *)state;
+    inst->m.ramp = inst->kind != KIND_ME;   /* a state saved by a CS instance ramps x_in; in ME it does not */
     return ST_OK;
 }
 

@@ -13,25 +13,35 @@ from fmu_util import open_fmu, open_fmu3, start, start3
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
-UNKNOWNS = ["der(x_ce)", "f", "x", "v", "i", "Ca", "stretch"]
-KNOWNS = ["x_ce", "f_load", "v_ext", "amplitude"]
-STEP = {"x_ce": 1e-7, "f_load": 1e-5, "v_ext": 1e-3, "amplitude": 1e-3}   # central differences
-CASES = [("tetanus", 0.05), ("tetanus", 0.25), ("tetanus", 0.45), ("preload_stretched", 0.01),
-         ("velocity_viscosity", 0.1), ("fatigue_both", 0.3), ("capacity_tetanus", 1.5)]
+UNKNOWNS = ["der(x_ce)", "f", "x", "v", "i", "Ca", "f_ce", "stretch"]
+KNOWNS = ["x_ce", "f_load", "x_in", "v_in", "v_ext", "amplitude"]
+STEP = {"x_ce": 1e-7, "f_load": 1e-5, "x_in": 1e-7, "v_in": 1e-4, "v_ext": 1e-3, "amplitude": 1e-3}   # central
+SEED = [1.0, 2.0, -3.0, 0.5, -0.25, 4.0]
+# the force-length on the load spring: f_ce moves with x_ce, and so do k_s and the speed terms
+LENGTH_ON = {"fl_w": 4e-3, "x_opt": 5e-3, "a_cl": 200.0, "f_pe": 0.05, "l_pe": 2e-3, "a_ms": 500.0}
+# at an imposed length: v_in through eq. 13, k_p's switch on x_in (stretched by 0.1 mm: off the
+# switch's 1e-11 m width, which a difference cannot resolve)
+VISCOUS = {"a_mc2": 2.0, "k_p0": 200.0}
+CASES = [("tetanus", 0.05, {}), ("tetanus", 0.25, {}), ("tetanus", 0.45, {}), ("preload_stretched", 0.01, {}),
+         ("velocity_viscosity", 0.1, {}), ("fatigue_both", 0.3, {}), ("capacity_tetanus", 1.5, {}),
+         ("tetanus", 0.1, LENGTH_ON), ("tetanus", 0.45, LENGTH_ON),
+         ("imposed_isometric_long", 0.1, {}), ("imposed_ssc_triangle", 0.25, {**VISCOUS, "x_in": -1e-4}),
+         ("imposed_isometric_short", 0.05, {**VISCOUS, "x_in": -1e-4, "v_in": 0.01})]
 
 
-def me_at(unzipped3, name, t):
+def me_at(unzipped3, name, t, extra=None):
     """An FMI 3.0 ME instance in Continuous-Time Mode at time t of protocol `name` (its state
     taken from a CS run of the same build: the FMU state is the same model for both)."""
     p = load_all()[name]
+    settings = {**p.settings, **(extra or {})}
     cs = open_fmu3(unzipped3, "CS", name="cs")
-    start3(cs, p.settings)
+    start3(cs, settings)
     h = t / 100
     for k in range(100):
         cs.doStep(k * h, (k + 1) * h - k * h)
     state = cs.deserializeFMUState(cs.serializeFMUState(cs.getFMUState()))
     me = open_fmu3(unzipped3, "ME", name="me")
-    start3(me, p.settings)
+    start3(me, settings)
     me.updateDiscreteStates()
     me.enterContinuousTimeMode()
     me.setFMUState(me.deserializeFMUState(cs.serializeFMUState(state)))
@@ -63,15 +73,15 @@ def jacobian(me):
     return np.array([me.getDirectionalDerivative([VR[u] for u in UNKNOWNS], [VR[k]], [1.0]) for k in KNOWNS]).T
 
 
-@pytest.mark.parametrize("name,t", CASES)
-def test_directional_derivatives_match_finite_differences(unzipped3, name, t):
-    me = me_at(unzipped3, name, t)
+@pytest.mark.parametrize("name,t,extra", CASES)
+def test_directional_derivatives_match_finite_differences(unzipped3, name, t, extra):
+    me = me_at(unzipped3, name, t, extra)
     exact, fd = jacobian(me), finite_differences(me)
     scale = np.abs(exact).max(axis=1, keepdims=True) + 1e-300
     assert (np.abs(exact - fd) / scale).max() <= 1e-6, (exact, fd)
     assert abs(exact[0, 0]) > 0                             # der(x_ce) does depend on x_ce here
-    combined = me.getDirectionalDerivative([VR[u] for u in UNKNOWNS], [VR[k] for k in KNOWNS], [1.0, 2.0, -3.0, 4.0])
-    assert np.allclose(combined, exact @ [1.0, 2.0, -3.0, 4.0], rtol=1e-14, atol=0)
+    combined = me.getDirectionalDerivative([VR[u] for u in UNKNOWNS], [VR[k] for k in KNOWNS], SEED)
+    assert np.allclose(combined, exact @ SEED, rtol=1e-14, atol=1e-300)
 
 
 def test_fmi2_gives_the_same_directional_derivatives(unzipped, unzipped3):

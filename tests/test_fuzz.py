@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
-from muscle_fmu.model.variables import STATE_NAMES, VARIABLES
+from muscle_fmu.model.variables import STATE_NAMES, VALUE_REFERENCE, VARIABLES
 
 CHILD = Path(__file__).resolve().parent / "fuzz_child.py"
 CHILD3 = Path(__file__).resolve().parent / "fuzz_child3.py"
@@ -52,9 +52,16 @@ CSE_CALLS = CS_CALLS + [call("newDiscreteStates"), call("enterEventMode"), call(
 START = [["setupExperiment", [0.0]], ["enterInit", []]]   # most sequences get past initialisation
 
 
+# a third of the sequences run at an imposed length (mechanics = 1) with the force-length on
+IMPOSED = [["setReal", [VALUE_REFERENCE[n], v]] for n, v in
+           (("mechanics", 1.0), ("k_s0", 1e3), ("fl_w", 3e-3), ("a_cl", 100.0), ("f_pe", 0.2), ("x_in", 1e-3))]
+LENGTH_CALLS = [call("setReal", st.sampled_from([VALUE_REFERENCE["x_in"], VALUE_REFERENCE["v_in"]]), VALUES)] * 3
+
+
 def sequences(calls):
-    body = st.lists(st.one_of(calls), min_size=20, max_size=80)
-    return st.tuples(st.booleans(), body).map(lambda p: (START + [["exitInit", []]] if p[0] else []) + p[1])
+    body = st.lists(st.one_of(calls + LENGTH_CALLS), min_size=20, max_size=80)
+    return st.tuples(st.booleans(), st.integers(0, 2), body).map(
+        lambda p: (START + (IMPOSED if p[1] == 0 else []) + [["exitInit", []]] if p[0] else []) + p[2])
 
 
 class Child:

@@ -133,6 +133,31 @@ static void state_functions(fmi2Component c)
     EXPECT(fmi2FreeFMUstate(c, &s3), fmi2OK);      /* NULL: nothing to free */
 }
 
+/* The imposed length (mechanics = 1) with the force-length on: a ramp of x_in and v_in set
+ * before every step, then an x_in outside its range refused and the instance still usable. */
+static void imposed_length(fmi2Component c)
+{
+    const fmi2ValueReference vr[7] = {VR_mechanics, VR_k_s0, VR_fl_w, VR_a_cl, VR_f_pe, VR_frequency, VR_x_in};
+    const fmi2Real v[7] = {1.0, 1e3, 3e-3, 100.0, 0.2, 100.0, 1e-3};
+    EXPECT(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
+    EXPECT(fmi2EnterInitializationMode(c), fmi2OK);
+    EXPECT(fmi2SetReal(c, vr, 7, v), fmi2OK);
+    EXPECT(fmi2ExitInitializationMode(c), fmi2OK);
+    const fmi2ValueReference ends[2] = {VR_x_in, VR_v_in};
+    double t = 0.0;
+    for (int k = 0; k < 40; k++, t += 0.01) {
+        fmi2Real e[2] = {1e-3 - 5e-5 * k, -5e-3};
+        EXPECT(fmi2SetReal(c, ends, 2, e), fmi2OK);
+        EXPECT(fmi2DoStep(c, t, 0.01, fmi2True), fmi2OK);
+    }
+    fmi2Real far = 2.0, f;
+    const fmi2ValueReference out = VR_f;
+    EXPECT(fmi2SetReal(c, ends, 1, &far), fmi2Error);
+    EXPECT(fmi2GetReal(c, &out, 1, &f), fmi2OK);
+    EXPECT(fmi2DoStep(c, t, 0.01, fmi2True), fmi2OK);
+    EXPECT(fmi2Reset(c), fmi2OK);
+}
+
 static void co_simulation(void)
 {
     fmi2Component c = make("cs", fmi2CoSimulation);
@@ -168,6 +193,7 @@ static void co_simulation(void)
     initialise(c, 6.6, 1000.0);                                    /* a store too fast to resolve */
     EXPECT(fmi2DoStep(c, 0.0, 0.6, fmi2True), fmi2Error);
     EXPECT(fmi2Reset(c), fmi2OK);
+    imposed_length(c);
     fmi2FreeInstance(c);
 }
 

@@ -151,6 +151,32 @@ static void state_functions(fmi3Instance c)
     EXPECT(fmi3FreeFMUState(c, &s3), fmi3OK);      /* NULL: nothing to free */
 }
 
+/* The imposed length (mechanics = 1) with the force-length on: a ramp of x_in and v_in set
+ * before every step, then an x_in outside its range refused and the instance still usable. */
+static void imposed_length(fmi3Instance c)
+{
+    const fmi3ValueReference vr[7] = {VR_mechanics, VR_k_s0, VR_fl_w, VR_a_cl, VR_f_pe, VR_frequency, VR_x_in};
+    const fmi3Float64 v[7] = {1.0, 1e3, 3e-3, 100.0, 0.2, 100.0, 1e-3};
+    fmi3Boolean need, stop, early;
+    fmi3Float64 reached;
+    EXPECT(fmi3EnterInitializationMode(c, fmi3False, 0.0, 0.0, fmi3False, 0.0), fmi3OK);
+    EXPECT(fmi3SetFloat64(c, vr, 7, v, 7), fmi3OK);
+    EXPECT(fmi3ExitInitializationMode(c), fmi3OK);
+    const fmi3ValueReference ends[2] = {VR_x_in, VR_v_in};
+    double t = 0.0;
+    for (int k = 0; k < 40; k++, t += 0.01) {
+        fmi3Float64 e[2] = {1e-3 - 5e-5 * k, -5e-3};
+        EXPECT(fmi3SetFloat64(c, ends, 2, e, 2), fmi3OK);
+        EXPECT(fmi3DoStep(c, t, 0.01, fmi3True, &need, &stop, &early, &reached), fmi3OK);
+    }
+    fmi3Float64 far = 2.0, f;
+    const fmi3ValueReference out = VR_f;
+    EXPECT(fmi3SetFloat64(c, ends, 1, &far, 1), fmi3Error);
+    EXPECT(fmi3GetFloat64(c, &out, 1, &f, 1), fmi3OK);
+    EXPECT(fmi3DoStep(c, t, 0.01, fmi3True, &need, &stop, &early, &reached), fmi3OK);
+    EXPECT(fmi3Reset(c), fmi3OK);
+}
+
 static void co_simulation(void)
 {
     fmi3Instance c = cs("cs", 0, 0);
@@ -185,6 +211,7 @@ static void co_simulation(void)
     initialise(c, 6.6, 1000.0);                                    /* a store too fast to resolve */
     EXPECT(fmi3DoStep(c, 0.0, 0.6, fmi3True, &need, &stop, &early, &reached), fmi3Error);
     EXPECT(fmi3Reset(c), fmi3OK);
+    imposed_length(c);
     fmi3FreeInstance(c);
 }
 
