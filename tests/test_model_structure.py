@@ -45,6 +45,29 @@ def test_continuous_dependencies_are_declared(unzipped):
         fmu.setReal([VR[name]], [0.0])
 
 
+def test_continuous_dependencies_at_an_imposed_length_are_declared(unzipped):
+    """The imposed length with the force-length on (and a_mc2 > 0, so that v_in acts through
+    eq. 13): the state, x_in and v_in moved; f_ce now moves with x_ce."""
+    fmu = open_fmu(unzipped, kind="ME")
+    start(fmu, {"mechanics": 1.0, "k_s0": 1e3, "fl_w": 3e-3, "a_cl": 100.0, "f_pe": 0.2, "a_mc2": 2.0,
+                "x_in": 1e-3, "v_in": 0.01})
+    fmu.enterContinuousTimeMode()
+    fmu.setTime(0.0225)
+    x0 = (c_double * 1)(1.2e-3)
+    fmu.setContinuousStates(x0, 1)
+    base = unknowns(fmu)
+    fmu.setContinuousStates((c_double * 1)(1.2e-3 * 1.001), 1)
+    got = changed(base, unknowns(fmu))
+    assert "f_ce" in got and got <= {u for u in UNKNOWNS if "x_ce" in structure.CONTINUOUS[u]}, got
+    fmu.setContinuousStates(x0, 1)
+    for name, value in (("x_in", 1.001e-3), ("v_in", 0.02)):
+        fmu.setReal([VR[name]], [value])
+        got = changed(base, unknowns(fmu))
+        declared = {u for u in UNKNOWNS if name in structure.CONTINUOUS[u]}
+        assert got and got <= declared, (name, got - declared)
+        fmu.setReal([VR[name]], [{"x_in": 1e-3, "v_in": 0.01}[name]])
+
+
 def test_initial_dependencies_are_declared(unzipped):
     """In Initialization Mode: each parameter and input moved; initial unknowns that change
     must list it."""
@@ -56,14 +79,21 @@ def test_initial_dependencies_are_declared(unzipped):
     def values():
         return np.array(fmu.getReal([VR[n] for n in initial]))
 
-    base = values()
-    for name in [v.name for v in PARAMETERS] + INPUTS:
-        start_value = fmu.getReal([VR[name]])[0]
-        new = start_value * 1.01 if start_value else 0.01
-        if name == "t_0":
-            new = 0.0                                      # t_0 = 0: the delayed side starts at once
-        fmu.setReal([VR[name]], [new])
-        got = {n for n, a, b in zip(initial, base, values()) if a != b}
-        declared = {n for n in initial if name in structure.initial(n)}
-        assert got <= declared, (name, got - declared)
-        fmu.setReal([VR[name]], [start_value])
+    # both mechanics: the load spring (the defaults), then the imposed length with the force-length on
+    imposed = {"mechanics": 1.0, "k_s0": 1e3, "fl_w": 3e-3, "a_cl": 100.0, "f_pe": 0.2, "x_in": 1e-3}
+    for setting in ({}, imposed):
+        for name, value in setting.items():
+            fmu.setReal([VR[name]], [value])
+        base = values()
+        for name in [v.name for v in PARAMETERS] + INPUTS:
+            start_value = fmu.getReal([VR[name]])[0]
+            new = start_value * 1.01 if start_value else 0.01
+            if name == "t_0":
+                new = 0.0                                      # t_0 = 0: the delayed side starts at once
+            if name == "mechanics":
+                new = 1.0 - start_value                        # the other mechanics
+            fmu.setReal([VR[name]], [new])
+            got = {n for n, a, b in zip(initial, base, values()) if a != b}
+            declared = {n for n in initial if name in structure.initial(n)}
+            assert got <= declared, (setting.get("mechanics", 0.0), name, got - declared)
+            fmu.setReal([VR[name]], [start_value])
