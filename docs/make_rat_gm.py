@@ -33,7 +33,10 @@ FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0", "fl_w", "x_op
 # s_Ca 1000 L/mol: the calcium sigmoid's slope, 10x the reading-7 default, so that f_ce at rest
 # is 0 (at 100 L/mol it is -1.9 % of f_max: -0.34 N on a 18 N muscle, which a length change
 # would scale with the force-length factor)
-BASE = {"amplitude": 6.6, "s_Ca": 1000.0}
+# a_mc2 0: no velocity decay of the viscosity; with it > 0 the load spring's monotonicity
+# condition c_0 > a_mc1 f_max e^-2 holds c_0 (the passive muscle's damping) above 20 N.s/m,
+# and a passive stretch then pulls 2 N through the damper where the muscle gives 0.1 N
+BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
 ANCHOR = {"QR": 3.4, "SR": 2.5, "ISOM": 4.8, "SSC": 4.9}          # % of maximal isometric force, 3 rats
 ANCHOR_SSC = {"GMe1": 5.4, "GMe2": 4.2}
 TAIL = 0.1   # s after the last pulse (ISOM, SSC)

@@ -424,7 +424,8 @@ int model_check(Model *m)
     double fce0 = f_ce(m, 0.0), ks;
     if (k_s(m, fce0, &ks))
         return -1;
-    if (P(a_mc2) > 0.0 && check_viscosity(m, P(a_mc1) * P(f_max), 0.0))
+    /* monotonic in dx/dt for the load spring's implicit eq. (13); imposed, it is explicit */
+    if (P(a_mc2) > 0.0 && !imposed(m) && check_viscosity(m, P(a_mc1) * P(f_max), 0.0))
         return -1;
     return check_viscosity(m, P(a_mc1) * fce0, 0.0);
 }

@@ -234,6 +234,57 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_workloop(args) -> int:
+    from muscle_fmu import workloop
+    from muscle_fmu.fit import param_files
+    from muscle_fmu.fmu.build import build
+    from muscle_fmu.fmu.native import NativeModel
+
+    loop = workloop.Loop(args.shape, args.amplitude, args.frequency, args.cycles, args.phase, args.pulses,
+                         args.rate, args.width, args.volts, args.x_mean, args.lead)
+    loop.check()
+    params = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
+    fmu = args.fmu or build()
+    out = Path(args.out)
+    if out.suffix != ".csv":
+        raise ModelError(f"--out {out}: expected a .csv file name")
+    if args.sweep:
+        name, values = _workloop_sweep(args.sweep)
+        results = workloop.sweep(loop, name, values, params, fmu, args.workers, args.scheduler, not args.quiet)
+        files.write_text(out, workloop.sweep_csv(loop, name, values, results))
+        print(f"{len(values)} work loops over {name}; wrote {out}")
+        return 0
+    native = NativeModel(fmu)
+    result = workloop.run(loop, params, native)
+    print(f"work loop: {workloop.describe(loop)}")
+    print(result.table())
+    files.write_text(out, result.csv_text())
+    print(f"wrote {out}")
+    if args.plot:
+        workloop.plot(result, Path(args.plot), f"{loop.shape} {loop.frequency:g} Hz, +-{loop.amplitude * 1e3:g} mm; "
+                      f"{loop.pulses} pulses at phase {loop.phase:g}")
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _workloop_sweep(spec: str):
+    """NAME=LO:HI:N (N values from LO to HI) or NAME=V1,V2,...: the values of one loop setting."""
+    import numpy as np
+
+    from muscle_fmu.model.params import parse_number
+    name, sep, rest = spec.partition("=")
+    name = name.strip()
+    if not sep or not rest:
+        raise ModelError(f"--sweep {spec}: expected NAME=LO:HI:N or NAME=V1,V2,..., e.g. phase=-0.3:0.5:9")
+    parts = rest.split(":")
+    if len(parts) == 1:
+        return name, [parse_number(v, f"--sweep {name}") for v in rest.split(",")]
+    if len(parts) != 3 or not parts[2].strip().isdigit() or int(parts[2]) < 2:
+        raise ModelError(f"--sweep {spec}: expected NAME=LO:HI:N with N >= 2 whole, e.g. phase=-0.3:0.5:9")
+    lo, hi = (parse_number(p, f"--sweep {name}") for p in parts[:2])
+    return name, [float(v) for v in np.linspace(lo, hi, int(parts[2]))]
+
+
 def _range(text: str, flag: str, unit: str) -> tuple[float, float]:
     from muscle_fmu.model.params import parse_number
     lo, sep, hi = text.partition(":")
@@ -565,6 +616,32 @@ def parser() -> argparse.ArgumentParser:
                     "(default: plan.ssp beside the FMU, i.e. build/plan.ssp)")
     pl.add_argument("--fmu")
     pl.set_defaults(func=cmd_plan)
+
+    wl = sub.add_parser("workloop", help="the muscle at a cyclic imposed length with bursts of pulses: net work "
+                        "and mean power per cycle (workloopR's definitions)")
+    wl.add_argument("--shape", choices=["sine", "triangle"], default="sine", help="the length's shape (default sine)")
+    wl.add_argument("--amplitude", type=float, default=1e-3, help="half the peak-to-peak length change [m] "
+                    "(default 1e-3)")
+    wl.add_argument("--frequency", type=float, default=5.0, help="cycle frequency [Hz] (default 5)")
+    wl.add_argument("--cycles", type=int, default=3, help="number of cycles (default 3)")
+    wl.add_argument("--phase", type=float, default=0.0, help="each burst's first pulse, in cycles after the "
+                    "longest length (the start of shortening); negative: before it (default 0)")
+    wl.add_argument("--pulses", type=int, default=4, help="pulses per burst (default 4)")
+    wl.add_argument("--rate", type=float, default=100.0, help="pulse rate within a burst [Hz] (default 100)")
+    wl.add_argument("--width", type=float, default=1e-3, help="pulse width [s] (default 1e-3)")
+    wl.add_argument("--volts", type=float, default=6.6, help="pulse amplitude [V] (default 6.6)")
+    wl.add_argument("--x-mean", type=float, default=0.0, help="mean end displacement x_in [m], shortening "
+                    "positive (a fit on absolute lengths: minus the mean length; default 0)")
+    wl.add_argument("--lead", type=float, default=0.1, help="rest at the longest length before the first cycle [s]")
+    wl.add_argument("--params", help="the muscle: FIT.json or FIT.ssv from identify (default: the table's)")
+    wl.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    wl.add_argument("--sweep", metavar="NAME=LO:HI:N", help="net work over phase, pulses, frequency, rate, volts "
+                    "or amplitude (N values, or V1,V2,...): the work-phase curve")
+    wl.add_argument("--out", default="workloop.csv", help="CSV: the trace (or, with --sweep, one row per value)")
+    wl.add_argument("--plot", help="PNG: force against length, one loop per cycle")
+    wl.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
+    _parallel_options(wl)
+    wl.set_defaults(func=cmd_workloop)
 
     n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")
     n.add_argument("--protocol", action="append", help="protocols (default tetanus, incomplete_tetanus)")
