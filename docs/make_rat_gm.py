@@ -135,11 +135,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("rats", nargs="*", default=["GMe1", "GMe2"])
     ap.add_argument("--fit", default="", help="extra fitted names, e.g. a_cl")
+    ap.add_argument("--hold", default="", help="NAME=VALUE,...: held (not fitted), e.g. c_0=2")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
     args = ap.parse_args()
     from muscle_fmu.fmu.build import build
     fmu = build()
-    fitted = FITTED + [n for n in args.fit.split(",") if n]
+    held = {k: float(v) for k, v in (kv.split("=") for kv in args.hold.split(",") if kv)}
+    BASE.update(held)
+    fitted = [n for n in FITTED if n not in held] + [n for n in args.fit.split(",") if n]
     summaries = [run(rat, fitted, Path(args.out), fmu) for rat in args.rats]
     print(table(summaries))
     (Path(args.out) / "table.md").write_text(table(summaries) + "\n")

@@ -8,7 +8,8 @@ and its peak active force above that; then, among the trials with the most pulse
   length, weighted to the trials whose passive force stands out from zero.
 - the series stiffness k_s0 from the quickest length change while the muscle is active (a
   quick release: the force falls by k_s times the step, before the CE can move); without
-  one, from a series spring stretched 4 % of the muscle-tendon length at the largest force.
+  one, on absolute lengths, from a series spring stretched 4 % of the muscle-tendon length
+  at the largest force (relative lengths, a lever's position, say nothing of it).
 Lengths enter as x = -L (the imposed-length port's sign: shortening positive).
 """
 from __future__ import annotations
@@ -73,19 +74,24 @@ def quick_stiffness(tr: Trial) -> float | None:
 
 
 def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, float]:
-    """Start values of those of NAMES in `names`, from the imposed-length trials; {} without
-    trials at two lengths."""
+    """Start values of those of NAMES in `names`, from the imposed-length trials: the
+    force-length from trials at two lengths or more, k_s0 from a quick change of length
+    (or, on absolute lengths, a series strain); {} without imposed-length trials."""
     rows = [per_trial(tr, {**params, **tr.settings}) for tr in trials if tr.length is not None]
     if not rows or not names & set(NAMES):
         return {}
+    out = {**_force_length(rows), **_series(trials, rows)}
+    return {n: v for n, v in out.items() if n in names}
+
+
+def _force_length(rows) -> dict[str, float]:
     most = max(r[3] for r in rows)
     top = [r for r in rows if r[3] == most and r[2] > 0.0]
-    out: dict[str, float] = {}
     found = _active(np.array([r[0] for r in top]), np.array([r[2] for r in top])) if top else None
     if found is None:
         return {}
     l_opt, width = found
-    out["x_opt"], out["fl_w"] = -l_opt, width
+    out = {"x_opt": -l_opt, "fl_w": width}
     lengths, passive = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
     use = passive > 0.05 * passive.max()
     if len(np.unique(lengths[use])) >= 2 and passive.max() > 0.0:
@@ -93,7 +99,16 @@ def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, floa
         if slope > 0.0:
             out["l_pe"] = float(1.0 / slope)
             out["f_pe"] = float(math.exp(icpt + slope * l_opt))
+    return out
+
+
+def _series(trials: list[Trial], rows) -> dict[str, float]:
+    """k_s0 from the quick changes of length; without one, on absolute lengths (all of them
+    longer than ten times their spread), from SERIES_STRAIN at the largest force."""
     quick = [k for tr in trials if tr.length is not None and (k := quick_stiffness(tr)) is not None]
-    biggest = max(r[1] + r[2] for r in rows)
-    out["k_s0"] = float(np.median(quick)) if quick else biggest / (SERIES_STRAIN * float(np.max(lengths)))
-    return {n: v for n, v in out.items() if n in names}
+    if quick:
+        return {"k_s0": float(np.median(quick))}
+    lengths = np.array([r[0] for r in rows])
+    if lengths.min() > 10.0 * max(float(np.ptp(lengths)), 1e-6):
+        return {"k_s0": max(r[1] + r[2] for r in rows) / (SERIES_STRAIN * float(lengths.max()))}
+    return {}

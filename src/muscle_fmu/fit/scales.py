@@ -1,7 +1,8 @@
 """Start values from the scales the recordings reveal, so that a fit starts near the muscle
 it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
 
-- The twitch (a trial with one pulse) is fitted with the shape of the model's linear
+- The twitch (a trial with one pulse; without one, the shortest train of at most 4 pulses,
+  beside the longest at the same imposed length) is fitted with the shape of the model's linear
   regime on a stiff load: calcium released at once and recovered at rate k_rec, the
   force following through the mechanics' time constant tau = c / k_eff, so
   f = b + A (exp(-k_rec s) - exp(-s / tau)), s = t - onset (and a drifting baseline).
@@ -116,6 +117,8 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
         rises.append(float(f.max() - b))
     twitches = [k for k, n in enumerate(counts) if n == 1]
     tetani = [k for k, n in enumerate(counts) if n > 1]
+    if not twitches:
+        twitches, tetani = _short_train_pair(trials, counts, stims)
     shape = None
     if twitches:
         k = twitches[0]
@@ -137,6 +140,29 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
     if "a_mc1" in names:
         out["a_mc1"] = out.get("c_0", params["c_0"]) / out.get("f_max", params["f_max"])
     return out, notes
+
+
+SHORT_TRAIN = 4     # pulses: without a twitch, a train this short stands in for one
+
+
+def _short_train_pair(trials: list[Trial], counts: list[int], stims: list[float]) -> tuple[list[int], list[int]]:
+    """Without a single-pulse trial, the shortest train (of at most SHORT_TRAIN pulses) as the
+    twitch and the longest as the tetanus, at the same imposed length where lengths are
+    imposed (the rat's 4 and 10 pulses: their ratio sets a_c2 as a twitch's would)."""
+    trains = [k for k, n in enumerate(counts) if n > 1]
+    if not trains:
+        return [], []
+    fewest, most = min(counts[k] for k in trains), max(counts[k] for k in trains)
+    if fewest == most or fewest > SHORT_TRAIN:
+        return [], trains
+
+    def rest_length(k):
+        tr = trials[k]
+        return float(np.interp(stims[k], tr.length[0], tr.length[1])) if tr.length is not None else 0.0
+    pairs = [(abs(rest_length(a) - rest_length(b)), rest_length(a), a, b) for a in trains if counts[a] == fewest
+             for b in trains if counts[b] == most]
+    _, _, short, long = min(pairs)      # the same length; of those the longest muscle (x_in = -L smallest)
+    return [short], [long] + [k for k in trains if k not in (short, long)]
 
 
 def _nearest(probe: Problem, params: dict, name: str, grid, twitch: int, tetanus: int, want: float):

@@ -1,0 +1,118 @@
+"""Work loops predicted on workloopR's recordings (issue 25): fit the isometric twitch and
+tetanus and one work loop (wl_01: an isometric transducer cannot tell the mechanics,
+c_0, k_s0 and a_mc1; a changing length can) with the length imposed at the recorded
+lever position, then run the other work-loop recordings (28 Hz sine, 2-6 pulses per
+cycle) from their recorded position and stimulus, and compare the net work per cycle,
+measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min later in the
+run order). Run by hand (a few minutes on 2 cores):
+
+    .venv/bin/python docs/make_workloops.py
+
+Prints the table and writes docs/identification/workloops.png.
+
+Units as workloopR's vignettes use them: the files are as recorded through a lever of gear
+ratio 2, so the force is doubled and the position halved (fix_GR(GR = 2)). The position is
+the lever's (larger is longer, relative): it enters as x_in = -L, the length change being
+what matters. Cycles are split at the length's maxima (the start of shortening); the net
+work is -integral of F dL over the cycle (the trapezoid on the 10 kHz samples), positive
+when the muscle does work. Stimulation: the gate's pulses at a fixed 6.6 V (amplitude not
+recorded), as for the other workloopR fits.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "workloopR"
+COLUMNS = {"time": "time_s", "f": "force_N", "stim": "stim", "L": "position_m"}
+GEAR = 2.0
+BASE = {"amplitude": 6.6, "a_mc2": 0.0}
+LOOPS = ["wl_01_4pulse", "wl_02_2pulse", "wl_03_6pulse", "wl_04_4pulse", "workloop"]
+CYCLE_HZ = 28.0
+
+
+def load(name: str):
+    from muscle_fmu.fit import trials
+    tr = trials.load(DATA / f"{name}.csv", COLUMNS)
+    tr.data["f"] = tr.data["f"] * GEAR
+    tr.data["L"] = tr.data["L"] / GEAR
+    tr.length = trials.length_knots(tr.time, tr.data["L"])
+    return tr
+
+
+def cycle_bounds(t: np.ndarray, L: np.ndarray) -> list[tuple[int, int]]:
+    """Sample ranges between successive maxima of the length (one per full cycle)."""
+    period = 1.0 / CYCLE_HZ
+    peaks, k = [], int(np.argmax(L[t < t[0] + period]))
+    while t[k] + 0.5 * period < t[-1]:
+        w = (t > t[k] + 0.5 * period) & (t < t[k] + 1.5 * period)
+        if not w.any():
+            break
+        idx = np.nonzero(w)[0]
+        nxt = int(idx[np.argmax(L[idx])])
+        if nxt <= k:
+            break
+        peaks.append((k, nxt))
+        k = nxt
+    return peaks
+
+
+def work(f: np.ndarray, L: np.ndarray, bounds) -> np.ndarray:
+    return np.array([-np.trapezoid(f[a:b + 1], L[a:b + 1]) for a, b in bounds])
+
+
+def main() -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from muscle_fmu.fit import identify
+    from muscle_fmu.fit.baseline import rest_level
+    from muscle_fmu.fit.trials import first_stimulus, stimulation
+    from muscle_fmu.fmu.build import build
+    from muscle_fmu.fmu.native import NativeModel
+    fmu = build()
+    fit_set = [load("twitch"), load("tetanus"), load("wl_01_4pulse")]
+    config = identify.FitConfig(base=BASE, fatigue="auto", ding=False, progress=False)
+    res = identify.identify(fit_set, fmu, config)
+    print("fit R2 (twitch, tetanus, wl_01):", ", ".join(f"{r:.4f}" for r in res.r2))
+    print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted})
+    native = NativeModel(fmu)
+    rows, measured_works = [], {}
+    fig, axes = plt.subplots(1, len(LOOPS), figsize=(3.0 * len(LOOPS), 3.2), squeeze=False)
+    for ax, name in zip(axes[0], LOOPS):
+        tr = load(name)
+        settings, steps = stimulation(tr, {**res.parameters, **BASE, **tr.settings})
+        model = native.run(settings, tr.time, steps, length=tr.length)
+        s = first_stimulus(tr, settings)
+        model = model + (rest_level(tr.time, tr.data["f"], s)[0] - model[tr.time < s].mean())
+        bounds = cycle_bounds(tr.time, tr.data["L"])
+        wm, wp = work(tr.data["f"], tr.data["L"], bounds), work(model, tr.data["L"], bounds)
+        measured_works[name] = wm
+        rows.append((name, wm, wp))
+        for k, (a, b) in enumerate(bounds):
+            ax.plot(1e3 * tr.data["L"][a:b], tr.data["f"][a:b], color="0.3", lw=0.8,
+                    label="measured" if k == 0 else None)
+            ax.plot(1e3 * tr.data["L"][a:b], model[a:b], color="C3", lw=0.8, label="predicted" if k == 0 else None)
+        ax.set_title(name, fontsize=8)
+        ax.set_xlabel("length [mm] (lever, /2)")
+    axes[0][0].set_ylabel("force [N] (x2)")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    out = ROOT / "docs" / "identification" / "workloops.png"
+    fig.savefig(out, dpi=110)
+    print("| recording | cycles | measured net work per cycle [mJ] | predicted [mJ] | mean error [mJ] |")
+    print("|---|---|---|---|---|")
+    for name, wm, wp in rows:
+        print(f"| {name} | {len(wm)} | {' '.join(f'{1e3 * w:.3f}' for w in wm)} | "
+              f"{' '.join(f'{1e3 * w:.3f}' for w in wp)} | {1e3 * np.mean(wp - wm):+.3f} |")
+    a, b = measured_works["wl_01_4pulse"], measured_works["wl_04_4pulse"]
+    n = min(len(a), len(b))
+    print(f"repeat wl_04 - wl_01 (measured, per cycle) [mJ]: {' '.join(f'{1e3 * d:+.3f}' for d in b[:n] - a[:n])}")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
