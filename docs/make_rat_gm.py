@@ -37,6 +37,7 @@ FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0", "fl_w", "x_op
 # condition c_0 > a_mc1 f_max e^-2 holds c_0 (the passive muscle's damping) above 20 N.s/m,
 # and a passive stretch then pulls 2 N through the damper where the muscle gives 0.1 N
 BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
+WEIGHTS, WORKERS = ["range"], [None]   # set from the command line
 ANCHOR = {"QR": 3.4, "SR": 2.5, "ISOM": 4.8, "SSC": 4.9}          # % of maximal isometric force, 3 rats
 ANCHOR_SSC = {"GMe1": 5.4, "GMe2": 4.2}
 TAIL = 0.1   # s after the last pulse (ISOM, SSC)
@@ -72,7 +73,8 @@ def run(rat: str, fitted: list[str], out: Path, fmu) -> dict:
     kinds = {k: trials(rat, k) for k in ("QR", "SR", "ISOM", "SSC")}
     fit_set = kinds["QR"] + kinds["SR"] + kinds["ISOM"]
     t0 = time.perf_counter()
-    config = identify.FitConfig(fitted=fitted, base=BASE, baseline="rest", ding=False, progress=False)
+    config = identify.FitConfig(fitted=fitted, base=BASE, baseline="rest", ding=False, progress=False,
+                                weights=WEIGHTS[0], workers=WORKERS[0])
     res = identify.identify(fit_set, fmu, config)
     fit_seconds = time.perf_counter() - t0
     fmax = max_isometric(kinds["ISOM"])
@@ -135,11 +137,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("rats", nargs="*", default=["GMe1", "GMe2"])
     ap.add_argument("--fit", default="", help="extra fitted names, e.g. a_cl")
+    ap.add_argument("--weights", default="range", help="identify's trial weights: range | noise | none")
+    ap.add_argument("--workers", type=int, help="worker processes of the fit (default: every core)")
     ap.add_argument("--hold", default="", help="NAME=VALUE,...: held (not fitted), e.g. c_0=2")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
     args = ap.parse_args()
     from muscle_fmu.fmu.build import build
     fmu = build()
+    WEIGHTS[0], WORKERS[0] = args.weights, args.workers
     held = {k: float(v) for k, v in (kv.split("=") for kv in args.hold.split(",") if kv)}
     BASE.update(held)
     fitted = [n for n in FITTED if n not in held] + [n for n in args.fit.split(",") if n]

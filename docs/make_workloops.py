@@ -75,7 +75,8 @@ def main() -> None:
     from muscle_fmu.fmu.native import NativeModel
     fmu = build()
     fit_set = [load("twitch"), load("tetanus"), load("wl_01_4pulse")]
-    config = identify.FitConfig(base=BASE, fatigue="auto", ding=False, progress=False)
+    fitted = list(identify.DEFAULT_FITTED) + ["f_pe", "l_pe"]     # the loops are mostly passive force
+    config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False)
     res = identify.identify(fit_set, fmu, config)
     print("fit R2 (twitch, tetanus, wl_01):", ", ".join(f"{r:.4f}" for r in res.r2))
     print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted})

@@ -80,25 +80,32 @@ def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, floa
     rows = [per_trial(tr, {**params, **tr.settings}) for tr in trials if tr.length is not None]
     if not rows or not names & set(NAMES):
         return {}
-    out = {**_force_length(rows), **_series(trials, rows)}
+    out = {**_force_length(rows, params["x_opt"], params["l_pe"]), **_series(trials, rows)}
     return {n: v for n, v in out.items() if n in names}
 
 
-def _force_length(rows) -> dict[str, float]:
+def _force_length(rows, x_opt: float, l_pe: float) -> dict[str, float]:
+    """The active relation from the longest trains at several lengths; the passive force from
+    the resting forces (at one length only: its level there, rising over the table's l_pe)."""
     most = max(r[3] for r in rows)
     top = [r for r in rows if r[3] == most and r[2] > 0.0]
     found = _active(np.array([r[0] for r in top]), np.array([r[2] for r in top])) if top else None
-    if found is None:
-        return {}
-    l_opt, width = found
-    out = {"x_opt": -l_opt, "fl_w": width}
+    out = {}
+    if found is not None:
+        l_opt, width = found
+        out = {"x_opt": -l_opt, "fl_w": width}
+        x_opt = -l_opt
     lengths, passive = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
     use = passive > 0.05 * passive.max()
     if len(np.unique(lengths[use])) >= 2 and passive.max() > 0.0:
         slope, icpt = np.polyfit(lengths[use], np.log(passive[use]), 1)
         if slope > 0.0:
             out["l_pe"] = float(1.0 / slope)
-            out["f_pe"] = float(math.exp(icpt + slope * l_opt))
+            out["f_pe"] = float(math.exp(icpt - slope * x_opt))       # at L = -x_opt
+            return out
+    if passive.max() > 0.0:
+        k = int(np.argmax(lengths))
+        out["f_pe"] = float(passive[k] * math.exp((-lengths[k] - x_opt) / l_pe))
     return out
 
 

@@ -7,7 +7,8 @@ it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
   force following through the mechanics' time constant tau = c / k_eff, so
   f = b + A (exp(-k_rec s) - exp(-s / tau)), s = t - onset (and a drifting baseline).
   That gives the viscosity c_0 = tau k_eff and the recovery alpha = exp(-k_rec).
-- a_mc1 keeps the paper's proportion: the viscosity doubles at f_max (a_mc1 f_max = c_0).
+- a_mc1 keeps the paper's proportion: the viscosity doubles at f_max (a_mc1 f_max = c_0); at
+  an imposed length the time constant is the active muscle's (c_0 a tenth, PASSIVE_SHARE).
 - a_c2 and f_max: the model is run on a grid of a_c2 and the one whose twitch/tetanus
   ratio is nearest the data's is kept; f_max then scales the tetanus to the recorded rise.
   Without both kinds of trial, f_max is 1.1 x the largest rise and a_c2 stays. A ratio far
@@ -81,6 +82,11 @@ def k_eff(p: dict, imposed: bool = False) -> float:
     return spring + p["k_p0"]
 
 
+# At an imposed length the mechanics' time constant is mostly the active muscle's: the passive
+# viscosity c_0 starts at a tenth of it, a_mc1 f_max at the rest. A passive muscle stretched at
+# v resists by c_0 v: the rat's 0.1-0.3 N at 30 mm/s allows c_0 of a few N.s/m, where all of
+# the rise's tau in c_0 (60 N.s/m) pulled 2 N on every passive stretch of a predicted cycle.
+PASSIVE_SHARE = 0.1
 TAU_MECH_START = 0.01   # s: the mechanics' time constant c_0 / k_eff to start from without a twitch
 
 
@@ -120,16 +126,20 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
     if not twitches:
         twitches, tetani = _short_train_pair(trials, counts, stims)
     shape = None
+    imposed = any(tr.length is not None for tr in trials)
     if twitches:
         k = twitches[0]
         shape = twitch_shape(*probe.data[k], stims[k])
     if shape is not None:
         k_rec, tau, _ = shape
         tw = trials[twitches[0]]
-        guesses = {"c_0": tau * k_eff({**params, **tw.settings}, tw.length is not None), "alpha": math.exp(-k_rec)}
+        c_total = tau * k_eff({**params, **tw.settings}, tw.length is not None)
+        share = PASSIVE_SHARE if tw.length is not None else 1.0
+        guesses = {"c_0": share * c_total, "alpha": math.exp(-k_rec)}
         out.update({n: v for n, v in guesses.items() if n in names and _in_range(n, v)})
     elif "c_0" in names:      # no twitch to time the mechanics: a typical 10 ms on the trials' springs
         guess = TAU_MECH_START * max(k_eff({**params, **tr.settings}, tr.length is not None) for tr in trials)
+        guess *= PASSIVE_SHARE if imposed else 1.0
         if _in_range("c_0", guess):
             out["c_0"] = guess
     f_max_guess = 1.1 * max(rises)
@@ -138,7 +148,9 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
     if twitches and tetani and {"a_c2", "f_max"} <= names:
         out.update(_ratio_scan(probe, {**params, **out}, twitches[0], tetani[0], rises, names, notes))
     if "a_mc1" in names:
-        out["a_mc1"] = out.get("c_0", params["c_0"]) / out.get("f_max", params["f_max"])
+        c_0 = out.get("c_0", params["c_0"])
+        active = c_0 * (1.0 - PASSIVE_SHARE) / PASSIVE_SHARE if imposed else c_0
+        out["a_mc1"] = active / out.get("f_max", params["f_max"])
     return out, notes
 
 
