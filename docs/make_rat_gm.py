@@ -68,15 +68,23 @@ def rmsd(pred, kind: str, fmax: float, offset: bool = True) -> float:
     return 100.0 * float(np.sqrt(np.mean((model[w] - pred.measured[w]) ** 2))) / fmax
 
 
-def run(rat: str, fitted: list[str], out: Path, fmu) -> dict:
+def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None) -> dict:
+    """Fit and predict one rat; with `earlier` (a folder of this script's summaries) the fit
+    is read from there and only the predictions run."""
     from muscle_fmu.fit import identify, predict
     kinds = {k: trials(rat, k) for k in ("QR", "SR", "ISOM", "SSC")}
     fit_set = kinds["QR"] + kinds["SR"] + kinds["ISOM"]
     t0 = time.perf_counter()
-    config = identify.FitConfig(fitted=fitted, base=BASE, baseline="rest", ding=False, progress=False,
-                                weights=WEIGHTS[0], workers=WORKERS[0])
-    res = identify.identify(fit_set, fmu, config)
-    fit_seconds = time.perf_counter() - t0
+    if earlier is not None:
+        old = json.loads((earlier / f"{rat}_summary.json").read_text())
+        res = identify.FitResult(old["parameters"], old["fitted"], [], [], [], [], old["stderr"], [],
+                                 old["model_runs"], old["fit_seconds"], 0.0, [], [], [])
+        fit_seconds = old["fit_seconds"]
+    else:
+        config = identify.FitConfig(fitted=fitted, base=BASE, baseline="rest", ding=False, progress=False,
+                                    weights=WEIGHTS[0], workers=WORKERS[0])
+        res = identify.identify(fit_set, fmu, config)
+        fit_seconds = time.perf_counter() - t0
     fmax = max_isometric(kinds["ISOM"])
     rows = {}
     for kind, group in kinds.items():
@@ -87,7 +95,8 @@ def run(rat: str, fitted: list[str], out: Path, fmu) -> dict:
         if kind == "SSC":
             rows[kind]["preds"] = preds
     summary = {"rat": rat, "fit_seconds": fit_seconds, "model_runs": res.model_runs, "f_iso_max": fmax,
-               "parameters": res.parameters, "stderr": res.stderr, "fitted": fitted,
+               "parameters": res.parameters, "stderr": res.stderr, "fitted": res.fitted,
+               "weights": WEIGHTS[0], "base": BASE,
                "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
                "rmsd_no_offset_mean": {k: float(np.mean(v["rmsd_no_offset"])) for k, v in rows.items()},
                "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()}}
@@ -139,6 +148,7 @@ def main() -> None:
     ap.add_argument("--fit", default="", help="extra fitted names, e.g. a_cl")
     ap.add_argument("--weights", default="range", help="identify's trial weights: range | noise | none")
     ap.add_argument("--workers", type=int, help="worker processes of the fit (default: every core)")
+    ap.add_argument("--from", dest="earlier", help="a folder of earlier summaries: predict from their fits")
     ap.add_argument("--hold", default="", help="NAME=VALUE,...: held (not fitted), e.g. c_0=2")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
     args = ap.parse_args()
@@ -148,7 +158,8 @@ def main() -> None:
     held = {k: float(v) for k, v in (kv.split("=") for kv in args.hold.split(",") if kv)}
     BASE.update(held)
     fitted = [n for n in FITTED if n not in held] + [n for n in args.fit.split(",") if n]
-    summaries = [run(rat, fitted, Path(args.out), fmu) for rat in args.rats]
+    earlier = Path(args.earlier) if args.earlier else None
+    summaries = [run(rat, fitted, Path(args.out), fmu, earlier) for rat in args.rats]
     print(table(summaries))
     (Path(args.out) / "table.md").write_text(table(summaries) + "\n")
     figure(summaries, ROOT / "docs" / "identification" / "rat_ssc.png")

@@ -510,9 +510,10 @@ def parser() -> argparse.ArgumentParser:
                    "start values (default 256; 0: none)")
     i.add_argument("--budget", type=float, metavar="SECONDS", help="no local search starts after this long "
                    "(the first always runs)")
-    i.add_argument("--method", choices=["slsqp", "trf"], default="slsqp", help="the local search: SLSQP with the "
-                   "viscosity constraints (default), or least_squares' trust-region reflective method (2x faster "
-                   "where the model fits, 2-4x slower where it does not: docs/identification.md)")
+    i.add_argument("--method", choices=["auto", "slsqp", "trf"], default="auto", help="the local search: SLSQP "
+                   "with the viscosity constraints, or least_squares' trust-region reflective method (2x faster "
+                   "where the model fits, 2-4x slower where it does not: docs/identification.md); auto (default): "
+                   "trf where a trial's length is imposed, where SLSQP stalls, slsqp otherwise")
     i.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
     i.add_argument("--plot", help="PNG of measured vs fitted force")
     i.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")

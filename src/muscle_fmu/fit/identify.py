@@ -50,7 +50,8 @@ class FitConfig:
     starts: int = 4                # local searches: from the data's start and the best screened points
     screen: int = 256              # points of the Sobol screen (0: none)
     budget: float | None = None    # s: no local search starts after this
-    method: str = "slsqp"          # the local search: slsqp | trf (search.METHODS; slsqp by measurement)
+    method: str = "auto"           # the local search: slsqp | trf (search.METHODS) | auto: trf where a
+                                   # trial's length is imposed, slsqp otherwise (by measurement)
     dt: float = 5e-4
     seed: int = 0
     progress: bool = True
@@ -222,7 +223,17 @@ def _dead_time(problem: Problem, config: FitConfig) -> float | None:
     return lag
 
 
+def local_method(trials: list[Trial], method: str) -> str:
+    """--method auto: least_squares' TRF at an imposed length (the synthetic rat-like
+    preparation: TRF reaches the noise floor, cost 0.117 N^2 from the data's start, where
+    SLSQP stops at 29.4), SLSQP on the isometric bench (2-4x faster on workloopR)."""
+    if method != "auto":
+        return method
+    return "trf" if any(tr.length is not None for tr in trials) else "slsqp"
+
+
 def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
+    config = dataclasses.replace(config, method=local_method(trials, config.method))
     for names, what in ((config.fitted, "--fit"), (config.per_trial, "--per-trial"), (config.base, "--set"),
                         (config.bounds, "--bounds")):
         check_names(names, what)

@@ -37,11 +37,12 @@ TWITCH_WINDOW = 0.6                        # s after the stimulus that the twitc
 RATIO_MISS = 1.5                           # the nearest ratio this far above the data's: move Ca_th too
 
 
-def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, float, float] | None:
+def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float, pulses=(0.0,)) -> tuple[float, float, float] | None:
     """(k_rec, tau, onset) of f = b + d (t - t_stim) + A (exp(-k_rec s) - exp(-s/tau)),
-    s = t - onset, fitted to a twitch (d: a drifting baseline). Where that shape does not fit,
-    the raw features: tau a third of the time to peak, 1/k_rec the time from the peak to 1/e
-    of it. None without a rise above the noise."""
+    s = t - onset, fitted to a twitch (d: a drifting baseline); a short train (pulses: its
+    onsets after the first) as the sum of its pulses' twitches, the linear regime's
+    superposition. Where that shape does not fit, the raw features: tau a third of the time
+    to peak, 1/k_rec the time from the peak to 1/e of it. None without a rise above the noise."""
     b, noise = rest_level(t, f, t_stim)
     w = (t >= t_stim - 0.02) & (t <= t_stim + TWITCH_WINDOW)
     tw, fw = t[w], f[w] - b
@@ -56,8 +57,11 @@ def twitch_shape(t: np.ndarray, f: np.ndarray, t_stim: float) -> tuple[float, fl
 
     def shape(x):
         k_rec, tau, onset, amp, drift = math.exp(x[0]), math.exp(x[1]), x[2], x[3], x[4]
-        s = np.clip(tw - onset, 0.0, None)
-        return amp * (np.exp(-k_rec * s) - np.exp(-s / tau)) + drift * (tw - t_stim)
+        out = drift * (tw - t_stim)
+        for lag in pulses:
+            s = np.clip(tw - onset - lag, 0.0, None)
+            out = out + amp * (np.exp(-k_rec * s) - np.exp(-s / tau))
+        return out
 
     slope = rise / TWITCH_WINDOW
     x0 = [math.log(raw[0]), math.log(raw[1]), t_stim, 2.0 * rise, 0.0]
@@ -129,11 +133,16 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
     imposed = any(tr.length is not None for tr in trials)
     if twitches:
         k = twitches[0]
-        shape = twitch_shape(*probe.data[k], stims[k])
+        onsets = pulse_onsets(trials[k], {**params, **trials[k].settings})
+        shape = twitch_shape(*probe.data[k], stims[k], [o - onsets[0] for o in onsets] or [0.0])
     if shape is not None:
         k_rec, tau, _ = shape
         tw = trials[twitches[0]]
-        c_total = tau * k_eff({**params, **tw.settings}, tw.length is not None)
+        # at an imposed length the series spring alone is stiff, the force follows the
+        # activation, not the mechanics: the shape's tau is the calcium's, so the mechanics
+        # start from TAU_MECH_START (on the synthetic rat, c_0 50 -> 6.3 for a truth of 5)
+        tau_mech = TAU_MECH_START if tw.length is not None else tau
+        c_total = tau_mech * k_eff({**params, **tw.settings}, tw.length is not None)
         share = PASSIVE_SHARE if tw.length is not None else 1.0
         guesses = {"c_0": share * c_total, "alpha": math.exp(-k_rec)}
         out.update({n: v for n, v in guesses.items() if n in names and _in_range(n, v)})

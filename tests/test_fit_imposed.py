@@ -1,0 +1,105 @@
+"""identify and predict on trials at an imposed length (an `L` column): a synthetic
+preparation made like the rat recordings (a servomotor's length, a stimulator gate of
+5 ms marks at 100 Hz, isometric trains of 4 and 10 pulses at four lengths, here on both
+sides of the optimum, a quick release; 2 mN noise; a resting passive force), fitted through the command line, then a
+stretch-shortening cycle it was not fitted to predicted. The truth is known: the fit
+must recover the force-length and the series stiffness, and predict the cycle."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from muscle_fmu import cli
+from muscle_fmu.fit import param_files
+
+TRUTH = {"f_max": 12.0, "k_s0": 8000.0, "c_0": 5.0, "a_mc1": 4.0, "a_c2": 3.0, "alpha": 1e-15, "t_0": 0.006,
+         "fl_w": 4e-3, "x_opt": -0.046, "f_pe": 0.1, "l_pe": 2.5e-3}
+BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
+DT = 5e-4          # 2 kHz, as the rat recordings
+NOISE = 2e-3       # N
+FITTED = "f_max,k_s0,c_0,a_mc1,fl_w,x_opt"
+
+
+def gate(t, onsets):
+    return np.array([any(o <= tk < o + 5e-3 for o in onsets) for tk in t], dtype=float)
+
+
+def make_trial(native, path: Path, t, length, onsets, rng):
+    """A CSV with the rat files' header names: time, length (m, longer larger), stim, force."""
+    from muscle_fmu.fit import trials
+    knots = trials.length_knots(t, length)
+    steps = [s for o in onsets for s in ((o, 6.6), (o + 5e-3, 0.0))]
+    f = native.run({**TRUTH, **BASE, "mechanics": 1.0, "amplitude": 0.0}, t, steps, length=knots)
+    f = f + rng.normal(0.0, NOISE, len(t))
+    table = np.column_stack([t, length, 8.0 * gate(t, onsets), f])
+    np.savetxt(path, table, delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
+
+
+@pytest.fixture(scope="module")
+def preparation(native, tmp_path_factory):
+    rng = np.random.default_rng(7)
+    d = tmp_path_factory.mktemp("rat_like")
+    t = np.arange(0.0, 0.8, DT)
+    fit = []
+    for k, L in enumerate((0.040, 0.044, 0.048, 0.052)):      # both limbs: the optimum is determined
+        for n in (4, 10):
+            p = d / f"isom_{k}_{n}.csv"
+            make_trial(native, p, t, np.full(len(t), L), [0.2 + j * 0.01 for j in range(n)], rng)
+            fit.append(p)
+    release = np.where(t < 0.25, 0.046, np.where(t < 0.252, 0.046 - (t - 0.25) * 1.0, 0.044))
+    p = d / "quick_release.csv"
+    make_trial(native, p, t, release, [0.2 + j * 0.01 for j in range(10)], rng)
+    fit.append(p)
+    t2 = np.arange(0.0, 1.2, DT)
+    tri = 0.044 + 2e-3 * (1.0 - np.abs(((t2 - 0.2) * 2.5) % 2.0 - 1.0)) * (t2 > 0.2)
+    ssc = d / "ssc.csv"
+    make_trial(native, ssc, t2, tri, [0.45 + j * 0.01 for j in range(12)], rng)
+    return d, fit, ssc
+
+
+COLUMNS = "time=Time [s],L=Lmtc [m],stim=STIM [ ],f=fGM [N]"
+
+
+def test_identify_recovers_the_force_length_and_predicts_a_cycle(fmu_path, preparation, tmp_path, capsys):
+    d, fit, ssc = preparation
+    out = tmp_path / "fit.json"
+    held = {n: v for n, v in TRUTH.items() if n not in FITTED.split(",")}
+    sets = [a for n, v in {**BASE, **held}.items() for a in ("--set", f"{n}={v}")]
+    code = cli.main(["identify", *map(str, fit), "--fmu", str(fmu_path), "--columns", COLUMNS, "--fit", FITTED,
+                     "--baseline", "rest", "--no-baseline", "--out", str(out), "--workers", "1", "--quiet", *sets])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    got = param_files.read(out)
+    stderr = json.loads(out.read_text())["standard_error"]
+    # each within 4 reported standard errors or 0.5 % (3 % for the passive viscosity c_0: the
+    # optimum of this noise is c_0 = 4.91, cost 0.1173 N^2 against 0.120 at the truth, 10 of
+    # the reported SEs away: the SEs, from the noise alone, are too small here)
+    for name in FITTED.split(","):
+        tol = max(4.0 * stderr[name], (3e-2 if name == "c_0" else 5e-3) * abs(TRUTH[name]))
+        assert abs(got[name] - TRUTH[name]) <= tol, (name, got[name], stderr[name])
+    assert got["x_opt"] == pytest.approx(TRUTH["x_opt"], abs=1e-4)          # within 0.1 mm
+    assert got["k_s0"] == pytest.approx(TRUTH["k_s0"], rel=0.02)
+    report = tmp_path / "pred.csv"
+    code = cli.main(["predict", str(out), str(ssc), "--fmu", str(fmu_path), "--columns", COLUMNS,
+                     "--baseline", "rest", "--out", str(report), *sets[:6]])
+    assert code == 0, capsys.readouterr()
+    rows = np.genfromtxt(report, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    assert float(np.atleast_1d(rows["r2"])[0]) > 0.999
+
+
+def test_a_length_column_without_mechanics_is_read_as_imposed(tmp_path):
+    """The L column alone selects the imposed length, x_in = -L, and its knots average the
+    motor's sample noise over 2.5 ms blocks."""
+    from muscle_fmu.fit import trials
+    t = np.arange(0.0, 0.1, DT)
+    p = tmp_path / "t.csv"
+    np.savetxt(p, np.column_stack([t, np.full(len(t), 0.04), gate(t, [0.02]), np.zeros(len(t))]), delimiter=",",
+               header="time,L,stim,f", comments="")
+    tr = trials.load(p)
+    settings, _ = trials.stimulation(tr, {"amplitude": 6.6})
+    assert settings["mechanics"] == 1.0
+    assert np.allclose(tr.length[1], -0.04) and tr.length[0][0] == 0.0 and tr.length[0][-1] == t[-1]
+    assert len(tr.length[0]) == len(t) // 5 + 2
