@@ -39,7 +39,12 @@ def _pair(paths):
     return [trials.load(paths["twitch"]), trials.load(paths["tetanus_a"])]
 
 
-@pytest.mark.parametrize("k", range(N_MUSCLES))
+# CI fits the muscles with a case of their own (m00 no loss, m01 no relaxed tail, m03 a 40 %
+# loss, m05 fatigue confounded with the loss); the other four run with -m slow
+IN_CI = (0, 1, 3, 5)
+
+
+@pytest.mark.parametrize("k", [k if k in IN_CI else pytest.param(k, marks=pytest.mark.slow) for k in range(N_MUSCLES)])
 def test_a_population_that_loses_resting_tension_is_fitted_and_predicted(k, lossy, native, fmu_path, tmp_path):
     """Eight muscles (the first without a loss; the others losing 0-45 % of a twitch's rise and
     0-12 % of a tetanus's, tau 0.1-0.5 s plus a slow part; m01 and m05 also tire), twitch +

@@ -46,8 +46,10 @@ def reference_work(loop: workloop.Loop, params: dict) -> np.ndarray:
     return np.diff([at[s] for s in stops])
 
 
-@pytest.mark.parametrize("shape,phase", [("sine", -0.1), ("triangle", 0.3)])
+@pytest.mark.parametrize("shape,phase", [pytest.param("sine", -0.1, marks=pytest.mark.slow), ("triangle", 0.3)])
 def test_net_work_equals_an_independent_integration_of_the_reference(native, shape, phase):
+    """(The sine, 400 knots of pieces for the reference: 39 s, runs with -m slow; measured
+    equal within 1e-6 relative too.)"""
     loop = workloop.Loop(shape=shape, phase=phase, cycles=2, frequency=8.0, lead=0.05)
     got = workloop.run(loop, MUSCLE, native).work
     want = reference_work(loop, MUSCLE)
