@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_imposed.py
 
-- a rat stretch-shortening trial (4 s at 2 kHz, its length as 1600 knots) through the batch
+- a rat stretch-shortening trial (1 s at 2 kHz, its length as 412 knots) through the batch
   library at the fit's tolerance and at the default;
 - the FMU in co-simulation, 1 ms steps over 1 s of a 5 Hz sine with bursts (fmpy);
 - one work loop (`muscle-fmu workloop`, 3 cycles) and a 20-point phase sweep on 2 workers.
