@@ -18,6 +18,7 @@ from fmpy import read_model_description
 from fmpy.sundials import CVodeSolver
 
 from muscle_fmu.model.params import resolve
+from muscle_fmu.model.reference import Length
 from muscle_fmu.model.traces import COLUMNS, Trace
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
@@ -68,23 +69,21 @@ class _Fmu:
         return (self.f.getContinuousStateDerivatives if self.three else self.f.getDerivatives)(dx, nx)
 
     def completed(self) -> bool:
-        r = self.f.completedIntegratorStep() if self.three else self.f.completedIntegratorStep()
-        return bool(r[0])
+        return bool(self.f.completedIntegratorStep()[0])   # (enter event mode, terminate) in both versions
 
 
 def simulate_length(unzipped: str, settings: dict, t_stop: float, rtol: float, length, v_ext_steps=(),
                     output_interval: float = 1e-4) -> Trace:
     """ME with CVode (BDF) at rtol; length knots (t, x_in) applied at every evaluation."""
     resolve(settings)
-    kt, kx = (np.asarray(length[0], float), np.asarray(length[1], float))
-    slopes = np.diff(kx) / np.diff(kt) if len(kt) > 1 else np.zeros(0)
-    fmu = _Fmu(unzipped, {**settings, "x_in": float(kx[0]), "v_in": 0.0}, rtol)
+    path = Length(*length)
+    fmu = _Fmu(unzipped, {**settings, "x_in": float(path.x[0]), "v_in": 0.0}, rtol)
     f = fmu.f
 
     def apply(t: float) -> None:
-        k = int(np.searchsorted(kt, t, side="right")) - 1
-        fmu.set("x_in", float(np.interp(t, kt, kx)))
-        fmu.set("v_in", float(slopes[k]) if 0 <= k < len(slopes) else 0.0)
+        x, v = path.at(t)
+        fmu.set("x_in", x)
+        fmu.set("v_in", v)
 
     def set_time(t):
         f.setTime(t)
@@ -97,7 +96,7 @@ def simulate_length(unzipped: str, settings: dict, t_stop: float, rtol: float, l
                          get_nominals=f.getNominalsOfContinuousStates, set_time=set_time,
                          input=_NoInput(), startTime=0.0, relativeTolerance=rtol, maxNumSteps=100000)
     pending = sorted((float(t), float(v)) for t, v in v_ext_steps)
-    knots = [float(t) for t in kt if 0.0 < t < t_stop]
+    knots = [float(t) for t in path.t if 0.0 < t < t_stop]
     rows, n_out, t = [[0.0, *fmu.get(COLUMNS[1:])]], 1, 0.0
     while t < t_stop * (1 - 1e-12):
         t_out = min(n_out * output_interval, t_stop)

@@ -8,6 +8,7 @@ import fmpy
 import numpy as np
 
 from muscle_fmu.model.params import resolve
+from muscle_fmu.model.reference import Length
 from muscle_fmu.model.traces import COLUMNS, Trace
 from muscle_fmu.model.variables import INPUTS
 
@@ -22,8 +23,7 @@ def input_signal(settings: dict, steps, t_stop: float, length=None):
     (t, x_in): x_in linear between them (fmpy interpolates), v_in its slope, stepping there."""
     p = resolve(settings)
     steps = sorted(steps)
-    kt, kx = (np.asarray(length[0], float), np.asarray(length[1], float)) if length else (None, None)
-    slopes = np.diff(kx) / np.diff(kt) if length else None
+    path = Length(*length) if length else None
 
     def v_ext(t, after):
         level = 0.0
@@ -33,13 +33,9 @@ def input_signal(settings: dict, steps, t_stop: float, length=None):
         return level
 
     def ends(t, after):
-        if kt is None:
-            return p["x_in"], p["v_in"]
-        k = int(np.searchsorted(kt, t, side="right" if after else "left")) - 1
-        x = float(np.interp(t, kt, kx))
-        return x, (float(slopes[k]) if 0 <= k < len(slopes) else 0.0)
+        return path.at(t, after) if path is not None else (p["x_in"], p["v_in"])
 
-    times = sorted({0.0, t_stop, *(t for t, _ in steps), *(kt if kt is not None else [])})
+    times = sorted({0.0, t_stop, *(t for t, _ in steps), *(path.t if path is not None else [])})
     rows = []
     for t in (t for t in times if t <= t_stop):
         for after in (False, True) if 0.0 < t < t_stop else (t == 0.0,):

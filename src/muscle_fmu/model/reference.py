@@ -84,8 +84,9 @@ class Length:
             raise eq.ModelError("the imposed length's times must be strictly increasing")
         self.slope = np.diff(self.x) / np.diff(self.t) if len(self.t) > 1 else np.zeros(0)
 
-    def at(self, t: float) -> tuple[float, float]:
-        k = int(np.searchsorted(self.t, t, side="right")) - 1
+    def at(self, t: float, after: bool = True) -> tuple[float, float]:
+        """(x_in, v_in) at t; at a knot the slope after it (after=False: before it)."""
+        k = int(np.searchsorted(self.t, t, side="right" if after else "left")) - 1
         if k < 0:
             return float(self.x[0]), 0.0
         if k >= len(self.slope):
