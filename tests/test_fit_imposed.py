@@ -1,7 +1,7 @@
 """identify and predict on trials at an imposed length (an `L` column): a synthetic
 preparation made like the rat recordings (a servomotor's length, a stimulator gate of
 5 ms marks at 100 Hz, isometric trains of 4 and 10 pulses at four lengths, here on both
-sides of the optimum, a quick release; 2 mN noise; a resting passive force), fitted through the command line, then a
+sides of the optimum, a quick release; 2 mN force noise and 1 um length noise; a resting passive force), fitted through the command line, then a
 stretch-shortening cycle it was not fitted to predicted. The truth is known: the fit
 must recover the force-length and the series stiffness, and predict the cycle."""
 from __future__ import annotations
@@ -20,6 +20,7 @@ TRUTH = {"f_max": 12.0, "k_s0": 8000.0, "c_0": 5.0, "a_mc1": 4.0, "a_c2": 3.0, "
 BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
 DT = 5e-4          # 2 kHz, as the rat recordings
 NOISE = 2e-3       # N
+LENGTH_NOISE = 1e-6   # m: the rat records' sample-to-sample length noise (0.8-1.2 um)
 FITTED = "f_max,k_s0,c_0,a_mc1,fl_w,x_opt"
 
 
@@ -30,6 +31,7 @@ def gate(t, onsets):
 def make_trial(native, path: Path, t, length, onsets, rng):
     """A CSV with the rat files' header names: time, length (m, longer larger), stim, force."""
     from muscle_fmu.fit import trials
+    length = length + rng.normal(0.0, LENGTH_NOISE, len(t))     # the servomotor's, as recorded
     knots = trials.length_knots(t, length)
     steps = [s for o in onsets for s in ((o, 6.6), (o + 5e-3, 0.0))]
     f = native.run({**TRUTH, **BASE, "mechanics": 1.0, "amplitude": 0.0}, t, steps, length=knots)
