@@ -38,6 +38,7 @@ FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0", "fl_w", "x_op
 # and a passive stretch then pulls 2 N through the damper where the muscle gives 0.1 N
 BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
 WEIGHTS, WORKERS = ["range"], [None]   # set from the command line
+SEARCH = {}                            # identify's dt, starts, screen from the command line
 ANCHOR = {"QR": 3.4, "SR": 2.5, "ISOM": 4.8, "SSC": 4.9}          # % of maximal isometric force, 3 rats
 ANCHOR_SSC = {"GMe1": 5.4, "GMe2": 4.2}
 TAIL = 0.1   # s after the last pulse (ISOM, SSC)
@@ -82,7 +83,7 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
         fit_seconds = old["fit_seconds"]
     else:
         config = identify.FitConfig(fitted=fitted, base=BASE, baseline="rest", ding=False, progress=False,
-                                    weights=WEIGHTS[0], workers=WORKERS[0])
+                                    weights=WEIGHTS[0], workers=WORKERS[0], **SEARCH)
         res = identify.identify(fit_set, fmu, config)
         fit_seconds = time.perf_counter() - t0
     fmax = max_isometric(kinds["ISOM"])
@@ -150,11 +151,15 @@ def main() -> None:
     ap.add_argument("--workers", type=int, help="worker processes of the fit (default: every core)")
     ap.add_argument("--from", dest="earlier", help="a folder of earlier summaries: predict from their fits")
     ap.add_argument("--hold", default="", help="NAME=VALUE,...: held (not fitted), e.g. c_0=2")
+    ap.add_argument("--dt", type=float, default=5e-4, help="identify's resampling interval [s]")
+    ap.add_argument("--starts", type=int, default=4, help="identify's local searches")
+    ap.add_argument("--screen", type=int, default=256, help="identify's Sobol screen (0: none)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
     args = ap.parse_args()
     from muscle_fmu.fmu.build import build
     fmu = build()
     WEIGHTS[0], WORKERS[0] = args.weights, args.workers
+    SEARCH.update(dt=args.dt, starts=args.starts, screen=args.screen)
     held = {k: float(v) for k, v in (kv.split("=") for kv in args.hold.split(",") if kv)}
     BASE.update(held)
     fitted = [n for n in FITTED if n not in held] + [n for n in args.fit.split(",") if n]

@@ -13,6 +13,7 @@
 
 struct MuscleBatch {
     Model m;
+    int begun;          /* muscle_batch_begin succeeded: muscle_batch_advance may run */
 };
 
 typedef struct {
@@ -152,6 +153,102 @@ int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *value
         m->time = t_next;        /* cosim_step may stop within rounding before it */
         if (flush(&c, m))
             return fail(b, message, message_size, NULL);
+    }
+    return 0;
+}
+
+int muscle_batch_begin(MuscleBatch *b, const unsigned int *vr, const double *values, size_t n_set, double rtol,
+                       char *message, size_t message_size)
+{
+    const char *bad = check_arguments(b, vr, n_set, NULL, 0, NULL, NULL, 0, NULL, 0, NULL, 0, rtol);
+    if (bad)
+        return fail(b, message, message_size, bad);
+    Model *m = &b->m;
+    b->begun = 0;
+    model_defaults(m);
+    m->ramp = 1;
+    m->rtol = rtol > 0.0 ? fmax(rtol, MODEL_MIN_RTOL) : MODEL_DEFAULT_RTOL;
+    for (size_t k = 0; k < n_set; k++)
+        m->r[vr[k]] = values[k];
+    if (model_check(m) || model_start(m, 0.0) || model_events(m) < 0 || model_outputs(m))
+        return fail(b, message, message_size, NULL);
+    b->begun = 1;
+    return 0;
+}
+
+/* An input's value, checked against the table's range, applied as the FMU applies it. */
+static int set_input(MuscleBatch *b, unsigned int vr, double value, char *message, size_t size)
+{
+    Model *m = &b->m;
+    const VarInfo *v = vr < NUM_VARS ? var_info(vr) : NULL;
+    if (!v || v->causality != CAUS_INPUT) {
+        snprintf(message, size, "value reference %u is not an input", vr);
+        return -1;
+    }
+    int low_ok = v->low_open ? value > v->low : value >= v->low;
+    int high_ok = v->high_open ? value < v->high : value <= v->high;
+    if (!isfinite(value) || !low_ok || !high_ok) {
+        snprintf(message, size, "%s = %g %s; expected %s in %s%g, %g%s %s", v->name, value, v->unit, v->name,
+                 v->low_open ? "(" : "[", v->low, v->high, v->high_open ? ")" : "]", v->unit);
+        return -1;
+    }
+    m->r[vr] = value;
+    if (vr == VR_x_in)
+        m->t_in = m->time;
+    else if (vr == VR_v_ext && stim_set_v_ext(&m->stim, m->r, value, m->time)) {
+        snprintf(message, size, "delay history full");
+        return -1;
+    } else if (vr == VR_frequency)
+        stim_reschedule(&m->stim, m->r, m->time);
+    return 0;
+}
+
+int muscle_batch_advance(MuscleBatch *b, const unsigned int *vr_in, const double *values, size_t n_in, double h,
+                         const unsigned int *vr_out, size_t n_vr, double *out, char *message, size_t message_size)
+{
+    char why[256];
+    if (!b || !b->begun)
+        return fail(b, message, message_size, "muscle_batch_begin first (or it failed)");
+    Model *m = &b->m;
+    if (!(h > 0.0 && isfinite(h)))
+        return fail(b, message, message_size, "the step h must be finite and > 0");
+    for (size_t k = 0; k < n_vr; k++)
+        if (vr_out[k] >= NUM_VARS)
+            return fail(b, message, message_size, "an output value reference is unknown");
+    for (size_t k = 0; k < n_in; k++)
+        if (set_input(b, vr_in[k], values[k], why, sizeof why)) {
+            b->begun = 0;
+            return fail(b, message, message_size, why);
+        }
+    double t_end = m->time + h;
+    int status = cosim_step(m, t_end, NULL);
+    if (status == 0) {
+        m->time = t_end;
+        status = model_outputs(m);
+    }
+    for (size_t j = 0; status == 0 && j < n_vr; j++)
+        out[j] = m->r[vr_out[j]];
+    if (status) {
+        b->begun = 0;              /* the instance stopped part-way: begin again */
+        return fail(b, message, message_size, status == COSIM_BUDGET ? "more than 500,000 internal steps in one "
+                    "step (an extreme setting?)" : NULL);
+    }
+    return 0;
+}
+
+double muscle_batch_time(const MuscleBatch *b)
+{
+    return b ? b->m.time : NAN;
+}
+
+int muscle_batch_outputs(const MuscleBatch *b, const unsigned int *vr_out, size_t n_vr, double *out)
+{
+    if (!b || !b->begun)
+        return -1;
+    for (size_t j = 0; j < n_vr; j++) {
+        if (vr_out[j] >= NUM_VARS)
+            return -1;
+        out[j] = b->m.r[vr_out[j]];
     }
     return 0;
 }

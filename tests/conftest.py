@@ -23,6 +23,15 @@ def fmu_path():
 
 
 @pytest.fixture(scope="session")
+def structure_fmu(fmu_path):
+    """build/structure.fmu beside the muscle's (one build at a time across workers)."""
+    from muscle_fmu import files
+    from muscle_fmu.system.structure import build_structure
+    with files.build_lock(fmu_path.parent):
+        return build_structure(fmu_path.parent / "structure.fmu")
+
+
+@pytest.fixture(scope="session")
 def unzipped(fmu_path, tmp_path_factory):
     import fmpy
     return fmpy.extract(str(fmu_path), unzipdir=str(tmp_path_factory.mktemp("fmu")))

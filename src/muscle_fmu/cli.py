@@ -98,7 +98,8 @@ def cmd_build(args) -> int:
     fmu = build(args.out, _names(args.platform) if args.platform else None)
     print(f"wrote {fmu}")
     print(f"wrote {fmi3_beside(fmu)}")
-    for path in build_system(fmu.parent, fmu):
+    from muscle_fmu.system.actuator import build_actuator
+    for path in [*build_system(fmu.parent, fmu), *build_actuator(fmu.parent, fmu)]:
         print(f"wrote {path}")
     return 0
 

@@ -31,6 +31,14 @@ def _load(path: Path):
     lib.muscle_batch_run.restype = c_int
     lib.muscle_batch_run.argtypes = [c_void_p, _U, _D, c_size_t, _D, _D, c_size_t, _D, _D, c_size_t, _D, c_size_t,
                                      _U, c_size_t, c_double, _D, c_char_p, c_size_t]
+    lib.muscle_batch_begin.restype = c_int
+    lib.muscle_batch_begin.argtypes = [c_void_p, _U, _D, c_size_t, c_double, c_char_p, c_size_t]
+    lib.muscle_batch_advance.restype = c_int
+    lib.muscle_batch_advance.argtypes = [c_void_p, _U, _D, c_size_t, c_double, _U, c_size_t, _D, c_char_p, c_size_t]
+    lib.muscle_batch_outputs.restype = c_int
+    lib.muscle_batch_outputs.argtypes = [c_void_p, _U, c_size_t, _D]
+    lib.muscle_batch_time.restype = c_double
+    lib.muscle_batch_time.argtypes = [c_void_p]
     return lib
 
 
@@ -83,6 +91,44 @@ class NativeModel:
         if self.handle:
             self.lib.muscle_batch_free(self.handle)
             self.handle = None
+
+
+class Stepper:
+    """One step at a time through the batch library, for a host that closes a loop (a physics
+    engine): begin(settings) from rest, then advance(h, x_in=..., v_in=...) returns the
+    outputs at the step's end (the co-simulation contract: x_in + v_in (t - t_set))."""
+
+    def __init__(self, model: NativeModel, inputs=("x_in", "v_in"), outputs=("f",)):
+        self.model, self.lib, self.handle = model, model.lib, model.handle
+        self.inputs, self.outputs = tuple(inputs), tuple(outputs)
+        self._vr_in, self._vr_out = _uints([VR[n] for n in self.inputs]), _uints([VR[n] for n in self.outputs])
+        self._in, self._out = np.zeros(len(self.inputs)), np.zeros(len(self.outputs))
+        self._pin, self._pout = _ptr(self._in, _D), _ptr(self._out, _D)
+        self._pvr_in, self._pvr_out = _ptr(self._vr_in, _U), _ptr(self._vr_out, _U)
+
+    def begin(self, settings: dict, rtol: float = 0.0) -> np.ndarray:
+        """Start from rest at t = 0: the outputs there."""
+        resolve(settings)
+        vr, values = _uints([VR[n] for n in settings]), _doubles(list(settings.values()))
+        if self.lib.muscle_batch_begin(self.handle, _ptr(vr, _U), _ptr(values, _D), len(vr), rtol,
+                                       self.model._message, MESSAGE_SIZE):
+            raise ModelError(f"the model failed to start: {self.model._message.value.decode(errors='replace')}")
+        self.lib.muscle_batch_outputs(self.handle, self._pvr_out, len(self._out), self._pout)
+        return self._out
+
+    def advance(self, h: float, *values: float) -> np.ndarray:
+        """Set the inputs (in the order given at construction) and step by h: the outputs at
+        the step's end (the same array each call: copy to keep)."""
+        self._in[:] = values
+        if self.lib.muscle_batch_advance(self.handle, self._pvr_in, self._pin, len(self._in), h, self._pvr_out,
+                                         len(self._out), self._pout, self.model._message, MESSAGE_SIZE):
+            t = self.lib.muscle_batch_time(self.handle)
+            raise ModelError(f"the model failed at t = {t:.6g} s: {self.model._message.value.decode(errors='replace')}")
+        return self._out
+
+    @property
+    def time(self) -> float:
+        return self.lib.muscle_batch_time(self.handle)
 
 
 def _ptr(a: np.ndarray, kind):

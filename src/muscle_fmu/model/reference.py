@@ -22,9 +22,11 @@ from muscle_fmu.model.traces import Trace, output_times
 RTOL = 1e-12
 
 
-def rhs_factory(p, charge: Charge, length: "Length | None" = None):
+def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
     """y = [Ca, x_ce], then sr (store on, k_sr > 0) and fc (capacity on, k_fc > 0). With the
-    mechanics imposed, `length` gives the end displacement and velocity at each time."""
+    mechanics imposed, `length` gives the end displacement and velocity at each time, or
+    `end_of(t, y)` from the state (a body's states after the muscle's: system/actuator.py)."""
+    n = len(eq.state_names(p))
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
     store, capacity = eq.store_on(p), eq.capacity_on(p)
 
@@ -32,10 +34,10 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None):
         ca, x_ce = y[0], y[1]
         release = eq.release_rate(charge.q(t - t0), p)
         sr = y[2] if store else 1.0
-        fc = y[-1] if capacity else 1.0
+        fc = y[n - 1] if capacity else 1.0
         dca = release * sr - kr * ca
         dfc = eq.capacity_rate(release, fc, p) if capacity else 0.0
-        end = length.at(t) if length is not None else None
+        end = length.at(t) if length is not None else end_of(t, y) if end_of is not None else None
         out = [dca, ce_speed(ca, x_ce, dca, p, f_load, fc, dfc, end)]
         if store:
             out.append(eq.store_rate(release, sr, p))
@@ -189,7 +191,7 @@ def _integrate(p, charge, pts, t_out, rtol, method, load=None, length=None):
             if new is not None and events is not None:
                 new.direction = events.direction
             events = new
-        y = _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events)
+        y = integrate_piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events)
     return y_out
 
 
@@ -207,7 +209,7 @@ def tolerances(p, rtol: float = RTOL) -> list[float]:
     return [ATOL[n] * rtol / RTOL for n in eq.state_names(p)]
 
 
-def _piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events):
+def integrate_piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events=None):
     """Integrate a..b (restarting at stretch events); fill y_out for a < t <= b."""
     while True:
         idx = np.nonzero((t_out > a) & (t_out <= b))[0]
