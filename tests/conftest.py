@@ -1,4 +1,8 @@
+import os
+
 import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")   # MuJoCo renders headless; set before it is imported
 
 from muscle_fmu.model import protocols, reference
 

@@ -268,6 +268,42 @@ def cmd_workloop(args) -> int:
     return 0
 
 
+def cmd_machine(args) -> int:
+    from muscle_fmu.fit import param_files
+    from muscle_fmu.fmu.build import build
+    from muscle_fmu.system.machines import command as mc
+    params = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
+    stim = {k: getattr(args, k) for k in ("amplitude", "frequency", "pulse_width") if getattr(args, k) is not None}
+    fmu = args.fmu or build()
+    out = Path(args.out or f"{args.machine}.csv")
+    if out.suffix != ".csv":
+        raise ModelError(f"--out {out}: expected a .csv file name")
+    if args.sweep:
+        setting, values = _workloop_sweep(args.sweep)
+        results = mc.sweep(args.machine, setting, values, stim, params, args.duration, fmu, args.workers,
+                           args.scheduler, not args.quiet)
+        files.write_text(out, mc.sweep_csv(setting, values, results))
+        print(f"{len(values)} runs of the {args.machine} over {setting}; wrote {out}")
+        if args.plot:
+            mc.plot_sweep(args.machine, setting, values, results, Path(args.plot))
+            print(f"wrote {args.plot}")
+        return 0
+    r = mc.run_one(args.machine, stim, params, args.duration, fmu=fmu, progress=not args.quiet,
+                   frames=args.frames if args.strip else 0, target=args.target_amplitude)
+    print(f"{args.machine}, {args.duration:g} s:")
+    print(mc.describe(r.summary))
+    files.write_text(out, mc.motion_csv(r.columns))
+    print(f"wrote {out}")
+    title = f"{args.machine}: " + ", ".join(f"{k} {v:g}" for k, v in stim.items())
+    if args.plot:
+        mc.plot_motion(args.machine, r.columns, Path(args.plot), title)
+        print(f"wrote {args.plot}")
+    if args.strip:
+        mc.write_strip(r.summary["frames"], Path(args.strip), title)
+        print(f"wrote {args.strip}")
+    return 0
+
+
 def _workloop_sweep(spec: str):
     """NAME=LO:HI:N (N values from LO to HI) or NAME=V1,V2,...: the values of one loop setting."""
     import numpy as np
@@ -644,6 +680,28 @@ def parser() -> argparse.ArgumentParser:
     wl.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
     _parallel_options(wl)
     wl.set_defaults(func=cmd_workloop)
+
+    mc = sub.add_parser("machine", help="a machine the stimulation drives, in MuJoCo: a flapping fin in water "
+                        "(flapping amplitude, frequency, thrust) or a walker (distance, speed); docs/bodies.md")
+    mc.add_argument("machine", choices=["flapper", "walker"])
+    mc.add_argument("--amplitude", type=float, help="pulse amplitude [V] (default the table's 6.6)")
+    mc.add_argument("--frequency", type=float, help="pulse frequency [Hz] (default the table's 35)")
+    mc.add_argument("--pulse-width", type=float, help="pulse width [s] (default the table's 4e-4)")
+    mc.add_argument("--duration", type=float, default=1.0, help="simulated time [s], stimulated from 0.05 s "
+                    "(default 1)")
+    mc.add_argument("--target-amplitude", type=float, help="flapper: hold this flapping amplitude [rad] with the "
+                    "PI law on the pulse amplitude")
+    mc.add_argument("--params", help="the muscle: FIT.json or FIT.ssv from identify (default: the table's)")
+    mc.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a muscle parameter")
+    mc.add_argument("--sweep", metavar="NAME=LO:HI:N", help="frequency, amplitude or pulse_width (N values, or "
+                    "V1,V2,...): the response curve")
+    mc.add_argument("--out", help="CSV of the motion (or, with --sweep, one row per value); default MACHINE.csv")
+    mc.add_argument("--plot", help="PNG: force and motion against time (with --sweep: the response curve)")
+    mc.add_argument("--strip", help="PNG strip (or .gif) of rendered frames (MUJOCO_GL=egl headless)")
+    mc.add_argument("--frames", type=int, default=6, help="frames in --strip (default 6)")
+    mc.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
+    _parallel_options(mc)
+    mc.set_defaults(func=cmd_machine)
 
     n = sub.add_parser("sensitivity", help="rank parameters by their effect on the force")
     n.add_argument("--protocol", action="append", help="protocols (default tetanus, incomplete_tetanus)")

@@ -15,6 +15,7 @@ benchmarks/bench_bodies.py measures both; batch is the default (the faster one).
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,8 @@ import numpy as np
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 
+# MuJoCo picks its OpenGL platform when first imported: headless EGL unless the user chose
+os.environ.setdefault("MUJOCO_GL", "egl")
 BACKENDS = ("batch", "fmu")
 # the inputs a host may change between steps besides the length (a controller's amplitude)
 STEP_INPUTS = ("amplitude", "frequency", "v_ext")
@@ -30,9 +33,10 @@ STEP_INPUTS = ("amplitude", "frequency", "v_ext")
 class BatchMuscle:
     """The muscle through the batch library, one call per step."""
 
-    def __init__(self, fmu: Path, settings: dict, inputs=()):
+    def __init__(self, fmu: Path | None, settings: dict, inputs=(), native=None):
         from muscle_fmu.fmu.native import NativeModel, Stepper
-        self.model = NativeModel(fmu)
+        self.own = native is None          # a NativeModel given (a sweep worker's) stays open
+        self.model = NativeModel(fmu) if native is None else native
         self.stepper = Stepper(self.model, ("x_in", "v_in", *inputs), ("f",))
         self.f0 = float(self.stepper.begin(settings)[0])
 
@@ -40,7 +44,8 @@ class BatchMuscle:
         return float(self.stepper.advance(h, x_in, v_in, *extra)[0])
 
     def close(self):
-        self.model.close()
+        if self.own:
+            self.model.close()
 
 
 class FmuMuscle:
@@ -83,7 +88,7 @@ class TendonMuscle:
     x_offset at the tendon's starting length."""
 
     def __init__(self, model, data, tendon: str, actuator: str, settings: dict | None = None,
-                 fmu: Path | None = None, backend: str = "batch", inputs=(), x_offset: float = 0.0):
+                 fmu: Path | None = None, backend: str = "batch", inputs=(), x_offset: float = 0.0, native=None):
         import mujoco
         if backend not in BACKENDS:
             raise ModelError(f"backend {backend!r}: expected one of {', '.join(BACKENDS)}")
@@ -94,19 +99,22 @@ class TendonMuscle:
         self.actuator = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator)
         if self.tendon < 0 or self.actuator < 0:
             raise ModelError(f"the MuJoCo model has no tendon {tendon!r} or no actuator {actuator!r}")
-        if model.actuator_trntype[self.actuator] != mujoco.mjtTrn.mjTRN_TENDON or \
+        if int(model.actuator_trntype[self.actuator]) != int(mujoco.mjtTrn.mjTRN_TENDON) or \
                 model.actuator_trnid[self.actuator, 0] != self.tendon:
             raise ModelError(f"actuator {actuator!r} must act on tendon {tendon!r}")
         self.model, self.data = model, data
         self.settings = {**(settings or {}), "mechanics": 1.0, "x_in": x_offset}
         self.x_offset = x_offset
         resolve(self.settings)
-        if fmu is None:
+        if fmu is None and native is None:
             from muscle_fmu.fmu.installed import fmu_path
             fmu = fmu_path()
         mujoco.mj_forward(model, data)
         self.length0 = float(data.ten_length[self.tendon])
-        self.muscle = (BatchMuscle if backend == "batch" else FmuMuscle)(Path(fmu), self.settings, inputs)
+        if backend == "batch":
+            self.muscle = BatchMuscle(fmu, self.settings, inputs, native)
+        else:
+            self.muscle = FmuMuscle(Path(fmu), self.settings, inputs)
         self.f = self.muscle.f0
         self.x_in, self.v_in = 0.0, 0.0
 

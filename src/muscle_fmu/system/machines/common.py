@@ -1,0 +1,120 @@
+"""What the machines share: the muscle's settings from a fit and the stimulation, the coupled
+loop (system/mujoco_muscle.py) with its recording, progress bar, controller hook and
+rendered frames."""
+from __future__ import annotations
+
+import numpy as np
+
+from muscle_fmu.model.equations import ModelError
+from muscle_fmu.model.params import resolve
+
+STIMULATION = ("amplitude", "frequency", "pulse_width", "train_start", "train_duration")
+# the muscle's series element in a machine: a tendon and its attachment, as in the actuator
+# (system/actuator.py: the paper's 6.15e6 N/m spring is too stiff for a 1e-4 s coupling)
+MUSCLE = {"k_s0": 1e3}
+
+
+def muscle_settings(params: dict | None, stim: dict, duration: float) -> dict:
+    """The fit's parameters (or the paper's), the machine's series element unless the fit
+    gives one, and the stimulation (a train over the whole run unless stim says otherwise)."""
+    bad = [k for k in stim if k not in STIMULATION]
+    if bad:
+        raise ModelError(f"stimulation {bad}: expected some of {', '.join(STIMULATION)}")
+    if not duration > 0.0:
+        raise ModelError(f"duration = {duration:g} s; expected > 0")
+    fit = dict(params or {})
+    settings = {**MUSCLE, **fit, "train_start": 0.05, "train_duration": duration, **stim, "mechanics": 1.0}
+    return {**resolve(settings), **settings}
+
+
+def simulate(model, data, settings: dict, duration: float, record, native=None, fmu=None, controller=None,
+             progress: bool = False, label: str = "machine", frames: int = 0, camera: dict | None = None):
+    """Run the coupled loop for `duration` s: columns time, f (the muscle's tension) and what
+    record(data) returns at every physics step; controller(t, record history) -> volts once per
+    stimulation period sets the pulse amplitude. Returns (columns, frames as RGB arrays)."""
+    from muscle_fmu.system.mujoco_muscle import TendonMuscle, step
+    inputs = ("amplitude",) if controller is not None else ()
+    muscle = TendonMuscle(model, data, "muscle", "muscle", settings, fmu, native=native, inputs=inputs)
+    balance_springs(model, data, muscle.actuator, muscle.f)
+    h = model.opt.timestep
+    n = int(round(duration / h))
+    cols: dict[str, np.ndarray] = {"time": np.empty(n), "f": np.empty(n)}
+    period = 1.0 / settings["frequency"] if settings["frequency"] > 0 else duration
+    next_control, volts = 0.0, settings["amplitude"]
+    renderer, shots, every = _renderer(model, frames), [], max(1, n // frames) if frames else 0
+    bar = _bar(label, n, progress)
+    try:
+        for i in range(n):
+            if controller is not None and data.time >= next_control - 1e-12:
+                volts = controller(data.time, cols, i)
+                next_control += period
+            step(model, data, [muscle], [(volts,)] if controller is not None else None)
+            row = record(data)
+            if i == 0:
+                cols.update({k: np.empty(n) for k in row})
+            for k, v in row.items():
+                cols[k][i] = v
+            cols["time"][i], cols["f"][i] = data.time, muscle.f
+            if not np.isfinite(muscle.f) or not all(np.isfinite(v) for v in row.values()):
+                raise ModelError(f"{label}: the simulation diverged at t = {data.time:.4g} s")
+            if renderer is not None and i % every == 0 and len(shots) < frames:
+                shots.append(_shot(renderer, data, camera or {}))
+            if bar is not None and i % 1000 == 0:
+                bar.update(min(1000, n - i))
+    finally:
+        muscle.close()
+        if bar is not None:
+            bar.close()
+        if renderer is not None:
+            renderer.close()
+    return cols, shots
+
+
+def balance_springs(model, data, actuator: int, f0: float) -> None:
+    """Move the rest angles of the sprung joints so that they hold the resting muscle's force
+    (the paper's muscle rests at -1.9 % of f_max) where the model starts: no stimulation, no
+    motion (the actuator's at_rest does the same to its spring)."""
+    import mujoco
+    data.ctrl[actuator] = -f0
+    mujoco.mj_forward(model, data)
+    sprung = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    for j in range(model.njnt):
+        if int(model.jnt_type[j]) in sprung and model.jnt_stiffness[j] > 0:
+            q, dof = model.jnt_qposadr[j], model.jnt_dofadr[j]
+            model.qpos_spring[q] = data.qpos[q] - data.qfrc_actuator[dof] / model.jnt_stiffness[j]
+    mujoco.mj_forward(model, data)
+
+
+def _bar(label, n, on):
+    if not on:
+        return None
+    import sys
+
+    from tqdm import tqdm
+    return tqdm(total=n, desc=label, unit="step", file=sys.stderr, disable=None, dynamic_ncols=True)
+
+
+def _renderer(model, frames: int):
+    if not frames:
+        return None
+    import mujoco
+    return mujoco.Renderer(model, height=model.vis.global_.offheight, width=model.vis.global_.offwidth)
+
+
+def _shot(renderer, data, camera: dict):
+    import mujoco
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = camera.get("lookat", (0.0, 0.0, 0.0))
+    cam.distance = camera.get("distance", 0.1)
+    cam.elevation = camera.get("elevation", -20.0)
+    cam.azimuth = camera.get("azimuth", 90.0)
+    renderer.update_scene(data, camera=cam)
+    return renderer.render().copy()
+
+
+def period_amplitude(t: np.ndarray, angle: np.ndarray, period: float, upto: int) -> float:
+    """Half the range of `angle` over the last stimulation period before index upto (0 at the start)."""
+    if upto < 2:
+        return 0.0
+    w = t[:upto] >= t[upto - 1] - period
+    return float(0.5 * (angle[:upto][w].max() - angle[:upto][w].min()))
