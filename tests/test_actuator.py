@@ -6,7 +6,8 @@ the energy balance; and the same body as a MuJoCo slider against the SSP system.
 The masters couple by zero-order hold at the communication points (each FMU steps with the
 other's value at the step's start), so their error is first order in the step: measured
 (the paper's tetanus, 20 g on 100 N/m, docs/bodies.md) 4.5e-6 m of a 7.2e-3 m peak at
-1e-4 s and 5.3e-5 m at 1e-3 s; the limits below are those with a margin of 1.5."""
+1e-4 s and 5.3e-5 m at 1e-3 s, and a work defect of 2.5e-6 and 2.3e-5 J of the muscle's largest
+work, 2.5e-3 J; the limits below are those with a margin of 1.5 to 2."""
 import numpy as np
 import pytest
 
@@ -14,7 +15,7 @@ from muscle_fmu.model import reference as R
 from muscle_fmu.system import actuator as A
 
 PEAK = 7.19e-3            # m: the reference's largest displacement (checked below)
-LIMITS = {1e-4: (7e-6, 3.5e-3, 0.025), 1e-3: (8e-5, 0.045, 0.25)}   # x [m], f [N], work defect (of max W)
+LIMITS = {1e-4: (7e-6, 3.5e-3, 2e-3), 1e-3: (8e-5, 0.045, 2e-2)}   # x [m], f [N], work defect (of max W)
 
 
 @pytest.fixture(scope="module")

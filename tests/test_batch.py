@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fmu_util import get, open_fmu
+from fmu_util import VR, get, open_fmu, start
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model import reference_files
 from muscle_fmu.model.equations import ModelError
@@ -83,3 +83,35 @@ def test_batch_bad_input_names_the_problem(native):
     with pytest.raises(ModelError, match="v_ext step times"):
         native.run({}, [0.1], v_ext_steps=[(0.05, 1.0), (0.05, 0.0)])
     assert native.run({}, [0.1])[0] > 0.5               # and the handle still works
+
+
+def test_stepping_equals_the_fmu_stepped_alike(native, unzipped):
+    """The step interface (fmu/native.Stepper: one C call per host step, the co-simulation
+    contract) against fmi2DoStep at the same points with the same ramped length: within 1e-9 N.
+    An input outside its range is refused with its name and range, and the stepper then
+    needs a new begin."""
+    from muscle_fmu.fmu.native import Stepper
+    settings = {"mechanics": 1.0, "k_s0": 1e3, "f_pe": 0.01, "l_pe": 1e-3, "fl_w": 4e-3}
+    stepper = Stepper(native, ("x_in", "v_in"), ("f",))
+    f0 = stepper.begin(settings)[0]
+    fmu = open_fmu(unzipped, "CS")
+    start(fmu, settings)
+    vr = VR
+    assert abs(get(fmu, "f")[0] - f0) <= 1e-12
+    h, worst = 1e-4, 0.0
+    for k in range(3000):
+        t = k * h
+        x, v = 1e-3 * math.sin(2 * math.pi * 5 * t), 1e-3 * 2 * math.pi * 5 * math.cos(2 * math.pi * 5 * t)
+        f = stepper.advance(h, x, v)[0]
+        fmu.setReal([vr["x_in"], vr["v_in"]], [x, v])
+        fmu.doStep(t, h)
+        worst = max(worst, abs(fmu.getReal([vr["f"]])[0] - f))
+    fmu.terminate()
+    fmu.freeInstance()
+    assert worst <= 1e-9 and abs(stepper.time - 0.3) < 1e-9
+    with pytest.raises(ModelError, match=r"x_in = 5 m; expected x_in in \[-1, 1\] m"):
+        stepper.advance(h, 5.0, 0.0)
+    with pytest.raises(ModelError, match="muscle_batch_begin first"):
+        stepper.advance(h, 0.0, 0.0)
+    stepper.begin(settings)
+    assert stepper.advance(h, 0.0, 0.0)[0] == pytest.approx(f0, abs=1e-9)

@@ -96,7 +96,7 @@ def run(stim: dict, params: dict | None = None, duration: float = 1.0, fluid: bo
         return row
     cols, shots = common.simulate(model, data, settings, duration, record, native=native, fmu=fmu,
                                   controller=controller, progress=progress, label="flapper", frames=frames,
-                                  camera=dict(lookat=(-0.008, 0.004, 0.0), distance=0.06, elevation=-90.0,
+                                  camera=dict(lookat=(-0.006, 0.003, 0.0), distance=0.035, elevation=-90.0,
                                               azimuth=90.0))
     summary = summarise(cols, settings)
     return Flap(cols, {**summary, "frames": shots})

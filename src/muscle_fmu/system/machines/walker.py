@@ -67,7 +67,7 @@ def xml(f_max: float, rear_friction: float = GRIP, front_friction: float = SLIP,
     in 1.5 s with equal feet)."""
     mass = WEIGHT_RATIO * f_max / 9.81 / 2                     # kg per leg (the weights)
     k = beam_stiffness(f_max)
-    damping = 5e-4 * k                                         # s: light losses in the beam
+    damping = 1.5e-3 * k                                       # s: the beam's losses (damping ratio about 0.1)
     halves = _half("rear", -1, k, damping, mass, rear_friction) + _half("front", 1, k, damping, mass, front_friction)
     return f"""<mujoco model="walker">
   <option timestep="{dt!r}" integrator="implicitfast" gravity="0 0 -9.81" cone="elliptic" impratio="10"/>
@@ -115,15 +115,17 @@ def run(stim: dict, params: dict | None = None, duration: float = 2.0, rear_fric
                 "gap": d.geom_xpos[front, 0] - d.geom_xpos[rear, 0]}
     cols, shots = common.simulate(model, data, settings, duration, record, native=native, fmu=fmu,
                                   progress=progress, label="walker", frames=frames,
-                                  camera=dict(lookat=(0.012, 0.0, 0.006), distance=0.07, elevation=-5.0,
+                                  camera=dict(lookat=(SPAN / 2, 0.0, 0.005), distance=0.04, elevation=-5.0,
                                               azimuth=90.0))
     return Walk(cols, {**summarise(cols, settings), "frames": shots})
 
 
 def summarise(cols: dict, settings: dict) -> dict:
     """Over the train's last half (the steady gait, past the first twitches' transient): the
-    mean speed of the feet's midpoint and the gap's range (how far the legs cycle); and the
-    distance from the first pulse to the end."""
+    mean speed of the feet's midpoint, taken stroboscopically at the pulse onsets (the
+    midpoint swings by more within a cycle than it gains per cycle, so ends at other phases
+    would bias it), and the gap's range (how far the legs cycle); and the distance from the
+    first pulse to the end."""
     t, c = cols["time"], cols["centre_x"]
     start = settings["train_start"]
     end = min(start + settings["train_duration"], t[-1])
@@ -131,7 +133,12 @@ def summarise(cols: dict, settings: dict) -> dict:
         return {"distance_m": 0.0, "speed_m_per_s": 0.0, "stroke_m": 0.0}
     late = (t >= 0.5 * (start + end)) & (t <= end)
     first = int(np.argmax(t >= start))
-    span = t[late][-1] - t[late][0] if late.sum() > 1 else 0.0
-    return {"distance_m": float(c[-1] - c[first]),
-            "speed_m_per_s": float((c[late][-1] - c[late][0]) / span) if span > 0 else 0.0,
+    f = settings["frequency"]
+    marks = start + np.arange(int(np.floor((end - start) * f)) + 1) / f if f > 0 else np.array([])
+    marks = marks[(marks >= 0.5 * (start + end)) & (marks <= end)]
+    if len(marks) < 2:
+        marks = t[late][[0, -1]] if late.sum() > 1 else np.array([])
+    x = np.interp(marks, t, c) if len(marks) else np.array([])
+    speed = float((x[-1] - x[0]) / (marks[-1] - marks[0])) if len(marks) > 1 and marks[-1] > marks[0] else 0.0
+    return {"distance_m": float(c[-1] - c[first]), "speed_m_per_s": speed,
             "stroke_m": float(np.ptp(cols["gap"][late])) if late.any() else 0.0}
