@@ -152,3 +152,70 @@ def test_the_library_is_clean_under_valgrind(structure, tmp_path):
     t = rows[:, 0]
     assert len(rows) == 100
     assert np.abs(rows[:, 1] - 0.01 * np.exp(a * t) * (np.cos(w * t) - a / w * np.sin(w * t))).max() <= 1e-12
+
+
+NASTY = [float("nan"), float("inf"), -float("inf"), 1e308, -1e308, 0.0, -1.0, 1e-300, 5e3, 2e4]
+
+
+def test_random_call_sequences(structure, tmp_path):
+    """The structure FMU under random call sequences (hypothesis, fixed seed; its own short
+    fuzz, in process: the C code is one file): every call returns OK or Error (fmpy raises on
+    Error), never with a non-finite output after OK, a refused call changes nothing, and after
+    any Error fmi2Reset gives a working instance again."""
+    from hypothesis import HealthCheck, given, seed, settings
+    from hypothesis import strategies as st
+    log = Log()
+    slave = loop._Slave(structure, "structure", str(tmp_path), log.callbacks)
+    fmu, counted = slave.fmu, [0]
+    vrs = st.one_of(st.integers(0, len(VR) - 1), st.sampled_from([len(VR), 999]))
+    values = st.one_of(st.sampled_from(NASTY), st.floats(-1e3, 1e3))
+    calls = st.lists(st.one_of(
+        st.tuples(st.just("set"), vrs, values), st.tuples(st.just("get"), vrs, st.just(0.0)),
+        st.tuples(st.just("step"), st.just(0), st.one_of(st.sampled_from([1e-4, 1.0, 1e308, 0.0, -1.0,
+                                                                          float("nan")]), st.floats(1e-6, 0.1))),
+        st.tuples(st.just("reset"), st.just(0), st.just(0.0))), min_size=20, max_size=60)
+
+    def state_of():
+        return fmu.getReal(list(range(VR["x"], VR["w_in"] + 1)))
+
+    @seed(20261221)
+    @settings(max_examples=150, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(st.booleans(), calls)
+    def one(init, sequence):
+        fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        if init:
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+        t = 0.0
+        for kind, vr, value in sequence:
+            counted[0] += 1
+            try:
+                before = state_of()
+                if kind == "set":
+                    fmu.setReal([vr], [value])
+                elif kind == "get":
+                    assert all(np.isfinite(fmu.getReal([vr])))
+                elif kind == "step":
+                    fmu.doStep(t, value)
+                    t += value
+                    assert all(np.isfinite(state_of()))
+                else:
+                    fmu.reset()
+                    fmu.setupExperiment(startTime=0.0)
+                    t = 0.0
+            except FMICallException:
+                assert state_of() == before                  # refused: nothing moved
+                fmu.reset()                                  # and the instance comes back
+                fmu.setupExperiment(startTime=0.0)
+                fmu.enterInitializationMode()
+                fmu.exitInitializationMode()
+                fmu.doStep(0.0, 1e-3)
+                assert state_of()[0] == 0.0
+                t = 1e-3
+                log.clear()
+    try:
+        one()
+    finally:
+        slave.close(terminate=False)
+    assert counted[0] >= 3000        # 150 sequences of 20-60 calls
