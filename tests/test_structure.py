@@ -218,4 +218,5 @@ def test_random_call_sequences(structure, tmp_path):
         one()
     finally:
         slave.close(terminate=False)
+    print(f"structure fuzz: {counted[0]} calls")
     assert counted[0] >= 3000        # 150 sequences of 20-60 calls
