@@ -103,7 +103,7 @@ class MusclePy(Fmi2Slave):
         atol = reference.tolerances(p)
         out = np.empty((1, len(self.y)))
         for a, b in zip(pts[:-1], pts[1:]):
-            self.y = reference._piece(rhs, a, b, self.y, np.array([t + h]), out, reference.RTOL, atol,
-                                      "DOP853", reference._stretch_event(p))
+            self.y = reference.integrate_piece(rhs, a, b, self.y, np.array([t + h]), out, reference.RTOL,
+                                               atol, "DOP853", reference._stretch_event(p))
         self._set_outputs(t + h, charge.q(t + h), charge.voltage(t + h))
         return True
