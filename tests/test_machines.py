@@ -111,7 +111,7 @@ def test_the_command_writes_the_motion_the_sweep_and_the_frames(fmu_path, tmp_pa
     assert cli.main(["machine", "walker", "--sweep", "frequency=2,20", "--duration", "1.0", "--out", str(sweep),
                      "--workers", "1", "--quiet", "--fmu", str(fmu_path)]) == 0
     rows = sweep.read_text().splitlines()
-    assert rows[0] == "frequency,distance_m,speed_m_per_s,stroke_m,error" and len(rows) == 3
+    assert rows[0] == "frequency,distance_m,speed_m_per_s,strength_n,stroke_m,error" and len(rows) == 3
     strip = tmp_path / "strip.png"
     assert cli.main(["machine", "walker", "--duration", "0.2", "--strip", str(strip), "--frames", "3",
                      "--out", str(tmp_path / "w.csv"), "--quiet", "--fmu", str(fmu_path)]) == 0
@@ -120,3 +120,20 @@ def test_the_command_writes_the_motion_the_sweep_and_the_frames(fmu_path, tmp_pa
         command.sweep("walker", "mass", [1.0], {}, {}, 0.1, fmu_path, workers=1, progress=False)
     with pytest.raises(command.ModelError, match=r"stimulation \['volts'\]"):
         flapper.run({"volts": 5.0}, duration=0.1)
+
+
+def test_a_fit_drives_the_machines_by_its_force_not_its_f_max(native):
+    """The rat fit takes eq. 8 to its linear limit (f_max 1.2e4 N, a_c2 ~ 1e-6): the machines
+    scale to its isometric tetanus at its optimum length instead. With the rat's 5 ms pulses
+    that is within a quarter of the rat's own measured isometric maximum (13.4 N; measured
+    12.4 N), and the fin flaps (less than the paper's: the rat's twitch is a small part of its
+    tetanus)."""
+    import json
+
+    from muscle_fmu.model.protocols import project_root
+    fit = json.loads((project_root() / "docs" / "identification" / "rat_gm" / "GMe2_summary.json").read_text())
+    params = fit["parameters"]
+    assert params["f_max"] > 1e3
+    r = flapper.run({"frequency": 5.0, "pulse_width": 5e-3}, params=params, duration=0.6, native=native)
+    assert abs(r.summary["strength_n"] - fit["f_iso_max"]) < 0.25 * fit["f_iso_max"]
+    assert r.summary["amplitude_rad"] > 0.01

@@ -15,7 +15,7 @@ from muscle_fmu.system.machines import common, flapper, walker
 MACHINES = {"flapper": flapper, "walker": walker}
 SWEEPABLE = ("frequency", "amplitude", "pulse_width")
 UNITS = {"amplitude_rad": "rad", "frequency_hz": "Hz", "thrust_n": "N", "mean_angle_rad": "rad",
-         "distance_m": "m", "speed_m_per_s": "m/s", "stroke_m": "m"}
+         "distance_m": "m", "speed_m_per_s": "m/s", "stroke_m": "m", "strength_n": "N"}
 # the flapper's amplitude controller: the PI law's gains in volts per radian of flapping
 # amplitude, its output between the 0.4 ms pulses' threshold (3.38 V) and the supramaximal 6.6 V
 PI_AMPLITUDE = {"kp": 2.0, "ki": 10.0, "u_bias": 3.8, "u_min": 3.3, "u_max": 6.6, "target_time": 0.0}

@@ -16,7 +16,8 @@ MUSCLE = {"k_s0": 1e3}
 
 def muscle_settings(params: dict | None, stim: dict, duration: float) -> dict:
     """The fit's parameters (or the paper's), the machine's series element unless the fit
-    gives one, and the stimulation (a train over the whole run unless stim says otherwise)."""
+    gives one, and the stimulation (a train over the whole run unless stim says otherwise);
+    x_in the muscle's length at the start (its optimum x_opt where a force-length is fitted)."""
     bad = [k for k in stim if k not in STIMULATION]
     if bad:
         raise ModelError(f"stimulation {bad}: expected some of {', '.join(STIMULATION)}")
@@ -24,7 +25,37 @@ def muscle_settings(params: dict | None, stim: dict, duration: float) -> dict:
         raise ModelError(f"duration = {duration:g} s; expected > 0")
     fit = dict(params or {})
     settings = {**MUSCLE, **fit, "train_start": 0.05, "train_duration": duration, **stim, "mechanics": 1.0}
-    return {**resolve(settings), **settings}
+    full = {**resolve(settings), **settings}
+    # a fit with a force-length relation (on absolute lengths: x_opt is minus a length) is
+    # mounted at its optimum, where its force is; the paper's muscle at x = 0
+    full["x_in"] = full["x_opt"] if full["fl_w"] > 0.0 else 0.0
+    return full
+
+
+PROBE = {"amplitude": 6.6, "frequency": 100.0, "train_start": 0.0, "train_duration": 0.3}
+
+
+def strength(settings: dict, native=None, fmu=None) -> float:
+    """The muscle's force [N]: its isometric tetanus at its starting length (supramaximal
+    6.6 V at 100 Hz for 0.3 s, the run's pulse width), peak less rest. The machines scale to
+    it rather than to f_max, which a fit can leave undetermined (eq. 8 in its linear limit:
+    the rat fits' f_max runs to 1e4 N with a_c2 near 0, their force does not)."""
+    from muscle_fmu.fmu.native import NativeModel
+    model = native if native is not None else NativeModel(fmu if fmu is not None else _fmu())
+    try:
+        f = model.run({**settings, **PROBE}, np.linspace(0.0, 0.4, 801))
+    finally:
+        if native is None:
+            model.close()
+    peak = float(f.max() - f[0])
+    if not peak > 0.0:
+        raise ModelError(f"the muscle makes no force in an isometric tetanus ({peak:g} N): nothing to drive")
+    return peak
+
+
+def _fmu():
+    from muscle_fmu.fmu.installed import fmu_path
+    return fmu_path()
 
 
 def simulate(model, data, settings: dict, duration: float, record, native=None, fmu=None, controller=None,
@@ -34,7 +65,8 @@ def simulate(model, data, settings: dict, duration: float, record, native=None, 
     stimulation period sets the pulse amplitude. Returns (columns, frames as RGB arrays)."""
     from muscle_fmu.system.mujoco_muscle import TendonMuscle, step
     inputs = ("amplitude",) if controller is not None else ()
-    muscle = TendonMuscle(model, data, "muscle", "muscle", settings, fmu, native=native, inputs=inputs)
+    muscle = TendonMuscle(model, data, "muscle", "muscle", settings, fmu, native=native, inputs=inputs,
+                          x_offset=settings["x_in"])
     balance_springs(model, data, muscle.actuator, muscle.f)
     h = model.opt.timestep
     n = int(round(duration / h))

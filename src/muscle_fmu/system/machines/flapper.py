@@ -6,8 +6,9 @@ frequency and the mean fluid force along the swimming axis (thrust) come out.
 Geometry and scaling (docs/bodies.md): a 20 x 10 x 0.5 mm plate (density 1100 kg/m^3, a
 silicone or hydrogel fin), its hinge on a base held by a stiff tether along x (a force
 transducer: the thrust is the mean fluid force on that axis); the muscle's line acts at
-LEVER = 3 mm from the hinge; the return spring is scaled to the muscle's f_max so that the
-isometric f_max would hold the fin at THETA_MAX = 0.5 rad whatever the fitted force. In
+LEVER = 3 mm from the hinge; the return spring is scaled to the muscle's strength (its
+isometric tetanus, common.strength) so that it would hold the fin at THETA_MAX = 0.5 rad
+whatever the fitted force. In
 water (density 1000, viscosity 1e-3 Pa.s: MuJoCo's ellipsoid fluid model), no gravity (a
 neutrally buoyant swimmer in the horizontal plane).
 """
@@ -22,19 +23,19 @@ from muscle_fmu.system.machines import common
 FIN = (0.020, 0.010, 0.0005)       # m: length from the hinge, height, thickness
 DENSITY = 1100.0                   # kg/m^3: the fin
 LEVER = 0.003                      # m: the muscle's moment arm about the hinge
-THETA_MAX = 0.5                    # rad: where f_max alone would hold the fin
+THETA_MAX = 0.5                    # rad: where the muscle's strength alone would hold the fin
 DAMPING = 2e-6                     # N.m.s/rad: the hinge's own losses
 TETHER = (1e3, 2.0)                # N/m, N.s/m: the base's mount along x (the transducer)
 WATER = (1000.0, 1e-3)             # kg/m^3, Pa.s
 DT = 1e-4                          # s
 
 
-def spring(f_max: float) -> float:
-    """The return spring [N.m/rad]: f_max at the lever holds the fin at THETA_MAX."""
-    return f_max * LEVER / THETA_MAX
+def spring(force: float) -> float:
+    """The return spring [N.m/rad]: the muscle's strength at the lever holds the fin at THETA_MAX."""
+    return force * LEVER / THETA_MAX
 
 
-def xml(f_max: float, fluid: bool = True, damping: float = DAMPING, dt: float = DT, lossless: bool = False) -> str:
+def xml(force: float, fluid: bool = True, damping: float = DAMPING, dt: float = DT, lossless: bool = False) -> str:
     """lossless: no fluid, no damping anywhere, RK4 and MuJoCo's energy computed (the check
     that the muscle's work all goes into the fin's and the tether's energy)."""
     length, height, thick = FIN
@@ -52,7 +53,7 @@ def xml(f_max: float, fluid: bool = True, damping: float = DAMPING, dt: float = 
       <geom type="box" size="0.003 0.003 0.006" density="1000" rgba="0.4 0.4 0.4 1" contype="0" conaffinity="0"
             fluidshape="none"/>
       <body name="fin">
-        <joint name="hinge" type="hinge" axis="0 0 1" stiffness="{spring(f_max)!r}" damping="{damping!r}"/>
+        <joint name="hinge" type="hinge" axis="0 0 1" stiffness="{spring(force)!r}" damping="{damping!r}"/>
         <geom name="fin" type="box" pos="{-length / 2!r} 0 0" size="{length / 2!r} {thick / 2!r} {height / 2!r}"
               density="{DENSITY!r}" rgba="0.2 0.5 0.9 1" contype="0" conaffinity="0" fluidshape="ellipsoid"/>
         <geom type="cylinder" fromto="0 0 0 0 {LEVER!r} 0" size="0.0004" density="{DENSITY!r}" contype="0"
@@ -83,7 +84,8 @@ def run(stim: dict, params: dict | None = None, duration: float = 1.0, fluid: bo
     stimulation period) sets the pulse amplitude; frames > 0 also renders that many frames."""
     import mujoco
     settings = common.muscle_settings(params, stim, duration)
-    model = mujoco.MjModel.from_xml_string(xml(settings["f_max"], fluid, damping, lossless=lossless))
+    force = common.strength(settings, native, fmu)
+    model = mujoco.MjModel.from_xml_string(xml(force, fluid, damping, lossless=lossless))
     data = mujoco.MjData(model)
     hinge, tether = model.joint("hinge").dofadr[0], model.joint("tether").dofadr[0]
     angle, tendon = model.joint("hinge").qposadr[0], model.tendon("muscle").id
@@ -99,7 +101,7 @@ def run(stim: dict, params: dict | None = None, duration: float = 1.0, fluid: bo
                                   camera=dict(lookat=(-0.006, 0.003, 0.0), distance=0.035, elevation=-90.0,
                                               azimuth=90.0))
     summary = summarise(cols, settings)
-    return Flap(cols, {**summary, "frames": shots})
+    return Flap(cols, {**summary, "strength_n": force, "frames": shots})
 
 
 def summarise(cols: dict, settings: dict) -> dict:

@@ -8,8 +8,9 @@ come out.
 Geometry and scaling (docs/bodies.md): legs 10 mm tall, 20 mm apart, a beam of BEAM_LINKS
 rigid links joined by sprung hinges (a discretised elastic beam); planar (x, z, pitch).
 The legs carry weights (as Kinjo et al. 2024's biped carries brass wire on its legs) so
-that the walker's weight is WEIGHT_RATIO of the muscle's f_max, and the beam's stiffness
-is scaled so that f_max alone would bend it by BEND_MAX: the motion is then the same for a
+that the walker's weight is WEIGHT_RATIO of the muscle's strength (its isometric tetanus,
+common.strength), and the beam's stiffness is scaled so that that force alone would bend it
+by BEND_MAX: the motion is then the same for a
 fitted muscle of a few millinewtons as for the paper's 0.7 N.
 """
 from __future__ import annotations
@@ -24,8 +25,8 @@ HEIGHT, SPAN = 0.010, 0.020        # m: leg height, the legs' spacing
 BEAM_LINKS = 4                     # rigid links of the beam
 ATTACH = 0.004                     # m: the muscle's attachment above the feet
 FOOT = 0.0015                      # m: the feet's half length (flat pads: a round foot would roll)
-WEIGHT_RATIO = 0.5                 # the walker's weight / f_max
-BEND_MAX = 0.5                     # rad: the beam's total bend under f_max
+WEIGHT_RATIO = 0.5                 # the walker's weight / the muscle's strength
+BEND_MAX = 0.5                     # rad: the beam's total bend under that strength
 GRIP, SLIP = 1.0, 0.2              # the feet's friction coefficients (rear grips, front slips)
 DT = 1e-4
 
@@ -33,10 +34,10 @@ DT = 1e-4
 HINGES = BEAM_LINKS + 2              # in series from leg to leg: each half-beam's links and its leg
 
 
-def beam_stiffness(f_max: float) -> float:
-    """Each hinge's stiffness [N.m/rad]: f_max's moment about the beam, (HEIGHT - ATTACH) f_max,
-    bends the HINGES hinges in series by BEND_MAX in all."""
-    return HINGES * f_max * (HEIGHT - ATTACH) / BEND_MAX
+def beam_stiffness(force: float) -> float:
+    """Each hinge's stiffness [N.m/rad]: the force's moment about the beam, (HEIGHT - ATTACH)
+    force, bends the HINGES hinges in series by BEND_MAX in all."""
+    return HINGES * force * (HEIGHT - ATTACH) / BEND_MAX
 
 
 def _half(side: str, sign: int, k: float, damping: float, mass: float, friction: float) -> str:
@@ -61,12 +62,12 @@ def _half(side: str, sign: int, k: float, damping: float, mass: float, friction:
     return "".join(out) + "".join(close)
 
 
-def xml(f_max: float, rear_friction: float = GRIP, front_friction: float = SLIP, dt: float = DT) -> str:
+def xml(force: float, rear_friction: float = GRIP, front_friction: float = SLIP, dt: float = DT) -> str:
     """The skeleton as a tree rooted at the beam's centre, so that it is its own mirror image
     as MuJoCo integrates it too (rooted at a leg, the discretisation alone walked it 0.1 mm
     in 1.5 s with equal feet)."""
-    mass = WEIGHT_RATIO * f_max / 9.81 / 2                     # kg per leg (the weights)
-    k = beam_stiffness(f_max)
+    mass = WEIGHT_RATIO * force / 9.81 / 2                     # kg per leg (the weights)
+    k = beam_stiffness(force)
     damping = 1.5e-3 * k                                       # s: the beam's losses (damping ratio about 0.1)
     halves = _half("rear", -1, k, damping, mass, rear_friction) + _half("front", 1, k, damping, mass, front_friction)
     return f"""<mujoco model="walker">
@@ -105,7 +106,8 @@ def run(stim: dict, params: dict | None = None, duration: float = 2.0, rear_fric
     """The walker under `stim` for `duration` s: the feet's and the centre's x, the muscle's force."""
     import mujoco
     settings = common.muscle_settings(params, {"train_start": SETTLE, **stim}, duration)
-    model = mujoco.MjModel.from_xml_string(xml(settings["f_max"], rear_friction, front_friction))
+    force = common.strength(settings, native, fmu)
+    model = mujoco.MjModel.from_xml_string(xml(force, rear_friction, front_friction))
     data = mujoco.MjData(model)
     rear, front = model.geom("rear_foot").id, model.geom("front_foot").id
 
@@ -117,7 +119,7 @@ def run(stim: dict, params: dict | None = None, duration: float = 2.0, rear_fric
                                   progress=progress, label="walker", frames=frames,
                                   camera=dict(lookat=(SPAN / 2, 0.0, 0.005), distance=0.04, elevation=-5.0,
                                               azimuth=90.0))
-    return Walk(cols, {**summarise(cols, settings), "frames": shots})
+    return Walk(cols, {**summarise(cols, settings), "strength_n": force, "frames": shots})
 
 
 def summarise(cols: dict, settings: dict) -> dict:
