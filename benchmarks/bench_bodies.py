@@ -16,14 +16,7 @@ import argparse
 import statistics
 import time
 
-
-def timed(fn, repeats: int = 3) -> float:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
+from bench_imposed import timed       # the median of repeats (this folder is on the path when run)
 
 
 def slider_loop(backend: str, fmu, seconds: float = 1.0) -> float:
@@ -60,13 +53,13 @@ def main() -> None:
     nm = NativeModel(fmu)
     for name, fn in (("flapper", lambda: flapper.run({"frequency": 10.0}, duration=1.0, native=nm)),
                      ("walker", lambda: walker.run({"frequency": 6.0}, duration=1.0, native=nm))):
-        wall = timed(fn)
+        wall = timed(fn, 3)
         print(f"{name} (batch), 1 s simulated with its setup: {wall:.2f} s, real-time factor {1.0 / wall:.2f}")
     ssp = fmu.parent / "actuator.ssp"
     if not ssp.is_file():
         actuator.build_actuator(fmu.parent, fmu)
     for master in (actuator.run_fmpy, actuator.run_libcosim):
-        wall = timed(lambda: master(ssp, 1e-4))
+        wall = timed(lambda: master(ssp, 1e-4), 3)
         print(f"actuator.ssp in {master.__name__[4:]:8s} at 1e-4 s, 0.6 s simulated: {wall:.2f} s "
               f"(real-time factor {0.6 / wall:.2f})")
     values = [float(v) for v in range(2, 22, 2)]

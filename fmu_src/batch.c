@@ -94,6 +94,16 @@ static const char *check_arguments(const MuscleBatch *b, const unsigned int *vr,
     return NULL;
 }
 
+/* The table's defaults, the co-simulation ramp of x_in, the tolerance and the settings. */
+static void prepare(Model *m, const unsigned int *vr, const double *values, size_t n_set, double rtol)
+{
+    model_defaults(m);
+    m->ramp = 1;
+    m->rtol = rtol > 0.0 ? fmax(rtol, MODEL_MIN_RTOL) : MODEL_DEFAULT_RTOL;
+    for (size_t k = 0; k < n_set; k++)
+        m->r[vr[k]] = values[k];
+}
+
 /* The imposed length from knot k on: x_in there, v_in the slope to the next knot (0 after the last). */
 static void set_length(Model *m, const double *len_t, const double *len_x, size_t n_len, size_t k)
 {
@@ -113,11 +123,7 @@ int muscle_batch_run(MuscleBatch *b, const unsigned int *vr, const double *value
     if (bad)
         return fail(b, message, message_size, bad);
     Model *m = &b->m;
-    model_defaults(m);
-    m->ramp = 1;
-    m->rtol = rtol > 0.0 ? fmax(rtol, MODEL_MIN_RTOL) : MODEL_DEFAULT_RTOL;
-    for (size_t k = 0; k < n_set; k++)
-        m->r[vr[k]] = values[k];
+    prepare(m, vr, values, n_set, rtol);
     if (n_len > 0 && m->r[VR_mechanics] != 1.0)
         return fail(b, message, message_size, "an imposed length needs mechanics = 1 (the load spring is 0)");
     size_t kl = 0;     /* the next knot; before the first the length is held at its value */
@@ -165,11 +171,7 @@ int muscle_batch_begin(MuscleBatch *b, const unsigned int *vr, const double *val
         return fail(b, message, message_size, bad);
     Model *m = &b->m;
     b->begun = 0;
-    model_defaults(m);
-    m->ramp = 1;
-    m->rtol = rtol > 0.0 ? fmax(rtol, MODEL_MIN_RTOL) : MODEL_DEFAULT_RTOL;
-    for (size_t k = 0; k < n_set; k++)
-        m->r[vr[k]] = values[k];
+    prepare(m, vr, values, n_set, rtol);
     if (model_check(m) || model_start(m, 0.0) || model_events(m) < 0 || model_outputs(m))
         return fail(b, message, message_size, NULL);
     b->begun = 1;
@@ -185,11 +187,10 @@ static int set_input(MuscleBatch *b, unsigned int vr, double value, char *messag
         snprintf(message, size, "value reference %u is not an input", vr);
         return -1;
     }
-    int low_ok = v->low_open ? value > v->low : value >= v->low;
-    int high_ok = v->high_open ? value < v->high : value <= v->high;
-    if (!isfinite(value) || !low_ok || !high_ok) {
-        snprintf(message, size, "%s = %g %s; expected %s in %s%g, %g%s %s", v->name, value, v->unit, v->name,
-                 v->low_open ? "(" : "[", v->low, v->high, v->high_open ? ")" : "]", v->unit);
+    if (!isfinite(value) || !var_in_range(v, value)) {
+        char range[64];
+        var_range_text(v, range, sizeof range);
+        snprintf(message, size, "%s = %g %s; expected %s in %s %s", v->name, value, v->unit, v->name, range, v->unit);
         return -1;
     }
     m->r[vr] = value;

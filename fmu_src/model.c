@@ -387,14 +387,14 @@ void model_defaults(Model *m)
     m->rtol = MODEL_DEFAULT_RTOL;
 }
 
-static int in_range(const VarInfo *v, double x)
+int var_in_range(const VarInfo *v, double x)
 {
     if (x < v->low || (v->low_open && x == v->low))
         return 0;
     return !(x > v->high || (v->high_open && x == v->high));
 }
 
-static void range_text(const VarInfo *v, char *buf, size_t n)
+void var_range_text(const VarInfo *v, char *buf, size_t n)
 {
     snprintf(buf, n, "%s%g, %g%s", v->low_open ? "(" : "[", v->low, v->high, v->high_open ? ")" : "]");
 }
@@ -404,10 +404,10 @@ int model_check(Model *m)
     char range[64];
     for (unsigned vr = 0; vr < FIRST_OUTPUT; vr++) {
         const VarInfo *v = var_info(vr);
-        range_text(v, range, sizeof range);
+        var_range_text(v, range, sizeof range);
         if (!isfinite(m->r[vr]))
             return fail(m, "%s = %g is not finite; expected a number in %s %s", v->name, m->r[vr], range, v->unit);
-        if (!in_range(v, m->r[vr]))
+        if (!var_in_range(v, m->r[vr]))
             return fail(m, "%s = %g %s is outside its range %s", v->name, m->r[vr], v->unit, range);
     }
     if (P(frequency) > 0.0 && !(P(pulse_width) < 1.0 / P(frequency)))

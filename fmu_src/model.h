@@ -3,6 +3,8 @@
 #ifndef MUSCLE_MODEL_H
 #define MUSCLE_MODEL_H
 
+#include <stddef.h>
+
 #include "stages.h"
 #include "stimulus.h"
 #include "variables.h"
@@ -32,6 +34,8 @@ typedef struct Model {
 
 MUSCLE_INTERNAL void model_defaults(Model *m);
 MUSCLE_INTERNAL int model_check(Model *m);                 /* ranges and derived conditions */
+MUSCLE_INTERNAL int var_in_range(const VarInfo *v, double x);            /* within the table's range */
+MUSCLE_INTERNAL void var_range_text(const VarInfo *v, char *buf, size_t n);   /* "[low, high]" */
 MUSCLE_INTERNAL int model_start(Model *m, double t);       /* resting equilibrium at time t */
 /* The events due at m->time: anchor the stages, apply pulse edges and delayed changes.
  * Returns the number of threshold crossings passed since the last call, or -1 with the

@@ -174,11 +174,13 @@ def run_fmpy(ssp: Path, step: float, stop: float = STOP) -> Motion:
     from fmpy.ssp.simulation import simulate_ssp
     from muscle_fmu.system.closed_loop import _parameter_set
     from muscle_fmu.system.ssp import bindings_of
-    r = simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=_parameter_set(bindings_of(ssp)))
+    bindings = bindings_of(ssp)
+    r = simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=_parameter_set(bindings))
     t = np.asarray(r["time"]) + step
     keep = t <= stop + 1e-9 * step                 # its last row is past the stop time
     cols = {n: np.asarray(r[f"structure.{n}"])[keep] for n in STRUCTURE_OUTPUTS}
-    return _motion(t[keep], cols, np.asarray(r["muscle.f"])[keep], first=_start(ssp))
+    body = body_values({k.split(".", 1)[1]: v for k, v in bindings.items() if k.startswith("structure.")})
+    return _motion(t[keep], cols, np.asarray(r["muscle.f"])[keep], first=body)
 
 
 def run_libcosim(ssp: Path, step: float, stop: float = STOP) -> Motion:
@@ -190,12 +192,6 @@ def run_libcosim(ssp: Path, step: float, stop: float = STOP) -> Motion:
         raise eq.ModelError("libcosim: a component's step failed (its log says which call)")
     return _motion(np.asarray(times), dict(zip(STRUCTURE_OUTPUTS, map(np.asarray, cols))), np.asarray(cols[-1]),
                    first=None)
-
-
-def _start(ssp: Path) -> dict:
-    from muscle_fmu.system.ssp import bindings_of
-    b = {k.split(".", 1)[1]: v for k, v in bindings_of(ssp).items() if k.startswith("structure.")}
-    return body_values(b)
 
 
 def _motion(t, cols, f, first) -> Motion:

@@ -47,13 +47,25 @@ def scalar_variable(name, vr, kind, causality, variability, initial, start, unit
 
 
 def model_description(guid: str, c_files: list[str]) -> str:
-    sources = "\n".join(f'      <File name="{f}"/>' for f in c_files)
     index = {v[0]: k + 1 for k, v in enumerate(VARIABLES)}
+    outputs = f'      <Unknown index="{index["v_ext"]}" dependencies=""/>'
+    given = f'{index["schedule"]} {index["v_max"]}'
+    initial = "\n".join(f'      <Unknown index="{index[n]}" dependencies="{given}"/>' for n in ("v_ext", "n_pulses"))
+    return small_cs_description(IDENTIFIER, guid, "plays a pulse schedule as the electrode voltage v_ext", c_files,
+                                ("V",), VARIABLES, outputs, initial, f'stopTime="1.5" stepSize="{STEP!r}"')
+
+
+def small_cs_description(identifier: str, guid: str, description: str, c_files: list[str], units, variables,
+                         outputs: str, initial: str, experiment: str) -> str:
+    """The modelDescription of a small native CS FMU: its variables (scalar_variable rows), units,
+    the Outputs and InitialUnknowns (Unknown lines) and the DefaultExperiment's attributes."""
+    sources = "\n".join(f'      <File name="{f}"/>' for f in c_files)
+    unit_defs = "\n".join(f'    <Unit name="{u}"><BaseUnit {base_unit_attrs(u)}/></Unit>' for u in units)
     return f'''<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="{IDENTIFIER}" guid="{guid}"
-  description="plays a pulse schedule as the electrode voltage v_ext" generationTool="muscle-fmu {__version__}"
+<fmiModelDescription fmiVersion="2.0" modelName="{identifier}" guid="{guid}"
+  description="{description}" generationTool="muscle-fmu {__version__}"
   variableNamingConvention="flat" numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="{IDENTIFIER}" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true"
+  <CoSimulation modelIdentifier="{identifier}" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true"
     canInterpolateInputs="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUstate="false"
     canSerializeFMUstate="false" canNotUseMemoryManagementFunctions="false" providesDirectionalDerivative="false">
     <SourceFiles>
@@ -61,19 +73,18 @@ def model_description(guid: str, c_files: list[str]) -> str:
     </SourceFiles>
   </CoSimulation>
   <UnitDefinitions>
-    <Unit name="V"><BaseUnit {base_unit_attrs("V")}/></Unit>
+{unit_defs}
   </UnitDefinitions>
-  <DefaultExperiment startTime="0" stopTime="1.5" stepSize="{STEP!r}"/>
+  <DefaultExperiment startTime="0" {experiment}/>
   <ModelVariables>
-{chr(10).join(scalar_variable(*v) for v in VARIABLES)}
+{chr(10).join(scalar_variable(*v) for v in variables)}
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="{index['v_ext']}" dependencies=""/>
+{outputs}
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="{index['v_ext']}" dependencies="{index['schedule']} {index['v_max']}"/>
-      <Unknown index="{index['n_pulses']}" dependencies="{index['schedule']} {index['v_max']}"/>
+{initial}
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -15,9 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from muscle_fmu import __version__
-from muscle_fmu.fmu.model_description import base_unit_attrs
-from muscle_fmu.system.stimulator import build_small_cs, scalar_variable
+from muscle_fmu.system.stimulator import build_small_cs, small_cs_description
 
 IDENTIFIER = "structure"
 PARAMETERS = {"m": (0.02, "kg", "the mass"),
@@ -48,39 +46,11 @@ def variables() -> list[tuple]:
 def model_description(guid: str, c_files: list[str]) -> str:
     rows = variables()
     index = {r[0]: k + 1 for k, r in enumerate(rows)}
-    sources = "\n".join(f'      <File name="{f}"/>' for f in c_files)
-    units = "\n".join(f'    <Unit name="{u}"><BaseUnit {base_unit_attrs(u)}/></Unit>' for u in UNITS)
-    starts = " ".join(str(index[n]) for n in ("m", "k", "d", "x_rest", "x_start", "v_start"))
+    starts = " ".join(str(index[n]) for n in PARAMETERS)
     outputs = "\n".join(f'      <Unknown index="{index[n]}" dependencies=""/>' for n in OUTPUTS)
     initial = "\n".join(f'      <Unknown index="{index[n]}" dependencies="{starts}"/>' for n in OUTPUTS)
-    return f'''<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="{IDENTIFIER}" guid="{guid}"
-  description="a mass on a spring and a damper, pulled by a muscle's force" generationTool="muscle-fmu {__version__}"
-  variableNamingConvention="flat" numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="{IDENTIFIER}" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true"
-    canInterpolateInputs="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUstate="false"
-    canSerializeFMUstate="false" canNotUseMemoryManagementFunctions="false" providesDirectionalDerivative="false">
-    <SourceFiles>
-{sources}
-    </SourceFiles>
-  </CoSimulation>
-  <UnitDefinitions>
-{units}
-  </UnitDefinitions>
-  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.0001"/>
-  <ModelVariables>
-{chr(10).join(scalar_variable(*r) for r in rows)}
-  </ModelVariables>
-  <ModelStructure>
-    <Outputs>
-{outputs}
-    </Outputs>
-    <InitialUnknowns>
-{initial}
-    </InitialUnknowns>
-  </ModelStructure>
-</fmiModelDescription>
-'''
+    return small_cs_description(IDENTIFIER, guid, "a mass on a spring and a damper, pulled by a muscle's force",
+                                c_files, UNITS, rows, outputs, initial, 'stopTime="1" stepSize="0.0001"')
 
 
 def build_structure(out: Path, gen: Path | None = None) -> Path:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import dataclass
+
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 
@@ -12,6 +14,20 @@ STIMULATION = ("amplitude", "frequency", "pulse_width", "train_start", "train_du
 # the muscle's series element in a machine: a tendon and its attachment, as in the actuator
 # (system/actuator.py: the paper's 6.15e6 N/m spring is too stiff for a 1e-4 s coupling)
 MUSCLE = {"k_s0": 1e3}
+
+
+@dataclass
+class Run:
+    """What a machine's run gives: the CSV's columns and the summary."""
+    columns: dict[str, np.ndarray]
+    summary: dict[str, float]
+
+
+def muscle_xml(site_a: str, site_b: str, width: float) -> str:
+    """The muscle's tendon between two sites and the motor on it: the names TendonMuscle drives."""
+    return (f'  <tendon>\n    <spatial name="muscle" width="{width!r}" rgba="0.8 0.2 0.2 1"><site site="{site_a}"/>'
+            f'<site site="{site_b}"/></spatial>\n  </tendon>\n'
+            '  <actuator><motor name="muscle" tendon="muscle" gear="1" ctrllimited="false"/></actuator>')
 
 
 def muscle_settings(params: dict | None, stim: dict, duration: float) -> dict:

@@ -14,8 +14,6 @@ neutrally buoyant swimmer in the horizontal plane).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from muscle_fmu.system.machines import common
@@ -62,23 +60,13 @@ def xml(force: float, fluid: bool = True, damping: float = DAMPING, dt: float = 
       </body>
     </body>
   </worldbody>
-  <tendon>
-    <spatial name="muscle" width="0.0006" rgba="0.8 0.2 0.2 1"><site site="anchor"/><site site="lever"/></spatial>
-  </tendon>
-  <actuator><motor name="muscle" tendon="muscle" gear="1" ctrllimited="false"/></actuator>
+{common.muscle_xml("anchor", "lever", 0.0006)}
 </mujoco>"""
-
-
-@dataclass
-class Flap:
-    """What a run gives: the CSV's columns and the summary."""
-    columns: dict[str, np.ndarray]
-    summary: dict[str, float]
 
 
 def run(stim: dict, params: dict | None = None, duration: float = 1.0, fluid: bool = True, native=None,
         fmu=None, controller=None, progress: bool = False, frames: int = 0, damping: float = DAMPING,
-        lossless: bool = False) -> Flap:
+        lossless: bool = False) -> common.Run:
     """The flapper under `stim` (the muscle's amplitude, frequency, pulse_width, train_start,
     train_duration) for `duration` s; `controller(t, amplitude_rad) -> volts` (called once per
     stimulation period) sets the pulse amplitude; frames > 0 also renders that many frames."""
@@ -101,7 +89,7 @@ def run(stim: dict, params: dict | None = None, duration: float = 1.0, fluid: bo
                                   camera=dict(lookat=(-0.006, 0.003, 0.0), distance=0.035, elevation=-90.0,
                                               azimuth=90.0))
     summary = summarise(cols, settings)
-    return Flap(cols, {**summary, "strength_n": force, "frames": shots})
+    return common.Run(cols, {**summary, "strength_n": force, "frames": shots})
 
 
 def summarise(cols: dict, settings: dict) -> dict:

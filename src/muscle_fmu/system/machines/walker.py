@@ -15,8 +15,6 @@ fitted muscle of a few millinewtons as for the paper's 0.7 N.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from muscle_fmu.system.machines import common
@@ -85,24 +83,15 @@ def xml(force: float, rear_friction: float = GRIP, front_friction: float = SLIP,
       {halves}
     </body>
   </worldbody>
-  <tendon>
-    <spatial name="muscle" width="0.0008" rgba="0.8 0.2 0.2 1"><site site="rear_attach"/><site site="front_attach"/></spatial>
-  </tendon>
-  <actuator><motor name="muscle" tendon="muscle" gear="1" ctrllimited="false"/></actuator>
+{common.muscle_xml("rear_attach", "front_attach", 0.0008)}
 </mujoco>"""
-
-
-@dataclass
-class Walk:
-    columns: dict[str, np.ndarray]
-    summary: dict[str, float]
 
 
 SETTLE = 0.05      # s before the first pulse: the walker settles on its feet
 
 
 def run(stim: dict, params: dict | None = None, duration: float = 2.0, rear_friction: float = GRIP,
-        front_friction: float = SLIP, native=None, fmu=None, progress: bool = False, frames: int = 0) -> Walk:
+        front_friction: float = SLIP, native=None, fmu=None, progress: bool = False, frames: int = 0) -> common.Run:
     """The walker under `stim` for `duration` s: the feet's and the centre's x, the muscle's force."""
     import mujoco
     settings = common.muscle_settings(params, {"train_start": SETTLE, **stim}, duration)
@@ -119,7 +108,7 @@ def run(stim: dict, params: dict | None = None, duration: float = 2.0, rear_fric
                                   progress=progress, label="walker", frames=frames,
                                   camera=dict(lookat=(SPAN / 2, 0.0, 0.005), distance=0.04, elevation=-5.0,
                                               azimuth=90.0))
-    return Walk(cols, {**summarise(cols, settings), "strength_n": force, "frames": shots})
+    return common.Run(cols, {**summarise(cols, settings), "strength_n": force, "frames": shots})
 
 
 def summarise(cols: dict, settings: dict) -> dict:
