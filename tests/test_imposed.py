@@ -6,7 +6,9 @@
   an independent integration of the same equations), and steady states follow from the
   equations solved by hand here.
 - A master that closes the imposed length through a spring is the load-spring mode: in
-  Model Exchange exactly (the same ODE), in Co-Simulation at first order in the step.
+  Model Exchange exactly (the same ODE); in Co-Simulation at first order in the step with
+  the last step's speed, and within 1e-6 N (second order) when the master iterates each
+  step and the series element is compliant.
 - Bad settings are refused with the name and the expected value.
 """
 from __future__ import annotations
@@ -224,6 +226,55 @@ def test_a_co_simulation_master_closing_the_length_converges_to_the_load_spring_
     errors = [float(np.abs(closure_cs(unzipped, SPRING, x_rest, h) - spring).max()) for h in (1e-4, 1e-5)]
     assert errors[0] > 5 * errors[1], errors
     assert errors[1] < 5e-3, errors
+
+
+def closure_cs_iterated(unzipped, settings, x_rest, h):
+    """A Co-Simulation master that iterates each step (rollback through fmi2Get/SetFMUstate):
+    the step's end x_1 is solved so that the spring's equation holds there too, the FMU
+    ramping from x_k to x_1 (secant on x_1, from the linear extrapolation, at most 8 tries)."""
+    k_l, f_load = resolve(settings)["k_l"], settings["f_load"]
+    cs = open_fmu(unzipped, "CS", name="closure_iterated")
+    start(cs, {**settings, "mechanics": 1.0, "x_in": x_rest})
+    x_k = consistent_end(cs, k_l, f_load)
+    x_prev, f, every = x_k, [], int(round(1e-3 / h))
+    for k in range(int(round(T_OUT[-1] / h))):
+        saved = cs.getFMUstate()
+
+        def residual(x_1):
+            cs.setFMUstate(saved)
+            cs.setReal([VR["x_in"], VR["v_in"]], [x_k, (x_1 - x_k) / h])
+            cs.doStep(k * h, h)
+            cs.setReal([VR["x_in"]], [x_1])
+            return cs.getReal([VR["f"]])[0] - (k_l * x_1 + f_load)
+
+        a = 2.0 * x_k - x_prev
+        r_a, b = residual(a), a + 1e-9
+        for _ in range(8):
+            if abs(r_a) <= 1e-12:
+                break
+            r_b = residual(b)
+            if r_b == r_a:
+                break
+            a, r_a, b = b, r_b, b - r_b * (b - a) / (r_b - r_a)
+        cs.freeFMUstate(saved)
+        x_prev, x_k = x_k, a
+        if (k + 1) % every == 0:
+            f.append(cs.getReal([VR["f"]])[0])
+    return np.array(f)
+
+
+def test_an_iterating_co_simulation_master_closing_the_length_is_the_load_spring_mode(unzipped):
+    """With a compliant series element (k_s0 = 1e3 N/m, as in a body: c/k_s ~ 5 ms, many steps)
+    a master that solves each step's end point reproduces the built-in load spring within
+    1e-6 N, at second order (measured 8.3e-7 N at 5e-5 s, 1.8e-7 N at 2.5e-5 s). With the
+    paper's 6.15e6 N/m (c/k_s ~ 1 us, shorter than any step) the CE follows the ramp's speed
+    at the step's end and the iterated closure stays first order (1.1e-3 N at 1e-4 s)."""
+    tendon = {**SPRING, "k_s0": 1e3}
+    spring, x_rest = spring_mode_force(unzipped, tendon)
+    errors = [float(np.abs(closure_cs_iterated(unzipped, tendon, x_rest, h) - spring).max()) for h in (5e-5, 2.5e-5)]
+    assert errors[1] <= 1e-6, errors
+    assert errors[0] > 3.0 * errors[1], errors       # second order: 4x per halving
+    assert spring.max() > 0.4
 
 
 def test_refusals_name_the_setting_and_the_expected_value(native):
