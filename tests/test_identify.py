@@ -226,6 +226,23 @@ def test_result_does_not_depend_on_the_workers(fmu_path, synthetic):
         assert one.model_runs == two.model_runs
 
 
+def test_starts_zero_searches_from_the_given_start_alone(fmu_path, synthetic):
+    """starts = 0 with a given start (another fit's optimum): one local search, from it; with
+    starts = 1 the data's start runs too. Both find the same optimum (within 0.1 %)."""
+    loaded = [trials.load(f) for f in synthetic[0]]
+
+    def run(starts):
+        config = identify.FitConfig(fitted=["f_max", "c_0"], starts=starts, dt=DT, progress=False, workers=1,
+                                    start={"f_max": TRUTH["f_max"], "c_0": TRUTH["c_0"]})
+        return identify.identify(loaded, fmu_path, config)
+
+    alone, both = run(0), run(1)
+    assert (alone.search.local, both.search.local) == (1, 2)
+    assert alone.model_runs < both.model_runs
+    for n in ("f_max", "c_0"):
+        assert alone.parameters[n] == pytest.approx(both.parameters[n], rel=1e-3), n
+
+
 def test_fit_tolerance_follows_the_noise_and_residuals_are_at_default_accuracy(fmu_path, synthetic):
     loaded = [trials.load(f) for f in synthetic[0]]
     res = identify.identify(loaded, fmu_path, identify.FitConfig(fitted=["f_max"], starts=1, dt=DT,

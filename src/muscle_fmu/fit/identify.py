@@ -48,6 +48,7 @@ class FitConfig:
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     base: dict[str, float] = field(default_factory=dict)   # settings for every trial (e.g. k_l)
     starts: int = 4                # local searches: from the data's start and the best screened points
+                                   # (0 with `start`: from that start alone)
     screen: int = 256              # points of the Sobol screen (0: none)
     budget: float | None = None    # s: no local search starts after this
     method: str = "auto"           # the local search: slsqp | trf (search.METHODS) | auto: trf where a
@@ -252,7 +253,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     with parallel.Pool(problem, config.workers, config.scheduler) as pool:
         screened = search.screen(problem, config.screen, config.seed, pool)
         given = [_given_start(problem, config.start, config.start_per_trial)] if config.start else []
-        starts = [np.zeros(len(problem.entries))] + given + [z for _, z in screened[:max(config.starts - 1, 0)]]
+        own = [np.zeros(len(problem.entries))] if config.starts > 0 or not given else []   # 0: the given start alone
+        starts = own + given + [z for _, z in screened[:max(config.starts - 1, 0)]]
         z, cost, runs, report = search.run_starts(problem, config, starts, pool, deadline)
         costs = []
         if problem.auto:
