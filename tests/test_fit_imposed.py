@@ -105,3 +105,23 @@ def test_a_length_column_without_mechanics_is_read_as_imposed(tmp_path):
     assert settings["mechanics"] == 1.0
     assert np.allclose(tr.length[1], -0.04) and tr.length[0][0] == 0.0 and tr.length[0][-1] == t[-1]
     assert len(tr.length[0]) == len(t) // 5 + 2
+
+
+def test_predict_checks_an_imposed_length_trial_as_it_runs(fmu_path, native, preparation):
+    """At an imposed length eq. 13 is explicit, so a_mc2 > 0 needs no bound on c_0 (the load
+    spring's c_0 > a_mc1 f_max e^-2): predict accepts such a fit for trials with a length, and
+    its force is the batch library's run of the same settings."""
+    from muscle_fmu.fit import predict, trials
+    from muscle_fmu.model.equations import ModelError
+    from muscle_fmu.model.params import resolve
+    _, _, ssc = preparation
+    tr = trials.load(ssc, dict(kv.split("=") for kv in COLUMNS.split(",")))
+    fast = {**TRUTH, **BASE, "a_mc2": 8.0, "c_0": 1.0}      # a_mc1 f_max e^-2 = 6.5 N.s/m > c_0
+    with pytest.raises(ModelError, match="viscosity not monotonic"):
+        resolve(fast)                                       # in the load-spring mode: refused
+    pred = predict.predict(fast, [tr], fmu_path, baseline="rest")[0]
+    settings, steps = trials.stimulation(tr, fast)
+    t, _ = trials.resample(tr, 5e-4)
+    model = native.run(settings, t, steps, length=tr.length)
+    assert np.abs(pred.predicted - pred.offset - model).max() <= 1e-9
+    assert np.ptp(model) > 5.0
