@@ -84,6 +84,7 @@ def test_identify_recovers_the_force_length_and_predicts_a_cycle(fmu_path, prepa
         assert abs(got[name] - TRUTH[name]) <= tol, (name, got[name], stderr[name])
     assert got["x_opt"] == pytest.approx(TRUTH["x_opt"], abs=1e-4)          # within 0.1 mm
     assert got["k_s0"] == pytest.approx(TRUTH["k_s0"], rel=0.02)
+    assert got["mechanics"] == 1.0      # every trial at an imposed length: so is the fitted muscle
     report = tmp_path / "pred.csv"
     code = cli.main(["predict", str(out), str(ssc), "--fmu", str(fmu_path), "--columns", COLUMNS,
                      "--baseline", "rest", "--out", str(report), *sets[:6]])

@@ -193,6 +193,8 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
+    if trials and all(tr.length is not None for tr in trials):
+        params["mechanics"] = 1.0    # every run is at an imposed length (trials.stimulation): so is the fit
     return resolve(params), notes
 
 
