@@ -2,20 +2,25 @@
 the quick-release, step-ramp and isometric trials (QR + SR + ISOM) with the length imposed,
 predict every stretch-shortening cycle (SSC), and report the RMSD as a percentage of the
 maximal isometric force on the anchor's interval, beside the data authors' Hill-type model.
-Run by hand (about 15 min per rat on 2 cores):
+Run by hand. The fits in docs/identification/rat_gm (docs/identification.md says which),
+each a local search from the fit without a_mc2 (GMe1 26 min, GMe2 3 min, one core each):
 
-    .venv/bin/python docs/make_rat_gm.py [GMe1 GMe2] [--fit extra,names] [--out DIR]
+    .venv/bin/python docs/make_rat_gm.py RAT --weights none --dt 0.002 --starts 0 --screen 0 \
+        --fit a_mc2,k_sr,tau_sr --start-from docs/identification/rat_gm \
+        --start-set k_sr=1e-5,tau_sr=2 --workers 1 --out DIR
+    .venv/bin/python docs/make_rat_gm.py GMe1 GMe2 --fit a_mc2,k_sr,tau_sr --from DIR   # table, figure
 
 Writes DIR/<rat>_summary.json (parameters, RMSD per trial), DIR/table.md and the figure docs/identification/rat_ssc.png.
 
-The interval (the anchor's): from the first stimulus to 0.1 s after the last for ISOM and
-SSC; over the maximally stimulated interval (first to last pulse) for QR and SR. The
-maximal isometric force: the largest active force (peak less the resting force) of the
-rat's ISOM trials (the anchor divides by its model's fitted maximal isometric force, not
-published per rat; ours is the measured one, never larger than a fitted plateau, so the
-percentages here are, if anything, the larger). Nerve stimulation has no recorded voltage:
-every pulse is taken at a fixed 6.6 V (supramaximal for the model's threshold of 3.4 V),
-as the workloopR and frog trials are.
+The interval and the scale are the anchor's (its analysis `analysis/model-pred`, in the
+data's source repository): from the first pulse's onset to the end of the last pulse, plus
+0.1 s for ISOM (for SSC, to the end of the last burst's last pulse, without a tail), as a
+percentage of the fitted model's maximal isometric force. The anchor's is its Hill model's
+F_CE^max; ours is the model's own: the largest active force (peak less rest) of a 0.5 s,
+100 Hz isometric tetanus over muscle lengths 35-55 mm. Beside it, the percentage of the
+measured maximum (the largest active force of the rat's ISOM trials). Nerve stimulation has
+no recorded voltage: every pulse is taken at a fixed 6.6 V (supramaximal for the model's
+threshold of 3.4 V), as the workloopR and frog trials are.
 """
 from __future__ import annotations
 
@@ -33,15 +38,18 @@ FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0", "fl_w", "x_op
 # s_Ca 1000 L/mol: the calcium sigmoid's slope, 10x the reading-7 default, so that f_ce at rest
 # is 0 (at 100 L/mol it is -1.9 % of f_max: -0.34 N on a 18 N muscle, which a length change
 # would scale with the force-length factor)
-# a_mc2 0: no velocity decay of the viscosity; with it > 0 the load spring's monotonicity
-# condition c_0 > a_mc1 f_max e^-2 holds c_0 (the passive muscle's damping) above 20 N.s/m,
-# and a passive stretch then pulls 2 N through the damper where the muscle gives 0.1 N
+# a_mc2 0: no velocity decay of the viscosity, unless --fit names it (then 0 is its start; at
+# an imposed length eq. 13 is explicit and the load spring's bound c_0 > a_mc1 f_max e^-2
+# does not apply). Any fitted name's value here is a start, never an override (main).
 BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
-WEIGHTS, WORKERS = ["range"], [None]   # set from the command line
+WEIGHTS, WORKERS, FATIGUE = ["range"], [None], [None]   # set from the command line
 SEARCH = {}                            # identify's dt, starts, screen from the command line
+START = {}                             # rat: a local search's start (--start-from)
+START_VALUES = {}                      # start values of fitted names (--start-set), not held
+PROGRESS = [False]
 ANCHOR = {"QR": 3.4, "SR": 2.5, "ISOM": 4.8, "SSC": 4.9}          # % of maximal isometric force, 3 rats
 ANCHOR_SSC = {"GMe1": 5.4, "GMe2": 4.2}
-TAIL = 0.1   # s after the last pulse (ISOM, SSC)
+TAIL = 0.1   # s after the last pulse (ISOM)
 
 
 def trials(rat: str, kind: str):
@@ -50,23 +58,46 @@ def trials(rat: str, kind: str):
 
 
 def interval(trial, kind: str, t: np.ndarray) -> np.ndarray:
-    """The anchor's RMSD interval on the times t."""
+    """The anchor's RMSD interval on the times t: first onset to the last pulse's end (+ TAIL for ISOM)."""
     onsets = [a for a, v in trial.v_ext_steps if v != 0.0]
-    end = max(onsets) + (TAIL if kind in ("ISOM", "SSC") else 0.0)
+    ends = [a for a, v in trial.v_ext_steps if v == 0.0 and a > min(onsets)]
+    end = max(ends) + (TAIL if kind == "ISOM" else 0.0)
     return (t >= min(onsets)) & (t <= end)
 
 
 def max_isometric(isom) -> float:
+    """The measured maximal isometric force: the largest active force of the ISOM trials."""
     from muscle_fmu.fit.lengths import per_trial
     return max(per_trial(tr, BASE)[2] for tr in isom)
 
 
-def rmsd(pred, kind: str, fmax: float, offset: bool = True) -> float:
-    """RMSD [% of fmax] on the anchor's interval; offset False: the model's own resting force
-    (no baseline from the trial's data)."""
+ISO_LENGTHS = np.arange(0.035, 0.0551, 0.00025)   # m: the model's maximal isometric force is sought here
+
+
+def model_max_isometric(parameters: dict, fmu) -> tuple[float, float]:
+    """(force [N], length [m]): the fitted model's largest active force (peak less rest) in a
+    0.5 s, 100 Hz isometric tetanus of 5 ms pulses at 6.6 V, over ISO_LENGTHS."""
+    from muscle_fmu.fmu.native import NativeModel
+    t = np.arange(0.0, 1.0, 5e-4)
+    amp = BASE["amplitude"]
+    steps = [s for k in range(50) for s in ((0.2 + 0.01 * k, amp), (0.205 + 0.01 * k, 0.0))]
+    settings = {**parameters, **BASE, "amplitude": 0.0, "mechanics": 1.0}
+    model = NativeModel(fmu)
+    try:
+        active = []
+        for L in ISO_LENGTHS:
+            f = model.run(settings, t, steps, length=(np.array([0.0, 1.0]), np.array([-L, -L])))
+            active.append(float(f.max() - f[t < 0.2][-1]))
+    finally:
+        model.close()
+    k = int(np.argmax(active))
+    return active[k], float(ISO_LENGTHS[k])
+
+
+def rmsd(pred, kind: str, fmax: float) -> float:
+    """RMSD [% of fmax] on the anchor's interval."""
     w = interval(pred.trial, kind, pred.time)
-    model = pred.predicted if offset else pred.predicted - pred.offset
-    return 100.0 * float(np.sqrt(np.mean((model[w] - pred.measured[w]) ** 2))) / fmax
+    return 100.0 * float(np.sqrt(np.mean((pred.predicted[w] - pred.measured[w]) ** 2))) / fmax
 
 
 def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None) -> dict:
@@ -82,24 +113,27 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
                                  old["model_runs"], old["fit_seconds"], 0.0, [], [], [])
         fit_seconds = old["fit_seconds"]
     else:
-        config = identify.FitConfig(fitted=fitted, base=BASE, baseline="rest", ding=False, progress=False,
-                                    weights=WEIGHTS[0], workers=WORKERS[0], **SEARCH)
+        config = identify.FitConfig(fitted=fitted, base={**BASE, **START_VALUES}, baseline="rest", ding=False, progress=PROGRESS[0],
+                                    start=START.get(rat, {}),
+                                    weights=WEIGHTS[0], workers=WORKERS[0], fatigue=FATIGUE[0], **SEARCH)
         res = identify.identify(fit_set, fmu, config)
         fit_seconds = time.perf_counter() - t0
-    fmax = max_isometric(kinds["ISOM"])
+    measured_max = max_isometric(kinds["ISOM"])
+    fmax, fmax_length = model_max_isometric(res.parameters, fmu)
     rows = {}
     for kind, group in kinds.items():
         preds = predict.predict(res.parameters, group, fmu, BASE, baseline="rest")
         rows[kind] = {"rmsd": [rmsd(p, kind, fmax) for p in preds],
-                      "rmsd_no_offset": [rmsd(p, kind, fmax, False) for p in preds],
+                      "rmsd_measured": [rmsd(p, kind, measured_max) for p in preds],
                       "r2": [p.r2 for p in preds], "names": [p.trial.name for p in preds]}
         if kind == "SSC":
             rows[kind]["preds"] = preds
     summary = {"rat": rat, "fit_seconds": fit_seconds, "model_runs": res.model_runs, "f_iso_max": fmax,
+               "f_iso_max_length": fmax_length, "f_iso_max_measured": measured_max,
                "parameters": res.parameters, "stderr": res.stderr, "fitted": res.fitted,
                "weights": WEIGHTS[0], "base": BASE,
                "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
-               "rmsd_no_offset_mean": {k: float(np.mean(v["rmsd_no_offset"])) for k, v in rows.items()},
+               "rmsd_measured_mean": {k: float(np.mean(v["rmsd_measured"])) for k, v in rows.items()},
                "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()}}
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
@@ -108,16 +142,18 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
 
 
 def table(summaries: list[dict]) -> str:
-    lines = ["| rat | trials | QR | SR | ISOM | SSC (predicted) | SSC without the rest offset | fit time |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| rat | trials | QR | SR | ISOM | SSC (predicted) | SSC, % of the measured maximum | "
+             "maximal isometric force: fitted / measured | fit time |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
-        m, n = s["rmsd_mean"], s["rmsd_no_offset_mean"]
+        m, n = s["rmsd_mean"], s["rmsd_measured_mean"]
         counts = "/".join(str(len(s["per_trial"][k])) for k in ("QR", "SR", "ISOM", "SSC"))
         lines.append(f"| {s['rat']} (this model) | {counts} | {m['QR']:.2f} | {m['SR']:.2f} | {m['ISOM']:.2f} | "
-                     f"{m['SSC']:.2f} | {n['SSC']:.2f} | {s['fit_seconds']:.0f} s |")
-        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | |")
+                     f"**{m['SSC']:.2f}** | {n['SSC']:.2f} | {s['f_iso_max']:.2f} / {s['f_iso_max_measured']:.2f} N | "
+                     f"{s['fit_seconds']:.0f} s |")
+        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | |")
     lines.append(f"| 3 rats (Hill-type, anchor) | | {ANCHOR['QR']} | {ANCHOR['SR']} | {ANCHOR['ISOM']} | "
-                 f"{ANCHOR['SSC']} | | |")
+                 f"{ANCHOR['SSC']} | | | |")
     return "\n".join(lines)
 
 
@@ -148,22 +184,36 @@ def main() -> None:
     ap.add_argument("rats", nargs="*", default=["GMe1", "GMe2"])
     ap.add_argument("--fit", default="", help="extra fitted names, e.g. a_cl")
     ap.add_argument("--weights", default="range", help="identify's trial weights: range | noise | none")
+    ap.add_argument("--fatigue", help="identify's --fatigue: store | capacity (default: none)")
     ap.add_argument("--workers", type=int, help="worker processes of the fit (default: every core)")
     ap.add_argument("--from", dest="earlier", help="a folder of earlier summaries: predict from their fits")
     ap.add_argument("--hold", default="", help="NAME=VALUE,...: held (not fitted), e.g. c_0=2")
     ap.add_argument("--dt", type=float, default=5e-4, help="identify's resampling interval [s]")
     ap.add_argument("--starts", type=int, default=4, help="identify's local searches")
     ap.add_argument("--screen", type=int, default=256, help="identify's Sobol screen (0: none)")
+    ap.add_argument("--start-from", help="a folder of earlier summaries: one more local search from each rat's "
+                    "parameters there (with --starts 0 the only one); NAME=VALUE,... in --start-set add to it")
+    ap.add_argument("--progress", action="store_true", help="identify's progress bar on stderr")
+    ap.add_argument("--start-set", default="", help="NAME=VALUE,...: start values beside --start-from's")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
     args = ap.parse_args()
     from muscle_fmu.fmu.build import build
     fmu = build()
-    WEIGHTS[0], WORKERS[0] = args.weights, args.workers
+    WEIGHTS[0], WORKERS[0], FATIGUE[0] = args.weights, args.workers, args.fatigue
+    PROGRESS[0] = args.progress
     SEARCH.update(dt=args.dt, starts=args.starts, screen=args.screen)
     held = {k: float(v) for k, v in (kv.split("=") for kv in args.hold.split(",") if kv)}
     BASE.update(held)
     fitted = [n for n in FITTED if n not in held] + [n for n in args.fit.split(",") if n]
     earlier = Path(args.earlier) if args.earlier else None
+    for name in fitted:     # a fitted name's BASE value is its start, never an override of the fit
+        if name in BASE:
+            START_VALUES[name] = BASE.pop(name)
+    START_VALUES.update({k: float(v) for k, v in (kv.split("=") for kv in args.start_set.split(",") if kv)})
+    if args.start_from:
+        for rat in args.rats:
+            old = json.loads((Path(args.start_from) / f"{rat}_summary.json").read_text())["parameters"]
+            START[rat] = {k: old[k] for k in fitted if k in old and k not in START_VALUES}
     summaries = [run(rat, fitted, Path(args.out), fmu, earlier) for rat in args.rats]
     print(table(summaries))
     (Path(args.out) / "table.md").write_text(table(summaries) + "\n")

@@ -126,7 +126,7 @@ def test_a_fit_drives_the_machines_by_its_force_not_its_f_max(native):
     """The rat fit takes eq. 8 to its linear limit (f_max 1.2e4 N, a_c2 ~ 1e-6): the machines
     scale to its isometric tetanus at its optimum length instead. With the rat's 5 ms pulses
     that is within a quarter of the rat's own measured isometric maximum (13.4 N; measured
-    12.4 N), and the fin flaps (less than the paper's: the rat's twitch is a small part of its
+    13.3 N), and the fin flaps (less than the paper's: the rat's twitch is a small part of its
     tetanus)."""
     import json
 
@@ -135,5 +135,6 @@ def test_a_fit_drives_the_machines_by_its_force_not_its_f_max(native):
     params = fit["parameters"]
     assert params["f_max"] > 1e3
     r = flapper.run({"frequency": 5.0, "pulse_width": 5e-3}, params=params, duration=0.6, native=native)
-    assert abs(r.summary["strength_n"] - fit["f_iso_max"]) < 0.25 * fit["f_iso_max"]
+    measured = fit["f_iso_max_measured"]
+    assert abs(r.summary["strength_n"] - measured) < 0.25 * measured
     assert r.summary["amplitude_rad"] > 0.01
