@@ -42,11 +42,9 @@ FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0", "fl_w", "x_op
 # an imposed length eq. 13 is explicit and the load spring's bound c_0 > a_mc1 f_max e^-2
 # does not apply). Any fitted name's value here is a start, never an override (main).
 BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
-WEIGHTS, WORKERS, FATIGUE = ["range"], [None], [None]   # set from the command line
-SEARCH = {}                            # identify's dt, starts, screen from the command line
+SEARCH = {"weights": "range"}          # identify's options (weights, workers, fatigue, dt, starts, ...)
 START = {}                             # rat: a local search's start (--start-from)
 START_VALUES = {}                      # start values of fitted names (--start-set), not held
-PROGRESS = [False]
 ANCHOR = {"QR": 3.4, "SR": 2.5, "ISOM": 4.8, "SSC": 4.9}          # % of maximal isometric force, 3 rats
 ANCHOR_SSC = {"GMe1": 5.4, "GMe2": 4.2}
 TAIL = 0.1   # s after the last pulse (ISOM)
@@ -77,10 +75,10 @@ ISO_LENGTHS = np.arange(0.035, 0.0551, 0.00025)   # m: the model's maximal isome
 def model_max_isometric(parameters: dict, fmu) -> tuple[float, float]:
     """(force [N], length [m]): the fitted model's largest active force (peak less rest) in a
     0.5 s, 100 Hz isometric tetanus of 5 ms pulses at 6.6 V, over ISO_LENGTHS."""
+    from muscle_fmu.fit.trials import pulse_steps
     from muscle_fmu.fmu.native import NativeModel
     t = np.arange(0.0, 1.0, 5e-4)
-    amp = BASE["amplitude"]
-    steps = [s for k in range(50) for s in ((0.2 + 0.01 * k, amp), (0.205 + 0.01 * k, 0.0))]
+    steps = pulse_steps([(0.2 + 0.01 * k, 0.005) for k in range(50)], BASE["amplitude"])
     settings = {**parameters, **BASE, "amplitude": 0.0, "mechanics": 1.0}
     model = NativeModel(fmu)
     try:
@@ -113,9 +111,8 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
                                  old["model_runs"], old["fit_seconds"], 0.0, [], [], [])
         fit_seconds = old["fit_seconds"]
     else:
-        config = identify.FitConfig(fitted=fitted, base={**BASE, **START_VALUES}, baseline="rest", ding=False, progress=PROGRESS[0],
-                                    start=START.get(rat, {}),
-                                    weights=WEIGHTS[0], workers=WORKERS[0], fatigue=FATIGUE[0], **SEARCH)
+        config = identify.FitConfig(fitted=fitted, base={**BASE, **START_VALUES}, baseline="rest", ding=False,
+                                    start=START.get(rat, {}), **SEARCH)
         res = identify.identify(fit_set, fmu, config)
         fit_seconds = time.perf_counter() - t0
     measured_max = max_isometric(kinds["ISOM"])
@@ -131,7 +128,7 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
     summary = {"rat": rat, "fit_seconds": fit_seconds, "model_runs": res.model_runs, "f_iso_max": fmax,
                "f_iso_max_length": fmax_length, "f_iso_max_measured": measured_max,
                "parameters": res.parameters, "stderr": res.stderr, "fitted": res.fitted,
-               "weights": WEIGHTS[0], "base": BASE,
+               "weights": SEARCH["weights"], "base": BASE,
                "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
                "rmsd_measured_mean": {k: float(np.mean(v["rmsd_measured"])) for k, v in rows.items()},
                "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()}}
@@ -192,16 +189,16 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=4, help="identify's local searches")
     ap.add_argument("--screen", type=int, default=256, help="identify's Sobol screen (0: none)")
     ap.add_argument("--start-from", help="a folder of earlier summaries: one more local search from each rat's "
-                    "parameters there (with --starts 0 the only one); NAME=VALUE,... in --start-set add to it")
+                    "parameters there (with --starts 0 the only one)")
     ap.add_argument("--progress", action="store_true", help="identify's progress bar on stderr")
-    ap.add_argument("--start-set", default="", help="NAME=VALUE,...: start values beside --start-from's")
+    ap.add_argument("--start-set", default="", help="NAME=VALUE,...: start values of fitted names (e.g. k_sr, "
+                    "whose table value 0 has no scale to search from)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
     args = ap.parse_args()
     from muscle_fmu.fmu.build import build
     fmu = build()
-    WEIGHTS[0], WORKERS[0], FATIGUE[0] = args.weights, args.workers, args.fatigue
-    PROGRESS[0] = args.progress
-    SEARCH.update(dt=args.dt, starts=args.starts, screen=args.screen)
+    SEARCH.update(weights=args.weights, workers=args.workers, fatigue=args.fatigue, progress=args.progress,
+                  dt=args.dt, starts=args.starts, screen=args.screen)
     held = {k: float(v) for k, v in (kv.split("=") for kv in args.hold.split(",") if kv)}
     BASE.update(held)
     fitted = [n for n in FITTED if n not in held] + [n for n in args.fit.split(",") if n]

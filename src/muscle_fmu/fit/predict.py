@@ -16,7 +16,7 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit import baseline as baselines, ding, repeats, trust
 from muscle_fmu.fit.problem import Problem, score
-from muscle_fmu.fit.trials import Trial, pulse_onsets
+from muscle_fmu.fit.trials import Trial, pulse_onsets, stimulation
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 
@@ -90,7 +90,7 @@ def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None
         if "stim" in tr.data and not tr.amplitude_known and "amplitude" not in settings:
             raise ModelError(f"{tr.file}: a stim gate gives the pulse times, not their amplitude: put "
                              "\"amplitude\" in its sidecar JSON or give --set amplitude=VOLTS")
-        resolve({**settings, "mechanics": 1.0} if tr.length is not None else settings)   # as the run sees it
+        resolve(stimulation(tr, settings)[0])   # as the run sees it (an imposed length: mechanics = 1)
     taus, tau_notes = held_taus(trials, [{**shared, **tr.settings} for tr in trials], step_taus)
     problem = Problem(trials, shared, [], parallel.library_bytes(fmu), dt, baseline, offset_margin, taus)
     models = problem.predict([])
