@@ -137,9 +137,14 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
     p = resolve(overrides)
     charge = Charge.build(p, voltage_steps(p, v_ext_steps))
     if method is None:
-        # imposed: the series spring alone holds x_ce (rate k_s/c, 1e4/s for a rat muscle), where
-        # DOP853's step control loses 1e-5 N that Radau and LSODA agree on within 1e-10
-        method = "Radau" if eq.imposed(p) or stiffness_rate(p) * t_stop > 1e4 else "DOP853"
+        # imposed: the series spring alone holds x_ce (rate k_s/c, 1e4/s for a rat muscle, 2.6e6/s
+        # for the paper's), where DOP853's step control loses 1e-5 N; on the paper's tendon Radau
+        # misses 2e-4 N at rtol 1e-10 (2e-5 at 1e-12), LSODA 5.4e-8 N at 1e-12, while BDF at a
+        # tenth of rtol is within 1.8e-9 N of the batch library converged (both 1e-10 elsewhere)
+        if eq.imposed(p):
+            method, rtol = "BDF", rtol / 10
+        else:
+            method = "Radau" if stiffness_rate(p) * t_stop > 1e4 else "DOP853"
     t_out = output_times(t_stop, dt_out)
     t_end = max(t_stop, t_out[-1])       # k*dt_out may round above t_stop
     pts = set(breakpoints(p, charge, t_end))
@@ -178,12 +183,14 @@ def _load(p, steps):
 
 
 def _integrate(p, charge, pts, t_out, rtol, method, load=None, length=None):
-    rhs = rhs_factory(p, charge, length)
+    rhs = rhs_factory(p, charge)
     atol = tolerances(p, rtol)
     y = rest_state(p, length.at(0.0)[0] if length is not None else 0.0)
+    if length is not None:
+        return _integrate_from_the_end(p, charge, length, pts, t_out, y, rtol, atol, method)
     y_out = np.empty((len(t_out), len(y)))
     y_out[0] = y
-    events = _stretch_event(p) if length is None else None   # imposed: the switch is a breakpoint
+    events = _stretch_event(p)
     for a, b in zip(pts[:-1], pts[1:]):
         if load is not None:                 # each piece under the load in effect in it
             pp = load(0.5 * (a + b))
@@ -193,6 +200,30 @@ def _integrate(p, charge, pts, t_out, rtol, method, load=None, length=None):
             events = new
         y = integrate_piece(rhs, a, b, y, t_out, y_out, rtol, atol, method, events)
     return y_out
+
+
+def _integrate_from_the_end(p, charge, length, pts, t_out, y, rtol, atol, method):
+    """At an imposed length: x_ce integrated as x_ce - x_in(t), the series stretch that makes
+    the force, so that the tolerance is relative to it and not to the length's origin (the
+    paper's k_s0 6e6 N/m turns 1e-15 m into 1e-8 N); x_ce in the columns returned. Each piece
+    ends at a knot, so x_in is linear in it (the switch of k_p is a breakpoint too)."""
+    def piece(b):
+        def end(t, _y=None):
+            return length.at(t, after=t < b)           # at the piece's end, its own slope
+        rhs = rhs_factory(p, charge, end_of=end)
+
+        def relative(t, z):
+            x, v = end(t)
+            d = rhs(t, [z[0], z[1] + x, *z[2:]])
+            return [d[0], d[1] - v, *d[2:]]
+        return relative
+    z = np.array([y[0], y[1] - length.at(0.0)[0], *y[2:]])
+    z_out = np.empty((len(t_out), len(z)))
+    z_out[0] = z
+    for a, b in zip(pts[:-1], pts[1:]):
+        z = integrate_piece(piece(b), a, b, z, t_out, z_out, rtol, atol, method)
+    z_out[:, 1] += [length.at(t)[0] for t in t_out]
+    return z_out
 
 
 def rest_state(p, x_in: float = 0.0) -> np.ndarray:
