@@ -1,28 +1,44 @@
 /* Directional derivatives (instance.h): sensitivity = J seed, with J the exact partial
- * derivatives at this instant (model_partials). At one instant the outputs and der(x_ce)
- * depend on the state x_ce and the inputs as fmu/structure.py lists: f, x and der(x_ce) on
- * x_ce, f_load (the load spring) and x_in, v_in (the imposed length); v and i on v_ext; every other unknown on none of them (charge, calcium
- * and the stores are functions of time between events; amplitude and frequency act at
- * onsets). */
+ * derivatives at this instant (model_partials, which are by x_ce at fixed x_in). At one instant
+ * the outputs and der(x_ce_rel) depend on the state x_ce_rel and the inputs as fmu/structure.py
+ * lists: f, x and der(x_ce_rel) on x_ce_rel, f_load (the load spring) and x_in, v_in (the imposed
+ * length); v and i on v_ext; every other unknown on none of them (charge, calcium and the stores
+ * are functions of time between events; amplitude and frequency act at onsets). At an imposed
+ * length x_ce = x_ce_rel + x_in, so a change of x_in at a fixed state moves x_ce with it. */
 #include <math.h>
 
 #include "instance.h"
 
 static int is_known(unsigned vr)
 {
-    return vr == VR_x_ce || (vr >= FIRST_INPUT && vr < FIRST_INPUT + NUM_INPUTS);
+    return vr == VR_x_ce_rel || (vr >= FIRST_INPUT && vr < FIRST_INPUT + NUM_INPUTS);
 }
 
-/* d unknown / d known. */
+/* d unknown / d known, from the partials by x_ce, f_load, x_in, v_in (columns 0..3). */
+static double by_known(const Model *m, const double d[4], unsigned known)
+{
+    int imposed = m->r[VR_mechanics] == 1.0;
+    switch (known) {
+    case VR_x_ce_rel: return d[0];
+    case VR_f_load: return d[1];
+    case VR_x_in: return d[2] + (imposed ? d[0] : 0.0);
+    case VR_v_in: return d[3];
+    default: return 0.0;
+    }
+}
+
 static double partial(const Model *m, const Partials *p, unsigned unknown, unsigned known)
 {
-    int j = known == VR_x_ce ? 0 : known == VR_f_load ? 1 : known == VR_x_in ? 2 : known == VR_v_in ? 3 : -1;
+    int imposed = m->r[VR_mechanics] == 1.0;
+    const double one[4] = {1.0, 0.0, 0.0, 0.0};
     switch (unknown) {
-    case VR_f: return j < 0 ? 0.0 : p->f[j];
-    case VR_x: return j < 0 ? 0.0 : p->x[j];
-    case VR_stretch: return j < 0 || !(m->r[VR_k_p0] > 0.0) ? 0.0 : p->x[j];
-    case VR_der_x_ce: return j < 0 ? 0.0 : p->der[j];
-    case VR_f_ce: return j < 0 ? 0.0 : p->fce[j];
+    case VR_f: return by_known(m, p->f, known);
+    case VR_x: return by_known(m, p->x, known);
+    case VR_stretch: return !(m->r[VR_k_p0] > 0.0) ? 0.0 : by_known(m, p->x, known);
+    case VR_der_x_ce: return by_known(m, p->der, known);
+    case VR_der_x_ce_rel: return by_known(m, p->der, known) - (imposed && known == VR_v_in ? 1.0 : 0.0);
+    case VR_f_ce: return by_known(m, p->fce, known);
+    case VR_x_ce: return by_known(m, one, known);
     case VR_v: return known == VR_v_ext ? 1.0 : 0.0;
     case VR_i: return known == VR_v_ext ? 1.0 / m->r[VR_R_in] + 1.0 / m->r[VR_R_ex] : 0.0;
     default: return unknown == known ? 1.0 : 0.0;   /* a known by itself */
@@ -43,8 +59,8 @@ int inst_directional(Instance *inst, const char *fn, const unsigned int unknowns
                                "value references %d..%d", fn, unknowns[k], FIRST_INPUT, NUM_VARS - 1);
     for (size_t k = 0; k < nk; k++)
         if (knowns[k] >= NUM_VARS || !is_known(knowns[k]))
-            return inst_refuse(inst, "%s: known %u is not the state x_ce (%d) or an input (%d..%d)", fn,
-                               knowns[k], VR_x_ce, FIRST_INPUT, FIRST_INPUT + NUM_INPUTS - 1);
+            return inst_refuse(inst, "%s: known %u is not the state x_ce_rel (%d) or an input (%d..%d)", fn,
+                               knowns[k], VR_x_ce_rel, FIRST_INPUT, FIRST_INPUT + NUM_INPUTS - 1);
     for (size_t k = 0; k < nk; k++)
         if (!isfinite(seed[k]))
             return inst_refuse(inst, "%s: seed[%u] = %g; expected a finite number", fn, (unsigned)k, seed[k]);

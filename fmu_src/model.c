@@ -559,6 +559,7 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(v) = v;
     P(i) = (v - sv->q / P(C)) / P(R_in) + v / P(R_ex);
     P(q_c) = fabs(sv->q);
+    P(x_ce_rel) = imposed(m) ? P(x_ce) - P(x) : P(x_ce);   /* the state (model.h: the relative state) */
     P(stretch) = P(k_p0) > 0.0 ? P(x) : 1.0;   /* the stretch switch x = 0 */
     P(time) = m->time;
     return 0;
@@ -577,7 +578,10 @@ int model_evaluate(Model *m)
     stages_at(m, m->time, &sv);
     if (model_outputs_from(m, &sv))
         return -1;
-    return model_ce_rate(m, &sv.c, m->time, P(x_ce), &P(der_x_ce), NULL);
+    if (model_ce_rate(m, &sv.c, m->time, P(x_ce), &P(der_x_ce), NULL))
+        return -1;
+    P(der_x_ce_rel) = P(der_x_ce) - (imposed(m) ? P(v_in) : 0.0);
+    return 0;
 }
 
 double model_next_event(const Model *m, double after)

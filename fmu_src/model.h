@@ -54,7 +54,10 @@ MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double t, doub
                                   double *speed);
 /* The imposed end displacement and velocity at time t (mechanics = 1). */
 MUSCLE_INTERNAL void model_end(const Model *m, double t, double *x, double *v);
-/* Stages at m->time, then every output and der(x_ce) into r[] (for the state x_ce in r[]). */
+/* Stages at m->time, then every output and der(x_ce) into r[] (for x_ce in r[]). The FMI state
+ * is x_ce_rel: x_ce counted from the imposed end, x_ce - x (mechanics = 1), else x_ce; hosts
+ * control its error relative to its size, which at an imposed length is then the series stretch
+ * that makes the force, not the host's length origin (instance.c maps it). */
 MUSCLE_INTERNAL int model_evaluate(Model *m);
 MUSCLE_INTERNAL int model_outputs(Model *m);               /* the same without der(x_ce) */
 MUSCLE_INTERNAL int model_outputs_from(Model *m, const StageValues *sv);   /* ... for known stages */
@@ -77,8 +80,8 @@ MUSCLE_INTERNAL double model_charge_after(const Model *m, double q0, double v, d
 /* First time in (0, dt) at which |charge| crosses q_th, or INFINITY. */
 MUSCLE_INTERNAL double model_threshold_time(const Model *m, double q0, double v, double dt);
 MUSCLE_INTERNAL double model_x(const Model *m, double ca, double fc, double t, double x_ce);   /* displacement */
-/* The shortening x_ce that makes `force` in the springs at rest (scale of x_ce). */
+/* The shortening x_ce (imposed: x_ce - x) that makes `force` in the springs at rest (the state's scale). */
 MUSCLE_INTERNAL double model_x_scale(const Model *m, double force);
-#define FORCE_NOMINAL 0.1   /* N: x_ce's nominal is model_x_scale(FORCE_NOMINAL) */
+#define FORCE_NOMINAL 0.1   /* N: the state's nominal is model_x_scale(FORCE_NOMINAL) */
 
 #endif

@@ -56,6 +56,8 @@ static const VarInfo TABLE[NUM_VARS] = {
     {"q_d", "C", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1e-06},
     {"x_ce", "m", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.001},
     {"der(x_ce)", "m/s", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
+    {"x_ce_rel", "m", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.001},
+    {"der(x_ce_rel)", "m/s", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
     {"stretch", "m", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.001},
     {"time", "s", CAUS_INDEPENDENT, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
 };

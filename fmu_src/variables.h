@@ -62,10 +62,12 @@
 #define VR_q_d 49
 #define VR_x_ce 50
 #define VR_der_x_ce 51
-#define VR_stretch 52
-#define VR_time 53
+#define VR_x_ce_rel 52
+#define VR_der_x_ce_rel 53
+#define VR_stretch 54
+#define VR_time 55
 
-#define NUM_VARS 54
+#define NUM_VARS 56
 #define NUM_PARAMETERS 33
 #define FIRST_INPUT 33
 #define NUM_INPUTS 6
@@ -73,8 +75,8 @@
 #define NUM_OUTPUTS 9
 #define NUM_STATES 1
 /* continuous states in FMI order, and their derivatives */
-#define STATE_VRS {VR_x_ce}
-#define DERIVATIVE_VRS {VR_der_x_ce}
+#define STATE_VRS {VR_x_ce_rel}
+#define DERIVATIVE_VRS {VR_der_x_ce_rel}
 
 enum { CAUS_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL, CAUS_INDEPENDENT };
 enum { VAR_FIXED, VAR_TUNABLE, VAR_CONTINUOUS };

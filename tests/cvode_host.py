@@ -8,7 +8,7 @@ event policies:
 - "fmpy": the same loop, re-initialised after every event (what fmpy.simulate_fmu does).
 
 It counts CVode's internal steps, right-hand-side evaluations and Jacobian evaluations.
-With jacobian=True it gives CVode the FMU's analytic Jacobian d der(x_ce)/d x_ce
+With jacobian=True it gives CVode the FMU's analytic Jacobian d der(x_ce_rel)/d x_ce_rel
 (fmi2GetDirectionalDerivative) instead of CVode's difference quotient, which costs one
 right-hand side per Jacobian (counted as 'lin_rhs').
 """
@@ -48,7 +48,7 @@ _COUNTERS = {"steps": _steps, "rhs": _rhs, "jac": _jac_evals, "lin_rhs": _lin_rh
 
 def _analytic_jacobian(fmu):
     """CVode's Jacobian callback over the FMU's directional derivative (one state)."""
-    der, x_ce = VR["der(x_ce)"], VR["x_ce"]
+    der, x_ce = VR["der(x_ce_rel)"], VR["x_ce_rel"]
 
     def jac(t, y, fy, matrix, user_data, tmp1, tmp2, tmp3):
         fmu.setTime(t)

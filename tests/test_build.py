@@ -46,8 +46,8 @@ def test_model_description_matches_the_table(fmu_path):
         assert v.description == var.description and v.unit == var.unit
         if var.start is not None:
             assert float(v.start) == var.start
-    assert STATE_NAMES == ["x_ce"]                  # charge and calcium are closed-form
-    assert md.numberOfContinuousStates == 1 and float(by_name["x_ce"].nominal) == 1e-3
+    assert STATE_NAMES == ["x_ce_rel"]              # charge and calcium are closed-form
+    assert md.numberOfContinuousStates == 1 and float(by_name["x_ce_rel"].nominal) == 1e-3
     units = {u.name: u for u in md.unitDefinitions}
     assert {v.unit for v in VARIABLES} <= set(units)
     ohm = units["Ohm"].baseUnit
@@ -56,7 +56,7 @@ def test_model_description_matches_the_table(fmu_path):
     assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr", "fc"]
     assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATE_NAMES]
     assert {u.variable.name for u in md.initialUnknowns} == {"f", "x", "v", "i", "q_c", "Ca", "f_ce", "sr", "fc",
-                                                             "x_ce", "der(x_ce)"}
+                                                             "x_ce_rel", "der(x_ce_rel)"}
     fixed = {v.name for v in md.modelVariables if v.variability == "tunable"}
     assert fixed == {"k_l", "pulse_width", "train_start", "train_duration"}
 

@@ -1,5 +1,5 @@
-"""Directional derivatives (FMI 2.0 and 3.0): the exact Jacobian of der(x_ce) and of the
-outputs with respect to the state x_ce and the inputs, against central finite differences
+"""Directional derivatives (FMI 2.0 and 3.0): the exact Jacobian of der(x_ce_rel) and of the
+outputs with respect to the state x_ce_rel and the inputs, against central finite differences
 of the FMU's own right-hand side at instants that exercise every branch of eqs. (10)-(16):
 rising, plateau and relaxing force, the parallel spring when stretched, the
 velocity-dependent viscosity, and both fatigue extensions."""
@@ -13,9 +13,9 @@ from fmu_util import open_fmu, open_fmu3, start, start3
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
-UNKNOWNS = ["der(x_ce)", "f", "x", "v", "i", "Ca", "f_ce", "stretch"]
-KNOWNS = ["x_ce", "f_load", "x_in", "v_in", "v_ext", "amplitude"]
-STEP = {"x_ce": 1e-7, "f_load": 1e-5, "x_in": 1e-7, "v_in": 1e-4, "v_ext": 1e-3, "amplitude": 1e-3}   # central
+UNKNOWNS = ["der(x_ce_rel)", "f", "x", "v", "i", "Ca", "f_ce", "stretch", "der(x_ce)", "x_ce"]
+KNOWNS = ["x_ce_rel", "f_load", "x_in", "v_in", "v_ext", "amplitude"]
+STEP = {"x_ce_rel": 1e-7, "f_load": 1e-5, "x_in": 1e-7, "v_in": 1e-4, "v_ext": 1e-3, "amplitude": 1e-3}   # central
 SEED = [1.0, 2.0, -3.0, 0.5, -0.25, 4.0]
 # the force-length on the load spring: f_ce moves with x_ce, and so do k_s and the speed terms
 LENGTH_ON = {"fl_w": 4e-3, "x_opt": 5e-3, "a_cl": 200.0, "f_pe": 0.05, "l_pe": 2e-3, "a_ms": 500.0}
@@ -57,8 +57,8 @@ def finite_differences(me):
         vals = []
         for sign in (1, -1):
             me.setFMUState(saved)
-            if known == "x_ce":
-                x = me.getFloat64([VR["x_ce"]])[0]
+            if known == "x_ce_rel":           # the state; x_in then moves x_ce with it
+                x = me.getFloat64([VR["x_ce_rel"]])[0]
                 me.setContinuousStates((c_double * 1)(x + sign * STEP[known]), 1)
             else:
                 base = me.getFloat64([VR[known]])[0]
@@ -79,7 +79,7 @@ def test_directional_derivatives_match_finite_differences(unzipped3, name, t, ex
     exact, fd = jacobian(me), finite_differences(me)
     scale = np.abs(exact).max(axis=1, keepdims=True) + 1e-300
     assert (np.abs(exact - fd) / scale).max() <= 1e-6, (exact, fd)
-    assert abs(exact[0, 0]) > 0                             # der(x_ce) does depend on x_ce here
+    assert abs(exact[0, 0]) > 0                             # der(x_ce_rel) does depend on the state here
     combined = me.getDirectionalDerivative([VR[u] for u in UNKNOWNS], [VR[k] for k in KNOWNS], SEED)
     assert np.allclose(combined, exact @ SEED, rtol=1e-14, atol=1e-300)
 
@@ -106,13 +106,13 @@ def test_directional_derivative_refuses_what_it_cannot_give(unzipped3):
     me = open_fmu3(unzipped3, "ME")
     me.enterInitializationMode()
     with pytest.raises(FMICallException):
-        me.getDirectionalDerivative([VR["f"]], [VR["x_ce"]], [1.0])
+        me.getDirectionalDerivative([VR["f"]], [VR["x_ce_rel"]], [1.0])
     assert "in Initialization Mode" in me.log.text()
     me.exitInitializationMode()
-    for unknowns, knowns, seed, what in (([VR["f"]], [VR["k_l"]], [1.0], f"known {VR['k_l']} is not the state x_ce"),
-                                        ([VR["k_l"]], [VR["x_ce"]], [1.0], f"unknown {VR['k_l']} is not an output"),
-                                        ([VR["f"]], [VR["x_ce"]], [float("nan")], "seed[0] = nan"),
-                                        ([999], [VR["x_ce"]], [1.0], "unknown 999")):
+    for unknowns, knowns, seed, what in (([VR["f"]], [VR["k_l"]], [1.0], f"known {VR['k_l']} is not the state x_ce_rel"),
+                                        ([VR["k_l"]], [VR["x_ce_rel"]], [1.0], f"unknown {VR['k_l']} is not an output"),
+                                        ([VR["f"]], [VR["x_ce_rel"]], [float("nan")], "seed[0] = nan"),
+                                        ([999], [VR["x_ce_rel"]], [1.0], "unknown 999")):
         me.log.clear()
         with pytest.raises(FMICallException):
             me.getDirectionalDerivative(unknowns, knowns, seed)

@@ -62,7 +62,7 @@ def test_model_description_is_the_variable_table(fmu3_path):
             assert float(v.start) == var.start
         if var.causality in ("parameter", "input") and np.isfinite(var.low):
             assert float(v.min) == var.low
-    assert by_name["der(x_ce)"].derivative is by_name["x_ce"]
+    assert by_name["der(x_ce_rel)"].derivative is by_name["x_ce_rel"]
 
 
 def test_model_structure_lists_the_dependencies_by_value_reference(fmu3_path):

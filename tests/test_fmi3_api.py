@@ -84,7 +84,7 @@ IN_STEP_MODE = [     # (call on a CS instance in Step Mode at t = 0.05 s, messag
     (lambda f: f.getFloat64([999]), f"fmi3GetFloat64: unknown value reference 999; expected 0..{N - 1}"),
     (lambda f: f.fmi3GetNumberOfVariableDependencies(f.component, VR["f"], byref(c_size_t())),
      "the dependencies are in modelDescription.xml"),
-    (lambda f: f.getAdjointDerivative([VR["f"]], [VR["x_ce"]], [1.0]), "providesAdjointDerivatives = false"),
+    (lambda f: f.getAdjointDerivative([VR["f"]], [VR["x_ce_rel"]], [1.0]), "providesAdjointDerivatives = false"),
     (lambda f: f.getOutputDerivatives([VR["f"]], [1]), "maxOutputDerivativeOrder = 0"),
     (lambda f: f.exitConfigurationMode(), "fmi3ExitConfigurationMode: not in Configuration Mode"),
     (lambda f: f.enterInitializationMode(), "fmi3EnterInitializationMode: not allowed in state Step Mode"),
@@ -108,7 +108,7 @@ IN_CONTINUOUS_TIME = [   # (call on an ME instance in Continuous-Time Mode, mess
     (lambda f: f.setFloat64([VR["k_l"]], [50.0]), f"fmi3SetFloat64: k_l (value reference {VR['k_l']}) is a tunable parameter; "
                                                   "it can only be set in Event Mode or between steps"),
     (lambda f: f.setContinuousStates((c_double * 2)(0.0, 0.0), 2), "fmi3SetContinuousStates: nx = 2; expected 1"),
-    (lambda f: f.setContinuousStates((c_double * 1)(float("inf")), 1), "x_ce = inf; expected a finite value"),
+    (lambda f: f.setContinuousStates((c_double * 1)(float("inf")), 1), "x_ce_rel = inf; expected a finite value"),
     (lambda f: f.getEventIndicators((c_double * 3)(), 3),
      "fmi3GetEventIndicators: the number of event indicators = 3; expected 1"),
     (lambda f: f.fmi3EnterStepMode(f.component), "fmi3EnterStepMode: only for Co-Simulation; this instance is "

@@ -151,7 +151,7 @@ def test_me_rejects_non_finite_states(unzipped):
     fmu.enterContinuousTimeMode()
     with pytest.raises(FMICallException):
         fmu.setContinuousStates((c_double * 1)(math.nan), 1)
-    assert "x_ce = nan; expected a finite value" in fmu.log.text()
+    assert "x_ce_rel = nan; expected a finite value" in fmu.log.text()
     with pytest.raises(FMICallException):
         fmu.setContinuousStates((c_double * 4)(0.0, 0.0, 0.0, 0.0), 4)   # the old state set
     assert "nx = 4; expected 1" in fmu.log.text()

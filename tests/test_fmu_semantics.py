@@ -31,8 +31,11 @@ def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
     paper = [r.df for r in me if not r.protocol.startswith(("fatigue", "imposed"))]
     assert max(paper) < 1e-5                 # the goal at the DefaultExperiment tolerance
     # at an imposed length (length_host.py sets x_in at every evaluation) the host's own error
-    # (measured 2.2e-5 N at most, on the work-loop sine; 1.0e-5 N or less on the others)
-    assert max(r.df for r in me if r.protocol.startswith("imposed")) < 3e-5
+    # of the state x_ce - x_in: measured 1.56e-5 N on the work-loop sine (its 400 knots are
+    # steps of the state's rate), 9.7e-7 N on the paper's tendon, 7.1e-6 N or less on the others
+    imposed = {r.protocol: r.df for r in me if r.protocol.startswith("imposed")}
+    assert max(imposed.values()) < 2e-5
+    assert imposed["imposed_paper_tendon"] < 1e-5        # 7.6e-3 N with x_ce as the state
     # with the fatigue extension the tetanus ripples down the steep part of f_ce(Ca), and
     # the host's error grows with it (measured 2.5e-5 and 2.6e-5 N; it falls 8x per decade of rtol)
     assert max(r.df for r in me) < 5e-5

@@ -136,15 +136,30 @@ def consistent_end(fmu, k_l, f_load):
     return x
 
 
+def ce_at(fmu, x_ce, k_l, f_load):
+    """Set the CE at x_ce and x_in where k_l x_in + f_load = f: the FMU's state counts x_ce
+    from the imposed end (x_ce_rel = x_ce - x_in), so each trial end sets both; f is affine in
+    x_in at a fixed x_ce, so two evaluations solve it."""
+    def at(x):
+        fmu.setReal([VR["x_in"]], [x])
+        fmu.setContinuousStates((c_double * 1)(x_ce - x), 1)
+        return fmu.getReal([VR["f"]])[0]
+    x0 = fmu.getReal([VR["x_in"]])[0]
+    f0 = at(x0)
+    slope = (at(x0 + 1e-6) - f0) / 1e-6
+    at(x0 + (k_l * x0 + f_load - f0) / (slope - k_l))
+
+
 def closure_me(unzipped, settings, x_rest):
     """A Model Exchange master closing the imposed length through the load spring: at every
     evaluation x_in solves the spring's equation; scipy's Radau (rtol 1e-10) between the
-    FMU's time events, Event Mode at each. (a_mc2 = 0: v_in does not enter eq. 13.)"""
+    FMU's time events, Event Mode at each. Its x_in is algebraic (no mass), and so is v_in:
+    it integrates x_ce itself, from der(x_ce), which does not read v_in when a_mc2 = 0 (the
+    FMU's state x_ce - x_in would: its rate is der(x_ce) - v_in; docs/hosts.md)."""
     from scipy.integrate import solve_ivp
     k_l, f_load = resolve(settings)["k_l"], settings["f_load"]
     me = open_fmu(unzipped, "ME", name="closure")
     start(me, {**settings, "mechanics": 1.0, "x_in": x_rest})
-    state = (c_double * 1)()
 
     def event_mode():
         while True:
@@ -154,20 +169,15 @@ def closure_me(unzipped, settings, x_rest):
 
     def at(t, x_ce):
         me.setTime(t)
-        state[0] = x_ce
-        me.setContinuousStates(state, 1)
-        consistent_end(me, k_l, f_load)
+        ce_at(me, x_ce, k_l, f_load)
 
     def rhs(t, y):
         at(t, y[0])
-        d = (c_double * 1)()
-        me.getDerivatives(d, 1)
-        return [d[0]]
+        return me.getReal([VR["der(x_ce)"]])
 
     nxt = event_mode()
     me.enterContinuousTimeMode()
-    me.getContinuousStates(state, 1)
-    t, y, f = 0.0, state[0], []
+    t, y, f = 0.0, me.getReal([VR["x_ce"]])[0], []
     while t < T_OUT[-1]:
         t_b = min(nxt, T_OUT[-1])
         grid = T_OUT[(T_OUT > t) & (T_OUT <= t_b)]
@@ -182,8 +192,7 @@ def closure_me(unzipped, settings, x_rest):
         me.enterEventMode()
         nxt = event_mode()
         me.enterContinuousTimeMode()
-        me.getContinuousStates(state, 1)
-        y = state[0]
+        y = me.getReal([VR["x_ce"]])[0]
     return np.array(f)
 
 
@@ -293,3 +302,57 @@ def test_refusals_name_the_setting_and_the_expected_value(native):
         native.run({"a_c2": 200.0, "a_cl": 10.0, "mechanics": 1.0}, [0.1])
     with pytest.raises(ModelError, match="length knots must be finite"):
         native.run({"mechanics": 1.0}, [0.1], length=([0.0, 0.0], [0.0, 1e-3]))
+
+
+# ---- the Model Exchange state: x_ce counted from the imposed end
+
+def test_the_state_counts_x_ce_from_the_imposed_end(unzipped):
+    """x_ce_rel = x_ce - x_in, its rate der(x_ce) - v_in. In Continuous-Time Mode the host holds
+    the state, so a new x_in moves x_ce with it and the force stays (force-length off); in Event
+    Mode x_ce is continuous, so the state jumps, the force drops by k_s dx, and the event update
+    says the states changed."""
+    fmu = open_fmu(unzipped, kind="ME")
+    start(fmu, {"mechanics": 1.0, "k_s0": 1e3, "x_in": 1e-3, "v_in": 0.01})
+    fmu.newDiscreteStates()
+    fmu.enterContinuousTimeMode()
+    fmu.setTime(0.1)                                        # mid-train (the FMU catches up on its events)
+    state, der = (c_double * 1)(2e-4), (c_double * 1)()     # the series spring stretched by 0.2 mm
+    fmu.setContinuousStates(state, 1)
+    x_ce, f, v_ce = fmu.getReal([VR["x_ce"], VR["f"], VR["der(x_ce)"]])
+    assert x_ce == pytest.approx(1.2e-3, rel=1e-12) and f == pytest.approx(0.2, rel=1e-3)
+    fmu.getDerivatives(der, 1)
+    assert der[0] == pytest.approx(v_ce - 0.01, rel=1e-12)
+    fmu.setReal([VR["x_in"]], [1.5e-3])
+    moved = (c_double * 1)()
+    fmu.getContinuousStates(moved, 1)
+    assert moved[0] == pytest.approx(state[0], rel=1e-12)   # within rounding of x_ce + dx - x_in
+    assert fmu.getReal([VR["x_ce"]])[0] == pytest.approx(x_ce + 5e-4, rel=1e-12)
+    assert fmu.getReal([VR["f"]])[0] == pytest.approx(f, rel=1e-12)
+    fmu.enterEventMode()
+    fmu.setReal([VR["x_in"]], [2e-3])                       # a jump: the CE stays where it is
+    changed = fmu.newDiscreteStates()[3]
+    fmu.getContinuousStates(moved, 1)
+    assert changed and moved[0] == pytest.approx(state[0] - 5e-4, rel=1e-12)
+    ks = 1e3 + resolve({})["a_ms"] * fmu.getReal([VR["f_ce"]])[0]
+    assert fmu.getReal([VR["f"]])[0] == pytest.approx(f - ks * 5e-4, rel=1e-9)
+
+
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"])
+def test_model_exchange_does_not_depend_on_the_hosts_length_origin(unzipped, unzipped3, fmi):
+    """The paper's own tendon (k_s0 6.15e6 N/m) on the isovelocity ramp, its length counted
+    from 50 mm as a servo or a body model counts it: CVode at rtol 1e-6 within 1e-5 N of the
+    reference with the origin at 0 (without length-dependent terms the muscle cannot tell).
+    With x_ce as the state it missed by 0.43 N (the force is k_s times a 0.1 um stretch,
+    which that tolerance measured against 50 mm)."""
+    from muscle_fmu.fmu.length_host import simulate_length
+    p = load_all()["imposed_isovelocity"]
+    settings = {k: v for k, v in p.settings.items() if k != "k_s0"}
+    ref = reference.simulate(settings, p.stop_time, 1e-4, length=p.length)
+    shifted = (p.length[0], [x + 0.05 for x in p.length[1]])
+    tr = simulate_length(unzipped if fmi == "2.0" else unzipped3, {**settings, "x_in": 0.05}, p.stop_time,
+                         1e-6, shifted)
+    on = np.isin(np.round(tr.time / 1e-4), np.round(ref.time / 1e-4))
+    k = np.rint(tr.time[on] / 1e-4).astype(int)
+    assert on.sum() == len(ref.time)
+    assert np.abs(tr["f"][on] - ref["f"][k]).max() <= 1e-5     # measured 1.6e-6 N
+    assert ref["f"].max() > 0.5

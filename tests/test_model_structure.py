@@ -47,18 +47,18 @@ def test_continuous_dependencies_are_declared(unzipped):
 
 def test_continuous_dependencies_at_an_imposed_length_are_declared(unzipped):
     """The imposed length with the force-length on (and a_mc2 > 0, so that v_in acts through
-    eq. 13): the state, x_in and v_in moved; f_ce now moves with x_ce."""
+    eq. 13): the state, x_in and v_in moved; f_ce now moves with x_ce = x_ce_rel + x_in."""
     fmu = open_fmu(unzipped, kind="ME")
     start(fmu, {"mechanics": 1.0, "k_s0": 1e3, "fl_w": 3e-3, "a_cl": 100.0, "f_pe": 0.2, "a_mc2": 2.0,
                 "x_in": 1e-3, "v_in": 0.01})
     fmu.enterContinuousTimeMode()
     fmu.setTime(0.0225)
-    x0 = (c_double * 1)(1.2e-3)
+    x0 = (c_double * 1)(2e-4)                           # x_ce_rel = x_ce - x_in: x_ce 1.2 mm
     fmu.setContinuousStates(x0, 1)
     base = unknowns(fmu)
-    fmu.setContinuousStates((c_double * 1)(1.2e-3 * 1.001), 1)
+    fmu.setContinuousStates((c_double * 1)(2e-4 * 1.001), 1)
     got = changed(base, unknowns(fmu))
-    assert "f_ce" in got and got <= {u for u in UNKNOWNS if "x_ce" in structure.CONTINUOUS[u]}, got
+    assert "f_ce" in got and got <= {u for u in UNKNOWNS if "x_ce_rel" in structure.CONTINUOUS[u]}, got
     fmu.setContinuousStates(x0, 1)
     for name, value in (("x_in", 1.001e-3), ("v_in", 0.02)):
         fmu.setReal([VR[name]], [value])

@@ -58,7 +58,7 @@ static void every_getter_and_setter(fmi3Instance c)
             fprintf(stderr, "variable %u is NaN\n", k);
             failures++;
         }
-    const fmi3ValueReference bad = 999, fixed = VR_f_max, input = VR_v_ext, out = VR_f, x_ce = VR_x_ce;
+    const fmi3ValueReference bad = 999, fixed = VR_f_max, input = VR_v_ext, out = VR_f, x_ce = VR_x_ce_rel;
     fmi3Float64 x = 1.0, nan_value = NAN, dd[2];
     fmi3Float32 f32 = 0.0f;
     fmi3Int8 i8 = 0;
@@ -106,7 +106,7 @@ static void every_getter_and_setter(fmi3Instance c)
     EXPECT(fmi3GetClock(c, &out, 1, &clock), fmi3Error);
     EXPECT(fmi3SetClock(c, &out, 1, &clock), fmi3Error);
     EXPECT(fmi3GetInt32(c, NULL, 0, NULL, 0), fmi3OK);
-    const fmi3ValueReference unknowns[2] = {VR_der_x_ce, VR_f};
+    const fmi3ValueReference unknowns[2] = {VR_der_x_ce_rel, VR_f};
     EXPECT(fmi3GetDirectionalDerivative(c, unknowns, 2, &x_ce, 1, &x, 1, dd, 2), fmi3OK);
     EXPECT(fmi3GetDirectionalDerivative(c, unknowns, 2, &x_ce, 1, &x, 1, dd, 1), fmi3Error);   /* nSensitivity */
     EXPECT(fmi3GetDirectionalDerivative(c, &input, 1, &out, 1, &x, 1, dd, 1), fmi3Error);      /* f is no known */

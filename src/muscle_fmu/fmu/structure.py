@@ -1,6 +1,7 @@
 """Which unknowns depend on which knowns: the FMU's <ModelStructure>, in one place.
 
-CONTINUOUS: dependencies of outputs and derivatives on the state x_ce and inputs at
+CONTINUOUS: dependencies of outputs and derivatives on the state x_ce_rel (x_ce, counted
+from the imposed end at an imposed length) and inputs at
 one time instant (Continuous-Time/Event Mode and communication points). Charge,
 delayed charge, calcium, the SR store and the force capacity are functions of time between events, so
 at one instant they depend on no state and no input: v_ext reaches them through
@@ -19,31 +20,31 @@ MECH = ["Ca_th", "a_c2", "f_max", "s_Ca", "k_s0", "a_ms", "k_l", "k_p0", "s_x"] 
 PULSES = ["amplitude", "frequency", "train_start", "train_duration"]   # a pulse at the start time
 
 CONTINUOUS = {
-    "f": ["x_ce", "f_load", "x_in"],        # f_load: the load spring; x_in: the imposed length
-    "x": ["x_ce", "f_load", "x_in"],
+    "f": ["x_ce_rel", "f_load", "x_in"],    # f_load: the load spring; x_in: the imposed length
+    "x": ["x_ce_rel", "f_load", "x_in"],
     "v": ["v_ext"],
     "i": ["v_ext"],
     "q_c": [],
     "Ca": [],
-    "f_ce": ["x_ce"],                        # through the force-length extension
+    "f_ce": ["x_ce_rel", "x_in"],            # through the force-length extension (x_ce = x_ce_rel + x_in)
     "sr": [],
     "fc": [],
-    "der(x_ce)": ["x_ce", "f_load", "x_in", "v_in"],
-    "stretch": ["x_ce", "f_load", "x_in"],
+    "der(x_ce_rel)": ["x_ce_rel", "f_load", "x_in", "v_in"],
+    "stretch": ["x_ce_rel", "f_load", "x_in"],
 }
 
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
     "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"] + LENGTH[:3], "sr": [], "fc": [],
-    "der(x_ce)": MECH + ["a_mc1", "a_mc2", "c_0"],
+    "der(x_ce_rel)": MECH + ["a_mc1", "a_mc2", "c_0"],
     "stretch": MECH,
 }
 
 # Initial values of the states: x_ce starts at the resting equilibrium.
-STATE_INITIAL = {"x_ce": MECH + ["f_load", "x_in"]}
+STATE_INITIAL = {"x_ce_rel": MECH + ["f_load", "x_in"]}
 
 OUTPUTS = OUTPUT_NAMES
-DERIVATIVES = ["der(x_ce)"]
+DERIVATIVES = ["der(x_ce_rel)"]
 INDICATORS = ["stretch"]     # event indicators, in FMI order
 
 
@@ -59,4 +60,4 @@ def initial(name: str) -> set[str]:
 
 def initial_unknowns() -> list[str]:
     """FMI 2.0: outputs, then states with initial="calculated", then derivatives (index order)."""
-    return OUTPUTS + ["x_ce"] + DERIVATIVES
+    return OUTPUTS + ["x_ce_rel"] + DERIVATIVES

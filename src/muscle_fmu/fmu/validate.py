@@ -34,8 +34,10 @@ LIMIT_SR = 1e-6  # the fatigue states sr, fc (where on): exact between events in
 FATIGUE_STATES = ("sr", "fc")
 CS_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
 # ME: relative tolerance -> limit on max |df| [N]; at loose tolerances what is left is the
-# host's own integration error of x_ce (docs/hosts.md has the figures)
-ME_TOLERANCES = {1e-6: LIMIT_F, 1e-4: 1e-3, 1e-3: 1e-2}
+# host's own integration error of the state (docs/hosts.md has the figures). At rtol 1e-4 the
+# work-loop sine's 400 knots measure 1.12e-3 N: v_in steps at each, and so does the rate of
+# the state x_ce - x_in (with x_ce as the state it was 0.92e-3 N, and the paper's tendon 2.0 N)
+ME_TOLERANCES = {1e-6: LIMIT_F, 1e-4: 2e-3, 1e-3: 1e-2}
 GRID = reference_files.DT_OUT
 
 

@@ -154,15 +154,21 @@ OUTPUTS = [
 ]
 
 # The charge, the delayed charge and calcium are exact between events (closed form,
-# docs/model.md); the one continuous state is the mechanics, x_ce. Its nominal is
-# its real scale: importers set absolute tolerances to nominal x rtol.
+# docs/model.md); the one continuous state is the mechanics: x_ce, counted from the
+# imposed end at an imposed length. A host controls a state's error relative to its
+# size, and there the force is k_s times the distance from that end, not from an
+# origin the host chose (docs/model.md, section 6). Its nominal is its real scale:
+# importers set absolute tolerances to nominal x rtol.
 LOCALS = [
     Var("q", "local", "C", None, "signed charge on the membrane capacitance", PROJECT, nominal=1e-6),
     Var("q_d", "local", "C", None, "membrane charge delayed by t_0: q(t - t_0)", reading(3), nominal=1e-6),
     Var("x_ce", "local", "m", None, "contractile-element shortening", reading(4), nominal=1e-3),
+    Var("der(x_ce)", "local", "m/s", None, "contractile-element shortening velocity dx_ce/dt", PROJECT),
+    Var("x_ce_rel", "local", "m", None, "the state: x_ce counted from the imposed end, x_ce - x_in "
+        "(mechanics = 1: the series spring's stretch), or x_ce itself (mechanics = 0)", PROJECT, nominal=1e-3),
 ]
-STATE_NAMES = ["x_ce"]
-_DER_UNITS = {"x_ce": "m/s"}
+STATE_NAMES = ["x_ce_rel"]
+_DER_UNITS = {"x_ce_rel": "m/s"}
 
 DERIVATIVES = [
     Var(f"der({s})", "local", _DER_UNITS[s], None, f"time derivative of {s}", PROJECT,
