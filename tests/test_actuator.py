@@ -1,7 +1,8 @@
 """The actuator as an FMI system (issue 26, items 2 and 3): the muscle at an imposed length
 pulling the structure FMU, in build/actuator.ssp under fmpy's SSP master and libcosim,
 against the monolithic reference (the reference muscle and the body in one Radau solve);
-the energy balance; and the same body as a MuJoCo slider against the SSP system.
+the energy balance; the same body as a MuJoCo slider against the SSP system; and the body as
+a Model Exchange host's own states, beside the FMU's.
 
 The masters couple by zero-order hold at the communication points (each FMU steps with the
 other's value at the step's start), so their error is first order in the step: measured
@@ -112,3 +113,81 @@ def test_bad_systems_are_refused(fmu_path, structure_fmu, tmp_path):
     with pytest.raises(A.eq.ModelError, match="no such FMU"):
         A.write_ssp(tmp_path / "a.ssp", tmp_path / "none.fmu", fmu_path)
     assert not (tmp_path / "a.ssp").exists()
+
+
+def model_exchange_actuator(unzipped, body, rtol=1e-6, t_stop=0.4):
+    """A Model Exchange host of the actuator: the FMU's state x_ce - x_in and the body's x, v
+    in one CVode (fmpy's wrapper) at rtol; the body's states drive x_in, v_in at every
+    evaluation, the FMU's time events handled in Event Mode. The force on the reference's grid."""
+    import math
+    from ctypes import c_double
+    from fmpy.sundials import CVodeSolver
+    from fmu_util import open_fmu, start
+    from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+    fmu = open_fmu(unzipped, "ME", name="me_actuator")
+    start(fmu, {**A.MUSCLE, "x_in": body["x_start"], "v_in": body["v_start"]})
+    one, z = (c_double * 1)(), (c_double * 1)()
+    ends = [body["x_start"], body["v_start"]]
+
+    def set_x(x, n):
+        ends[:] = [x[1], x[2]]
+        fmu.setReal([VR["x_in"], VR["v_in"]], ends)   # the end first: the state is counted from it
+        one[0] = x[0]
+        fmu.setContinuousStates(one, 1)
+
+    def get_x(x, n):
+        fmu.getContinuousStates(one, 1)
+        x[0], x[1], x[2] = one[0], ends[0], ends[1]
+
+    def get_dx(dx, n):
+        fmu.getDerivatives(one, 1)
+        f = fmu.getReal([VR["f"]])[0]
+        dx[0], dx[1] = one[0], ends[1]
+        dx[2] = (f - body["k"] * (ends[0] - body["x_rest"]) - body["d"] * ends[1]) / body["m"]
+
+    def nominals(x, n):
+        x[0], x[1], x[2] = 1e-4, 1e-3, 1e-2
+
+    def events():
+        while True:
+            r = fmu.newDiscreteStates()
+            if not r[0]:
+                return r[5] if r[4] else math.inf
+
+    nxt = events()
+    fmu.enterContinuousTimeMode()
+    solver = CVodeSolver(nx=3, nz=1, get_x=get_x, set_x=set_x, get_dx=get_dx,
+                         get_z=lambda zz, n: fmu.getEventIndicators(zz, n), get_nominals=nominals,
+                         set_time=fmu.setTime, input=None, startTime=0.0, relativeTolerance=rtol,
+                         maxNumSteps=100000)
+    solver.input = type("NoInput", (), {"apply": lambda self, t: None})()
+    t, k, f = 0.0, 1, [fmu.getReal([VR["f"]])[0]]
+    while k * 1e-4 <= t_stop + 1e-12:
+        t_out = k * 1e-4
+        _, _, t = solver.step(t, min(t_out, nxt))
+        fmu.setTime(t)
+        if abs(t - nxt) <= 1e-13:
+            fmu.enterEventMode()
+            nxt = events()
+            fmu.enterContinuousTimeMode()
+            solver.reset(t)
+        if abs(t - t_out) <= 1e-13:
+            f.append(fmu.getReal([VR["f"]])[0])
+            k += 1
+    fmu.terminate()
+    return np.array(f)
+
+
+@pytest.mark.parametrize("x_start", [0.0, 0.05])
+def test_a_body_in_a_model_exchange_host_follows_the_reference(unzipped, x_start):
+    """The body's position and velocity are the host's states, so v_in is continuous and the
+    FMU's state x_ce - x_in has no steps to cross: CVode at rtol 1e-6 within 1e-5 N of the
+    monolithic reference on the paper's tetanus, whether the body sits at 0 or 50 mm
+    (measured 4.9e-6 and 5.9e-6 N of a 0.70 N peak; with x_ce as the FMU's state, before,
+    1.8e-5 and 1.65e-4 N)."""
+    body = A.at_rest(None, {"x_start": x_start})
+    ref = A.reference(body=body, t_stop=0.4, rest=False)
+    got = model_exchange_actuator(unzipped, body)
+    assert len(got) == len(ref["f"])
+    assert np.abs(got - ref["f"]).max() <= 1e-5
+    assert ref["f"].max() > 0.3
