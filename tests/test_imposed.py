@@ -356,3 +356,24 @@ def test_model_exchange_does_not_depend_on_the_hosts_length_origin(unzipped, unz
     assert on.sum() == len(ref.time)
     assert np.abs(tr["f"][on] - ref["f"][k]).max() <= 1e-5     # measured 1.6e-6 N
     assert ref["f"].max() > 0.5
+
+
+@pytest.mark.parametrize("name,k_s0", [("imposed_isovelocity", 2e4),
+                                        pytest.param("imposed_paper_tendon", None, marks=pytest.mark.slow)])
+def test_fmpys_own_model_exchange_follows_a_moving_length(unzipped, name, k_s0):
+    """fmpy.simulate_fmu applies its input table between solver calls only, so x_in and v_in
+    are held over each output interval. The state x_ce - x_in integrates v_in, so the force
+    is still within 5e-5 N of the reference at rtol 1e-6 (measured 4.6e-6 N on the 20 mm/s
+    ramp with a 2e4 N/m tendon, 3.0e-5 N on the paper's tendon; with x_ce as the state 4.5e-3 N,
+    and CVode gave up on the paper's tendon). (The paper's tendon: fmpy's ME takes 18 s, -m slow.)"""
+    from muscle_fmu.fmu.run import simulate_fmu
+    p = load_all()[name]
+    settings = {**p.settings, **({"k_s0": k_s0} if k_s0 else {})}
+    ref = reference.simulate(settings, p.stop_time, 1e-4, p.v_ext, length=p.length)
+    tr = simulate_fmu(unzipped, settings, p.stop_time, "ModelExchange", 1e-4, p.v_ext, relative_tolerance=1e-6,
+                      length=p.length)
+    k = np.rint(tr.time / 1e-4).astype(int)
+    on = (np.abs(tr.time - k * 1e-4) < 1e-9) & (k < len(ref.time))
+    assert on.sum() == len(ref.time)
+    assert np.abs(tr["f"][on] - ref["f"][k[on]]).max() <= 5e-5
+    assert ref["f"].max() > 0.5

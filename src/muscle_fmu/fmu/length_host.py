@@ -1,10 +1,10 @@
 """A Model Exchange host for the imposed length, on fmpy's CVode wrapper (fmpy.sundials).
 
 fmpy.simulate_fmu holds an input between its solver calls (its right-hand side does not
-apply the input table), so a length that moves makes its ME runs wrong by k_s times the
-length's change over an output interval (0.04 N for 20 mm/s at 1e-4 s on a 2e4 N/m
-tendon): a host of the FMU, not the FMU. A simulator that connects a continuous input
-(Modelica tools, Simulink) sets it at every evaluation; this host does the same: x_in
+apply the input table): the FMU's state x_ce - x_in integrates v_in, so that costs only the
+held x_in's reach into x and the length-dependent terms (4.6e-6 N on a 20 mm/s ramp with a
+2e4 N/m tendon; with x_ce as the state it was 4.5e-3 N). A simulator that connects a
+continuous input (Modelica tools, Simulink) sets it at every evaluation; this host does the same: x_in
 interpolated at every right-hand side, v_in its slope, the integrator stopping at every
 knot (v_in steps there; x_in only kinks, so it is not restarted). FMI 2.0 and 3.0; v_ext
 steps are time events.
