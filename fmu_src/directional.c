@@ -17,7 +17,7 @@ static int is_known(unsigned vr)
 /* d unknown / d known, from the partials by x_ce, f_load, x_in, v_in (columns 0..3). */
 static double by_known(const Model *m, const double d[4], unsigned known)
 {
-    int imposed = m->r[VR_mechanics] == 1.0;
+    int imposed = model_imposed(m);
     switch (known) {
     case VR_x_ce_rel: return d[0];
     case VR_f_load: return d[1];
@@ -29,7 +29,7 @@ static double by_known(const Model *m, const double d[4], unsigned known)
 
 static double partial(const Model *m, const Partials *p, unsigned unknown, unsigned known)
 {
-    int imposed = m->r[VR_mechanics] == 1.0;
+    int imposed = model_imposed(m);
     const double one[4] = {1.0, 0.0, 0.0, 0.0};
     switch (unknown) {
     case VR_f: return by_known(m, p->f, known);

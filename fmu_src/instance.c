@@ -229,7 +229,7 @@ static void apply_change(Instance *inst, unsigned vr, double value)
         inst->nominal_changed = 1;
     /* Continuous-Time Mode: the host holds the state x_ce_rel = x_ce - x_in, so x_ce moves with
      * x_in; in Event Mode x_ce is continuous and the state jumps (rhs_changed tells the host) */
-    if (vr == VR_x_in && inst->state == S_CONTINUOUS && m->r[VR_mechanics] == 1.0)
+    if (vr == VR_x_in && inst->state == S_CONTINUOUS && model_imposed(m))
         m->r[VR_x_ce] += value - m->r[VR_x_in];
     m->r[vr] = value;
     if (!running)
@@ -346,13 +346,6 @@ static int bad_size(Instance *inst, const char *fn, const char *what, size_t n, 
     return 1;
 }
 
-/* Where the state x_ce_rel counts x_ce from: the imposed end (Model Exchange holds x_in between
- * the host's settings), or 0 on the load spring. */
-static double state_origin(const Model *m)
-{
-    return m->r[VR_mechanics] == 1.0 ? m->r[VR_x_in] : 0.0;
-}
-
 int inst_set_states(Instance *inst, const char *fn, const double x[], size_t nx)
 {
     if (bad_size(inst, fn, "nx", nx, NUM_STATES, x))
@@ -360,7 +353,7 @@ int inst_set_states(Instance *inst, const char *fn, const double x[], size_t nx)
     for (size_t k = 0; k < nx; k++)
         if (!isfinite(x[k]))
             return inst_refuse(inst, "%s: %s = %g; expected a finite value", fn, var_info(STATES[k])->name, x[k]);
-    inst->m.r[VR_x_ce] = x[0] + state_origin(&inst->m);
+    inst->m.r[VR_x_ce] = x[0] + model_state_origin(&inst->m);
     return ST_OK;
 }
 
@@ -368,7 +361,7 @@ int inst_get_states(Instance *inst, const char *fn, double x[], size_t nx)
 {
     if (bad_size(inst, fn, "nx", nx, NUM_STATES, x))
         return ST_ERROR;
-    x[0] = inst->m.r[VR_x_ce] - state_origin(&inst->m);
+    x[0] = inst->m.r[VR_x_ce] - model_state_origin(&inst->m);
     return ST_OK;
 }
 

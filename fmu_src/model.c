@@ -128,9 +128,17 @@ static double tension(const Model *m, double x_ce, double ks)
     return (P(k_l) * x_ce + P(f_load)) / (1.0 + P(k_l) / ks);
 }
 
-static int imposed(const Model *m)
+int model_imposed(const Model *m)
 {
     return P(mechanics) == 1.0;
+}
+
+double model_state_origin(const Model *m)
+{
+    double x = 0.0, v;
+    if (model_imposed(m))
+        model_end(m, m->time, &x, &v);
+    return x;
 }
 
 static double k_p(const Model *m, double x)
@@ -222,7 +230,7 @@ int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double 
     if (k_s(m, a.f, &ks))
         return -1;
     double fpe = passive(m, x_ce, &dpe);
-    if (imposed(m)) {   /* eq. (13) at the imposed speed: explicit */
+    if (model_imposed(m)) {   /* eq. (13) at the imposed speed: explicit */
         double x, v;
         model_end(m, t, &x, &v);
         double visc = P(a_mc1) * a.f * decay(P(a_mc2) * fabs(v)) + P(c_0);
@@ -297,7 +305,7 @@ int model_partials(Model *m, Partials *p)
         return -1;
     p->fce[0] = a.by_x;   /* f_ce moves with x_ce only through the force-length */
     p->fce[1] = p->fce[2] = p->fce[3] = 0.0;
-    if (imposed(m)) {
+    if (model_imposed(m)) {
         imposed_partials(m, &a, ks, x_ce, m->time, p);
         return 0;
     }
@@ -336,14 +344,14 @@ int model_partials(Model *m, Partials *p)
 
 double model_x_scale(const Model *m, double force)
 {
-    double k_eff = imposed(m) ? P(k_s0) : P(k_l) * P(k_s0) / (P(k_l) + P(k_s0));
+    double k_eff = model_imposed(m) ? P(k_s0) : P(k_l) * P(k_s0) / (P(k_l) + P(k_s0));
     k_eff += P(k_p0) + (P(f_pe) > 0.0 ? P(f_pe) / P(l_pe) : 0.0);
     return force / k_eff;
 }
 
 double model_x(const Model *m, double ca, double fc, double t, double x_ce)
 {
-    if (imposed(m)) {
+    if (model_imposed(m)) {
         double x, v;
         model_end(m, t, &x, &v);
         return x;
@@ -425,7 +433,7 @@ int model_check(Model *m)
     if (k_s(m, fce0, &ks))
         return -1;
     /* monotonic in dx/dt for the load spring's implicit eq. (13); imposed, it is explicit */
-    if (P(a_mc2) > 0.0 && !imposed(m) && check_viscosity(m, P(a_mc1) * P(f_max), 0.0))
+    if (P(a_mc2) > 0.0 && !model_imposed(m) && check_viscosity(m, P(a_mc1) * P(f_max), 0.0))
         return -1;
     return check_viscosity(m, P(a_mc1) * fce0, 0.0);
 }
@@ -437,7 +445,7 @@ static double rest_net(Model *m, double x_ce, double t)
     double dpe;
     active(m, 0.0, 1.0, x_ce, &a);
     double ks = P(a_ms) * a.f + P(k_s0), fpe = passive(m, x_ce, &dpe);
-    if (imposed(m)) {
+    if (model_imposed(m)) {
         double x, v;
         model_end(m, t, &x, &v);
         return a.f + fpe - k_p(m, x) * x_ce - ks * (x_ce - x);
@@ -472,7 +480,7 @@ int model_start(Model *m, double t)
     m->t_in = t;
     double x_ce;
     int extended = length_on(m) || P(f_pe) > 0.0;
-    if (imposed(m)) {
+    if (model_imposed(m)) {
         double x, v;
         model_end(m, t, &x, &v);
         x_ce = x + fce0 / ks;
@@ -547,7 +555,7 @@ int model_outputs_from(Model *m, const StageValues *sv)
         return -1;
     double v = m->stim.v;
     P(f_ce) = a.f;
-    if (imposed(m)) {
+    if (model_imposed(m)) {
         double x_end, v_end;
         model_end(m, m->time, &x_end, &v_end);
         P(x) = x_end;
@@ -559,7 +567,7 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(v) = v;
     P(i) = (v - sv->q / P(C)) / P(R_in) + v / P(R_ex);
     P(q_c) = fabs(sv->q);
-    P(x_ce_rel) = imposed(m) ? P(x_ce) - P(x) : P(x_ce);   /* the state (model.h: the relative state) */
+    P(x_ce_rel) = P(x_ce) - model_state_origin(m);   /* the FMI state (model.h) */
     P(stretch) = P(k_p0) > 0.0 ? P(x) : 1.0;   /* the stretch switch x = 0 */
     P(time) = m->time;
     return 0;
@@ -580,7 +588,7 @@ int model_evaluate(Model *m)
         return -1;
     if (model_ce_rate(m, &sv.c, m->time, P(x_ce), &P(der_x_ce), NULL))
         return -1;
-    P(der_x_ce_rel) = P(der_x_ce) - (imposed(m) ? P(v_in) : 0.0);
+    P(der_x_ce_rel) = P(der_x_ce) - (model_imposed(m) ? P(v_in) : 0.0);
     return 0;
 }
 

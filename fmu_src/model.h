@@ -52,6 +52,10 @@ typedef struct {
  * not NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt| kink. */
 MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double *dx_ce,
                                   double *speed);
+/* The length is imposed (mechanics = 1), not the load spring's. */
+MUSCLE_INTERNAL int model_imposed(const Model *m);
+/* Where the FMI state x_ce_rel counts x_ce from at m->time: the imposed end, or 0 on the load spring. */
+MUSCLE_INTERNAL double model_state_origin(const Model *m);
 /* The imposed end displacement and velocity at time t (mechanics = 1). */
 MUSCLE_INTERNAL void model_end(const Model *m, double t, double *x, double *v);
 /* Stages at m->time, then every output and der(x_ce) into r[] (for x_ce in r[]). The FMI state

@@ -126,7 +126,7 @@ def model_exchange_actuator(unzipped, body, rtol=1e-6, t_stop=0.4):
     from muscle_fmu.model.variables import VALUE_REFERENCE as VR
     fmu = open_fmu(unzipped, "ME", name="me_actuator")
     start(fmu, {**A.MUSCLE, "x_in": body["x_start"], "v_in": body["v_start"]})
-    one, z = (c_double * 1)(), (c_double * 1)()
+    one = (c_double * 1)()
     ends = [body["x_start"], body["v_start"]]
 
     def set_x(x, n):
@@ -156,11 +156,10 @@ def model_exchange_actuator(unzipped, body, rtol=1e-6, t_stop=0.4):
 
     nxt = events()
     fmu.enterContinuousTimeMode()
-    solver = CVodeSolver(nx=3, nz=1, get_x=get_x, set_x=set_x, get_dx=get_dx,
-                         get_z=lambda zz, n: fmu.getEventIndicators(zz, n), get_nominals=nominals,
-                         set_time=fmu.setTime, input=None, startTime=0.0, relativeTolerance=rtol,
-                         maxNumSteps=100000)
-    solver.input = type("NoInput", (), {"apply": lambda self, t: None})()
+    no_input = type("NoInput", (), {"apply": lambda self, t: None})()   # the host sets x_in, v_in itself
+    solver = CVodeSolver(nx=3, nz=1, get_x=get_x, set_x=set_x, get_dx=get_dx, get_z=fmu.getEventIndicators,
+                         get_nominals=nominals, set_time=fmu.setTime, input=no_input, startTime=0.0,
+                         relativeTolerance=rtol, maxNumSteps=100000)
     t, k, f = 0.0, 1, [fmu.getReal([VR["f"]])[0]]
     while k * 1e-4 <= t_stop + 1e-12:
         t_out = k * 1e-4

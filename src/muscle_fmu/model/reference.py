@@ -183,11 +183,11 @@ def _load(p, steps):
 
 
 def _integrate(p, charge, pts, t_out, rtol, method, load=None, length=None):
-    rhs = rhs_factory(p, charge)
     atol = tolerances(p, rtol)
     y = rest_state(p, length.at(0.0)[0] if length is not None else 0.0)
     if length is not None:
         return _integrate_from_the_end(p, charge, length, pts, t_out, y, rtol, atol, method)
+    rhs = rhs_factory(p, charge)
     y_out = np.empty((len(t_out), len(y)))
     y_out[0] = y
     events = _stretch_event(p)
