@@ -72,14 +72,15 @@ def max_isometric(isom) -> float:
 ISO_LENGTHS = np.arange(0.035, 0.0551, 0.00025)   # m: the model's maximal isometric force is sought here
 
 
-def model_max_isometric(parameters: dict, fmu) -> tuple[float, float]:
+def model_max_isometric(parameters: dict, held: dict, fmu) -> tuple[float, float]:
     """(force [N], length [m]): the fitted model's largest active force (peak less rest) in a
-    0.5 s, 100 Hz isometric tetanus of 5 ms pulses at 6.6 V, over ISO_LENGTHS."""
+    0.5 s, 100 Hz isometric tetanus of 5 ms pulses at 6.6 V, over ISO_LENGTHS; `held`: the
+    settings the fit held (BASE less its fitted names)."""
     from muscle_fmu.fit.trials import pulse_steps
     from muscle_fmu.fmu.native import NativeModel
     t = np.arange(0.0, 1.0, 5e-4)
     steps = pulse_steps([(0.2 + 0.01 * k, 0.005) for k in range(50)], BASE["amplitude"])
-    settings = {**parameters, **BASE, "amplitude": 0.0, "mechanics": 1.0}
+    settings = {**parameters, **held, "amplitude": 0.0, "mechanics": 1.0}
     model = NativeModel(fmu)
     try:
         active = []
@@ -116,10 +117,11 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
         res = identify.identify(fit_set, fmu, config)
         fit_seconds = time.perf_counter() - t0
     measured_max = max_isometric(kinds["ISOM"])
-    fmax, fmax_length = model_max_isometric(res.parameters, fmu)
+    held = {k: v for k, v in BASE.items() if k not in res.fitted}   # never over a fitted value (--from too)
+    fmax, fmax_length = model_max_isometric(res.parameters, held, fmu)
     rows = {}
     for kind, group in kinds.items():
-        preds = predict.predict(res.parameters, group, fmu, BASE, baseline="rest")
+        preds = predict.predict(res.parameters, group, fmu, held, baseline="rest")
         rows[kind] = {"rmsd": [rmsd(p, kind, fmax) for p in preds],
                       "rmsd_measured": [rmsd(p, kind, measured_max) for p in preds],
                       "r2": [p.r2 for p in preds], "names": [p.trial.name for p in preds]}
@@ -128,7 +130,7 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
     summary = {"rat": rat, "fit_seconds": fit_seconds, "model_runs": res.model_runs, "f_iso_max": fmax,
                "f_iso_max_length": fmax_length, "f_iso_max_measured": measured_max,
                "parameters": res.parameters, "stderr": res.stderr, "fitted": res.fitted,
-               "weights": SEARCH["weights"], "base": BASE,
+               "weights": SEARCH["weights"], "base": held,
                "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
                "rmsd_measured_mean": {k: float(np.mean(v["rmsd_measured"])) for k, v in rows.items()},
                "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()}}
@@ -214,7 +216,7 @@ def main() -> None:
     summaries = [run(rat, fitted, Path(args.out), fmu, earlier) for rat in args.rats]
     print(table(summaries))
     (Path(args.out) / "table.md").write_text(table(summaries) + "\n")
-    figure(summaries, ROOT / "docs" / "identification" / "rat_ssc.png")
+    figure(summaries, Path(args.out).parent / "rat_ssc.png")   # docs/identification/ by default
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ MUSCLE_INTERNAL void model_end(const Model *m, double t, double *x, double *v);
 /* Stages at m->time, then every output and der(x_ce) into r[] (for x_ce in r[]). The FMI state
  * is x_ce_rel: x_ce counted from the imposed end, x_ce - x (mechanics = 1), else x_ce; hosts
  * control its error relative to its size, which at an imposed length is then the series stretch
- * that makes the force, not the host's length origin (instance.c maps it). */
+ * that makes the force, not the host's length origin (model_state_origin; instance.c maps it). */
 MUSCLE_INTERNAL int model_evaluate(Model *m);
 MUSCLE_INTERNAL int model_outputs(Model *m);               /* the same without der(x_ce) */
 MUSCLE_INTERNAL int model_outputs_from(Model *m, const StageValues *sv);   /* ... for known stages */
