@@ -8,9 +8,10 @@ each a local search from the fit without a_mc2 (GMe1 26 min, GMe2 3 min, one cor
     .venv/bin/python docs/make_rat_gm.py RAT --weights none --dt 0.002 --starts 0 --screen 0 \
         --fit a_mc2,k_sr,tau_sr --start-from docs/identification/rat_gm \
         --start-set k_sr=1e-5,tau_sr=2 --workers 1 --out DIR
-    .venv/bin/python docs/make_rat_gm.py GMe1 GMe2 --fit a_mc2,k_sr,tau_sr --from DIR   # table, figure
+    .venv/bin/python docs/make_rat_gm.py GMe1 GMe2 --from DIR   # table, figure (the fits as they are)
 
-Writes DIR/<rat>_summary.json (parameters, RMSD per trial), DIR/table.md and the figure docs/identification/rat_ssc.png.
+Writes DIR/<rat>_summary.json (parameters, RMSD per trial), DIR/table.md and the figure beside
+DIR, DIR/../rat_ssc.png (DIR defaults to docs/identification/rat_gm).
 
 The interval and the scale are the anchor's (its analysis `analysis/model-pred`, in the
 data's source repository): from the first pulse's onset to the end of the last pulse, plus
@@ -195,7 +196,8 @@ def main() -> None:
     ap.add_argument("--progress", action="store_true", help="identify's progress bar on stderr")
     ap.add_argument("--start-set", default="", help="NAME=VALUE,...: start values of fitted names (e.g. k_sr, "
                     "whose table value 0 has no scale to search from)")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"))
+    ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"),
+                    help="the summaries and table.md; the figure goes beside it (its parent)")
     args = ap.parse_args()
     from muscle_fmu.fmu.build import build
     fmu = build()
