@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import math
+import os
 from ctypes import c_double
 from pathlib import Path
 
@@ -377,3 +378,30 @@ def test_fmpys_own_model_exchange_follows_a_moving_length(unzipped, name, k_s0):
     assert on.sum() == len(ref.time)
     assert np.abs(tr["f"][on] - ref["f"][k[on]]).max() <= 5e-5
     assert ref["f"].max() > 0.5
+
+
+RAT_GM = Path(os.environ.get("MUSCLE_FMU_RAT_GM_DIR", Path(__file__).resolve().parents[2] / "shared" / "data" / "rat_gm"))
+
+
+def test_a_recorded_rat_cycle_in_model_exchange_follows_the_batch_library(unzipped, native):
+    """A real stretch-shortening trial (GMe2 PB06_2, its length 40-48 mm from the servo's
+    origin, 1011 knots) with the committed GMe2 fit: CVode at rtol 1e-6 through length_host
+    within 1e-3 N of the batch library at rtol 1e-11 (measured 3.9e-4 N of a 9.7 N peak; with
+    x_ce as the state 4.8e-3 N: the lengths are 45 mm from the origin, the stretch 1 mm)."""
+    import json
+    from muscle_fmu.fit import trials
+    from muscle_fmu.fmu.length_host import simulate_length
+    from muscle_fmu.model.protocols import project_root
+    path = RAT_GM / "GMe2" / "SSC" / "GMe2_SSC_PB06_2_OR.csv"
+    if not path.exists():
+        pytest.skip(f"rat_gm recordings not found at {RAT_GM} (set MUSCLE_FMU_RAT_GM_DIR)")
+    fit = json.loads((project_root() / "docs" / "identification" / "rat_gm" / "GMe2_summary.json").read_text())
+    trial = trials.load(path, {"time": "Time [s]", "L": "Lmtc [m]", "stim": "STIM [ ]", "f": "fGM [N]"})
+    settings, steps = trials.stimulation(trial, {**fit["parameters"], **fit["base"]})
+    t = np.arange(0.0, float(trial.length[0][-1]), 1e-4)
+    ref = native.run(settings, t, steps, rtol=1e-11, length=trial.length)
+    me = simulate_length(unzipped, dict(settings), t[-1], 1e-6, trial.length, steps)
+    k = np.rint(me.time / 1e-4).astype(int)
+    on = (np.abs(me.time - k * 1e-4) < 1e-9) & (k < len(t))
+    assert on.sum() == len(t) and ref.max() > 9.0
+    assert np.abs(me["f"][on] - ref[k[on]]).max() <= 1e-3
