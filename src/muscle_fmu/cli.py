@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from muscle_fmu import files
+from muscle_fmu import files, stopping
 from muscle_fmu.model.equations import ModelError
 
 
@@ -140,7 +140,12 @@ def cmd_identify(args) -> int:
         fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
-    result = identify.identify(loaded, args.fmu or build(), config)
+    fmu = args.fmu or build()
+    try:
+        result = identify.identify(loaded, fmu, config)
+    except stopping.Stopped as e:
+        _write_partial(e, outs)
+        raise
     print(fit_report.table(result, loaded))
     written = fit_report.write(result, loaded, outs)
     if args.plot:
@@ -153,6 +158,24 @@ def cmd_identify(args) -> int:
               + ("; no SSV written" if any(p.suffix == ".ssv" for p in outs) else ""), file=sys.stderr)
         return 3
     return 0
+
+
+def _write_partial(stop: stopping.Stopped, outs: list[Path]) -> None:
+    """A fit stopped by a signal: its best point so far, whole, as FIT.partial.json beside each
+    JSON output (the outputs themselves stay as they were)."""
+    import json
+    import time
+
+    from muscle_fmu.fit import watch
+    w = watch.current()
+    doc = watch.partial_json(f"stopped by {stop.name}", time.perf_counter() - w.t0)
+    if doc is None:
+        return
+    for p in outs:
+        if p.suffix == ".json":
+            partial = p.with_suffix(".partial.json")
+            files.write_text(partial, json.dumps(doc, indent=1) + "\n")
+            print(f"wrote {partial} (the best point so far, cost {doc['cost']:.4g} N^2)", file=sys.stderr)
 
 
 def cmd_predict(args) -> int:
@@ -724,10 +747,15 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
+        with stopping.handled():    # SIGTERM, SIGINT, SIGHUP: end the workers, write nothing half-done
+            return args.func(args)
     except ModelError as e:
         print(f"muscle-fmu: error: {e}", file=sys.stderr)
         return 2
+    except stopping.Stopped as e:
+        print(f"muscle-fmu {args.command}: stopped by {e.name}; its workers are ended and no output is "
+              "half-written", file=sys.stderr)
+        return e.status
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from muscle_fmu.model.equations import ModelError
 
 _SHARED = None          # in a pool worker: the shared object, installed once
 _NATIVE: dict = {}      # per process: batch library bytes' hash -> NativeModel
+TERMINATE_WAIT = 2.0    # s a terminated worker has to end before it is killed
 
 
 def default_workers() -> int:
@@ -47,9 +48,11 @@ def native_for(lib: bytes):
     return _NATIVE[key]
 
 
-def _install(shared):
+def _install(shared, parent: int):
     global _SHARED
     _SHARED = shared
+    from muscle_fmu import stopping
+    stopping.worker_init(parent)
 
 
 def _call(fn, item):
@@ -79,6 +82,7 @@ class Pool:
         if self.workers < 1:
             raise ModelError(f"--workers {self.workers}: expected 1 or more")
         self._executor = self._client = self._remote = None
+        self._pending: list = []        # the Dask futures of the map under way
         if scheduler:
             try:
                 from distributed import Client
@@ -91,7 +95,7 @@ class Pool:
             self._remote = self._client.scatter(shared, broadcast=True)
             self.workers = max(1, sum(self._client.nthreads().values()))
         elif self.workers > 1:
-            self._executor = ProcessPoolExecutor(self.workers, initializer=_install, initargs=(shared,))
+            self._executor = ProcessPoolExecutor(self.workers, initializer=_install, initargs=(shared, os.getpid()))
 
     @property
     def parallel(self) -> bool:
@@ -102,6 +106,7 @@ class Pool:
         if self._client is not None:
             from distributed import as_completed as dask_completed
             futures = self._client.map(fn, [self._remote] * len(items), items, pure=False)
+            self._pending = futures
             index = {f.key: k for k, f in enumerate(futures)}
             out = [None] * len(items)
             for f in dask_completed(futures):
@@ -121,14 +126,35 @@ class Pool:
             progress and progress.step()
         return out
 
-    def close(self):
+    def close(self, abort: bool = False):
+        """Shut the workers down; with `abort` (the block raised: an error, a stop by a
+        signal) without waiting for their tasks: queued ones are cancelled and the worker
+        processes terminated (killed if they do not end within TERMINATE_WAIT s)."""
         if self._executor is not None:
-            self._executor.shutdown()
+            if abort:
+                self._terminate()
+            else:
+                self._executor.shutdown()
+            self._executor = None
         if self._client is not None:
+            if abort:
+                self._client.cancel(self._pending, force=True)
             self._client.close()
+            self._client = None
+
+    def _terminate(self):
+        processes = list((getattr(self._executor, "_processes", None) or {}).values())
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            p.terminate()
+        for p in processes:
+            p.join(TERMINATE_WAIT)
+            if p.is_alive():
+                p.kill()
+                p.join(TERMINATE_WAIT)
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, kind, value, tb):
+        self.close(abort=kind is not None)

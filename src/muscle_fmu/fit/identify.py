@@ -27,12 +27,12 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import baseline, ding, lengths, mechanism, scales, search, trust
+from muscle_fmu.fit import baseline, ding, lengths, mechanism, repair, scales, search, trust, watch
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.model.params import check_values, resolve
+from muscle_fmu.model.params import check_values
 from muscle_fmu.model.variables import defaults
 
 # t_0 starts at the measured onset lag, as in the paper, and is refined: held at the lag, the
@@ -50,7 +50,8 @@ class FitConfig:
     starts: int = 4                # local searches: from the data's start and the best screened points
                                    # (0 with `start`: from that start alone)
     screen: int = 256              # points of the Sobol screen (0: none)
-    budget: float | None = None    # s: no local search starts after this
+    budget: float | None = None    # s: the whole fit's time budget (it ends at its best point so far)
+    deadline: float | None = None  # time.time() the budget ends at (identify sets it once for all stages)
     method: str = "auto"           # the local search: slsqp | trf (search.METHODS) | auto: trf where a
                                    # trial's length is imposed, slsqp otherwise (by measurement)
     dt: float = 5e-4
@@ -108,11 +109,15 @@ class FitResult:
     long_trains: int = 0           # trials with a train of >= LONG_TRAIN pulses
     long: list[bool] = field(default_factory=list)   # per trial: whether its train is that long
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
+    stopped: str = ""              # why the fit ended before its searches did (the budget), "" if it did not
 
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
     """Fit the trials together through the FMU's batch library."""
     config = config or FitConfig()
+    if config.deadline is None:
+        config = dataclasses.replace(config, deadline=watch.deadline(config.budget))
+    watch.start(config.progress, config.budget)
     return fit_any(trials, parallel.library_bytes(fmu), config)
 
 
@@ -138,7 +143,7 @@ def fit_auto(trials: list[Trial], library: bytes, config: FitConfig) -> FitResul
     for _ in range(AUTO_ROUNDS):
         seconds, runs = seconds + result.seconds, runs + result.model_runs
         drop = [label for label in result.verdict.undetermined if "[" not in label]
-        if not drop or len(config.fitted) <= 1:
+        if not drop or len(config.fitted) <= 1 or result.stopped:
             break
         worst = max(drop, key=lambda n: result.stderr[n] / max(abs(result.parameters[n]), 1e-300))
         held[worst] = result.parameters[worst]
@@ -195,7 +200,7 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
     if trials and all(tr.length is not None for tr in trials):
         params["mechanics"] = 1.0    # every run is at an imposed length (trials.stimulation): so is the fit
-    return resolve(params), notes
+    return repair.consistent(params, movable, notes), notes
 
 
 def _entries(trials: list[Trial], params: dict, config: FitConfig, per_trial: list[str], store: list[str]):
@@ -241,6 +246,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
                         (config.bounds, "--bounds")):
         check_names(names, what)
     t_start = time.perf_counter()
+    w = watch.current()
+    w.enter(f"start values from the data ({len(trials)} trial{'s' if len(trials) > 1 else ''})")
     per_trial = _per_trial(trials, config)
     params, notes = _start_values(trials, library, config, per_trial)
     problem = Problem(trials, params, _entries(trials, params, config, per_trial, FATIGUE), library, config.dt,
@@ -251,20 +258,30 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     lag = _dead_time(problem, config)
     problem.rtol = config.rtol if config.rtol is not None else fit_tolerance(problem)
     problem.weights = trial_weights(problem, config.weights)
-    deadline = t_start + (config.budget if config.budget is not None else math.inf)
+    problem.deadline = config.deadline if config.deadline is not None else watch.deadline(config.budget)
+    w.enter(f"fit of {len(problem.entries)} numbers to {len(trials)} trials", problem)
+    problem.sse(np.zeros(len(problem.entries)))    # the data's start: the best point so far until a better one
     with parallel.Pool(problem, config.workers, config.scheduler) as pool:
         screened = search.screen(problem, config.screen, config.seed, pool)
         given = [_given_start(problem, config.start, config.start_per_trial)] if config.start else []
         own = [np.zeros(len(problem.entries))] if config.starts > 0 or not given else []   # 0: the given start alone
         starts = own + given + [z for _, z in screened[:max(config.starts - 1, 0)]]
-        z, cost, runs, report = search.run_starts(problem, config, starts, pool, deadline)
+        z, cost, runs, report = search.run_starts(problem, config, starts, pool)
         costs = []
-        if problem.auto:
+        if problem.auto and not w.stopped:
             z, cost, more, costs = _narrow_baseline(problem, config, z, cost, pool)
             runs += more
     report.screened = len(screened)
     fit_rtol, problem.rtol = problem.rtol, 0.0     # the reported residuals: at the default accuracy
+    problem.deadline = math.inf                    # the result is computed whole, budget or not
+    w.enter("result: residuals and standard errors")
+    if not math.isfinite(cost):                    # the budget ran out before the search's first run
+        cost = problem.sse(z)
     result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
+    result.stopped = w.stopped
+    if w.stopped:
+        result.verdict.warnings.append(f"stopped early: {w.stopped}; the parameters are the best point so far, "
+                                       "not an optimum (a larger --budget, or none, lets the fit finish)")
     result.t0_from_lag, result.fit_rtol = lag, fit_rtol
     result.weights, result.weighting = list(problem.weights), config.weights
     result.baseline, result.margins, result.search = config.baseline, list(problem.margins), report
@@ -280,7 +297,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         hints = trust.fatigue_hint([tr.name for tr in trials], result.times, result.measured, result.predicted, ends)
         result.tiring = [name for name, _ in hints]
         result.verdict.warnings += [text for _, text in hints]
-    if config.ding:
+    if config.ding and not w.stopped:
+        w.enter("the Ding 2003 baseline")
         result.ding = ding.fit(problem)
         result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, result.ding.r2)
     return result
@@ -302,7 +320,7 @@ def _narrow_baseline(problem: Problem, config: FitConfig, z, cost: float, pool):
     if chosen == problem.forms:
         return z, cost, 0, costs
     problem.forms = chosen
-    z, cost, runs, _ = search.run_starts(problem, dataclasses.replace(config, progress=False), [z], pool, math.inf)
+    z, cost, runs, _ = search.run_starts(problem, dataclasses.replace(config, progress=False), [z], pool)
     return z, cost, runs, costs
 
 

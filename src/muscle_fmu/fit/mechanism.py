@@ -61,6 +61,10 @@ def choose(trials, library: bytes, config, fit: Callable):
     base = fit(trials, library, dataclasses.replace(config, fatigue=None))
     choice = Choice(cost={"none": base.cost}, r2={"none": list(base.r2)})
     results, seconds, runs = {"none": base}, base.seconds, base.model_runs
+    if base.stopped:                 # the budget ran out: no time for the mechanisms
+        choice.skipped = f"no mechanism fitted: {base.stopped}"
+        base.fatigue = choice
+        return base
     if base.long_trains and not base.tiring and not _stepped_train(base):
         choice.skipped = (f"no mechanism fitted: none of the {base.long_trains} long train(s) ends below the fit "
                           "without fatigue")
@@ -130,6 +134,8 @@ def nested(trials, library: bytes, config, fit: Callable):
     if config.fitted == [] and not config.per_trial:
         return fit(trials, library, config)
     base = fit(trials, library, dataclasses.replace(config, fatigue=None, ding=False))
+    if base.stopped:                 # the budget ran out: the fit without fatigue is what there is
+        return base
     own = fit(trials, library, dataclasses.replace(config, baseline_forms=base.baseline_forms))
     drain, recovery = MECHANISMS[config.fatigue]
     near = _refine(config, base, config.fatigue)

@@ -10,10 +10,12 @@ the most general form each trial allows and lets identify choose (baseline.choos
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
 from muscle_fmu import parallel
+from muscle_fmu.fit import watch
 from muscle_fmu.fit.baseline import (CHOICES, OFFSET_SIGMAS, RELAX_MIN, STEPPED, Baseline, Spec, rest_level,
                                      trial_noise)
 from muscle_fmu.fit.entries import Entry
@@ -80,6 +82,8 @@ class Problem:
                       for tr, (t, f), s, margin in zip(trials, self.data, self.stims, self.margins)]
         self.taus = list(taus) if taus is not None else [None] * len(trials)   # held step time constants
         self.auto, self.forms, self.notes = False, [], []
+        self.deadline = math.inf         # time.time() after which residuals raise OutOfBudget (watch.py)
+        self.best: tuple[float, np.ndarray | None] = (math.inf, None)   # the best (SSE, z) seen so far
         self.set_forms(baseline)
 
     def set_forms(self, baseline: str | list[str]) -> None:
@@ -148,8 +152,18 @@ class Problem:
     def residuals(self, z) -> tuple[np.ndarray, list[Baseline]]:
         """Weighted force residuals with each trial's baseline removed, and the baselines (the
         weight is constant per trial, so it does not change the baseline)."""
+        if time.time() > self.deadline:
+            raise watch.OutOfBudget()
         fits, baselines = self.fitted(z)
-        return np.concatenate([w * (f - m) for (_, f), m, w in zip(self.data, fits, self.weights)]), baselines
+        r = np.concatenate([w * (f - m) for (_, f), m, w in zip(self.data, fits, self.weights)])
+        self.offer(z, float(r @ r))
+        return r, baselines
+
+    def offer(self, z, sse: float | None) -> None:
+        """Keep (sse, z) as the best point so far if it is (the cost of a run elsewhere too)."""
+        if sse is not None and math.isfinite(sse) and sse < self.best[0]:
+            self.best = (sse, np.array(z, dtype=float))
+        watch.current().beat(self)
 
 
 def score(f: np.ndarray, fit: np.ndarray) -> tuple[float, float]:

@@ -46,6 +46,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
                    zip(trials, res.rmse, res.r2, res.baselines, res.margins, res.per_trial, res.tails,
                        res.baseline_costs or [None] * len(trials))],
         "model_runs": res.model_runs,
+        "stopped": res.stopped or None,
         "search": dataclasses.asdict(res.search),
         "ding2003": res.ding.as_json() if res.ding else None,
         "fatigue": dataclasses.asdict(res.fatigue) if res.fatigue else None,

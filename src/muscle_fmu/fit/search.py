@@ -24,6 +24,8 @@ from threadpoolctl import threadpool_limits
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.problem import Problem
+from muscle_fmu.fit import watch
+from muscle_fmu.fit.watch import OutOfBudget
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
 
@@ -75,14 +77,28 @@ class Progress:
 
 
 def _sse_task(problem: Problem, z):
-    return problem.sse(z)
+    try:
+        return problem.sse(z)
+    except OutOfBudget:         # the budget ran out: the point is left out
+        return None
+
+
+class _Best:
+    """The best point one local search has reached: where it ends when the budget runs out."""
+
+    def __init__(self, z0):
+        self.z, self.cost = np.array(z0, dtype=float), math.inf
+
+    def see(self, z, sse):
+        if sse is not None and sse < self.cost:
+            self.z, self.cost = np.array(z, dtype=float), sse
 
 
 def solve(problem: Problem, z0, progress: Progress, start: int, starts: int, pool=None):
     """SLSQP from z0. The cost is scaled so that its first gradient has norm STEP0: SLSQP's
     first step is the negative gradient, and a long one lands where the model is flat.
     With a pool, the gradient's columns are evaluated in parallel."""
-    h, scale = 1e-4, 1.0
+    h, scale, best = 1e-4, 1.0, _Best(z0)
 
     def scaled(sse):
         if sse is None:         # outside what the model allows (e.g. non-monotonic viscosity):
@@ -91,7 +107,9 @@ def solve(problem: Problem, z0, progress: Progress, start: int, starts: int, poo
         return sse / scale
 
     def cost(z):
-        return scaled(problem.sse(z))
+        sse = problem.sse(z)
+        best.see(z, sse)
+        return scaled(sse)
 
     def jac(z):
         points = [np.array(z, dtype=float)]
@@ -105,14 +123,17 @@ def solve(problem: Problem, z0, progress: Progress, start: int, starts: int, poo
             values = [cost(p) for p in points]
         return np.array([(v - values[0]) / h for v in values[1:]])
 
-    scale = cost(z0) or 1.0
-    scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
-    bounds = [(e.to_z(e.lo), e.to_z(e.hi)) for e in problem.entries]
-    # one BLAS thread: a threaded BLAS rounds differently, and the result must not depend on
-    # where it ran (a Dask worker runs with one thread; the matrices here are tiny anyway)
-    with threadpool_limits(1):
-        sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=constraints(problem),
-                       options={"maxiter": 150, "ftol": 1e-9})
+    try:
+        scale = cost(z0) or 1.0
+        scale *= max(1.0, float(np.linalg.norm(jac(z0))) / STEP0)
+        bounds = [(e.to_z(e.lo), e.to_z(e.hi)) for e in problem.entries]
+        # one BLAS thread: a threaded BLAS rounds differently, and the result must not depend on
+        # where it ran (a Dask worker runs with one thread; the matrices here are tiny anyway)
+        with threadpool_limits(1):
+            sol = minimize(cost, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=constraints(problem),
+                           options={"maxiter": 150, "ftol": 1e-9})
+    except OutOfBudget:         # the budget ran out: end at the best point reached
+        return best.z, best.cost
     return sol.x, float(sol.fun) * scale
 
 
@@ -145,10 +166,20 @@ def screen(problem: Problem, n: int, seed: int, pool: parallel.Pool) -> list[tup
     # start only where the viscosity at rest is at least half of c_0
     away = [all(g["fun"](z) >= WELL_INSIDE for g in constraints(problem)) for z in points]
     points = [z for z, ok in zip(points, away) if ok]
-    costs = pool.map(_sse_task, points) if pool.parallel else [problem.sse(z) for z in points]
+    watch.current().enter(f"screen of {len(points)} points")
+    bar = parallel.Progress("fit: screen", len(points), watch.current().on)
     if pool.parallel:
+        costs = pool.map(_sse_task, points, bar)
         problem.runs += len(points) * len(problem.trials)
+    else:
+        costs = []
+        for z in points:
+            costs.append(_sse_task(problem, z))
+            bar.step()
+    bar.close()
     done = [(c, z) for c, z in zip(costs, points) if c is not None and math.isfinite(c)]
+    for c, z in done:
+        problem.offer(z, c)
     return sorted(done, key=lambda cz: cz[0])
 
 
@@ -166,21 +197,30 @@ def solve_trf(problem: Problem, z0, progress: Progress, start: int, starts: int,
     """least_squares' trust-region reflective method from z0, on the residual vector (it uses
     the residuals' structure, the Gauss-Newton model). It knows bounds but no constraints:
     a parameter set the model refuses gets residuals of PENALTY, and its steps back off."""
-    r0 = problem.residuals(z0)[0]
+    best = _Best(z0)
+    try:
+        r0 = problem.residuals(z0)[0]
+    except OutOfBudget:
+        return best.z, best.cost
+    best.see(z0, float(r0 @ r0))
 
     def residuals(z):
         try:
             r = problem.residuals(z)[0]
         except ModelError:
             return np.full_like(r0, math.sqrt(PENALTY / len(r0)) * max(float(np.linalg.norm(r0)), 1e-300))
+        best.see(z, float(r @ r))
         progress.update(float(r @ r), start, starts)
         return r
 
     lo = [e.to_z(e.lo) for e in problem.entries]
     hi = [e.to_z(e.hi) for e in problem.entries]
-    with threadpool_limits(1):
-        sol = least_squares(residuals, np.clip(z0, lo, hi), bounds=(lo, hi), method="trf", x_scale=1.0,
-                            diff_step=1e-4, max_nfev=100 * len(z0))
+    try:
+        with threadpool_limits(1):
+            sol = least_squares(residuals, np.clip(z0, lo, hi), bounds=(lo, hi), method="trf", x_scale=1.0,
+                                diff_step=1e-4, max_nfev=100 * len(z0))
+    except OutOfBudget:         # the budget ran out: end at the best point reached
+        return best.z, best.cost
     return sol.x, float(sol.fun @ sol.fun)
 
 
@@ -195,30 +235,37 @@ def _start_task(problem: Problem, item):
     return z, c, problem.runs - before
 
 
-def run_starts(problem: Problem, config, starts: list, pool: parallel.Pool, deadline: float):
+def run_starts(problem: Problem, config, starts: list, pool: parallel.Pool):
     """Local searches from `starts`: each in a worker when there are enough starts (in
     batches of one per worker), else one after the other with the gradient columns in
-    parallel; no new search (batch) begins after `deadline` (time.perf_counter), the first
-    always runs. Returns (best z, its cost, model runs made in the workers, SearchReport)."""
+    parallel; no new search (batch) begins after problem.deadline (time.time), the first always
+    runs, and a search under way ends at its best point when the deadline passes. Returns
+    (best z, its cost, model runs made in the workers, SearchReport)."""
     in_workers = pool.parallel and len(starts) >= pool.workers
     progress = Progress(config.progress and not in_workers, len(starts))
-    done = []
+    done, w = [], watch.current()
     if in_workers:
         bar = parallel.Progress("fit: starts", len(starts), config.progress)
         for b in range(0, len(starts), pool.workers):
-            if done and time.perf_counter() > deadline:
+            if done and time.time() > problem.deadline:
                 break
             batch = [(k, starts[k], len(starts), config.method) for k in range(b, min(b + pool.workers, len(starts)))]
+            w.enter(f"local searches {b + 1}-{b + len(batch)} of {len(starts)} ({config.method}, in parallel)")
             done += pool.map(_start_task, batch, bar)
+            for z, c, _ in done[-len(batch):]:
+                problem.offer(z, c)
         bar.close()
     else:
         for k, z0 in enumerate(starts):
-            if done and time.perf_counter() > deadline:
+            if done and time.time() > problem.deadline:
                 break
+            w.enter(f"local search {k + 1} of {len(starts)} ({config.method})")
             z, c = (solve(problem, z0, progress, k, len(starts), pool if pool.parallel else None)
                     if config.method == "slsqp" else solve_trf(problem, z0, progress, k, len(starts)))
             done.append((z, c, 0))          # counted in problem.runs
         progress.done()
+    if time.time() > problem.deadline:
+        w.out_of_budget()
     best = min(range(len(done)), key=lambda k: (done[k][1], k))     # ties: the first start
     minima = distinct([(d[0], d[1]) for d in done])
     report = SearchReport(local=len(done), skipped=len(starts) - len(done), minima=len(minima),
