@@ -130,7 +130,8 @@ def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None
             rows[kind]["preds"] = preds
     summary = {"rat": rat, "fit_seconds": fit_seconds, "model_runs": res.model_runs, "f_iso_max": fmax,
                "f_iso_max_length": fmax_length, "f_iso_max_measured": measured_max,
-               "parameters": res.parameters, "stderr": res.stderr, "fitted": res.fitted,
+               # every setting its runs used: the imposed length (mechanics = 1) and the held values
+               "parameters": {**res.parameters, "mechanics": 1.0}, "stderr": res.stderr, "fitted": res.fitted,
                "weights": SEARCH["weights"], "base": held,
                "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
                "rmsd_measured_mean": {k: float(np.mean(v["rmsd_measured"])) for k, v in rows.items()},

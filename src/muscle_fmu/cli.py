@@ -189,7 +189,8 @@ def cmd_predict(args) -> int:
         raise ModelError(f"--out {out}: expected a .json or .csv file name")
     parameters = param_files.read(args.fit)
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
-    preds = predict.predict(parameters, loaded, args.fmu or build(), _settings(args.set), args.dt,
+    given = {**param_files.settings(args.fit), **_settings(args.set)}    # the fit's inputs, then --set
+    preds = predict.predict(parameters, loaded, args.fmu or build(), given, args.dt,
                             args.baseline, args.offset_margin, param_files.ding_parameters(args.fit),
                             param_files.step_taus(args.fit))
     print(predict.table(preds))

@@ -110,6 +110,7 @@ class FitResult:
     long: list[bool] = field(default_factory=list)   # per trial: whether its train is that long
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
     stopped: str = ""              # why the fit ended before its searches did (the budget), "" if it did not
+    settings: dict[str, float] = field(default_factory=dict)   # the inputs --set gave every run (amplitude)
 
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
@@ -247,6 +248,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         check_names(names, what)
     t_start = time.perf_counter()
     w = watch.current()
+    w.stopped = ""                 # each fit says whether it was stopped (nested fits share one deadline)
     w.enter(f"start values from the data ({len(trials)} trial{'s' if len(trials) > 1 else ''})")
     per_trial = _per_trial(trials, config)
     params, notes = _start_values(trials, library, config, per_trial)
@@ -258,9 +260,9 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     lag = _dead_time(problem, config)
     problem.rtol = config.rtol if config.rtol is not None else fit_tolerance(problem)
     problem.weights = trial_weights(problem, config.weights)
-    problem.deadline = config.deadline if config.deadline is not None else watch.deadline(config.budget)
     w.enter(f"fit of {len(problem.entries)} numbers to {len(trials)} trials", problem)
     problem.sse(np.zeros(len(problem.entries)))    # the data's start: the best point so far until a better one
+    problem.deadline = config.deadline if config.deadline is not None else watch.deadline(config.budget)
     with parallel.Pool(problem, config.workers, config.scheduler) as pool:
         screened = search.screen(problem, config.screen, config.seed, pool)
         given = [_given_start(problem, config.start, config.start_per_trial)] if config.start else []
@@ -279,6 +281,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         cost = problem.sse(z)
     result = _result(problem, z, cost, runs + problem.runs, time.perf_counter() - t_start)
     result.stopped = w.stopped
+    result.settings = {n: float(v) for n, v in config.base.items() if n not in PARAMETER_NAMES}
     if w.stopped:
         result.verdict.warnings.append(f"stopped early: {w.stopped}; the parameters are the best point so far, "
                                        "not an optimum (a larger --budget, or none, lets the fit finish)")

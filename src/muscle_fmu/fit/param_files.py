@@ -60,6 +60,22 @@ def read(path: str | Path) -> dict[str, float]:
     return {n: float(v) for n, v in values.items()}
 
 
+def settings(path: str | Path) -> dict[str, float]:
+    """The inputs a fit's runs were given (e.g. the amplitude of a stimulator gate's pulses:
+    --set amplitude=6.6), from FIT.json's "settings" (docs/'s summaries: "base"), so that the
+    file predicts as it is; {} for an .ssv, which carries parameters only."""
+    path = Path(path)
+    if path.suffix != ".json":
+        return {}
+    doc = json.loads(path.read_text(encoding="utf-8")) or {}
+    given = doc.get("settings") if isinstance(doc.get("settings"), dict) else doc.get("base") or {}
+    parameters = doc.get("parameters") or {}
+    out = {n: float(v) for n, v in given.items() if n in SETTABLE and n not in parameters
+           and isinstance(v, (int, float)) and math.isfinite(v)}
+    resolve({**parameters, **out})
+    return out
+
+
 def ding_parameters(path: str | Path) -> dict[str, float] | None:
     """The Ding 2003 baseline's parameters from FIT.json, where identify fitted it."""
     path = Path(path)

@@ -30,6 +30,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "undetermined": v.undetermined,
         "held": res.held,
         "parameters": res.parameters,
+        "settings": res.settings,
         "fitted": res.fitted,
         "standard_error": {k: (v if math.isfinite(v) else None) for k, v in res.stderr.items()},
         "at_bound": res.at_bound,
@@ -203,7 +204,7 @@ def write(res: FitResult, trials: list[Trial], outs: list[Path]) -> list[Path]:
         if p.suffix == ".ssv" and res.verdict.status == "failed":
             continue
         text = json.dumps(as_json(res, trials), indent=1) + "\n" if p.suffix == ".json" \
-            else ssv_text(res.parameters)
+            else ssv_text({**res.parameters, **res.settings})   # with the inputs its runs were given
         files.write_text(p, text)
         written.append(p)
     return written

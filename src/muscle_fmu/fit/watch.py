@@ -65,7 +65,8 @@ class Watch:
 
     def out_of_budget(self) -> None:
         if not self.stopped:
-            self.stopped = f"the budget of {self.budget:g} s ran out in the {self.stage}"
+            budget = f"the budget of {self.budget:g} s" if self.budget is not None else "the time budget"
+            self.stopped = f"{budget} ran out in the {self.stage}"
             self.line(f"stopped: {self.stopped}")
 
 
@@ -79,7 +80,11 @@ def start(on: bool, budget: float | None) -> Watch:
 
 
 def current() -> Watch:
-    return CURRENT if CURRENT is not None else Watch(False)
+    """The fit under way in this process (a quiet one where none was started)."""
+    global CURRENT
+    if CURRENT is None:
+        CURRENT = Watch(False)
+    return CURRENT
 
 
 def partial_json(reason: str, seconds: float) -> dict | None:

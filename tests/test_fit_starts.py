@@ -1,0 +1,104 @@
+"""A fit starts on any accepted set of trials at an imposed length (fit/repair.py): every
+combination of the rat kinds (quick release, step-ramp, isometric, stretch-shortening; alone
+and together) on a synthetic imposed-length muscle, and the shared rats' trials by name, run
+their start (a fit whose budget is spent at once: the data's start values, one model run of
+every trial, the standard errors), with the bare command's settings (only the amplitude)."""
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from muscle_fmu import parallel
+from muscle_fmu.fit import identify, repair, trials
+from muscle_fmu.model import equations as eq
+from muscle_fmu.model.equations import ModelError
+from test_fit_imposed import DT, make_trial
+
+KINDS = ("QR", "SR", "ISOM", "SSC")
+COLUMNS = {"time": "Time [s]", "L": "Lmtc [m]", "stim": "STIM [ ]", "f": "fGM [N]"}
+RATS = Path(os.environ.get("MUSCLE_FMU_RAT_GM_DIR", Path(__file__).resolve().parents[2] / "shared" / "data"
+                           / "rat_gm"))
+
+
+def start_only(group, library) -> identify.FitResult:
+    """The bare command's fit of `group` with its budget spent before the search."""
+    config = identify.FitConfig(base={"amplitude": 6.6}, screen=0, starts=1, ding=False, workers=1,
+                                progress=False, deadline=0.0)
+    return identify.fit(group, library, config)
+
+
+@pytest.fixture(scope="module")
+def kinds(native, tmp_path_factory):
+    """One synthetic trial of each rat kind, made as the rat recordings are (test_fit_imposed)."""
+    rng = np.random.default_rng(11)
+    d = tmp_path_factory.mktemp("kinds")
+    t = np.arange(0.0, 0.8, DT)
+    train = [0.2 + j * 0.01 for j in range(10)]
+    lengths = {
+        "ISOM": np.full(len(t), 0.046),
+        "QR": np.where(t < 0.25, 0.046, np.where(t < 0.252, 0.046 - (t - 0.25), 0.044)),
+        "SR": np.where(t < 0.25, 0.046, np.maximum(0.045 - 0.02 * (t - 0.25), 0.042)),
+        "SSC": 0.044 + 2e-3 * (1.0 - np.abs(((t - 0.1) * 2.5) % 2.0 - 1.0)) * (t > 0.1),
+    }
+    out = {}
+    for kind, length in lengths.items():
+        p = d / f"{kind}.csv"
+        make_trial(native, p, t, length, train, rng)
+        out[kind] = trials.load(p, COLUMNS)
+    return out
+
+
+COMBINATIONS = [c for n in range(1, 5) for c in itertools.combinations(KINDS, n)]
+
+
+@pytest.mark.parametrize("combo", COMBINATIONS, ids="+".join)
+def test_every_combination_of_kinds_starts(combo, kinds, fmu_path):
+    res = start_only([kinds[k] for k in combo], parallel.library_bytes(fmu_path))
+    assert math.isfinite(res.cost) and res.cost > 0.0
+    assert res.parameters["mechanics"] == 1.0
+    assert "ran out" in res.stopped
+
+
+def test_an_inconsistent_start_is_repaired_and_said():
+    """The shape of GMe1's QR + ISOM start: c_0 = 6150 N.s/m against |a_mc1 f_ce(0)| = 50248.
+    a_mc1 free: it moves to keep |a_mc1 f_ce(0)| = c_0/2; held: c_0 moves; both held: the error
+    names them."""
+    p = {"mechanics": 1.0, "c_0": 6150.0, "f_max": 20.0, "a_c2": 30.0, "s_Ca": 100.0, "Ca_th": 0.0303}
+    fce0 = eq.f_ce(0.0, repair.resolve_loose(p))
+    p["a_mc1"] = 50248.0 / -fce0
+    notes: list[str] = []
+    got = repair.consistent(p, {"a_mc1", "c_0"}, notes)
+    assert got["a_mc1"] * -fce0 == pytest.approx(0.5 * 6150.0, rel=1e-12) and got["c_0"] == 6150.0
+    assert "a_mc1" in notes[0] and "repaired" in notes[0]
+    got = repair.consistent(p, {"c_0"}, notes)
+    assert got["c_0"] == pytest.approx(2.0 * 50248.0, rel=1e-9)
+    with pytest.raises(ModelError, match="held a_mc1"):
+        repair.consistent(p, set(), notes)
+
+
+needs_rats = pytest.mark.skipif(not RATS.is_dir(), reason=f"no rat recordings at {RATS}")
+
+
+@needs_rats
+@pytest.mark.parametrize("rat", ["GMe1", "GMe2"])
+def test_the_shared_rats_kinds_start_in_every_combination(rat, fmu_path):
+    first = {k: trials.load(sorted((RATS / rat / k).glob("*.csv"))[0], COLUMNS) for k in KINDS}
+    library = parallel.library_bytes(fmu_path)
+    for combo in COMBINATIONS:
+        res = start_only([first[k] for k in combo], library)
+        assert math.isfinite(res.cost), (rat, combo)
+
+
+@needs_rats
+def test_gme1_quick_releases_and_isometric_trials_start(fmu_path):
+    """The set the bare command refused (every QR and ISOM trial of GMe1): it starts, and the
+    note says what was repaired."""
+    group = [trials.load(p, COLUMNS) for k in ("QR", "ISOM") for p in sorted((RATS / "GMe1" / k).glob("*.csv"))]
+    res = start_only(group, parallel.library_bytes(fmu_path))
+    assert math.isfinite(res.cost)
+    assert any("start repaired" in w for w in res.verdict.warnings), res.verdict.warnings
