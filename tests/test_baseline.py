@@ -2,6 +2,7 @@
 against an independent constrained optimiser, its bounds (it can never take a contraction),
 the relaxed tail and its refusals, the auto choice, and the verdict's causes."""
 import math
+import re
 
 import numpy as np
 import pytest
@@ -199,3 +200,31 @@ def test_the_verdict_names_what_the_residual_shows():
     slow = 0.3 + 2.5 * s / 0.04 * np.exp(-s / 0.04) + noise      # a slower, later twitch than the model's
     said = trust.diagnose(_evidence(slow, m, m))
     assert said.startswith("a shape the model cannot make") and "try --fatigue" in said
+
+
+def test_the_verdict_names_a_cause_only_once_it_is_tested():
+    """The model contracts where the data barely do, three ways, each with its own cause and
+    none of the others': anti-correlated (the sign), the data's contraction 30 ms after the
+    model's (the timing, with the lag), and a twitch 1.1 % of the tetanus where the shared
+    parameters make 12 % (the amplitude ratio, naming both trials and both ratios)."""
+    rng = np.random.default_rng(1)
+    noise = 0.002 * rng.standard_normal(len(T))
+    m = 0.3 + _twitch(T)
+    flipped = trust.diagnose(_evidence(0.3 - _twitch(T) + noise, m, m))
+    assert "sign and units" in flipped and "timing" not in flipped
+    late = trust.diagnose(_evidence(0.3 + _twitch(T, onset=0.54) + noise, m, m))
+    assert "timing" in late and "+30 ms" in late and "sign" not in late
+    # the frog: a tetanus of 7.5 N fitted, its twitch 0.086 N where the model makes 0.9 N
+    tet_data, tet_model = 0.3 + _twitch(T, amp=7.5), 0.3 + _twitch(T, amp=7.5)
+    tw_data, tw_model = 0.3 + _twitch(T, amp=0.086) + noise, 0.3 + _twitch(T, amp=0.9)
+    rests = [(0.3, 0.3), (0.3, 0.3)]
+    ratios = trust.amplitude_ratios(["twitch", "tetanus"], [tw_data, tet_data], [tw_model, tet_model], rests)
+    assert ratios[1] == ""
+    assert "twitch's contraction" in ratios[0] and "of tetanus's" in ratios[0]
+    want, made = (float(x) for x in re.findall(r"([\d.]+) %", ratios[0])[:2])
+    assert want == pytest.approx(100 * 0.086 / 7.5, abs=0.1)     # the noise's 2 mN at the twitch's peak
+    assert made == pytest.approx(100 * 0.9 / 7.5, rel=1e-3) and "fit the trial alone" in ratios[0]
+    said = trust.diagnose(trust.Evidence(T, tw_data, tw_model, tw_model, "rest", "", T_STIM, T_STIM, ratios[0]))
+    assert said == ratios[0]
+    # the same pair at the ratio the parameters make: no such cause
+    assert trust.amplitude_ratios(["twitch", "tetanus"], [tw_model, tet_data], [tw_model, tet_model], rests) == ["", ""]

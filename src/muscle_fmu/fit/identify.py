@@ -369,14 +369,26 @@ def _fatigue_names(config: FitConfig) -> list[str]:
 def causes(problem: Problem, fits: list[np.ndarray], baselines: list[Baseline], r2: list[float]) -> list[str]:
     """What the residual shows on each trial the fit does not follow (trust.diagnose)."""
     out = []
-    for (t, f), fit, b, spec, form, r in zip(problem.data, fits, baselines, problem.specs, problem.forms, r2):
+    models = [fit - b.curve(t, spec.t_stim) for (t, _), fit, b, spec in zip(problem.data, fits, baselines,
+                                                                           problem.specs)]
+    rests = [(_level(t, f, spec.t_stim), _level(t, m, spec.t_stim))
+             for (t, f), m, spec in zip(problem.data, models, problem.specs)]
+    ratios = trust.amplitude_ratios([tr.name for tr in problem.trials], [f for _, f in problem.data], models, rests)
+    for (t, f), fit, model, spec, form, r, ratio in zip(problem.data, fits, models, problem.specs, problem.forms,
+                                                        r2, ratios):
         if r >= trust.R2_WARN:
             out.append("")
             continue
-        evidence = trust.Evidence(t, f, fit, fit - b.curve(t, spec.t_stim), form, spec.tail.note, spec.t_stim,
-                                  spec.t_relax - baseline.RELAX_MIN)
+        evidence = trust.Evidence(t, f, fit, model, form, spec.tail.note, spec.t_stim,
+                                  spec.t_relax - baseline.RELAX_MIN, ratio)
         out.append(trust.diagnose(evidence))
     return out
+
+
+def _level(t: np.ndarray, x: np.ndarray, t_stim: float) -> float:
+    """The level before the first stimulus (the first sample where there are too few)."""
+    pre = t < t_stim
+    return float(x[pre].mean()) if pre.sum() >= 4 else float(x[0])
 
 
 def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:

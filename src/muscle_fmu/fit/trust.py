@@ -123,6 +123,8 @@ class Evidence:
     tail_note: str
     first: float
     last: float
+    ratio: str = ""       # the amplitude ratio to another trial that the shared parameters cannot make
+                          # (amplitude_ratios), "" if there is none
 
 
 def diagnose(e: Evidence) -> str:
@@ -149,8 +151,7 @@ def diagnose(e: Evidence) -> str:
                 "threshold) and t_0")
     active = ~idle & (np.abs(e.f - rest) < AT_REST * amp) & (np.abs(r) > UNSEEN * amp)
     if active.any() or float(np.dot(e.f - rest, e.model - m_rest)) < 0.0:
-        return ("the model contracts where the data do not (or the data fall where the model rises): check the "
-                "force's sign and units, and the stimulation's timing")
+        return _contracts_alone(e, rest, m_rest, amp)
     end = e.t >= e.t[-1] - max(0.1 * (e.t[-1] - e.first), 0.02)
     left = float(r[end].mean())
     if abs(left) > STEP_LEFT * amp and abs(left) > 3.0 * float(r[end].std()) / math.sqrt(max(end.sum(), 1)):
@@ -172,6 +173,72 @@ def diagnose(e: Evidence) -> str:
     return (f"a shape the model cannot make: its largest misfit is in the {worst} ({rms.get(worst, 0.0):.3g} N RMS, "
             f"{100 * rms.get(worst, 0.0) / amp:.0f} % of the contraction); a fading train: try --fatigue; a twitch "
             "much smaller than the tetanus: fit Ca_th too (--fit auto,Ca_th)")
+
+
+LAG_OFF = 0.005      # s: the data's onset this far from the model's is a timing error (and 3 samples)
+ONSET = 0.2          # of its own contraction: where a force's onset is taken
+
+
+def _onset(t: np.ndarray, x: np.ndarray, after: float) -> float | None:
+    """When |x| first reaches ONSET of its largest value after `after` (None if it never moves)."""
+    w = t >= after
+    peak = float(np.max(np.abs(x[w]))) if w.any() else 0.0
+    hit = np.nonzero(w & (np.abs(x) >= ONSET * peak))[0] if peak > 0.0 else []
+    return float(t[hit[0]]) if len(hit) else None
+
+
+def _contracts_alone(e: Evidence, rest: float, m_rest: float, amp: float) -> str:
+    """The model contracts where the data do not: each cause named only once tested. The sign
+    and units where data and model are anti-correlated; the timing where their onsets differ
+    by more than LAG_OFF; an amplitude ratio to another trial the shared parameters cannot make
+    (e.ratio); otherwise the size of the model's contraction against the data's."""
+    after = e.t >= e.first
+    d, m = e.f[after] - rest, e.model[after] - m_rest
+    corr = float(np.corrcoef(d, m)[0, 1]) if d.std() > 0 and m.std() > 0 else 0.0
+    if corr < 0.0:
+        return (f"the data fall where the model rises (correlation {corr:+.2f} after the stimulus): check the "
+                "force's sign and units")
+    t_data, t_model = _onset(e.t, e.f - rest, e.first), _onset(e.t, e.model - m_rest, e.first)
+    step = float(np.median(np.diff(e.t))) if len(e.t) > 1 else 0.0
+    if t_data is not None and t_model is not None and abs(t_data - t_model) > max(LAG_OFF, 3.0 * step):
+        return (f"the data's contraction starts {1e3 * (t_data - t_model):+.3g} ms from the model's (at "
+                f"{t_data:.4g} s against {t_model:.4g} s): check the stimulation's timing (its gate or protocol) "
+                "and t_0")
+    if e.ratio:
+        return e.ratio
+    size = float(np.max(np.abs(m))) / amp
+    return (f"the model's contraction is {size:.3g} times the data's on this trial, with its timing and sign: "
+            "the stimulation it is given is stronger than the muscle's (check the pulse amplitude and width)")
+
+
+RATIO_OFF = 3.0      # a trial's data-to-model contraction ratio this far from the others' is one they cannot make
+
+
+def amplitude_ratios(names: list[str], data: list[np.ndarray], models: list[np.ndarray],
+                     rests: list[tuple[float, float]]) -> list[str]:
+    """Per trial, where its contraction against the largest trial's is RATIO_OFF times smaller
+    (or larger) than the model's with the shared parameters: the trials' amplitude ratio that
+    those parameters cannot make, named with both ratios and the remedy; "" elsewhere."""
+    size_d = [float(np.max(np.abs(f - r))) for f, (r, _) in zip(data, rests)]
+    size_m = [float(np.max(np.abs(m - r))) for m, (_, r) in zip(models, rests)]
+    if len(names) < 2:
+        return [""] * len(names)
+    ref = int(np.argmax(size_d))
+    out = []
+    for k, name in enumerate(names):
+        if k == ref or not size_m[k] > 0.0 or not size_m[ref] > 0.0:
+            out.append("")
+            continue
+        want, made = size_d[k] / size_d[ref], size_m[k] / size_m[ref]
+        if max(want / made, made / want) < RATIO_OFF:
+            out.append("")
+            continue
+        out.append(f"{name}'s contraction ({size_d[k]:.3g} N from rest) is {100 * want:.3g} % of {names[ref]}'s "
+                   f"({size_d[ref]:.3g} N), where the shared parameters make {100 * made:.3g} %: an amplitude ratio "
+                   "between these trials that one set of parameters cannot make (a submaximal stimulation of one, or "
+                   "a preparation that changed between them); fit the trial alone, give its amplitude (its sidecar's "
+                   f"\"amplitude\", or --per-trial amplitude), or record {name} at {names[ref]}'s stimulation")
+    return out
 
 
 def _relative(stderr, values, label) -> float:
