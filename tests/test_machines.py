@@ -101,6 +101,20 @@ def test_the_walk_speeds_up_with_frequency_until_twitches_fuse(native):
     assert abs(fused["speed_m_per_s"]) < 0.05 * s[2]
 
 
+def test_the_walk_speed_spans_whole_cycles_however_short_the_run(native):
+    """5 Hz: over 0.5 s (one cycle in the train, between its last two onsets) the speed is the
+    2 s run's within 25 % (measured 0.98 against 0.88 mm/s; taken between the last half's
+    ends it was -4.06); over 0.15 s there is no whole cycle, and the summary says so."""
+    long = walker.run({"frequency": 5.0}, duration=2.0, native=native).summary
+    short = walker.run({"frequency": 5.0}, duration=0.5, native=native).summary
+    assert short["speed_cycles"] == 1.0 and long["speed_cycles"] == 4.0
+    assert short["speed_m_per_s"] == pytest.approx(long["speed_m_per_s"], rel=0.25)
+    assert walker.speed_marks(0.05, 0.55, 5.0).tolist() == pytest.approx([0.25, 0.45])
+    none = walker.run({"frequency": 5.0}, duration=0.15, native=native).summary
+    assert none["speed_cycles"] == 0.0 and none["speed_m_per_s"] == 0.0
+    assert "no whole stimulation cycle" in command.describe(none)
+
+
 def test_the_command_writes_the_motion_the_sweep_and_the_frames(fmu_path, tmp_path):
     out = tmp_path / "flap.csv"
     assert cli.main(["machine", "flapper", "--frequency", "8", "--duration", "0.3", "--out", str(out), "--plot",
@@ -111,7 +125,7 @@ def test_the_command_writes_the_motion_the_sweep_and_the_frames(fmu_path, tmp_pa
     assert cli.main(["machine", "walker", "--sweep", "frequency=2,20", "--duration", "1.0", "--out", str(sweep),
                      "--workers", "1", "--quiet", "--fmu", str(fmu_path)]) == 0
     rows = sweep.read_text().splitlines()
-    assert rows[0] == "frequency,distance_m,speed_m_per_s,strength_n,stroke_m,error" and len(rows) == 3
+    assert rows[0] == "frequency,distance_m,speed_cycles,speed_m_per_s,strength_n,stroke_m,error" and len(rows) == 3
     strip = tmp_path / "strip.png"
     assert cli.main(["machine", "walker", "--duration", "0.2", "--strip", str(strip), "--frames", "3",
                      "--out", str(tmp_path / "w.csv"), "--quiet", "--fmu", str(fmu_path)]) == 0

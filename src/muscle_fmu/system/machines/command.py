@@ -97,7 +97,11 @@ def motion_csv(columns: dict) -> str:
 
 
 def describe(summary: dict) -> str:
-    return "\n".join(f"  {k}: {v:.6g} {UNITS.get(k, '')}" for k, v in summary.items() if k != "frames")
+    lines = [f"  {k}: {v:.6g} {UNITS.get(k, '')}" for k, v in summary.items() if k != "frames"]
+    if summary.get("speed_cycles") == 0.0:
+        lines.append("  (the run holds no whole stimulation cycle: too short to take a speed; run longer than "
+                     "two pulse periods)")
+    return "\n".join(lines)
 
 
 def plot_motion(name: str, columns: dict, path: Path, title: str) -> None:

@@ -121,15 +121,26 @@ def summarise(cols: dict, settings: dict) -> dict:
     start = settings["train_start"]
     end = min(start + settings["train_duration"], t[-1])
     if not t[-1] > start:
-        return {"distance_m": 0.0, "speed_m_per_s": 0.0, "stroke_m": 0.0}
+        return {"distance_m": 0.0, "speed_m_per_s": 0.0, "speed_cycles": 0.0, "stroke_m": 0.0}
     late = (t >= 0.5 * (start + end)) & (t <= end)
     first = int(np.argmax(t >= start))
-    f = settings["frequency"]
-    marks = start + np.arange(int(np.floor((end - start) * f)) + 1) / f if f > 0 else np.array([])
-    marks = marks[(marks >= 0.5 * (start + end)) & (marks <= end)]
-    if len(marks) < 2:
-        marks = t[late][[0, -1]] if late.sum() > 1 else np.array([])
+    marks = speed_marks(start, end, settings["frequency"])
     x = np.interp(marks, t, c) if len(marks) else np.array([])
-    speed = float((x[-1] - x[0]) / (marks[-1] - marks[0])) if len(marks) > 1 and marks[-1] > marks[0] else 0.0
+    speed = float((x[-1] - x[0]) / (marks[-1] - marks[0])) if len(marks) > 1 else 0.0
     return {"distance_m": float(c[-1] - c[first]), "speed_m_per_s": speed,
+            "speed_cycles": float(max(len(marks) - 1, 0)),
             "stroke_m": float(np.ptp(cols["gap"][late])) if late.any() else 0.0}
+
+
+def speed_marks(start: float, end: float, frequency: float) -> np.ndarray:
+    """The pulse onsets the speed is taken between, so that it spans whole cycles: those of the
+    train's last half, or, where that holds fewer than two, the train's last two (one cycle);
+    none where the run holds no whole cycle (the summary's speed_cycles is then 0)."""
+    if not frequency > 0.0:
+        return np.array([])
+    onsets = start + np.arange(int(np.floor((end - start) * frequency * (1 + 1e-12))) + 1) / frequency
+    onsets = onsets[onsets <= end * (1 + 1e-12)]
+    late = onsets[onsets >= 0.5 * (start + end)]
+    if len(late) >= 2:
+        return late
+    return onsets[-2:] if len(onsets) >= 2 else np.array([])
