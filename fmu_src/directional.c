@@ -3,8 +3,11 @@
  * the outputs and der(x_ce_rel) depend on the state x_ce_rel and the inputs as fmu/structure.py
  * lists: f, x and der(x_ce_rel) on x_ce_rel, f_load (the load spring) and x_in, v_in (the imposed
  * length); v and i on v_ext; every other unknown on none of them (charge, calcium and the stores
- * are functions of time between events; amplitude and frequency act at onsets). At an imposed
- * length x_ce = x_ce_rel + x_in, so a change of x_in at a fixed state moves x_ce with it. */
+ * are functions of time between events; amplitude and frequency act at onsets). A derivative by
+ * an input is the change a set of that input makes (instance.c, apply_change): at an imposed
+ * length, in Continuous-Time Mode the host holds the state x_ce_rel = x_ce - x_in, so x_in moves
+ * x_ce with it; everywhere else (a co-simulation communication point, Event Mode) x_ce holds
+ * (the damper is continuous) and the state x_ce_rel moves by -dx_in. */
 #include <math.h>
 
 #include "instance.h"
@@ -14,31 +17,33 @@ static int is_known(unsigned vr)
     return vr == VR_x_ce_rel || (vr >= FIRST_INPUT && vr < FIRST_INPUT + NUM_INPUTS);
 }
 
-/* d unknown / d known, from the partials by x_ce, f_load, x_in, v_in (columns 0..3). */
-static double by_known(const Model *m, const double d[4], unsigned known)
+/* d unknown / d known, from the partials by x_ce, f_load, x_in, v_in (columns 0..3); `moves`:
+ * whether a set of x_in moves x_ce with it (Continuous-Time Mode at an imposed length). */
+static double by_known(const double d[4], unsigned known, int moves)
 {
-    int imposed = model_imposed(m);
     switch (known) {
     case VR_x_ce_rel: return d[0];
     case VR_f_load: return d[1];
-    case VR_x_in: return d[2] + (imposed ? d[0] : 0.0);
+    case VR_x_in: return d[2] + (moves ? d[0] : 0.0);
     case VR_v_in: return d[3];
     default: return 0.0;
     }
 }
 
-static double partial(const Model *m, const Partials *p, unsigned unknown, unsigned known)
+static double partial(const Model *m, const Partials *p, unsigned unknown, unsigned known, int continuous)
 {
-    int imposed = model_imposed(m);
+    int imposed = model_imposed(m), moves = imposed && continuous;
     const double one[4] = {1.0, 0.0, 0.0, 0.0};
     switch (unknown) {
-    case VR_f: return by_known(m, p->f, known);
-    case VR_x: return by_known(m, p->x, known);
-    case VR_stretch: return !(m->r[VR_k_p0] > 0.0) ? 0.0 : by_known(m, p->x, known);
-    case VR_der_x_ce: return by_known(m, p->der, known);
-    case VR_der_x_ce_rel: return by_known(m, p->der, known) - (imposed && known == VR_v_in ? 1.0 : 0.0);
-    case VR_f_ce: return by_known(m, p->fce, known);
-    case VR_x_ce: return by_known(m, one, known);
+    case VR_f: return by_known(p->f, known, moves);
+    case VR_x: return by_known(p->x, known, moves);
+    case VR_stretch: return !(m->r[VR_k_p0] > 0.0) ? 0.0 : by_known(p->x, known, moves);
+    case VR_der_x_ce: return by_known(p->der, known, moves);
+    case VR_der_x_ce_rel: return by_known(p->der, known, moves) - (imposed && known == VR_v_in ? 1.0 : 0.0);
+    case VR_f_ce: return by_known(p->fce, known, moves);
+    case VR_x_ce: return by_known(one, known, moves);
+    case VR_x_ce_rel:   /* the state: by x_in it moves only where x_ce holds */
+        return known == VR_x_ce_rel ? 1.0 : (known == VR_x_in && imposed && !continuous ? -1.0 : 0.0);
     case VR_v: return known == VR_v_ext ? 1.0 : 0.0;
     case VR_i: return known == VR_v_ext ? 1.0 / m->r[VR_R_in] + 1.0 / m->r[VR_R_ex] : 0.0;
     default: return unknown == known ? 1.0 : 0.0;   /* a known by itself */
@@ -74,7 +79,7 @@ int inst_directional(Instance *inst, const char *fn, const unsigned int unknowns
     for (size_t i = 0; i < nu; i++) {
         double sum = 0.0;
         for (size_t k = 0; k < nk; k++)
-            sum += partial(m, &p, unknowns[i], knowns[k]) * seed[k];
+            sum += partial(m, &p, unknowns[i], knowns[k], inst->state == S_CONTINUOUS) * seed[k];
         sensitivity[i] = sum;
     }
     return ST_OK;

@@ -131,3 +131,57 @@ def test_cvode_uses_the_analytic_jacobian(unzipped):
     assert c_dq["lin_rhs"] == c_dq["jac"] > 10 and c_jac["lin_rhs"] == 0 and c_jac["jac"] > 10
     assert abs(c_jac["steps"] - c_dq["steps"]) <= 0.02 * c_dq["steps"]
     assert np.abs(jac["f"] - dq["f"]).max() <= 1e-7
+
+
+SET_CASES = [(v, mode) for v in ("2.0", "3.0") for mode in ("CS", "ME event", "ME continuous")]
+
+
+def _imposed_instance(unzipped, unzipped3, version, mode):
+    """An instance at an imposed length (paper's defaults but k_s0 = 2e3 N/m, x_in = -1e-4 m),
+    stimulated: CS at its communication point 0.1 s; ME in Event Mode after initialization,
+    or in Continuous-Time Mode with the state stretched off rest."""
+    settings = {**load_all()["imposed_isometric_long"].settings, "k_s0": 2e3, "x_in": -1e-4}
+    kind = "CS" if mode == "CS" else "ME"
+    if version == "2.0":
+        fmu = open_fmu(unzipped, kind, name="set")
+        start(fmu, settings)
+    else:
+        fmu = open_fmu3(unzipped3, kind, name="set")
+        start3(fmu, settings)
+    get = fmu.getReal if version == "2.0" else fmu.getFloat64
+    setr = fmu.setReal if version == "2.0" else fmu.setFloat64
+    if mode == "CS":
+        for k in range(100):
+            fmu.doStep(k * 1e-3, 1e-3)
+    elif mode == "ME continuous":
+        (fmu.newDiscreteStates if version == "2.0" else fmu.updateDiscreteStates)()
+        fmu.enterContinuousTimeMode()
+        fmu.setTime(0.02)
+        x = get([VR["x_ce_rel"]])[0]
+        fmu.setContinuousStates((c_double * 1)(x + 2e-5), 1)
+    return fmu, get, setr
+
+
+@pytest.mark.parametrize("version,mode", SET_CASES)
+def test_the_derivative_by_x_in_is_what_a_set_of_x_in_does(unzipped, unzipped3, version, mode):
+    """At a communication point and in Event Mode a set of x_in holds x_ce, so f moves by -k_s
+    (a master solving a coupling loop needs exactly that); in Continuous-Time Mode it holds the
+    state x_ce_rel. The directional derivative equals the central difference of the set."""
+    fmu, get, setr = _imposed_instance(unzipped, unzipped3, version, mode)
+    unknowns = ["f", "x", "x_ce"] + ([] if mode == "CS" else ["der(x_ce_rel)"])
+    saved, h = fmu.getFMUState(), 1e-8
+    x_in = get([VR["x_in"]])[0]
+    vals = []
+    for sign in (1, -1):
+        fmu.setFMUState(saved)
+        setr([VR["x_in"]], [x_in + sign * h])
+        vals.append(np.array(get([VR[u] for u in unknowns])))
+    fmu.setFMUState(saved)
+    fd = (vals[0] - vals[1]) / (2 * h)
+    exact = np.array(fmu.getDirectionalDerivative([VR[u] for u in unknowns], [VR["x_in"]], [1.0]))
+    assert np.allclose(exact, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max()), (exact, fd)
+    holds_state = mode == "ME continuous"
+    assert exact[2] == (1.0 if holds_state else 0.0)                   # x_ce moves with x_in, or holds
+    if not holds_state:
+        k_s = get([VR["k_s0"]])[0]
+        assert exact[0] == pytest.approx(-k_s, rel=0.05)    # k_s grows with f_ce (a_ms): within 5 %

@@ -137,7 +137,10 @@ INPUTS = [
     _in("f_load", "N", 0.0, "external force on the free end of the muscle (positive stretches it; "
         "mechanics = 0)", -1e4, 1e4),
     _in("x_in", "m", 0.0, "imposed displacement of the free end, shortening positive, as the output x "
-        "(mechanics = 1; in co-simulation x_in + v_in (t - t_k) within a step)", -1.0, 1.0),
+        "(mechanics = 1; in co-simulation x_in + v_in (t - t_k) within a step). A set holds x_ce, so f "
+        "moves by -k_s dx_in (a communication point, Event Mode), except in Continuous-Time Mode, where "
+        "the state x_ce_rel = x_ce - x_in holds and x_ce moves with x_in; the directional derivatives "
+        "by x_in follow the same rule", -1.0, 1.0),
     _in("v_in", "m/s", 0.0, "imposed velocity dx_in/dt, shortening positive (mechanics = 1)", -100.0, 100.0),
 ]
 
