@@ -144,7 +144,7 @@ void inst_reset(Instance *inst)
     model_defaults(&inst->m);
     inst->m.ramp = inst->kind != KIND_ME;
     inst->start_time = 0.0;
-    inst->time_unused = inst->time_set_back = 0;
+    inst->time_unused = inst->time_set_back = inst->length_jump_warned = 0;
     inst->rhs_changed = inst->nominal_changed = 0;
     inst->state = S_INSTANTIATED;
 }
@@ -229,8 +229,20 @@ static void apply_change(Instance *inst, unsigned vr, double value)
         inst->nominal_changed = 1;
     /* Continuous-Time Mode: the host holds the state x_ce_rel = x_ce - x_in, so x_ce moves with
      * x_in; in Event Mode x_ce is continuous and the state jumps (rhs_changed tells the host) */
-    if (vr == VR_x_in && inst->state == S_CONTINUOUS && model_imposed(m))
-        m->r[VR_x_ce] += value - m->r[VR_x_in];
+    if (vr == VR_x_in && inst->state == S_CONTINUOUS && model_imposed(m)) {
+        /* a ramp's sets follow v_in since the last set: only the part beyond that is a jump */
+        double jump = value - m->r[VR_x_in], stretch = m->r[VR_x_ce] - m->r[VR_x_in];
+        double unexplained = jump - m->r[VR_v_in] * (m->time - m->t_in);
+        if (fabs(unexplained) > fabs(stretch) && !inst->length_jump_warned) {
+            inst->length_jump_warned = 1;   /* a step the host meant, taken as a move of the whole muscle */
+            say(inst, ST_WARNING, LOG_HOST, "x_in jumped by %.6g m in Continuous-Time Mode at t = %.17g s, more "
+                "than the series spring's stretch (%.6g m): x_ce moved with it (the state x_ce_rel is held "
+                "there), so a length step gave no release. A step belongs in Event Mode; with fmpy's input "
+                "table write it as a ramp of x_in with v_in its slope (docs/hosts.md). Said once",
+                jump, m->time, stretch);
+        }
+        m->r[VR_x_ce] += jump;
+    }
     m->r[vr] = value;
     if (!running)
         return;

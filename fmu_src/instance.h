@@ -59,6 +59,7 @@ struct Instance {
     double time_set;
     int time_unused;
     int time_set_back;
+    int length_jump_warned;   /* ME: x_in jumped in Continuous-Time Mode by more than the stretch (once) */
     char name[128];
 };
 

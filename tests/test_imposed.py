@@ -405,3 +405,43 @@ def test_a_recorded_rat_cycle_in_model_exchange_follows_the_batch_library(unzipp
     on = (np.abs(me.time - k * 1e-4) < 1e-9) & (k < len(t))
     assert on.sum() == len(t) and ref.max() > 9.0
     assert np.abs(me["f"][on] - ref[k[on]]).max() <= 1e-3
+
+
+def _table(rows):
+    return np.array(rows, dtype=[("time", float), ("x_in", float), ("v_in", float)])
+
+
+# docs/hosts.md's form of a quick release for fmpy's input table: a ramp of x_in with v_in its
+# slope, v_in's steps as repeated times (0.5 mm in 1 ms, as imposed_quick_release)
+RELEASE_TABLE = _table([(0, 0, 0), (0.15, 0, 0), (0.15, 0, 0.5), (0.151, 5e-4, 0.5), (0.151, 5e-4, 0.0),
+                        (0.5, 5e-4, 0.0)])
+
+
+@pytest.mark.parametrize("which,kind", [("2.0", "ModelExchange"), ("2.0", "CoSimulation"), ("3.0", "ModelExchange")])
+def test_a_quick_release_through_fmpys_input_table_follows_the_reference(fmu_path, fmu3_path, which, kind):
+    """Plain fmpy.simulate_fmu with the release as hosts.md writes it: within 1e-5 N of the
+    reference (measured 5.8e-6 N in ME at rtol 1e-6, 2.2e-9 N in CS), and no warning."""
+    import fmpy
+    p = load_all()["imposed_quick_release"]
+    ref = reference.simulate(p.settings, p.stop_time, 1e-4, length=p.length)
+    logs = []
+    res = fmpy.simulate_fmu(str(fmu_path if which == "2.0" else fmu3_path), fmi_type=kind, stop_time=p.stop_time,
+                            output_interval=1e-4, relative_tolerance=1e-6, start_values=p.settings,
+                            input=RELEASE_TABLE, output=["f"], logger=lambda *a: logs.append(a[-1]))
+    assert np.abs(np.interp(ref.time, res["time"], res["f"]) - ref["f"]).max() <= 1e-5
+    assert ref["f"].max() > 0.3 and not [m for m in logs if b"jumped" in m]
+
+
+def test_a_length_step_in_continuous_time_mode_is_warned_once(fmu_path):
+    """The step hosts.md warns against: two rows at 0.36 s. fmpy's output grid reaches
+    0.36000000000000004, it sets the new x_in in Continuous-Time Mode, and the FMU (by its rule)
+    moves x_ce with it; it says so once, naming the jump and the remedy."""
+    import fmpy
+    p = load_all()["imposed_quick_release"]
+    step = _table([(0, 0, 0), (0.36, 0, 0), (0.36, 5e-4, 0), (0.5, 5e-4, 0)])
+    logs = []
+    fmpy.simulate_fmu(str(fmu_path), fmi_type="ModelExchange", stop_time=0.5, output_interval=0.02,
+                      relative_tolerance=1e-6, start_values={**p.settings, "train_duration": 0.5}, input=step,
+                      output=["f"], logger=lambda *a: logs.append(a[-1]))
+    said = [m.decode() for m in logs if b"jumped" in m]
+    assert len(said) == 1 and "5e-04 m" in said[0].replace("0.0005", "5e-04") and "ramp of x_in" in said[0]
