@@ -4,7 +4,7 @@
 
 - the coupled loop's real-time factor (simulated / wall time, setup excluded) of the actuator's
   slider in MuJoCo at 1e-4 s physics steps, with the muscle through the batch library's step
-  interface and through the FMU (fmpy): the two ways system/mujoco_muscle.py offers;
+  interface and through the FMU (fmpy): the two ways bodies/mujoco_muscle.py offers;
 - the flapper and the walker (batch), the same measure;
 - the SSP system (build/actuator.ssp) in fmpy and in libcosim at 1e-4 s, 0.6 s;
 - a 10-point frequency sweep of the walker (2 s each) on N workers (default 2).
@@ -23,8 +23,8 @@ def slider_loop(backend: str, fmu, seconds: float = 1.0) -> float:
     """Wall time of `seconds` of the slider's coupled loop, the setup (model, muscle) excluded."""
     import mujoco
 
-    from muscle_fmu.system import actuator
-    from muscle_fmu.system.mujoco_muscle import TendonMuscle, slider_xml, step
+    from muscle_fmu.bodies import actuator
+    from muscle_fmu.bodies.mujoco_muscle import TendonMuscle, slider_xml, step
     b = actuator.at_rest(None, None)
     model = mujoco.MjModel.from_xml_string(slider_xml(b["m"], b["k"], b["d"], b["x_rest"], 1e-4))
     data = mujoco.MjData(model)
@@ -43,8 +43,8 @@ def main() -> None:
     args = ap.parse_args()
     from muscle_fmu.fmu.build import build
     from muscle_fmu.fmu.native import NativeModel
-    from muscle_fmu.system import actuator
-    from muscle_fmu.system.machines import command, flapper, walker
+    from muscle_fmu.bodies import actuator
+    from muscle_fmu.bodies.machines import command, flapper, walker
     fmu = build()
     for backend in ("batch", "fmu"):
         wall = statistics.median(slider_loop(backend, fmu) for _ in range(3))

@@ -11,8 +11,8 @@ from muscle_fmu import parallel
 from muscle_fmu.fmu.build import build
 from muscle_fmu.model.params import resolve
 from muscle_fmu.plan import mpc
-from muscle_fmu.system import closed_loop as loop
-from muscle_fmu.system.ssp import build_system
+from muscle_fmu.control import closed_loop as loop
+from muscle_fmu.control.systems import build_system
 
 PLANTS = {"as the model": {}, "f_max -20 %": {"f_max": 0.8 * 0.704}, "store on": {"k_sr": 0.05, "tau_sr": 1.0}}
 TARGETS = {"step:0.35@0.1": 0.1, "sine:0.3:0.1:1@0.1": 0.1}

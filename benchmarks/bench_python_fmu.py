@@ -7,7 +7,7 @@ import time
 from muscle_fmu.fmu.build import build
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model.protocols import load_all
-from muscle_fmu.system.ssp import MUSCLE_PY_SOURCE, build_python_fmu
+from muscle_fmu.control.systems import MUSCLE_PY_SOURCE, build_python_fmu
 
 
 def timed(fmu, proto, step, repeat):

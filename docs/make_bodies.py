@@ -19,7 +19,7 @@ OUT = ROOT / "docs" / "bodies"
 
 
 def actuator_figure(fmu, plt) -> None:
-    from muscle_fmu.system import actuator as A
+    from muscle_fmu.bodies import actuator as A
     ref = A.reference()
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.4))
     a.plot(ref["time"], 1e3 * ref["x"], color="k", lw=1.5, label="monolithic reference")
@@ -51,7 +51,7 @@ def actuator_figure(fmu, plt) -> None:
 
 
 def flapper_figure(fmu, plt) -> None:
-    from muscle_fmu.system.machines import command, common
+    from muscle_fmu.bodies.machines import command, common
     freqs = [2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0, 25.0]
     by_f = command.sweep("flapper", "frequency", freqs, {}, {}, 1.0, fmu, progress=False)
     volts = [3.3, 3.45, 3.6, 3.8, 4.0, 4.5, 5.0, 6.0, 6.6]
@@ -89,7 +89,7 @@ def flapper_figure(fmu, plt) -> None:
 
 
 def walker_figure(fmu, plt) -> None:
-    from muscle_fmu.system.machines import command, walker
+    from muscle_fmu.bodies.machines import command, walker
     freqs = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0]
     res = command.sweep("walker", "frequency", freqs, {}, {}, 2.0, fmu, progress=False)
     for f, r in zip(freqs, res):
@@ -114,7 +114,7 @@ def walker_figure(fmu, plt) -> None:
 
 
 def strips() -> None:
-    from muscle_fmu.system.machines import command, flapper, walker
+    from muscle_fmu.bodies.machines import command, flapper, walker
     f = flapper.run({"frequency": 5.0}, duration=0.45, frames=24)
     command.write_strip(f.summary["frames"][4:10], OUT / "flapper_strip.png", "flapper at 5 Hz (from above)")
     command.write_strip(f.summary["frames"], OUT / "flapper.gif", "")
@@ -129,7 +129,7 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     from muscle_fmu.fmu.build import build
-    from muscle_fmu.system.actuator import build_actuator
+    from muscle_fmu.bodies.actuator import build_actuator
     OUT.mkdir(parents=True, exist_ok=True)
     fmu = build()
     build_actuator(fmu.parent, fmu)

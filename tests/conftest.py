@@ -30,7 +30,7 @@ def fmu_path():
 def structure_fmu(fmu_path):
     """build/structure.fmu beside the muscle's (one build at a time across workers)."""
     from muscle_fmu import files
-    from muscle_fmu.system.structure import build_structure
+    from muscle_fmu.bodies.structure import build_structure
     with files.build_lock(fmu_path.parent):
         return build_structure(fmu_path.parent / "structure.fmu")
 

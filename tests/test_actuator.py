@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from muscle_fmu.model import reference as R
-from muscle_fmu.system import actuator as A
+from muscle_fmu.bodies import actuator as A
 
 PEAK = 7.19e-3            # m: the reference's largest displacement (checked below)
 LIMITS = {1e-4: (7e-6, 3.5e-3, 2e-3), 1e-3: (8e-5, 0.045, 2e-2)}   # x [m], f [N], work defect (of max W)
@@ -81,6 +81,24 @@ def test_the_ssp_follows_the_reference(ref, systems, master, h):
     assert np.abs(body - np.interp(m["time"], ref["time"], ref["w_muscle"])).max() <= lim_w * w_ref
 
 
+@pytest.mark.parametrize("x_start", [0.0, 0.05])
+def test_both_masters_start_from_the_systems_initial_state(fmu_path, structure_fmu, tmp_path, x_start):
+    """The SSP binds every input's start (the muscle's end where the body starts, the body's
+    force the resting muscle's) and fmpy's master starts its connectors from the outputs after
+    initialisation: fmpy and libcosim then agree to rounding (measured 3.3e-16 m, 7.9e-14 N at
+    50 mm; fmpy's own simulate_ssp, which starts every connector at 0, 5.2e-7 m and 1.3e-4 N at
+    0 and 0.4 mm and 48 N at 50 mm), and both follow the monolithic reference as at x_start 0."""
+    h = 1e-4
+    ssp = A.write_ssp(tmp_path / "a.ssp", fmu_path, structure_fmu, body={"x_start": x_start}, step=h)
+    fm, lc = A.run_fmpy(ssp, h), A.run_libcosim(ssp, h)
+    assert np.abs(np.interp(lc["time"], fm["time"], fm["x"]) - lc["x"]).max() <= 1e-12
+    assert np.abs(np.interp(lc["time"], fm["time"], fm["f"]) - lc["f"]).max() <= 1e-9
+    ref = A.reference(None, {"x_start": x_start})
+    lim_x, lim_f, _ = LIMITS[h]
+    assert np.abs(lc["x"] - np.interp(lc["time"], ref["time"], ref["x"])).max() <= lim_x
+    assert np.abs(lc["f"] - np.interp(lc["time"], ref["time"], ref["f"])).max() <= lim_f
+
+
 def test_the_coupling_error_is_first_order(ref, systems):
     err = {}
     for h in A.STEPS:
@@ -95,7 +113,7 @@ def test_a_mujoco_slider_gives_the_ssp_motion(systems, fmu_path, backend):
     the masters hold it): within 1e-9 m and 1e-6 N of libcosim at 1e-4 s (measured 6e-11 m,
     1.9e-8 N: RK4 against the structure FMU's exact step)."""
     pytest.importorskip("mujoco")
-    from muscle_fmu.system.mujoco_muscle import run_slider
+    from muscle_fmu.bodies.mujoco_muscle import run_slider
     h = 1e-4
     lc = A.run_libcosim(systems[h], h)
     mj = run_slider(A.at_rest(None, None), A.MUSCLE, A.STOP, h, fmu_path, backend)

@@ -8,8 +8,9 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from muscle_fmu.system import closed_loop as loop
-from muscle_fmu.system.ssp import bindings_of, build_system
+from muscle_fmu.control import closed_loop as loop
+from muscle_fmu.control.systems import build_system
+from muscle_fmu.ssp.write import bindings_of
 
 LEVEL = 0.35
 
@@ -81,7 +82,7 @@ import json, sys, tempfile
 sys.path.insert(0, {tests!r})
 from fmpy.fmi1 import FMICallException
 from fmu_util import Log
-from muscle_fmu.system.closed_loop import _Slave
+from muscle_fmu.control.closed_loop import _Slave
 log = Log()
 slave = _Slave({fmu!r}, "controller", tempfile.mkdtemp(), log.callbacks)
 try:
@@ -194,7 +195,7 @@ def test_a_fit_parameterises_the_muscle_inside_the_system(system, tmp_path):
     from muscle_fmu.fit import param_files
     from muscle_fmu.model.params import resolve
     from muscle_fmu.model.variables import PARAMETERS
-    from muscle_fmu.system.ssp import write_ssp
+    from muscle_fmu.control.systems import write_ssp
     ssv = tmp_path / "fit.ssv"
     fitted = resolve({"f_max": 0.5, "c_0": 3.0})
     ssv.write_text(param_files.ssv_text({v.name: fitted[v.name] for v in PARAMETERS}))   # as identify writes

@@ -12,7 +12,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from fmu_util import Log3
-from muscle_fmu.system.pi_law import DEFAULTS
+from muscle_fmu.control.pi_law import DEFAULTS
 
 H, N = 1e-3, 500
 
@@ -56,7 +56,7 @@ def open_controller(path, is3, log=None):
 
 @pytest.fixture(scope="module")
 def controllers(fmu_path):
-    from muscle_fmu.system.ssp import build_system
+    from muscle_fmu.control.systems import build_system
     controller, _ = build_system(fmu_path.parent, fmu_path)
     return controller, fmu_path.parent / "controller_fmi3.fmu"
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from muscle_fmu.system import closed_loop as loop
-from muscle_fmu.system.ssp import build_python_fmu, write_ssp
+from muscle_fmu.control import closed_loop as loop
+from muscle_fmu.control.systems import build_python_fmu, write_ssp
 from muscle_fmu.model.variables import BY_NAME
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

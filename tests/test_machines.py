@@ -10,7 +10,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from muscle_fmu import cli                                          # noqa: E402
-from muscle_fmu.system.machines import command, common, flapper, walker   # noqa: E402
+from muscle_fmu.bodies.machines import command, common, flapper, walker   # noqa: E402
 
 
 @pytest.fixture(scope="module")

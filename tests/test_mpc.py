@@ -5,8 +5,8 @@ import numpy as np
 
 from muscle_fmu import cli, parallel
 from muscle_fmu.plan import mpc, planner, targets
-from muscle_fmu.system import closed_loop as loop
-from muscle_fmu.system.ssp import build_system
+from muscle_fmu.control import closed_loop as loop
+from muscle_fmu.control.systems import build_system
 
 LEVEL = 0.35
 STEP = f"step:{LEVEL}@0.1"

@@ -12,7 +12,8 @@ from muscle_fmu import cli, parallel
 from muscle_fmu.fmu.native import NativeModel
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.plan import planner, schedule, targets
+from muscle_fmu.control import schedule
+from muscle_fmu.plan import planner, targets
 
 DT = 1e-3
 

@@ -16,10 +16,13 @@ from fmpy.validation import validate_fmu
 from fmu_util import Log
 from muscle_fmu import cli, parallel
 from muscle_fmu.model.params import resolve
-from muscle_fmu.plan import planner, schedule, targets
-from muscle_fmu.system import closed_loop as loop
-from muscle_fmu.system.ssp import bindings_of, write_plan_ssp
-from muscle_fmu.system.stimulator import STEP, build_stimulator
+from muscle_fmu.control import schedule
+from muscle_fmu.plan import planner, targets
+from muscle_fmu.control import closed_loop as loop
+from muscle_fmu.control.systems import write_plan_ssp
+from muscle_fmu.ssp.masters import libcosim_series, parameter_set
+from muscle_fmu.ssp.write import bindings_of
+from muscle_fmu.control.stimulator import STEP, build_stimulator
 
 STOP = 0.5
 
@@ -73,9 +76,9 @@ def test_plan_ssp_in_fmpy_and_libcosim_gives_the_planned_force(planned):
     step's start time, libcosim's under its end."""
     res, t, _, ssp = planned
     predicted = res.force + res.rest
-    r = simulate_ssp(str(ssp), stop_time=STOP, step_size=STEP, parameter_set=loop._parameter_set(bindings_of(ssp)))
+    r = simulate_ssp(str(ssp), stop_time=STOP, step_size=STEP, parameter_set=parameter_set(bindings_of(ssp)))
     assert np.abs(_on(r["time"], r["muscle.f"], t, shift=1) - predicted).max() <= 1e-6
-    times, (f,), finished = loop.libcosim_series(ssp, ("stimulator", "muscle"), [("muscle", "f")], STOP, STEP)
+    times, (f,), finished = libcosim_series(ssp, ("stimulator", "muscle"), [("muscle", "f")], STOP, STEP)
     assert finished and np.abs(_on(times, f, t) - predicted).max() <= 1e-6
 
 

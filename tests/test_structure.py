@@ -15,8 +15,8 @@ from fmpy.validation import validate_fmu
 
 from muscle_fmu.fmu import build
 from muscle_fmu.model.protocols import project_root
-from muscle_fmu.system import closed_loop as loop
-from muscle_fmu.system.structure import variables
+from muscle_fmu.control import closed_loop as loop
+from muscle_fmu.bodies.structure import variables
 from fmu_util import Log
 
 VR = {r[0]: r[1] for r in variables()}

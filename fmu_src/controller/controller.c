@@ -1,5 +1,5 @@
 /* The native controller over the small FMUs' glue (small_cs/): the same variables and value
- * references as the pythonfmu controller (src/muscle_fmu/system/controller_fmu.py). The law
+ * references as the pythonfmu controller (src/muscle_fmu/control/controller_fmu.py). The law
  * is in pi.c. */
 #include <stdio.h>
 #include <string.h>

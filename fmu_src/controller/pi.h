@@ -1,4 +1,4 @@
-/* The PI force controller's law, the same as src/muscle_fmu/system/controller_fmu.py
+/* The PI force controller's law, the same as src/muscle_fmu/control/controller_fmu.py
  * (PIForce): target profiles, output limits, conditional-integration anti-windup.
  * No FMI types. */
 #ifndef CONTROLLER_PI_H

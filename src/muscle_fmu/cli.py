@@ -94,11 +94,11 @@ def cmd_reference(args) -> int:
 
 def cmd_build(args) -> int:
     from muscle_fmu.fmu.build import build, fmi3_beside
-    from muscle_fmu.system.ssp import build_system
+    from muscle_fmu.control.systems import build_system
     fmu = build(args.out, _names(args.platform) if args.platform else None)
     print(f"wrote {fmu}")
     print(f"wrote {fmi3_beside(fmu)}")
-    from muscle_fmu.system.actuator import build_actuator
+    from muscle_fmu.bodies.actuator import build_actuator
     for path in [*build_system(fmu.parent, fmu), *build_actuator(fmu.parent, fmu)]:
         print(f"wrote {path}")
     return 0
@@ -295,7 +295,7 @@ def cmd_workloop(args) -> int:
 def cmd_machine(args) -> int:
     from muscle_fmu.fit import param_files
     from muscle_fmu.fmu.build import build
-    from muscle_fmu.system.machines import command as mc
+    from muscle_fmu.bodies.machines import command as mc
     params = {**(param_files.read(args.params) if args.params else {}), **_settings(args.set)}
     stim = {k: getattr(args, k) for k in ("amplitude", "frequency", "pulse_width") if getattr(args, k) is not None}
     fmu = args.fmu or build()
@@ -395,8 +395,8 @@ def cmd_plan(args) -> int:
 def cmd_closed_loop(args) -> int:
     from muscle_fmu.fit import param_files
     from muscle_fmu.fmu.build import build
-    from muscle_fmu.system import closed_loop as loop
-    from muscle_fmu.system.ssp import build_system, write_ssp
+    from muscle_fmu.control import closed_loop as loop
+    from muscle_fmu.control.systems import build_system, write_ssp
 
     target = loop.parse_target(args.target)
     fmu = build()
@@ -422,7 +422,7 @@ def cmd_closed_loop(args) -> int:
 
 
 def _write_loop(args, trace, label: str) -> int:
-    from muscle_fmu.system import closed_loop as loop
+    from muscle_fmu.control import closed_loop as loop
     if args.out:
         loop.write_csv(trace, Path(args.out))
         print(f"wrote {args.out}")
@@ -437,8 +437,8 @@ def _plan_ssp(out: Path, fmu: Path, result, params: dict, stop: float) -> Path:
     import tempfile
 
     from muscle_fmu.model.params import resolve
-    from muscle_fmu.system.ssp import write_plan_ssp
-    from muscle_fmu.system.stimulator import build_stimulator
+    from muscle_fmu.control.systems import write_plan_ssp
+    from muscle_fmu.control.stimulator import build_stimulator
     with tempfile.TemporaryDirectory() as tmp:
         stimulator = build_stimulator(Path(tmp) / "stimulator.fmu", result.schedule, resolve(params),
                                       fmu.parent / "gen")
@@ -449,7 +449,7 @@ def _closed_loop_mpc(args, fmu, model: dict, plant: dict) -> int:
     from muscle_fmu import parallel
     from muscle_fmu.model.params import resolve
     from muscle_fmu.plan import mpc
-    from muscle_fmu.system import closed_loop as loop
+    from muscle_fmu.control import closed_loop as loop
     config = mpc.MPCConfig(horizon=args.horizon, every=args.every, step=args.step)
     trace, given, plans = mpc.run(fmu, parallel.library_bytes(fmu), args.target, args.stop_time, model, plant, config)
     target = loop.parse_target(args.target)

@@ -25,7 +25,7 @@ RTOL = 1e-12
 def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
     """y = [Ca, x_ce], then sr (store on, k_sr > 0) and fc (capacity on, k_fc > 0). With the
     mechanics imposed, `length` gives the end displacement and velocity at each time, or
-    `end_of(t, y)` from the state (a body's states after the muscle's: system/actuator.py)."""
+    `end_of(t, y)` from the state (a body's states after the muscle's: bodies/actuator.py)."""
     n = len(eq.state_names(p))
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
     store, capacity = eq.store_on(p), eq.capacity_on(p)

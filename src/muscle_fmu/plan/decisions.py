@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.plan.schedule import Schedule
+from muscle_fmu.control.schedule import Schedule
 
 QUANTITIES = ("amplitude", "width", "timing")
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from muscle_fmu import parallel
-from muscle_fmu.plan.schedule import Schedule
+from muscle_fmu.control.schedule import Schedule
 
 FD_STEP = 1e-4           # forward-difference step in the scaled decisions (1 mV of a 0-10 V range)
 

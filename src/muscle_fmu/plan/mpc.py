@@ -24,8 +24,8 @@ import numpy as np
 
 from muscle_fmu.plan import planner, targets
 from muscle_fmu.plan.jacobian import force_run
-from muscle_fmu.plan.schedule import Schedule
-from muscle_fmu.system.closed_loop import LoopTrace, _Slave, period_means
+from muscle_fmu.control.schedule import Schedule
+from muscle_fmu.control.closed_loop import LoopTrace, _Slave, period_means
 
 
 @dataclass

@@ -30,7 +30,7 @@ from muscle_fmu.plan import solvers
 from muscle_fmu.plan.decisions import Decisions, Limits, threshold_amplitude, threshold_width
 from muscle_fmu.plan.jacobian import force_run
 from muscle_fmu.plan.problem import Tracking
-from muscle_fmu.plan.schedule import Schedule
+from muscle_fmu.control.schedule import Schedule
 
 REACH_MARGIN = 0.01      # a target above the all-high force by more than this fraction of its peak ...
 REACH_WINDOW = 0.05      # ... on average over this long (s): refused (the first t_0 of any rise is not)

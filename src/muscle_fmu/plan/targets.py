@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.system.closed_loop import parse_target
-from muscle_fmu.system.controller_fmu import PIForce
+from muscle_fmu.control.closed_loop import parse_target
+from muscle_fmu.control.controller_fmu import PIForce
 
 SHAPE_DEFAULTS = {"target_time": 0.0, "target_level": 0.0, "ramp_duration": 1.0, "sine_amplitude": 0.0,
                   "sine_frequency": 1.0, "table": ""}

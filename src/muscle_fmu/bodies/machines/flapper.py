@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from muscle_fmu.system.machines import common
+from muscle_fmu.bodies.machines import common
 
 FIN = (0.020, 0.010, 0.0005)       # m: length from the hinge, height, thickness
 DENSITY = 1100.0                   # kg/m^3: the fin

@@ -21,6 +21,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 from muscle_fmu import files
+from muscle_fmu.ssp.masters import libcosim_series, parameter_set
+from muscle_fmu.ssp.write import bindings_of
 
 # the muscle's settings in the loop: pulses at 50 Hz for the whole run, amplitude from the controller
 MUSCLE_BINDINGS = {"frequency": 50.0, "train_duration": 1e3, "amplitude": 0.0}
@@ -118,22 +120,15 @@ def run_plain(muscle, controller, stop=STOP, h=STEP, muscle_values=None, control
     return _trace(out, t0)
 
 
-def _parameter_set(values: dict):
-    """fmpy's simulate_ssp takes a parameter set object: names with the component's path."""
-    from types import SimpleNamespace
-    return SimpleNamespace(parameters=[SimpleNamespace(name=k, value=v) for k, v in values.items()])
-
-
 def run_fmpy(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
     """fmpy.ssp: it ignores the SSD's own bindings, so they are passed as its parameter set;
     its rows hold the values after each step under the step's start time."""
     from fmpy.ssp.simulation import simulate_ssp
 
-    from muscle_fmu.system.ssp import bindings_of
     values = {**bindings_of(ssp), **{f"controller.{k}": v for k, v in (controller_values or {}).items()}}
     t0 = time.perf_counter()
     try:
-        r = simulate_ssp(str(ssp), stop_time=stop * (1 - 1e-12), step_size=h, parameter_set=_parameter_set(values))
+        r = simulate_ssp(str(ssp), stop_time=stop * (1 - 1e-12), step_size=h, parameter_set=parameter_set(values))
     except FMICallException as e:
         raise LoopStopped("fmpy", str(e), None) from None
     n = int(round(stop / h))
@@ -150,56 +145,6 @@ def run_libcosim(ssp, stop=STOP, h=STEP, controller_values=None) -> LoopTrace:
     if not finished:
         raise LoopStopped("libcosim", "a component's step failed (libcosim's log says which call)", trace)
     return trace
-
-
-def libcosim_series(ssp, components, watched, stop, h, initial: dict | None = None):
-    """libcosimpy's CosimExecution on an SSP: the `watched` (component, variable) Reals after
-    every step, their times, and whether it reached the stop time (the observer keeps every
-    completed step, also after a failure); `initial`: {component: {variable: value}}."""
-    from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
-    log_output_level(CosimLogLevel.WARNING)
-    step_ns = int(round(h * 1e9))
-    n = int(round(stop / h))
-    ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
-    with tempfile.TemporaryDirectory() as tmp:
-        slaves = {name: _Slave(_extracted(ssp, name, tmp), name, tmp) for name in components}
-        vrs, types = {c: s.vr for c, s in slaves.items()}, {c: s.types for c, s in slaves.items()}
-        for s in slaves.values():
-            s.close(terminate=False)
-    idx = {name: ex.slave_index_from_instance_name(name) for name in vrs}
-    for comp, values in (initial or {}).items():
-        for name, value in values.items():
-            vr, kind = vrs[comp][name], types[comp][name]
-            if kind == "Integer":
-                ex.integer_initial_value(idx[comp], vr, int(value))
-            elif kind == "String":
-                ex.string_initial_value(idx[comp], vr, str(value))
-            else:
-                ex.real_initial_value(idx[comp], vr, float(value))
-    obs = CosimObserver.create_time_series(buffer_size=n + 10)
-    ex.add_observer(obs)
-    for comp, var in watched:
-        obs.start_time_series(idx[comp], vrs[comp][var], CosimVariableType.REAL)
-    finished = ex.simulate_until(n * step_ns)
-    cols = []
-    for comp, var in watched:
-        times, _, values = obs.time_series_real_samples(idx[comp], vrs[comp][var], from_step=1, sample_count=n)
-        cols.append(np.array(values))
-    k = min(len(times), *(len(c) for c in cols))
-    return np.array(times[:k]) * 1e-9, [c[:k] for c in cols], finished
-
-
-def _extracted(ssp, component: str, tmp: str) -> str:
-    """The component's FMU, extracted from the SSP into tmp (to read its value references)."""
-    import zipfile
-    out = f"{tmp}/{component}.fmu"
-    with zipfile.ZipFile(ssp) as z, open(out, "wb") as fh:
-        fh.write(z.read(f"resources/{component}.fmu"))
-    return out
 
 
 def period_means(trace: LoopTrace, period: float, t_from: float, values: np.ndarray | None = None) -> np.ndarray:

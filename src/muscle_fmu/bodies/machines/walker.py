@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from muscle_fmu.system.machines import common
+from muscle_fmu.bodies.machines import common
 
 HEIGHT, SPAN = 0.010, 0.020        # m: leg height, the legs' spacing
 BEAM_LINKS = 4                     # rigid links of the beam

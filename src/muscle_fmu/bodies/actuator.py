@@ -23,8 +23,8 @@ from muscle_fmu.model.reference import (RTOL, breakpoints, integrate_piece, rest
                                         tolerances)
 from muscle_fmu.model.stimulus import Charge, voltage_steps
 from muscle_fmu.model.traces import output_times
-from muscle_fmu.system.ssp import _component, system_text
-from muscle_fmu.system.structure import PARAMETERS as BODY_PARAMETERS
+from muscle_fmu.ssp.write import component, system_text
+from muscle_fmu.bodies.structure import PARAMETERS as BODY_PARAMETERS
 
 BODY = {n: v for n, (v, _, _) in BODY_PARAMETERS.items()}
 # The muscle of the system: the paper's, at an imposed length, on a 1e3 N/m series element
@@ -136,9 +136,15 @@ STRUCTURE_OUTPUTS = ("x", "v", "e_kin", "e_spring", "e_diss", "w_in")
 
 
 def ssd_text(muscle: dict, body: dict, step: float, stop: float) -> str:
-    m = _component("muscle", [("x_in", "input", "m"), ("v_in", "input", "m/s"), ("f", "output", "N")], muscle)
+    """The system; every input starts from the system's initial state (the muscle's end where
+    the body starts, the body's force the resting muscle's), so a master's first step sees
+    what its later ones would (SSP start values: ParameterBindings of the inputs)."""
+    p = resolve(muscle)
+    m = component("muscle", [("x_in", "input", "m"), ("v_in", "input", "m/s"), ("f", "output", "N")],
+                  {**muscle, "x_in": body["x_start"], "v_in": body["v_start"]})
     units = {"x": "m", "v": "m/s", "e_kin": "J", "e_spring": "J", "e_diss": "J", "w_in": "J"}
-    s = _component("structure", [("f", "input", "N"), *((n, "output", units[n]) for n in STRUCTURE_OUTPUTS)], body)
+    s = component("structure", [("f", "input", "N"), *((n, "output", units[n]) for n in STRUCTURE_OUTPUTS)],
+                  {**body, "f": rest_force(p, body["x_start"])})
     return system_text("actuator", "a muscle at an imposed length pulling a mass on a spring and a damper",
                        [m, s], CONNECTIONS, step, stop, units=("N", "m", "m/s", "J"))
 
@@ -151,7 +157,7 @@ def write_ssp(out: Path, muscle_fmu: Path, structure_fmu: Path, muscle: dict | N
         if not Path(path).is_file():
             raise eq.ModelError(f"{path}: no such FMU for the actuator")
     body = at_rest(muscle, body)
-    bindings = {**MUSCLE, **(muscle or {}), "x_in": body["x_start"]}    # the muscle at rest there
+    bindings = {**MUSCLE, **(muscle or {})}
     resolve(bindings)                                     # names and values checked before writing
     text = ssd_text(bindings, body, step, stop)
     io.write_bytes(out, io.zip_bytes({"SystemStructure.ssd": text.encode(),
@@ -162,30 +168,31 @@ def write_ssp(out: Path, muscle_fmu: Path, structure_fmu: Path, muscle: dict | N
 
 def build_actuator(build_dir: Path, muscle_fmu: Path) -> list[Path]:
     """build/structure.fmu and build/actuator.ssp beside the muscle's FMU."""
-    from muscle_fmu.system.structure import build_structure
+    from muscle_fmu.bodies.structure import build_structure
     with io.build_lock(build_dir):
         structure = build_structure(build_dir / "structure.fmu")
         return [structure, write_ssp(build_dir / "actuator.ssp", muscle_fmu, structure)]
 
 
 def run_fmpy(ssp: Path, step: float, stop: float = STOP) -> Motion:
-    """fmpy's SSP master (fixed step, every output after the step under the step's start time:
-    shifted here to the step's end)."""
-    from fmpy.ssp.simulation import simulate_ssp
-    from muscle_fmu.system.closed_loop import _parameter_set
-    from muscle_fmu.system.ssp import bindings_of
+    """fmpy's SSP master, started from the system's initial state (ssp.masters.simulate_fmpy:
+    fmpy's simulate_ssp would start every connector at 0); fixed step, every output after the
+    step under the step's start time: shifted here to the step's end."""
+    from muscle_fmu.ssp.masters import simulate_fmpy
+    from muscle_fmu.ssp.write import bindings_of
     bindings = bindings_of(ssp)
-    r = simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=_parameter_set(bindings))
+    r = simulate_fmpy(ssp, stop, step, bindings)
     t = np.asarray(r["time"]) + step
     keep = t <= stop + 1e-9 * step                 # its last row is past the stop time
     cols = {n: np.asarray(r[f"structure.{n}"])[keep] for n in STRUCTURE_OUTPUTS}
-    body = body_values({k.split(".", 1)[1]: v for k, v in bindings.items() if k.startswith("structure.")})
+    body = body_values({k.split(".", 1)[1]: v for k, v in bindings.items()
+                        if k.startswith("structure.") and k != "structure.f"})     # f: the input's start
     return _motion(t[keep], cols, np.asarray(r["muscle.f"])[keep], first=body)
 
 
 def run_libcosim(ssp: Path, step: float, stop: float = STOP) -> Motion:
     """libcosim's fixed-step master on the same SSP (values after each step under its end)."""
-    from muscle_fmu.system.closed_loop import libcosim_series
+    from muscle_fmu.ssp.masters import libcosim_series
     watched = [("structure", n) for n in STRUCTURE_OUTPUTS] + [("muscle", "f")]
     times, cols, finished = libcosim_series(ssp, ("muscle", "structure"), watched, stop, step)
     if not finished:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from muscle_fmu.system.stimulator import build_small_cs, small_cs_description
+from muscle_fmu.control.stimulator import build_small_cs, small_cs_description
 
 IDENTIFIER = "structure"
 PARAMETERS = {"m": (0.02, "kg", "the mass"),

@@ -20,7 +20,7 @@ try:                      # inside the FMU pi_law.py sits beside this script
     from pi_law import (DEFAULTS, INPUT, OUTPUTS, PROFILES, TABLE, UNITS, PIForce, check,
                         insert_unit_definitions, LawSteps, parse_table)
 except ImportError:       # in the package
-    from muscle_fmu.system.pi_law import (DEFAULTS, INPUT, OUTPUTS, PROFILES, TABLE, UNITS, PIForce, check,
+    from muscle_fmu.control.pi_law import (DEFAULTS, INPUT, OUTPUTS, PROFILES, TABLE, UNITS, PIForce, check,
                                           insert_unit_definitions, LawSteps, parse_table)
 
 __all__ = ["DEFAULTS", "PROFILES", "UNITS", "PIForce", "check", "parse_table", "insert_unit_definitions",

@@ -174,7 +174,7 @@ def slider_xml(mass: float, k: float, d: float, x_rest: float = 0.0, dt: float =
 
 def run_slider(body: dict, settings: dict, t_stop: float, dt: float, fmu: Path | None = None,
                backend: str = "batch") -> dict[str, np.ndarray]:
-    """The actuator's system (system/actuator.py) with the body in MuJoCo: time, x, v, f on the
+    """The actuator's system (bodies/actuator.py) with the body in MuJoCo: time, x, v, f on the
     physics steps (the values after each step, under its end). The body starts at its
     x_start, v_start (actuator.at_rest: the resting system)."""
     import mujoco

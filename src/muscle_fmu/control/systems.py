@@ -1,5 +1,6 @@
-"""build/controller.fmu (pythonfmu) and build/closed_loop.ssp: the muscle and the
-controller as one system.
+"""The control systems: build/controller.fmu (pythonfmu) and build/closed_loop.ssp, the muscle
+and the controller as one system, and build/plan.ssp, the muscle driven by the stimulator
+that plays a plan (the SSD text itself: ssp/write.py).
 
 The SSP holds both FMUs in resources/ as components `muscle` and `controller`, the
 connections controller.amplitude -> muscle.amplitude and muscle.f -> controller.f_measured,
@@ -13,21 +14,16 @@ from __future__ import annotations
 import hashlib
 import tempfile
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 from muscle_fmu import files as io
-from muscle_fmu.fmu.model_description import base_unit_attrs
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.system.closed_loop import MUSCLE_BINDINGS, STEP, STOP
+from muscle_fmu.control.closed_loop import MUSCLE_BINDINGS, STEP, STOP
+from muscle_fmu.ssp.write import component, system_text
 
 CONTROLLER_SOURCE = Path(__file__).with_name("controller_fmu.py")
 CONTROLLER3_SOURCE = Path(__file__).with_name("controller_fmu3.py")
 PI_LAW = Path(__file__).with_name("pi_law.py")          # shipped beside either controller script
 MUSCLE_PY_SOURCE = Path(__file__).with_name("muscle_py_fmu.py")
-NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-      'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
-      'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
-      'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"')
 
 
 def build_python_fmu(source: Path, out: Path, project_files=(), fmi3: bool = False) -> Path:
@@ -63,67 +59,11 @@ def build_controller3(out: Path) -> Path:
     return build_python_fmu(CONTROLLER3_SOURCE, out, [PI_LAW], fmi3=True)
 
 
-def _connector(name: str, kind: str, unit: str) -> str:
-    return f'          <ssd:Connector name="{name}" kind="{kind}"><ssc:Real unit="{unit}"/></ssd:Connector>'
-
-
-def _component(name: str, connectors: list[tuple[str, str, str]], bindings: dict[str, float] | None) -> str:
-    """An SSD component from resources/{name}.fmu: its connectors (name, kind, unit) and its
-    parameter bindings."""
-    text = [f'      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-            f'source="resources/{name}.fmu">', "        <ssd:Connectors>",
-            *(_connector(*c) for c in connectors), "        </ssd:Connectors>"]
-    if bindings:
-        params = "\n".join(f'                  <ssv:Parameter name={quoteattr(n)}><ssv:Real value="{v!r}"/>'
-                           "</ssv:Parameter>" for n, v in bindings.items())
-        text += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
-                 "            <ssd:ParameterValues>", f'              <ssv:ParameterSet version="1.0" name="{name}">',
-                 "                <ssv:Parameters>", params, "                </ssv:Parameters>",
-                 "              </ssv:ParameterSet>", "            </ssd:ParameterValues>",
-                 "          </ssd:ParameterBinding>", "        </ssd:ParameterBindings>"]
-    return "\n".join(text + ["      </ssd:Component>"])
-
-
-def system_text(name: str, description: str, components: list[str], connections: list[tuple[str, str, str, str]],
-                step: float, stop: float, units=("N", "V", "mol/L")) -> str:
-    """An SSD: the components, the connections (start element, connector, end element,
-    connector), OMSimulator's annotation with the communication step and a DefaultExperiment."""
-    links = "\n".join(f'      <ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" '
-                      f'endConnector="{d}"/>' for a, b, c, d in connections)
-    unit_defs = "\n".join(f'    <ssc:Unit name="{u}"><ssc:BaseUnit {base_unit_attrs(u)}/></ssc:Unit>' for u in units)
-    elements = "\n".join(components)
-    return f'''<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription {NS} name="{name}" version="1.0">
-  <ssd:System name="{name}" description="{description}">
-    <ssd:Elements>
-{elements}
-    </ssd:Elements>
-    <ssd:Connections>
-{links}
-    </ssd:Connections>
-    <ssd:Annotations>
-      <ssc:Annotation type="org.openmodelica">
-        <oms:Annotations>
-          <oms:SimulationInformation>
-            <oms:FixedStepMaster description="oms-ma" stepSize="{step!r}" absoluteTolerance="0.0001" relativeTolerance="0.0001"/>
-          </oms:SimulationInformation>
-        </oms:Annotations>
-      </ssc:Annotation>
-    </ssd:Annotations>
-  </ssd:System>
-  <ssd:Units>
-{unit_defs}
-  </ssd:Units>
-  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop!r}"/>
-</ssd:SystemStructureDescription>
-'''
-
-
 def ssd_text(bindings: dict[str, float]) -> str:
     """The closed loop: the muscle's pulse amplitude from the controller, its force back."""
-    muscle = _component("muscle", [("amplitude", "input", "V"), ("f", "output", "N"), ("Ca", "output", "mol/L")],
+    muscle = component("muscle", [("amplitude", "input", "V"), ("f", "output", "N"), ("Ca", "output", "mol/L")],
                         bindings)
-    controller = _component("controller", [("f_measured", "input", "N"), ("amplitude", "output", "V"),
+    controller = component("controller", [("f_measured", "input", "N"), ("amplitude", "output", "V"),
                                            ("target", "output", "N")], None)
     return system_text("closed_loop", "muscle under PI force control of its pulse amplitude", [muscle, controller],
                        [("controller", "amplitude", "muscle", "amplitude"), ("muscle", "f", "controller", "f_measured")],
@@ -135,8 +75,8 @@ PLAN_BINDINGS = {"amplitude": 0.0, "train_duration": 0.0}    # the muscle's gene
 
 def plan_ssd_text(bindings: dict[str, float], step: float, stop: float) -> str:
     """A plan in a system: the stimulator's v_ext drives the muscle's."""
-    stimulator = _component("stimulator", [("v_ext", "output", "V")], None)
-    muscle = _component("muscle", [("v_ext", "input", "V"), ("f", "output", "N"), ("Ca", "output", "mol/L")],
+    stimulator = component("stimulator", [("v_ext", "output", "V")], None)
+    muscle = component("muscle", [("v_ext", "input", "V"), ("f", "output", "N"), ("Ca", "output", "mol/L")],
                         bindings)
     return system_text("plan", "the muscle driven by a planned pulse schedule (muscle-fmu plan)",
                        [stimulator, muscle], [("stimulator", "v_ext", "muscle", "v_ext")], step, stop)
@@ -169,8 +109,8 @@ def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
     twins build/controller_native.fmu and build/closed_loop_native.ssp, the controller as an
     FMI 3.0 FMU (build/controller_fmi3.fmu: no SSP, the masters here import FMI 2.0 only), and
     build/stimulator.fmu (with no pulses: `muscle-fmu plan` writes one with its plan)."""
-    from muscle_fmu.system.native_controller import build_native_controller
-    from muscle_fmu.system.stimulator import build_stimulator
+    from muscle_fmu.control.native_controller import build_native_controller
+    from muscle_fmu.control.stimulator import build_stimulator
     with io.build_lock(build_dir):
         build_stimulator(build_dir / "stimulator.fmu")
         build_python_fmu(MUSCLE_PY_SOURCE, build_dir / "muscle_py.fmu")
@@ -179,16 +119,3 @@ def build_system(build_dir: Path, muscle: Path) -> tuple[Path, Path]:
         native = build_native_controller(build_dir / "controller_native.fmu", controller)
         write_ssp(build_dir / "closed_loop_native.ssp", muscle, native)
         return controller, write_ssp(build_dir / "closed_loop.ssp", muscle, controller)
-
-
-def bindings_of(ssp: Path) -> dict[str, float]:
-    """The muscle's parameter bindings as the SSD states them ({'muscle.frequency': 50, ...})."""
-    from fmpy.ssp.ssd import read_ssd
-    ssd = read_ssd(str(ssp))
-    out = {}
-    for element in ssd.system.elements:
-        for binding in element.parameterBindings:
-            for values in binding.parameterValues:
-                for p in values.parameters:
-                    out[f"{element.name}.{p.name}"] = float(p.value)
-    return out

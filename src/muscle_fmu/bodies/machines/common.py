@@ -1,5 +1,5 @@
 """What the machines share: the muscle's settings from a fit and the stimulation, the coupled
-loop (system/mujoco_muscle.py) with its recording, progress bar, controller hook and
+loop (bodies/mujoco_muscle.py) with its recording, progress bar, controller hook and
 rendered frames."""
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from muscle_fmu.model.params import resolve
 
 STIMULATION = ("amplitude", "frequency", "pulse_width", "train_start", "train_duration")
 # the muscle's series element in a machine: a tendon and its attachment, as in the actuator
-# (system/actuator.py: the paper's 6.15e6 N/m spring is too stiff for a 1e-4 s coupling)
+# (bodies/actuator.py: the paper's 6.15e6 N/m spring is too stiff for a 1e-4 s coupling)
 MUSCLE = {"k_s0": 1e3}
 
 
@@ -79,7 +79,7 @@ def simulate(model, data, settings: dict, duration: float, record, native=None, 
     """Run the coupled loop for `duration` s: columns time, f (the muscle's tension) and what
     record(data) returns at every physics step; controller(t, record history) -> volts once per
     stimulation period sets the pulse amplitude. Returns (columns, frames as RGB arrays)."""
-    from muscle_fmu.system.mujoco_muscle import TendonMuscle, step
+    from muscle_fmu.bodies.mujoco_muscle import TendonMuscle, step
     inputs = ("amplitude",) if controller is not None else ()
     muscle = TendonMuscle(model, data, "muscle", "muscle", settings, fmu, native=native, inputs=inputs,
                           x_offset=settings["x_in"])

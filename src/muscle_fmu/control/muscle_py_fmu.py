@@ -18,7 +18,7 @@ from muscle_fmu.model import reference
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.stimulus import Charge
 from muscle_fmu.model.variables import INPUTS, OUTPUTS, PARAMETERS
-from muscle_fmu.system.controller_fmu import RealWithUnit, insert_unit_definitions
+from muscle_fmu.control.controller_fmu import RealWithUnit, insert_unit_definitions
 
 
 def _rest_outputs() -> dict[str, float]:

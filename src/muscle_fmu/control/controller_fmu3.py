@@ -12,7 +12,7 @@ from pythonfmu3 import Float64, Fmi3Causality, Fmi3Initial, Fmi3Slave, Fmi3Statu
 try:                      # inside the FMU pi_law.py sits beside this script
     from pi_law import DEFAULTS, INPUT, OUTPUTS, TABLE, UNITS, insert_unit_definitions, LawSteps
 except ImportError:       # in the package
-    from muscle_fmu.system.pi_law import DEFAULTS, INPUT, OUTPUTS, TABLE, UNITS, insert_unit_definitions, LawSteps
+    from muscle_fmu.control.pi_law import DEFAULTS, INPUT, OUTPUTS, TABLE, UNITS, insert_unit_definitions, LawSteps
 
 
 class Controller3(LawSteps, Fmi3Slave):

@@ -1,6 +1,6 @@
 """`muscle-fmu machine flapper|walker`: one run (CSV of the motion, the figure, a strip of
 rendered frames) or a sweep of a stimulation setting on the parallel/Dask path; on the
-flapper, `--target-amplitude` closes the loop with the project's PI law (system/pi_law.py)
+flapper, `--target-amplitude` closes the loop with the project's PI law (control/pi_law.py)
 on the flapping amplitude."""
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 
 from muscle_fmu import files, parallel
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.system.machines import common, flapper, walker
+from muscle_fmu.bodies.machines import common, flapper, walker
 
 MACHINES = {"flapper": flapper, "walker": walker}
 SWEEPABLE = ("frequency", "amplitude", "pulse_width")
@@ -42,7 +42,7 @@ def run_one(name: str, stim: dict, params: dict, duration: float, native=None, f
 def amplitude_controller(target: float, frequency: float):
     """controller(t, columns, i) -> volts: the PI law on the last stimulation period's flapping
     amplitude (half the angle's range), stepped once per period."""
-    from muscle_fmu.system.pi_law import DEFAULTS, PIForce
+    from muscle_fmu.control.pi_law import DEFAULTS, PIForce
     if not target > 0.0:
         raise ModelError(f"--target-amplitude = {target:g} rad; expected > 0")
     if not frequency > 0.0:

@@ -20,8 +20,8 @@ from muscle_fmu.fmu.build import PLATFORMS, library
 from muscle_fmu.fmu.model_description import base_unit_attrs
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.variables import INPUT_VOLTS
-from muscle_fmu.plan.schedule import Schedule
-from muscle_fmu.system.native_controller import small_cs_sources
+from muscle_fmu.control.schedule import Schedule
+from muscle_fmu.control.native_controller import small_cs_sources
 
 IDENTIFIER = "stimulator"
 STEP = 2e-4          # s: divides the 50 Hz grid's onsets and the 0.4 ms widths

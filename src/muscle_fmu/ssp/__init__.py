@@ -1,0 +1,1 @@
+"""SSP systems: writing them (write.py) and running them in fmpy and libcosim (masters.py)."""
