@@ -203,25 +203,82 @@ def solve_trf(problem: Problem, z0, progress: Progress, start: int, starts: int,
     except OutOfBudget:
         return best.z, best.cost
     best.see(z0, float(r0 @ r0))
+    penalty = math.sqrt(PENALTY / len(r0)) * max(float(np.linalg.norm(r0)), 1e-300)
+    last = {}                   # the last point's residuals: the Jacobian's base, not run again
 
     def residuals(z):
         try:
             r = problem.residuals(z)[0]
         except ModelError:
-            return np.full_like(r0, math.sqrt(PENALTY / len(r0)) * max(float(np.linalg.norm(r0)), 1e-300))
-        best.see(z, float(r @ r))
-        progress.update(float(r @ r), start, starts)
+            r = np.full_like(r0, penalty)
+        else:
+            best.see(z, float(r @ r))
+            progress.update(float(r @ r), start, starts)
+        last.clear()
+        last[np.asarray(z, dtype=float).tobytes()] = r
         return r
 
     lo = [e.to_z(e.lo) for e in problem.entries]
     hi = [e.to_z(e.hi) for e in problem.entries]
+
+    def jac(z):
+        """Forward differences, a column per parameter (the columns on the pool's workers
+        where there is one: one local search on two cores, as the rat refits run)."""
+        z = np.asarray(z, dtype=float)
+        f0 = last.get(z.tobytes())
+        f0 = residuals(z) if f0 is None else f0
+        points, steps = trf_points(z, lo, hi)
+        items = [(p, penalty, problem.forms, problem.auto) for p in points]
+        cols = (pool.map(_residual_task, items) if pool is not None
+                else [_residual_task(problem, item) for item in items])
+        if pool is not None:
+            problem.runs += len(points) * len(problem.trials)
+        for p, r in zip(points, cols):
+            best.see(p, float(r @ r))
+        return np.column_stack([(r - f0) / h for r, h in zip(cols, steps)])
+
     try:
         with threadpool_limits(1):
-            sol = least_squares(residuals, np.clip(z0, lo, hi), bounds=(lo, hi), method="trf", x_scale=1.0,
-                                diff_step=1e-4, max_nfev=100 * len(z0))
+            sol = least_squares(residuals, np.clip(z0, lo, hi), jac=jac, bounds=(lo, hi), method="trf",
+                                x_scale=1.0, max_nfev=100 * len(z0))
     except OutOfBudget:         # the budget ran out: end at the best point reached
         return best.z, best.cost
     return sol.x, float(sol.fun @ sol.fun)
+
+
+TRF_STEP = 1e-4      # relative forward-difference step (least_squares' diff_step before)
+
+
+def trf_points(z: np.ndarray, lo, hi) -> tuple[list[np.ndarray], list[float]]:
+    """The points of a forward-difference Jacobian at z: z + h_k e_k with least_squares' own
+    rule for diff_step = TRF_STEP (h_k = TRF_STEP |z_k|, or sqrt(eps) max(1, |z_k|) where that
+    is no step; backwards where the step would leave the bounds), so the search takes the
+    steps it took with diff_step; and the steps as taken (rounded)."""
+    points, steps = [], []
+    for k in range(len(z)):
+        sign = 1.0 if z[k] >= 0.0 else -1.0
+        h = TRF_STEP * sign * abs(z[k])
+        if (z[k] + h) - z[k] == 0.0:
+            h = math.sqrt(np.finfo(float).eps) * sign * max(1.0, abs(z[k]))
+        if z[k] + h > hi[k] and z[k] - h >= lo[k]:
+            h = -h
+        p = z.copy()
+        p[k] = z[k] + h
+        points.append(p)
+        steps.append(p[k] - z[k])
+    return points, steps
+
+
+def _residual_task(problem: Problem, item):
+    """The residual vector at a point (PENALTY's where the model refuses it; none after the
+    budget: the caller's next own evaluation stops the search)."""
+    z, penalty, problem.forms, problem.auto = item     # the baseline forms as the caller's are now
+    try:
+        return problem.residuals(z)[0]
+    except ModelError:
+        return np.full(sum(len(f) for _, f in problem.data), penalty)
+    except OutOfBudget:
+        return np.full(sum(len(f) for _, f in problem.data), penalty)
 
 
 METHODS = {"slsqp": solve, "trf": solve_trf}
@@ -260,8 +317,7 @@ def run_starts(problem: Problem, config, starts: list, pool: parallel.Pool):
             if done and time.time() > problem.deadline:
                 break
             w.enter(f"local search {k + 1} of {len(starts)} ({config.method})")
-            z, c = (solve(problem, z0, progress, k, len(starts), pool if pool.parallel else None)
-                    if config.method == "slsqp" else solve_trf(problem, z0, progress, k, len(starts)))
+            z, c = METHODS[config.method](problem, z0, progress, k, len(starts), pool if pool.parallel else None)
             done.append((z, c, 0))          # counted in problem.runs
         progress.done()
     if time.time() > problem.deadline:
