@@ -126,3 +126,41 @@ def test_predict_checks_an_imposed_length_trial_as_it_runs(fmu_path, native, pre
     model = native.run(settings, t, steps, length=tr.length)
     assert np.abs(pred.predicted - pred.offset - model).max() <= 1e-9
     assert np.ptp(model) > 5.0
+
+
+def test_a_burst_the_muscle_did_not_answer_is_named(fmu_path, native, preparation, tmp_path):
+    """A stretch-shortening trial whose stimulus channel marks a second burst (12 pulses at
+    0.8 s) that the force does not answer (made without it), as GMe1 SSC PB02_2's third burst:
+    identify's verdict and predict name the trial and the burst, and predict gives its figures
+    with and without the trial. A trial that answers every burst is not named."""
+    from muscle_fmu.fit import predict as pr, responses, trials
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 1.4, DT)
+    length = 0.044 + 2e-3 * (1.0 - np.abs(((t - 0.2) * 2.5) % 2.0 - 1.0)) * (t > 0.2)
+    given = [0.45 + j * 0.01 for j in range(12)]
+    marked = given + [0.8 + j * 0.01 for j in range(12)]
+    path = tmp_path / "dropped.csv"
+    make_trial(native, path, t, length, given, rng)
+    table = np.loadtxt(path, delimiter=",", skiprows=1)
+    table[:, 2] = 8.0 * gate(t, marked)                  # the channel marks both bursts
+    np.savetxt(path, table, delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
+    cols = dict(kv.split("=") for kv in COLUMNS.split(","))
+    dropped = trials.load(path, cols)
+    _, _, ssc = preparation
+    whole = trials.load(ssc, cols)
+    params = {**TRUTH, **BASE}
+    preds = pr.predict(params, [dropped, whole], fmu_path, {}, baseline="rest")
+    assert len(preds[0].unanswered) == 1 and preds[1].unanswered == []
+    said = preds[0].unanswered[0]
+    assert said.startswith("dropped: burst 2 of 2 (12 pulses from 0.8 s) is not answered")
+    text = pr.table(preds)
+    assert "without the 1 trial(s) with a burst the muscle did not answer: 1 trials" in text and said in text
+    assert responses.bursts(marked) == [given, marked[12:]]
+    # identify names it too (a fit of the two trials, its budget spent at the start)
+    from muscle_fmu.fit import identify
+    from muscle_fmu import parallel
+    config = identify.FitConfig(fitted=["f_max"], base=params, screen=0, starts=1, ding=False, workers=1,
+                                progress=False, deadline=0.0, baseline="rest")
+    res = identify.fit([dropped, whole], parallel.library_bytes(fmu_path), config)
+    assert any(w.startswith("dropped: burst 2 of 2 (12 pulses from 0.8 s) is not answered")
+               for w in res.verdict.warnings), res.verdict.warnings

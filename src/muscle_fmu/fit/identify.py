@@ -27,7 +27,7 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import baseline, ding, lengths, mechanism, repair, scales, search, trust, watch
+from muscle_fmu.fit import baseline, ding, lengths, mechanism, repair, responses, scales, search, trust, watch
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
@@ -293,6 +293,9 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     if config.baseline == "auto" and config.baseline_forms:     # the forms auto chose, given again
         result.verdict.warnings += [held_note(tr, spec) for tr, spec in zip(trials, problem.specs)
                                     if not spec.stepped]
+    for tr, t, f, m, own in zip(trials, result.times, result.measured, result.predicted, result.per_trial):
+        settings = {**result.parameters, **tr.settings, **own}      # bursts the muscle did not answer
+        result.verdict.warnings += responses.unanswered(tr.name, t, f, m, pulse_onsets(tr, settings), settings["t_0"])
     ends = _train_ends(problem)
     result.long = [e is not None for e in ends]
     result.long_trains = sum(result.long)

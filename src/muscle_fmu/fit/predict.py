@@ -9,12 +9,12 @@ fitted. Every run is at the integrator's default accuracy.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from muscle_fmu import parallel
-from muscle_fmu.fit import baseline as baselines, ding, repeats, trust
+from muscle_fmu.fit import baseline as baselines, ding, repeats, responses, trust
 from muscle_fmu.fit.problem import Problem, score
 from muscle_fmu.fit.trials import Trial, pulse_onsets, stimulation
 from muscle_fmu.model.equations import ModelError
@@ -37,6 +37,7 @@ class Prediction:
     baseline: baselines.Baseline | None = None
     tau_from: str = ""                # where the step's time constant came from
     stim: float = 0.0                 # s, the first stimulus
+    unanswered: list[str] = field(default_factory=list)   # bursts the muscle did not answer (responses.py)
 
     @property
     def peak_error(self) -> float:
@@ -52,7 +53,8 @@ class Prediction:
         return {"file": self.trial.file, "rmse": self.rmse, "r2": self.r2, "offset": self.offset,
                 "drift": self.drift, "peak_error": self.peak_error, "time_to_peak_error": self.time_to_peak_error,
                 "ding2003_r2": self.ding_r2, "repeat": self.repeat, "repeat_r2": self.repeat_r2,
-                "baseline": _baseline_json(self.baseline), "tau_from": self.tau_from}
+                "baseline": _baseline_json(self.baseline), "tau_from": self.tau_from,
+                "unanswered": self.unanswered}
 
 
 def _baseline_json(b: baselines.Baseline | None) -> dict | None:
@@ -100,8 +102,11 @@ def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None
     out = []
     fits, fitted = problem.fitted(None, models)
     for tr, (t, f), fit, b, note, stim in zip(trials, problem.data, fits, fitted, tau_notes, problem.stims):
+        settings = {**shared, **tr.settings}
         out.append(Prediction(tr, t, f, fit, b.offset, *score(f, fit), b.drift, baseline=b,
-                              tau_from=note if b.form in baselines.STEPPED else "", stim=stim))
+                              tau_from=note if b.form in baselines.STEPPED else "", stim=stim,
+                              unanswered=responses.unanswered(tr.name, t, f, fit, pulse_onsets(tr, settings),
+                                                              settings["t_0"])))
     if ding_parameters:
         for p, r2 in zip(out, ding.predict(problem, ding_parameters).r2):
             p.ding_r2 = r2
@@ -136,7 +141,16 @@ def table(preds: list[Prediction]) -> str:
              for p in preds]
     if len(preds) > 1:
         r2 = np.array([p.r2 for p in preds])
-        lines.append(f"{len(preds)} trials: R2 median {np.median(r2):.4f}, worst {r2.min():.4f}")
+        rmse = np.array([p.rmse for p in preds])
+        lines.append(f"{len(preds)} trials: R2 median {np.median(r2):.4f}, worst {r2.min():.4f}; "
+                     f"RMSE mean {rmse.mean():.4g} N")
+        answered = [p for p in preds if not p.unanswered]
+        if answered and len(answered) < len(preds):
+            r2a, rmsea = np.array([p.r2 for p in answered]), np.array([p.rmse for p in answered])
+            lines.append(f"without the {len(preds) - len(answered)} trial(s) with a burst the muscle did not answer: "
+                         f"{len(answered)} trials: R2 median {np.median(r2a):.4f}, worst {r2a.min():.4f}; "
+                         f"RMSE mean {rmsea.mean():.4g} N")
+    lines += [f"warning: {w}" for p in preds for w in p.unanswered]
     with_ding = [p for p in preds if p.ding_r2 is not None]
     lines += [f"warning: {w}" for w in trust.against_baseline([p.trial.name for p in with_ding],
                                                               [p.r2 for p in with_ding],
