@@ -164,3 +164,26 @@ def test_a_burst_the_muscle_did_not_answer_is_named(fmu_path, native, preparatio
     res = identify.fit([dropped, whole], parallel.library_bytes(fmu_path), config)
     assert any(w.startswith("dropped: burst 2 of 2 (12 pulses from 0.8 s) is not answered")
                for w in res.verdict.warnings), res.verdict.warnings
+
+
+def test_identify_chooses_what_the_trials_determine(preparation):
+    """Without --fit: isometric trials at four lengths with a resting force that rises with
+    length choose force-length and the passive force; none moves the length by 1 mm, so a_mc2
+    is held; one length holds force-length; the 2 mm quick release (a moving length) chooses
+    a_mc2. --set wins over a choice. Every choice and hold is said."""
+    from muscle_fmu.fit import identify, trials
+    cols = dict(kv.split("=") for kv in COLUMNS.split(","))
+    _, fit, _ = preparation
+    isometric = [trials.load(p, cols) for p in fit if p.name.startswith("isom_")]
+    names, notes = identify.default_fitted(isometric, {"amplitude": 6.6})
+    assert names == identify.DEFAULT_FITTED + ["fl_w", "x_opt", "f_pe", "l_pe"]
+    assert any(n.startswith("chosen: force-length") and "4 resting lengths" in n for n in notes)
+    assert any(n.startswith("chosen: the passive force") for n in notes)
+    assert any(n.startswith("held: the viscosity's velocity term a_mc2") for n in notes)
+    one = [tr for tr in isometric if tr.name.startswith("isom_1_")]
+    names, notes = identify.default_fitted(one, {"amplitude": 6.6})
+    assert names == identify.DEFAULT_FITTED and any(n.startswith("held: force-length") for n in notes)
+    every = [trials.load(p, cols) for p in fit]
+    names, notes = identify.default_fitted(every, {"amplitude": 6.6, "f_pe": 0.1})
+    assert names[-1] == "a_mc2" and "f_pe" not in names and "l_pe" in names
+    assert any(n.startswith("chosen: the viscosity's velocity term a_mc2") and "1 trial(s)" in n for n in notes)

@@ -130,14 +130,17 @@ def cmd_identify(args) -> int:
     fitted, base = _names(args.fit), _settings(args.set)
     auto = "auto" in fitted
     fitted = [n for n in fitted if n != "auto"]
-    if auto or not fitted:        # the default set, less what --set holds (a name in --fit is fitted from it)
-        fitted = [n for n in identify.DEFAULT_FITTED if n not in base] + fitted
+    notes = []
+    if auto or not fitted:        # the default set and what the trials determine, less what --set holds
+        chosen, notes = identify.default_fitted(loaded, base)
+        fitted = chosen + [n for n in fitted if n not in chosen]
     config = identify.FitConfig(
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=base, starts=args.starts, dt=args.dt,
         screen=args.screen, budget=args.budget, ding=not args.no_baseline, method=args.method,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
-        fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin)
+        fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin,
+        notes=notes)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
     fmu = args.fmu or build()

@@ -70,6 +70,7 @@ class FitConfig:
     ding: bool = True              # also fit the Ding 2003 force model to the same trials (ding.py)
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
+    notes: list[str] = field(default_factory=list)   # what the command chose to fit and why (default_fitted)
 
 
 @dataclass
@@ -120,6 +121,14 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
         config = dataclasses.replace(config, deadline=watch.deadline(config.budget))
     watch.start(config.progress, config.budget)
     return fit_any(trials, parallel.library_bytes(fmu), config)
+
+
+def default_fitted(trials: list[Trial], base: dict) -> tuple[list[str], list[str]]:
+    """What identify fits when --fit does not say: DEFAULT_FITTED, and what imposed-length
+    trials determine beyond it (lengths.choose), less what --set holds; and the notes."""
+    extra, notes = lengths.choose(trials, {**defaults(), **base})
+    names = [n for n in DEFAULT_FITTED + extra if n not in base]
+    return names, notes
 
 
 def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
@@ -289,7 +298,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     result.weights, result.weighting = list(problem.weights), config.weights
     result.baseline, result.margins, result.search = config.baseline, list(problem.margins), report
     result.baseline_costs = costs
-    result.verdict.warnings += notes + problem.notes
+    result.verdict.warnings += config.notes + notes + problem.notes
     if config.baseline == "auto" and config.baseline_forms:     # the forms auto chose, given again
         result.verdict.warnings += [held_note(tr, spec) for tr, spec in zip(trials, problem.specs)
                                     if not spec.stepped]

@@ -119,3 +119,51 @@ def _series(trials: list[Trial], rows) -> dict[str, float]:
     if lengths.min() > 10.0 * max(float(np.ptp(lengths)), 1e-6):
         return {"k_s0": max(r[1] + r[2] for r in rows) / (SERIES_STRAIN * float(lengths.max()))}
     return {}
+
+
+SEVERAL = 5e-4      # m: resting lengths this far apart are different lengths
+MOVING = 1e-3       # m: a trial whose length moves this much has a moving length (the rats' step-ramps move
+                    # 1.7-6.9 mm; their quick releases and isometric trials 0.2-0.3 mm, the servo's give)
+PASSIVE_SIGNIFICANT = 5.0   # noise levels the resting force must change by across the lengths
+
+
+def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str]]:
+    """What the imposed-length trials determine beyond identify's default set, and notes of
+    what was chosen and what is held, and why: force-length (fl_w, x_opt) from trials at
+    several resting lengths; the passive force (f_pe, l_pe) where the resting force changes
+    with the length by more than PASSIVE_SIGNIFICANT noise levels; the viscosity's velocity
+    term a_mc2 from a moving length."""
+    from muscle_fmu.fit.baseline import trial_noise
+    imposed = [tr for tr in trials if tr.length is not None]
+    if not imposed:
+        return [], []
+    rows = [per_trial(tr, {**params, **tr.settings}) for tr in imposed]
+    lengths = np.array([r[0] for r in rows])
+    passive = np.array([r[1] for r in rows])
+    noise = max(trial_noise(tr.data["f"]) for tr in imposed)
+    distinct = np.unique(np.round(lengths / SEVERAL))
+    moving = [tr.name for tr in imposed if float(np.ptp(tr.length[1])) > MOVING]
+    names, notes = [], []
+    if len(distinct) >= 2:
+        names += ["fl_w", "x_opt"]
+        notes.append(f"chosen: force-length (fl_w, x_opt): {len(imposed)} trials at {len(distinct)} resting lengths "
+                     f"({lengths.min() * 1e3:.4g}-{lengths.max() * 1e3:.4g} mm)")
+        change = float(np.ptp(passive))
+        if change > PASSIVE_SIGNIFICANT * noise:
+            names += ["f_pe", "l_pe"]
+            notes.append(f"chosen: the passive force (f_pe, l_pe): the resting force changes by {change:.3g} N across "
+                         f"the lengths ({change / noise:.0f} noise levels)")
+        else:
+            notes.append(f"held: the passive force (f_pe, l_pe): the resting force changes by {change:.3g} N across "
+                         f"the lengths, within {PASSIVE_SIGNIFICANT:g} noise levels")
+    else:
+        notes.append("held: force-length and the passive force (fl_w, x_opt, f_pe, l_pe): every trial starts at one "
+                     "resting length; trials at several lengths determine them")
+    if moving:
+        names.append("a_mc2")
+        notes.append(f"chosen: the viscosity's velocity term a_mc2 (with k_s0, c_0, a_mc1): {len(moving)} trial(s) move "
+                     f"the length by more than {MOVING * 1e3:g} mm")
+    else:
+        notes.append(f"held: the viscosity's velocity term a_mc2: no trial moves the length by more than "
+                     f"{MOVING * 1e3:g} mm (a ramp of shortening or stretch determines it)")
+    return names, notes
