@@ -47,11 +47,11 @@ def start(args: list[str], cwd: Path) -> subprocess.Popen:
 
 
 def wait_for_work(proc: subprocess.Popen, workers: int, limit: float = 30.0) -> None:
-    """Until the command has its worker processes (or, without workers, has run for 2 s)."""
+    """Until the command has its worker processes (or, without workers, has run for 3 s)."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < limit:
         assert proc.poll() is None, proc.communicate()
-        if workers == 0 and time.monotonic() - t0 > 2.0:
+        if workers == 0 and time.monotonic() - t0 > 3.0:
             return
         if workers and len(session_members(proc.pid)) >= 1 + workers:
             time.sleep(1.0)          # the workers are at their tasks
