@@ -278,6 +278,8 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         own = [np.zeros(len(problem.entries))] if config.starts > 0 or not given else []   # 0: the given start alone
         starts = own + given + [z for _, z in screened[:max(config.starts - 1, 0)]]
         z, cost, runs, report = search.run_starts(problem, config, starts, pool)
+        if w.stopped and problem.best[0] < cost:      # stopped: the best point seen anywhere (the screen's)
+            cost, z = problem.best
         costs = []
         if problem.auto and not w.stopped:
             z, cost, more, costs = _narrow_baseline(problem, config, z, cost, pool)

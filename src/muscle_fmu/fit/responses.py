@@ -6,7 +6,8 @@ its figures without such trials.
 A burst is a run of pulse onsets with no gap longer than BURST_GAP between them. It is
 unanswered where the model (the fit) rises by more than MODEL_RISE noise levels over the
 burst's window (from its first onset plus t_0 to ANSWER_WINDOW after its last) and the
-recorded force by less than ANSWERED of the model's rise.
+recorded force stays within FLAT noise levels of its level before the burst (a fit that is
+merely too strong, with the force rising, is no unanswered stimulus).
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from muscle_fmu.fit.baseline import trial_noise
 BURST_GAP = 0.05       # s between onsets that ends a burst
 ANSWER_WINDOW = 0.1    # s after a burst's last onset (plus t_0) where its contraction is looked for
 MODEL_RISE = 10.0      # noise levels the model must rise for a burst to count
-ANSWERED = 0.1         # of the model's rise: a recorded rise below this is no answer
+FLAT = 5.0             # noise levels: a recorded rise below this is no answer
 
 
 def bursts(onsets: list[float]) -> list[list[float]]:
@@ -46,7 +47,7 @@ def unanswered(name: str, t: np.ndarray, f: np.ndarray, model: np.ndarray, onset
             continue
         rise_f = float(f[window].max() - np.median(f[before]))
         rise_m = float(model[window].max() - np.median(model[before]))
-        if rise_m > MODEL_RISE * noise and rise_f < ANSWERED * rise_m:
+        if rise_m > MODEL_RISE * noise and rise_f < FLAT * noise:
             out.append(f"{name}: burst {k + 1} of {len(groups)} ({len(burst)} pulse{'s' if len(burst) > 1 else ''} "
                        f"from {burst[0]:.4g} s) is not answered: the stimulus channel marks it, the force rises "
                        f"{rise_f:.3g} N where the fit rises {rise_m:.3g} N (a stimulus the muscle did not get: a "
