@@ -40,7 +40,7 @@ static double decay(double z)
 
 /* f_ce of eq. (8) with threshold th (Ca_th, or its value at the CE length) and its slope
  * df_ce/dCa (= -df_ce/dth), from the same two exponentials. */
-static double f_ce_at(const Model *m, double ca, double th, double *slope)
+static inline double f_ce_at(const Model *m, double ca, double th, double *slope)
 {
     double d = ca - th, a = P(a_c2), s = P(s_Ca);
     if (d >= 0.0) {
@@ -73,7 +73,7 @@ static int length_on(const Model *m)
 }
 
 /* The contractile force fc FL(x_ce) f_ce(Ca; Ca_th(x_ce)) and its slopes (model.h: Active). */
-static void active(const Model *m, double ca, double fc, double x_ce, Active *a)
+static inline void active(const Model *m, double ca, double fc, double x_ce, Active *a)
 {
     double fl = 1.0, dfl = 0.0, th = P(Ca_th), dth = 0.0, slope;
     if (P(fl_w) > 0.0) {
@@ -93,7 +93,7 @@ static void active(const Model *m, double ca, double fc, double x_ce, Active *a)
 }
 
 /* The parallel element's passive force f_pe exp(-(x_ce - x_opt)/l_pe) and its slope by x_ce. */
-static double passive(const Model *m, double x_ce, double *slope)
+static inline double passive(const Model *m, double x_ce, double *slope)
 {
     if (!(P(f_pe) > 0.0)) {
         *slope = 0.0;
@@ -141,7 +141,7 @@ double model_state_origin(const Model *m)
     return x;
 }
 
-static double k_p(const Model *m, double x)
+static inline double k_p(const Model *m, double x)
 {
     return P(k_p0) > 0.0 ? P(k_p0) * sigmoid(-P(s_x) * x) : 0.0;   /* acts when stretched, x < 0 */
 }
@@ -202,7 +202,7 @@ static int ce_velocity(Model *m, double net, double fce, double g, double beta, 
 /* The load spring's rates: dx/dt = beta v_ce + gw w, w = k_l x_ce + f_load (eqs. 10-16
  * differentiated in time): gw from calcium's and the capacity's rates through k_s, beta with
  * the force-length slope of k_s. */
-static void spring_rates(const Model *m, const PieceValues *c, const Active *a, double x_ce, double ks,
+static inline void spring_rates(const Model *m, const PieceValues *c, const Active *a, double x_ce, double ks,
                          double *beta, double *gw)
 {
     double s = ks + P(k_l);
