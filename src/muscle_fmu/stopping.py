@@ -19,6 +19,7 @@ import contextlib
 import os
 import signal
 import threading
+import time
 
 SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(signal, n))
 WATCH = 0.5          # s between a worker's looks at its parent
@@ -81,6 +82,6 @@ def worker_init(parent: int) -> None:
 
 def _watch_parent(parent: int) -> None:
     while True:
-        threading.Event().wait(WATCH)
+        time.sleep(WATCH)
         if os.getppid() != parent:
             os._exit(1)     # no parent to return results to; nothing of ours to flush

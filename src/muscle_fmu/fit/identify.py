@@ -305,8 +305,7 @@ def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
         result.verdict.warnings += [held_note(tr, spec) for tr, spec in zip(trials, problem.specs)
                                     if not spec.stepped]
     for tr, t, f, m, own in zip(trials, result.times, result.measured, result.predicted, result.per_trial):
-        settings = {**result.parameters, **tr.settings, **own}      # bursts the muscle did not answer
-        result.verdict.warnings += responses.unanswered(tr.name, t, f, m, pulse_onsets(tr, settings), settings["t_0"])
+        result.verdict.warnings += responses.of_trial(tr, {**result.parameters, **tr.settings, **own}, t, f, m)
     ends = _train_ends(problem)
     result.long = [e is not None for e in ends]
     result.long_trains = sum(result.long)
@@ -385,7 +384,7 @@ def causes(problem: Problem, fits: list[np.ndarray], baselines: list[Baseline], 
     out = []
     models = [fit - b.curve(t, spec.t_stim) for (t, _), fit, b, spec in zip(problem.data, fits, baselines,
                                                                            problem.specs)]
-    rests = [(_level(t, f, spec.t_stim), _level(t, m, spec.t_stim))
+    rests = [(trust.level_before(t, f, spec.t_stim), trust.level_before(t, m, spec.t_stim))
              for (t, f), m, spec in zip(problem.data, models, problem.specs)]
     ratios = trust.amplitude_ratios([tr.name for tr in problem.trials], [f for _, f in problem.data], models, rests)
     for (t, f), fit, model, spec, form, r, ratio in zip(problem.data, fits, models, problem.specs, problem.forms,
@@ -397,12 +396,6 @@ def causes(problem: Problem, fits: list[np.ndarray], baselines: list[Baseline], 
                                   spec.t_relax - baseline.RELAX_MIN, ratio)
         out.append(trust.diagnose(evidence))
     return out
-
-
-def _level(t: np.ndarray, x: np.ndarray, t_stim: float) -> float:
-    """The level before the first stimulus (the first sample where there are too few)."""
-    pre = t < t_stim
-    return float(x[pre].mean()) if pre.sum() >= 4 else float(x[0])
 
 
 def _result(problem: Problem, z, cost, runs, seconds) -> FitResult:

@@ -102,11 +102,9 @@ def predict(parameters: dict, trials: list[Trial], fmu, base: dict | None = None
     out = []
     fits, fitted = problem.fitted(None, models)
     for tr, (t, f), fit, b, note, stim in zip(trials, problem.data, fits, fitted, tau_notes, problem.stims):
-        settings = {**shared, **tr.settings}
         out.append(Prediction(tr, t, f, fit, b.offset, *score(f, fit), b.drift, baseline=b,
                               tau_from=note if b.form in baselines.STEPPED else "", stim=stim,
-                              unanswered=responses.unanswered(tr.name, t, f, fit, pulse_onsets(tr, settings),
-                                                              settings["t_0"])))
+                              unanswered=responses.of_trial(tr, {**shared, **tr.settings}, t, f, fit)))
     if ding_parameters:
         for p, r2 in zip(out, ding.predict(problem, ding_parameters).r2):
             p.ding_r2 = r2

@@ -17,6 +17,7 @@ import math
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
+from muscle_fmu.model.variables import defaults
 
 MARGIN = 0.5      # a repaired start keeps |a_mc1 f_ce| at half of c_0: well inside, not on the edge
 
@@ -64,5 +65,4 @@ def consistent(params: dict, movable: set[str], notes: list[str]) -> dict:
 
 def resolve_loose(p: dict) -> dict:
     """The table's defaults under `p`, unchecked (to evaluate f_ce of a refused set)."""
-    from muscle_fmu.model.variables import defaults
     return {**defaults(), **{k: float(v) for k, v in p.items()}}

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from muscle_fmu.fit.baseline import trial_noise
+from muscle_fmu.fit.trials import Trial, pulse_onsets
 
 BURST_GAP = 0.05       # s between onsets that ends a burst
 ANSWER_WINDOW = 0.1    # s after a burst's last onset (plus t_0) where its contraction is looked for
@@ -30,6 +31,11 @@ def bursts(onsets: list[float]) -> list[list[float]]:
         else:
             out.append([t])
     return out
+
+
+def of_trial(tr: Trial, settings: dict, t: np.ndarray, f: np.ndarray, model: np.ndarray) -> list[str]:
+    """unanswered() for a trial under `settings` (its pulses, and t_0)."""
+    return unanswered(tr.name, t, f, model, pulse_onsets(tr, settings), settings["t_0"])
 
 
 def unanswered(name: str, t: np.ndarray, f: np.ndarray, model: np.ndarray, onsets: list[float],

@@ -275,9 +275,7 @@ def _residual_task(problem: Problem, item):
     z, penalty, problem.forms, problem.auto = item     # the baseline forms as the caller's are now
     try:
         return problem.residuals(z)[0]
-    except ModelError:
-        return np.full(sum(len(f) for _, f in problem.data), penalty)
-    except OutOfBudget:
+    except (ModelError, OutOfBudget):
         return np.full(sum(len(f) for _, f in problem.data), penalty)
 
 

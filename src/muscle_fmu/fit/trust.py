@@ -127,16 +127,21 @@ class Evidence:
                           # (amplitude_ratios), "" if there is none
 
 
+def level_before(t: np.ndarray, x: np.ndarray, first: float) -> float:
+    """The level before the first stimulus (the first sample where there are too few)."""
+    pre = t < first
+    return float(x[pre].mean()) if pre.sum() >= 4 else float(x[0])
+
+
 def diagnose(e: Evidence) -> str:
     """What the residual of a trial the fit does not follow shows, and what to do: a
     contraction the model does not see, a contraction of the model the data lack, a step left
     after the contraction, a record that ends before the muscle relaxes, or a shape the model
     cannot make (where)."""
-    pre = e.t < e.first
-    rest = float(e.f[pre].mean()) if pre.sum() >= 4 else float(e.f[0])
+    rest = level_before(e.t, e.f, e.first)
     amp = float(np.max(np.abs(e.f[e.t >= e.first] - rest))) or 1.0
     r = e.f - e.fit
-    m_rest = float(e.model[pre].mean()) if pre.sum() >= 4 else float(e.model[0])
+    m_rest = level_before(e.t, e.model, e.first)
     idle = np.abs(e.model - m_rest) < AT_REST * amp
     # a contraction the model misses stands out from the residual's level both before the first
     # stimulus and after it (a lost resting tension only moves from one level to the other)
