@@ -572,8 +572,8 @@ def parser() -> argparse.ArgumentParser:
                    "data give and from the best points of the screen (default 4)")
     i.add_argument("--screen", type=int, default=256, help="points of the Sobol screen over the box around the "
                    "start values (default 256; 0: none)")
-    i.add_argument("--budget", type=float, metavar="SECONDS", help="no local search starts after this long "
-                   "(the first always runs)")
+    i.add_argument("--budget", type=float, metavar="SECONDS", help="the whole fit's time budget, the screen and the "
+                   "first local search included: it ends at its best point so far and says so")
     i.add_argument("--method", choices=["auto", "slsqp", "trf"], default="auto", help="the local search: SLSQP "
                    "with the viscosity constraints, or least_squares' trust-region reflective method (2x faster "
                    "where the model fits, 2-4x slower where it does not: docs/identification.md); auto (default): "
