@@ -122,8 +122,9 @@ def _series(trials: list[Trial], rows) -> dict[str, float]:
 
 
 SEVERAL = 5e-4      # m: resting lengths this far apart are different lengths
-MOVING = 1e-3       # m: a trial whose length moves this much has a moving length (the rats' step-ramps move
-                    # 1.7-6.9 mm; their quick releases and isometric trials 0.2-0.3 mm, the servo's give)
+MOVING = 1e-3       # m: a trial whose length moves this much has a moving length (chosen on GMe1: its step-ramps
+                    # move 1.72-12.5 mm, its quick releases and isometric trials 0.18-0.53 mm, the servo's give;
+                    # GMe2, held out: 1.87-14.4 against 0.21-0.62 mm)
 PASSIVE_SIGNIFICANT = 5.0   # noise levels the resting force must change by across the lengths
 
 
