@@ -185,20 +185,37 @@ static int viscosity_kink(Model *m, CaPiece *pc, double t, double y, double *h, 
     return dopri_step(m, pc, t, y, *h, k, y_new, err);
 }
 
+/* While calcium is released, the release follows the delayed charge's approach to its
+ * asymptote, d = d_inf + (d_0 - d_inf) e^{-(t - t_a)/tau} (tau = R_in C): a step much longer
+ * than the transient can jump the rise with every stage of the error estimate agreeing (the
+ * 1e-8 N floor at large communication steps), so a step is at most COSIM_RELEASE_STEP times
+ * the time since the transient was as large as the release itself, s = (t - t_a) +
+ * tau ln(|d_inf| / |d_0 - d_inf|), and never below COSIM_RELEASE_STEP tau. Where the transient
+ * has decayed the cap grows with s, and the error control alone sets the step (a 5 ms pulse
+ * took 118 capped steps at 0.5 tau; it takes about 12). */
+static double release_step_cap(const CaPiece *pc, double t)
+{
+    if (!pc->on)
+        return INFINITY;
+    double tau = 1.0 / pc->a, gap = fabs(pc->d_0 - pc->d_inf), level = fabs(pc->d_inf);
+    if (!(gap > 0.0))
+        return INFINITY;         /* no transient: the release is d_inf throughout */
+    double s = (t - pc->t_a) + (level > 0.0 ? tau * log(level / gap) : 0.0);
+    return COSIM_RELEASE_STEP * fmax(tau, s);
+}
+
 /* Integrate x_ce across one smooth piece [m->time, t_b], or part of it
  * when *budget runs out (then the piece is shortened: *t_reached < t_b). */
 static int integrate_piece(Model *m, CaPiece *pc, double t_b, long *budget, double *t_reached,
                            Sampler *sampler)
 {
     double t = m->time, y = P(x_ce), k[7], y_new, err;
-    /* while calcium is released the force follows exp(-Ca(t)) with Ca(t) rising on the time
-     * scale tau = R_in C: a step longer than that can jump the rise with every stage of the
-     * error estimate agreeing, so it is capped there */
-    double h_max = pc->on ? COSIM_RELEASE_STEP * P(R_in) * P(C) : INFINITY;
+    double h_max = release_step_cap(pc, t);
     double h = fmin(m->h > 0.0 ? m->h : 1e-5, h_max);
     if (rhs(m, pc, t, y, &k[0]))
         return -1;
     while (t < t_b && (*budget)-- > 0) {
+        h = fmin(h, h_max = release_step_cap(pc, t));
         int last = h >= t_b - t;
         double step = last ? t_b - t : h;
         if (dopri_step(m, pc, t, y, step, k, &y_new, &err)

@@ -1,6 +1,7 @@
 """The fatigue extension (docs/model.md, section 4). Off (the default) the model is the one
-of every earlier release, bit for bit; on, the FMU's store and calcium (Taylor panels on
-release pieces, closed form elsewhere) agree with the reference solver, which integrates
+of every earlier release (bit for bit in ME; in CS within 2e-9 N since issue 33's release
+step cap); on, the FMU's store and calcium (Taylor panels on release pieces, closed form
+elsewhere) agree with the reference solver, which integrates
 the store as an ODE state, and with analytic limits; the store stays in [0, 1] and is
 driven to both ends; a store too fast to resolve is refused with a message that says
 which k_sr would do."""
@@ -21,6 +22,7 @@ from muscle_fmu.model.traces import Trace
 # The FMU's f and Ca on the 10 paper protocols, written by tests/data/make_fmu_before_fatigue.py
 # with build/muscle.fmu of commit 7764891, before the extension existed.
 BEFORE = Path(__file__).parent / "data" / "fmu_before_fatigue.npz"
+CS_SINCE_THE_CAP = 2e-9    # N: CS against the FMU before the extension; measured max 6.2e-10 N (external_dc)
 FATIGUE_PROTOCOLS = ["fatigue_tetanus", "fatigue_high_frequency", "capacity_tetanus", "fatigue_both"]
 TRAIN = {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.3}
 TIMES = np.arange(1, 6001) * 1e-4
@@ -35,7 +37,9 @@ def test_fmu_without_the_extension_is_the_fmu_before_it(unzipped, protos, mode):
         p = protos[name]
         tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode=mode, step=1e-4, v_ext_steps=p.v_ext)
         assert np.array_equal(tr["time"][::10], before[f"{name}/{mode}/time"]), name
-        assert np.abs(tr["f"][::10] - before[f"{name}/{mode}/f"]).max() <= 1e-12, name
+        # CS: the release's step cap follows the charge's transient since issue 33 (cosim.c)
+        limit = 1e-12 if mode == "ModelExchange" else CS_SINCE_THE_CAP
+        assert np.abs(tr["f"][::10] - before[f"{name}/{mode}/f"]).max() <= limit, name
         assert np.abs(tr["Ca"][::10] - before[f"{name}/{mode}/Ca"]).max() <= 1e-12, name
         assert np.all(tr["sr"] == 1.0) and np.all(tr["fc"] == 1.0), name
 
