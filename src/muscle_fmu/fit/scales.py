@@ -155,7 +155,10 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
     if "f_max" in names and _in_range("f_max", f_max_guess):
         out["f_max"] = f_max_guess
     if twitches and tetani and {"a_c2", "f_max"} <= names:
-        out.update(_ratio_scan(probe, {**params, **out}, twitches[0], tetani[0], rises, names, notes))
+        # the scan runs the pair alone: on the rat's 37 trials the whole set took 5.6 s of 6.5
+        tw, te = twitches[0], tetani[0]
+        pair = Problem([trials[tw], trials[te]], dict(params), [], library, dt)
+        out.update(_ratio_scan(pair, {**params, **out}, 0, 1, [rises[tw], rises[te]], names, notes))
     if "a_mc1" in names:
         c_0 = out.get("c_0", params["c_0"])
         active = c_0 * (1.0 - PASSIVE_SHARE) / PASSIVE_SHARE if imposed else c_0
