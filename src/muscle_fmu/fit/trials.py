@@ -29,6 +29,12 @@ from muscle_fmu.model.variables import SETTABLE
 
 COLUMNS = ("time", "f", "x", "v", "i", "stim", "L")
 LENGTH_KNOT_DT = 2.5e-3   # s: the imposed length's knots are block means over this (5 samples at 2 kHz)
+# m: the knots' polyline may miss a block mean by this much: 7 times the block means' noise at
+# rest on the rat records (0.06-0.08 um; their samples' 0.14-0.18 um). The force it moves is
+# k_s times it, 4.4 mN at most on GMe2's trials (0.03 % of their peak; RMS 0.3-0.4 mN), and a
+# trial at rest keeps 2 knots where it had one every 2.5 ms, each of which restarted the
+# integrator (GMe2: ISOM 817 -> 54 knots a trial, QR 747 -> 163, SSC 1002 -> 326)
+LENGTH_TOLERANCE = 5e-7
 PROTOCOL_KEYS = ("amplitude", "frequency", "pulse_width", "train_start", "train_duration")
 
 
@@ -166,10 +172,12 @@ def load(path: str | Path, columns: dict[str, str] | None = None) -> Trial:
     return trial
 
 
-def length_knots(time: np.ndarray, length: np.ndarray, dt: float = LENGTH_KNOT_DT):
+def length_knots(time: np.ndarray, length: np.ndarray, dt: float = LENGTH_KNOT_DT,
+                 tolerance: float = LENGTH_TOLERANCE):
     """Knots (t, x_in) of the imposed length: block means of -L over about dt, with the first
     and last samples' blocks pinned to the record's ends, so the model starts at rest at the
-    trial's first length and the motor's 1 um sample noise does not become a velocity."""
+    trial's first length and the motor's sample noise does not become a velocity; then
+    only the knots the line through the others misses by more than `tolerance` (simplify)."""
     step = float(np.median(np.diff(time)))
     n = max(1, int(round(dt / step)))
     m = (len(time) // n) * n
@@ -180,7 +188,29 @@ def length_knots(time: np.ndarray, length: np.ndarray, dt: float = LENGTH_KNOT_D
     keep = np.concatenate([[True], np.diff(t) > 0.0])
     t, x = t[keep], x[keep]
     t[0] = max(t[0], 0.0)
-    return t, x
+    keep = simplify(t, x, tolerance) if tolerance > 0.0 else slice(None)
+    return t[keep], x[keep]
+
+
+def simplify(t: np.ndarray, x: np.ndarray, tolerance: float) -> np.ndarray:
+    """Which knots to keep so that the polyline through them is within `tolerance` of every
+    knot (Ramer-Douglas-Peucker): the ends, and recursively the knot farthest from the chord
+    of its interval while that is farther than the tolerance."""
+    keep = np.zeros(len(t), dtype=bool)
+    keep[[0, -1]] = True
+    todo = [(0, len(t) - 1)]
+    while todo:
+        a, b = todo.pop()
+        if b - a < 2:
+            continue
+        chord = x[a] + (x[b] - x[a]) * (t[a + 1:b] - t[a]) / (t[b] - t[a])
+        off = np.abs(x[a + 1:b] - chord)
+        k = int(np.argmax(off))
+        if off[k] > tolerance:
+            k += a + 1
+            keep[k] = True
+            todo += [(a, k), (k, b)]
+    return keep
 
 
 def group_by(trials: list[Trial], key: str | None) -> list[tuple[str, list[Trial]]]:
