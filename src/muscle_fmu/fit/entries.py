@@ -12,6 +12,9 @@ PARAMETER_NAMES = [v.name for v in PARAMETERS]
 LOG_SPAN = 1e3        # default bounds: start / 1e3 .. start * 1e3, within the table's range
 LOG_SPAN_RATE = 20.0  # alpha: the recovery rate -ln(alpha) may fall to 1/20 of its start
 T0_MAX = 0.2          # s, default upper bound of the dead time
+# m: x_opt's default bounds, start +- this. The generic linear bounds (start +- 10 m, cut to the
+# table's +-1 m) scaled it by 0.2 m per unit: a difference step of 0.2 mm, far into its curvature
+X_OPT_SPAN = 0.02
 
 
 @dataclass
@@ -68,6 +71,8 @@ def default_bounds(name: str, start: float) -> tuple[float, float]:
     v = BY_NAME[name]
     if name == "t_0":
         return 0.0, max(T0_MAX, 2.0 * start)
+    if name == "x_opt":      # a length: within X_OPT_SPAN of the start the isometric peaks give
+        return max(v.low, start - X_OPT_SPAN), min(v.high, start + X_OPT_SPAN)
     if name == "alpha":      # log(alpha) = -k_rec: bound the recovery rate to k_rec/20 .. 709 1/s
         return 1e-300, math.exp(math.log(start) / LOG_SPAN_RATE)
     if start > 0.0 and (v.low >= 0.0 or name == "amplitude"):   # |amplitude| is what acts

@@ -227,7 +227,7 @@ def solve_trf(problem: Problem, z0, progress: Progress, start: int, starts: int,
         z = np.asarray(z, dtype=float)
         f0 = last.get(z.tobytes())
         f0 = residuals(z) if f0 is None else f0
-        points, steps = trf_points(z, lo, hi)
+        points, steps = trf_points(z, lo, hi, trf_step(problem.rtol))
         items = [(p, penalty, problem.forms, problem.auto) for p in points]
         cols = (pool.map(_residual_task, items) if pool is not None
                 else [_residual_task(problem, item) for item in items])
@@ -240,26 +240,36 @@ def solve_trf(problem: Problem, z0, progress: Progress, start: int, starts: int,
     try:
         with threadpool_limits(1):
             sol = least_squares(residuals, np.clip(z0, lo, hi), jac=jac, bounds=(lo, hi), method="trf",
-                                x_scale=1.0, max_nfev=100 * len(z0))
+                                x_scale=1.0, max_nfev=100 * len(z0), ftol=trf_ftol(len(r0)))
     except OutOfBudget:         # the budget ran out: end at the best point reached
         return best.z, best.cost
     return sol.x, float(sol.fun @ sol.fun)
 
 
-TRF_STEP = 1e-4      # relative forward-difference step (least_squares' diff_step before)
+def trf_ftol(n: int) -> float:
+    """least_squares' ftol: it stops when a step lowers the cost by less than this relative
+    amount, here 1/n for n residuals, one mean squared residual: a change of the cost the data
+    cannot resolve (a parameter moved by a fraction of its standard error). At the default
+    1e-8 the rat fits crawled: GMe1's cost was within 0.1 % of its end after 15 s and then
+    fell by 1e-5 relative per step for minutes. Never below least_squares' own 1e-8."""
+    return max(1e-8, 1.0 / max(n, 1))
 
 
-def trf_points(z: np.ndarray, lo, hi) -> tuple[list[np.ndarray], list[float]]:
-    """The points of a forward-difference Jacobian at z: z + h_k e_k with least_squares' own
-    rule for diff_step = TRF_STEP (h_k = TRF_STEP |z_k|, or sqrt(eps) max(1, |z_k|) where that
-    is no step; backwards where the step would leave the bounds), so the search takes the
-    steps it took with diff_step; and the steps as taken (rounded)."""
+def trf_step(rtol: float) -> float:
+    """The forward-difference step in the scaled coordinates: sqrt of the model's relative error
+    (about 0.3 rtol of the force, measured on the rat trials), which balances that error against
+    the difference's truncation: 1e-3 at the fit's rtol 1e-6. (Before, least_squares' relative
+    rule: 1e-4 |z|, or 1.5e-8 at the start z = 0, where a difference was the integrator's noise:
+    GMe2's fit took 1426 residual evaluations.)"""
+    return math.sqrt(max(rtol, 1e-9))
+
+
+def trf_points(z: np.ndarray, lo, hi, step: float) -> tuple[list[np.ndarray], list[float]]:
+    """The points of a forward-difference Jacobian at z: z + h_k e_k with h_k = step max(1, |z_k|)
+    (backwards where the step would leave the bounds); and the steps as taken (rounded)."""
     points, steps = [], []
     for k in range(len(z)):
-        sign = 1.0 if z[k] >= 0.0 else -1.0
-        h = TRF_STEP * sign * abs(z[k])
-        if (z[k] + h) - z[k] == 0.0:
-            h = math.sqrt(np.finfo(float).eps) * sign * max(1.0, abs(z[k]))
+        h = step * max(1.0, abs(z[k]))
         if z[k] + h > hi[k] and z[k] - h >= lo[k]:
             h = -h
         p = z.copy()
