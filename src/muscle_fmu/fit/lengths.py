@@ -9,7 +9,11 @@ and its peak active force above that; then, among the trials with the most pulse
 - the series stiffness k_s0 from the quickest length change while the muscle is active (a
   quick release: the force falls by k_s times the step, before the CE can move); without
   one, on absolute lengths, from a series spring stretched 4 % of the muscle-tendon length
-  at the largest force (relative lengths, a lever's position, say nothing of it).
+  at the largest force (relative lengths, a lever's position, say nothing of it);
+- the viscosity's velocity term a_mc2 (eq. 13, c falls by e^{-a_mc2 |v|}) as the inverse of
+  the moving trials' typical top speed, so that the term acts within the speeds recorded
+  (the table's 1e-10 s/m, a switch-off, gave a fit whose bounds, x1e3 either way, never
+  reach the 8-10 s/m the rat fits find).
 Lengths enter as x = -L (the imposed-length port's sign: shortening positive).
 """
 from __future__ import annotations
@@ -21,7 +25,7 @@ import numpy as np
 from muscle_fmu.fit.baseline import rest_level
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets
 
-NAMES = ("fl_w", "x_opt", "f_pe", "l_pe", "k_s0")
+NAMES = ("fl_w", "x_opt", "f_pe", "l_pe", "k_s0", "a_mc2")
 SERIES_STRAIN = 0.04      # the series spring's stretch at the largest force, without a quick release
 STEP_WINDOW = 0.004       # s: a quick release's force drop is read over this
 
@@ -80,8 +84,20 @@ def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, floa
     rows = [per_trial(tr, {**params, **tr.settings}) for tr in trials if tr.length is not None]
     if not rows or not names & set(NAMES):
         return {}
-    out = {**_force_length(rows, params["x_opt"], params["l_pe"]), **_series(trials, rows)}
+    out = {**_force_length(rows, params["x_opt"], params["l_pe"]), **_series(trials, rows), **_speed(trials)}
     return {n: v for n, v in out.items() if n in names}
+
+
+def top_speed(tr: Trial) -> float:
+    """The largest speed [m/s] between the trial's length knots."""
+    t, x = tr.length
+    return float(np.max(np.abs(np.diff(x) / np.diff(t)))) if len(t) > 1 else 0.0
+
+
+def _speed(trials: list[Trial]) -> dict[str, float]:
+    """a_mc2 = 1 / (the median top speed of the moving trials): GMe1 8.0 s/m (its fit 9.7)."""
+    speeds = [top_speed(tr) for tr in trials if tr.length is not None and float(np.ptp(tr.length[1])) > MOVING]
+    return {"a_mc2": 1.0 / float(np.median(speeds))} if speeds and np.median(speeds) > 0.0 else {}
 
 
 def _force_length(rows, x_opt: float, l_pe: float) -> dict[str, float]:
