@@ -134,13 +134,15 @@ def cmd_identify(args) -> int:
     if auto or not fitted:        # the default set and what the trials determine, less what --set holds
         chosen, notes = identify.default_fitted(loaded, base)
         fitted = chosen + [n for n in fitted if n not in chosen]
+    search, search_notes = identify.search_defaults(loaded, {
+        "baseline": args.baseline, "weights": args.weights, "starts": args.starts, "screen": args.screen,
+        "ding": False if args.no_baseline else None})
     config = identify.FitConfig(
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
-        bounds=_bounds(args.bounds), base=base, starts=args.starts, dt=args.dt,
-        screen=args.screen, budget=args.budget, ding=not args.no_baseline, method=args.method,
-        rtol=args.rtol, workers=args.workers, scheduler=args.scheduler, weights=args.weights,
-        fatigue=args.fatigue, progress=not args.quiet, baseline=args.baseline, offset_margin=args.offset_margin,
-        notes=notes)
+        bounds=_bounds(args.bounds), base=base, dt=args.dt, budget=args.budget, method=args.method,
+        rtol=args.rtol, workers=args.workers, scheduler=args.scheduler,
+        fatigue=args.fatigue, progress=not args.quiet, offset_margin=args.offset_margin,
+        notes=notes + search_notes, **search)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
     fmu = args.fmu or build()
@@ -184,7 +186,7 @@ def _write_partial(stop: stopping.Stopped, outs: list[Path]) -> None:
 def cmd_predict(args) -> int:
     import json
 
-    from muscle_fmu.fit import param_files, predict, trials
+    from muscle_fmu.fit import identify, param_files, predict, trials
     from muscle_fmu.fmu.build import build
 
     out = Path(args.out) if args.out else None
@@ -193,8 +195,9 @@ def cmd_predict(args) -> int:
     parameters = param_files.read(args.fit)
     loaded = [trials.load(path, _columns(args.columns)) for path in args.trials]
     given = {**param_files.settings(args.fit), **_settings(args.set)}    # the fit's inputs, then --set
+    baseline = identify.search_defaults(loaded, {"baseline": args.baseline})[0]["baseline"]   # as identify's
     preds = predict.predict(parameters, loaded, args.fmu or build(), given, args.dt,
-                            args.baseline, args.offset_margin, param_files.ding_parameters(args.fit),
+                            baseline, args.offset_margin, param_files.ding_parameters(args.fit),
                             param_files.step_taus(args.fit))
     print(predict.table(preds))
     if out:
@@ -503,8 +506,9 @@ def cmd_demo(args) -> int:
 
 
 def _baseline_options(p) -> None:
-    p.add_argument("--baseline", choices=["auto", "rest", "drift", "step", "step+drift"], default="auto",
-                   help="each trial's baseline: rest (its resting tension, the mean before the first stimulus), "
+    p.add_argument("--baseline", choices=["auto", "rest", "drift", "step", "step+drift"],
+                   help="each trial's baseline: rest (its resting tension, the mean before the first stimulus; "
+                   "the default where every trial's length is imposed, whose passive force the model makes), "
                    "drift (plus a linear drift), step (from the resting tension to the record's relaxed tail "
                    "by a first-order change after the first stimulus: the resting tension a contraction takes), "
                    "step+drift, or auto (default: the form each trial supports, by a significance test)")
@@ -568,10 +572,11 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="fixed value for every trial (e.g. k_l, amplitude); a parameter of the default set "
                    "given here is held, one named in --fit starts from it")
-    i.add_argument("--starts", type=int, default=4, help="local searches (--method): from the start values the "
-                   "data give and from the best points of the screen (default 4)")
-    i.add_argument("--screen", type=int, default=256, help="points of the Sobol screen over the box around the "
-                   "start values (default 256; 0: none)")
+    i.add_argument("--starts", type=int, help="local searches (--method): from the start values the "
+                   "data give and from the best points of the screen (default 4; 1 where every trial's length "
+                   "is imposed)")
+    i.add_argument("--screen", type=int, help="points of the Sobol screen over the box around the "
+                   "start values (default 256; 0 where every trial's length is imposed; 0: none)")
     i.add_argument("--budget", type=float, metavar="SECONDS", help="the whole fit's time budget, the screen and the "
                    "first local search included: it ends at its best point so far and says so")
     i.add_argument("--method", choices=["auto", "slsqp", "trf"], default="auto", help="the local search: SLSQP "
@@ -583,9 +588,10 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")
     i.add_argument("--rtol", type=float, help="integrator tolerance during the fit (default: from the "
                    "data's noise, 1e-9..1e-6; the reported residuals are at the default 1e-9)")
-    i.add_argument("--weights", default="range", choices=["range", "noise", "none"],
+    i.add_argument("--weights", choices=["range", "noise", "none"],
                    help="how the trials of a joint fit count: each by its own force range (default), "
-                   "by its noise level, or unweighted (summed squared error in N^2)")
+                   "by its noise level, or unweighted (summed squared error in N^2; the default where every "
+                   "trial's length is imposed)")
     i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
                    help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
                    "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "
@@ -598,7 +604,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--group-by", metavar="KEY", help="with --each: fit the trials whose sidecars give KEY the same "
                    "value together (one fit per animal or day: GROUP.json), then `predict` the rest")
     i.add_argument("--no-baseline", action="store_true", help="skip the Ding 2003 force model that is fitted "
-                   "beside the paper's as a yardstick (fit/ding.py)")
+                   "beside the paper's as a yardstick (fit/ding.py; an isometric model, so never where every "
+                   "trial's length is imposed)")
     _baseline_options(i)
     _parallel_options(i)
     i.set_defaults(func=cmd_identify)

@@ -131,6 +131,38 @@ def default_fitted(trials: list[Trial], base: dict) -> tuple[list[str], list[str
     return names, notes
 
 
+# What identify does by default where every trial's length is imposed (a servomotor rig, one
+# preparation): chosen on rat GMe1 and judged on GMe2, held out (docs/identification.md)
+IMPOSED = {
+    # the passive force (f_pe) is the model's account of the resting tension at each length; a
+    # stepped baseline took it over (GMe1: SSC predicted 5.11 % with auto, 4.94 % with rest)
+    "baseline": "rest",
+    # one rig's trials share one noise level (GMe1 0.25-0.48 mN) but not one range (1.5-15 N):
+    # by range the short trains that the model makes too weak (no activation dynamics) pulled
+    # the fit (SSC 5.88 %; unweighted 4.94 %)
+    "weights": "none",
+    # the data give every start (force-length from the isometric peaks, k_s0 from the quick
+    # releases, a_mc2 from the speeds): one local search from there reached the committed
+    # fits' figures on GMe1 (51 s on 1 worker) where the screen and 4 searches took minutes
+    "starts": 1,
+    "screen": 0,
+    # Ding 2003 is an isometric force model: no yardstick at a moving length
+    "ding": False,
+}
+DEFAULTS = {"baseline": "auto", "weights": "range", "starts": 4, "screen": 256, "ding": True}
+
+
+def search_defaults(trials: list[Trial], given: dict) -> tuple[dict, list[str]]:
+    """The search's settings: what the user gave (not None), else IMPOSED where every trial's
+    length is imposed, else DEFAULTS; and a note of what the data chose."""
+    imposed = bool(trials) and all(tr.length is not None for tr in trials)
+    chosen = {k: (given[k] if given.get(k) is not None else (IMPOSED if imposed else DEFAULTS)[k]) for k in DEFAULTS}
+    by_data = [k for k in IMPOSED if imposed and given.get(k) is None]
+    notes = [f"chosen for trials at an imposed length: {', '.join(f'{k} {chosen[k]}' for k in by_data)} "
+             "(docs/identification.md; give them to override)"] if by_data else []
+    return chosen, notes
+
+
 def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     """One fit as the config asks: with the fatigue mechanism the data support, with what
     they do not determine held (--fit auto), or plain."""
