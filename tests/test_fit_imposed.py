@@ -20,7 +20,7 @@ TRUTH = {"f_max": 12.0, "k_s0": 8000.0, "c_0": 5.0, "a_mc1": 4.0, "a_c2": 3.0, "
 BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
 DT = 5e-4          # 2 kHz, as the rat recordings
 NOISE = 2e-3       # N
-LENGTH_NOISE = 1e-6   # m: the rat records' sample-to-sample length noise (0.8-1.2 um)
+LENGTH_NOISE = 1.5e-7   # m: the rat records' length noise at rest (sample std 0.14-0.18 um, GMe1 and GMe2)
 FITTED = "f_max,k_s0,c_0,a_mc1,fl_w,x_opt"
 
 
@@ -187,3 +187,60 @@ def test_identify_chooses_what_the_trials_determine(preparation):
     names, notes = identify.default_fitted(every, {"amplitude": 6.6, "f_pe": 0.1})
     assert names[-1] == "a_mc2" and "f_pe" not in names and "l_pe" in names
     assert any(n.startswith("chosen: the viscosity's velocity term a_mc2") and "1 trial(s)" in n for n in notes)
+
+
+def test_length_knots_keep_the_movement_within_their_tolerance():
+    """The knots' polyline stays within the tolerance of every block mean (checked here by
+    interpolation, not by the simplification's own bookkeeping); a record at rest keeps its
+    two ends, and a ramp keeps its corners."""
+    from muscle_fmu.fit import trials
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 1.0, DT)
+    ramp = 0.046 - 2e-3 * np.clip((t - 0.4) / 0.1, 0.0, 1.0)
+    for length in (np.full(len(t), 0.046), ramp):
+        noisy = length + rng.normal(0.0, LENGTH_NOISE, len(t))
+        dense = trials.length_knots(t, noisy, tolerance=0.0)
+        knots = trials.length_knots(t, noisy)
+        assert np.abs(np.interp(dense[0], *knots) - dense[1]).max() <= trials.LENGTH_TOLERANCE
+        assert len(dense[0]) == 402 and knots[0][0] == dense[0][0] and knots[0][-1] == dense[0][-1]
+    assert len(trials.length_knots(t, np.full(len(t), 0.046))[0]) == 2
+    corners = [np.argmin(np.abs(knots[0] - c)) for c in (0.4, 0.5)]
+    assert all(abs(knots[0][k] - c) <= trials.LENGTH_KNOT_DT for k, c in zip(corners, (0.4, 0.5)))
+    assert len(knots[0]) < 60      # the noise at rest is not kept: 402 block means
+
+
+def test_the_fits_difference_jacobian_agrees_with_a_converged_one(fmu_path, preparation):
+    """TRF's forward differences at the fit's tolerance 1e-6 (search.trf_points, trf_step), at
+    the start z = 0 where every search begins, against central differences at rtol 1e-12: each
+    column within 10 % (norm; measured 0.07-6 % on the rat-like trials). The step
+    least_squares' relative rule gave there (1.5e-8) made columns of the integrator's noise:
+    measured 0.1-1700 times the column; here at least one column is off by more than itself."""
+    from muscle_fmu import parallel
+    from muscle_fmu.fit import search, trials
+    from muscle_fmu.fit.entries import make_entry
+    from muscle_fmu.fit.problem import Problem
+    from muscle_fmu.model.variables import defaults
+    _, fit, _ = preparation
+    names = {"time": "Time [s]", "L": "Lmtc [m]", "stim": "STIM [ ]", "f": "fGM [N]"}
+    loaded = [trials.load(p, names) for p in (fit[1], fit[3], fit[-1])]   # two lengths, the quick release
+    params = {**defaults(), **BASE, **{k: 1.3 * v for k, v in TRUTH.items()}, "mechanics": 1.0}
+    entries = [make_entry(n, None, params[n], {}) for n in ("f_max", "c_0", "k_s0", "a_mc1", "x_opt", "t_0")]
+    problem = Problem(loaded, params, entries, parallel.library_bytes(fmu_path), 5e-4, "rest")
+
+    def residuals(z, rtol):
+        problem.rtol = rtol
+        return problem.residuals(z)[0]
+    z = np.zeros(len(entries))
+    r0 = residuals(z, 1e-6)
+    lo, hi = [e.to_z(e.lo) for e in entries], [e.to_z(e.hi) for e in entries]
+    points, steps = search.trf_points(z, lo, hi, search.trf_step(1e-6))
+    old = []
+    for k, (p, h) in enumerate(zip(points, steps)):
+        e = np.zeros(len(z))
+        e[k] = 1e-4
+        exact = (residuals(z + e, 1e-12) - residuals(z - e, 1e-12)) / 2e-4
+        column = (residuals(p, 1e-6) - r0) / h
+        assert np.linalg.norm(column - exact) <= 0.1 * np.linalg.norm(exact), entries[k].name
+        e[k] = np.sqrt(np.finfo(float).eps)
+        old.append(np.linalg.norm((residuals(z + e, 1e-6) - r0) / e[k] - exact) / np.linalg.norm(exact))
+    assert max(old) > 1.0
