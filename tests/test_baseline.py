@@ -214,6 +214,13 @@ def test_the_verdict_names_a_cause_only_once_it_is_tested():
     assert "sign and units" in flipped and "timing" not in flipped
     late = trust.diagnose(_evidence(0.3 + _twitch(T, onset=0.54) + noise, m, m))
     assert "timing" in late and "+30 ms" in late and "sign" not in late
+    # a slow rise from the model's onset (GMe1's QR10 at its shortest length): not the timing
+    relax = np.exp(-np.clip(T - 0.91, 0.0, None) / 0.05)
+    train = 0.3 + 0.5 * -np.expm1(-np.clip(T - 0.51, 0.0, None) / 0.01) * relax      # the model's: fast
+    s = np.clip(T - 0.51, 0.0, None)      # the data's: 6 % in 10 ms, then a 0.4 s ramp, as GMe1's QR10
+    ramp = 0.3 + (0.03 * -np.expm1(-s / 0.003) + 0.47 * np.clip(s / 0.4, 0.0, 1.0)) * relax
+    slow = trust.diagnose(_evidence(ramp + noise, train, train))
+    assert "timing" not in slow and "its largest misfit is in the rise" in slow
     # the frog: a tetanus of 7.5 N fitted, its twitch 0.086 N where the model makes 0.9 N
     tet_data, tet_model = 0.3 + _twitch(T, amp=7.5), 0.3 + _twitch(T, amp=7.5)
     tw_data, tw_model = 0.3 + _twitch(T, amp=0.086) + noise, 0.3 + _twitch(T, amp=0.9)

@@ -181,14 +181,13 @@ def diagnose(e: Evidence) -> str:
 
 
 LAG_OFF = 0.005      # s: the data's onset this far from the model's is a timing error (and 3 samples)
-ONSET = 0.2          # of its own contraction: where a force's onset is taken
+DEPART_NOISE = 5.0   # noise levels (the data's, before the stimulus) a force must leave its rest by ...
+DEPART = 0.01        # ... and this fraction of the data's contraction: where its onset is taken
 
 
-def _onset(t: np.ndarray, x: np.ndarray, after: float) -> float | None:
-    """When |x| first reaches ONSET of its largest value after `after` (None if it never moves)."""
-    w = t >= after
-    peak = float(np.max(np.abs(x[w]))) if w.any() else 0.0
-    hit = np.nonzero(w & (np.abs(x) >= ONSET * peak))[0] if peak > 0.0 else []
+def _onset(t: np.ndarray, x: np.ndarray, after: float, level: float) -> float | None:
+    """When |x| first reaches `level` after `after` (None if it never does)."""
+    hit = np.nonzero((t >= after) & (np.abs(x) >= level))[0]
     return float(t[hit[0]]) if len(hit) else None
 
 
@@ -203,7 +202,12 @@ def _contracts_alone(e: Evidence, rest: float, m_rest: float, amp: float) -> str
     if corr < 0.0:
         return (f"the data fall where the model rises (correlation {corr:+.2f} after the stimulus): check the "
                 "force's sign and units")
-    t_data, t_model = _onset(e.t, e.f - rest, e.first), _onset(e.t, e.model - m_rest, e.first)
+    # the onsets where each force leaves its rest by one level: a timing error moves that; a slow
+    # rise does not (at 20 % of its own peak GMe1's slow QR10 read as a +77 ms lag)
+    pre = e.t < e.first
+    noise = float(np.std(e.f[pre])) if pre.sum() >= 4 else 0.0
+    level = max(DEPART_NOISE * noise, DEPART * amp)
+    t_data, t_model = _onset(e.t, e.f - rest, e.first, level), _onset(e.t, e.model - m_rest, e.first, level)
     step = float(np.median(np.diff(e.t))) if len(e.t) > 1 else 0.0
     if t_data is not None and t_model is not None and abs(t_data - t_model) > max(LAG_OFF, 3.0 * step):
         return (f"the data's contraction starts {1e3 * (t_data - t_model):+.3g} ms from the model's (at "
