@@ -31,6 +31,9 @@ def gate(t, onsets):
 def make_trial(native, path: Path, t, length, onsets, rng):
     """A CSV with the rat files' header names: time, length (m, longer larger), stim, force."""
     from muscle_fmu.fit import trials
+    # pulses on the sample grid, as the gate records them: 0.2 + 0.01 j is not always on it, and
+    # the loader read such a pulse 0.5 ms late (a timing error of the generator that biased c_0)
+    onsets = [round(o / DT) * DT for o in onsets]
     length = length + rng.normal(0.0, LENGTH_NOISE, len(t))     # the servomotor's, as recorded
     knots = trials.length_knots(t, length)
     steps = [s for o in onsets for s in ((o, 6.6), (o + 5e-3, 0.0))]
@@ -76,11 +79,11 @@ def test_identify_recovers_the_force_length_and_predicts_a_cycle(fmu_path, prepa
     assert code == 0, text
     got = param_files.read(out)
     stderr = json.loads(out.read_text())["standard_error"]
-    # each within 4 reported standard errors or 0.5 % (3 % for the passive viscosity c_0: the
-    # optimum of this noise is c_0 = 4.91, cost 0.1173 N^2 against 0.120 at the truth, 10 of
-    # the reported SEs away: the SEs, from the noise alone, are too small here)
+    # each within 4 reported standard errors or 0.5 % (the command's defaults at an imposed
+    # length: one local search, unweighted; measured: every name within 1.2 of its SEs, c_0
+    # 4.999 +- 0.007. The 3 % c_0 once needed came from the generator's late pulses, not noise)
     for name in FITTED.split(","):
-        tol = max(4.0 * stderr[name], (3e-2 if name == "c_0" else 5e-3) * abs(TRUTH[name]))
+        tol = max(4.0 * stderr[name], 5e-3 * abs(TRUTH[name]))
         assert abs(got[name] - TRUTH[name]) <= tol, (name, got[name], stderr[name])
     assert got["x_opt"] == pytest.approx(TRUTH["x_opt"], abs=1e-4)          # within 0.1 mm
     assert got["k_s0"] == pytest.approx(TRUTH["k_s0"], rel=0.02)
@@ -95,7 +98,7 @@ def test_identify_recovers_the_force_length_and_predicts_a_cycle(fmu_path, prepa
 
 def test_a_length_column_without_mechanics_is_read_as_imposed(tmp_path):
     """The L column alone selects the imposed length, x_in = -L, and its knots average the
-    motor's sample noise over 2.5 ms blocks."""
+    motor's sample noise over 2.5 ms blocks; a length that does not move keeps its two ends."""
     from muscle_fmu.fit import trials
     t = np.arange(0.0, 0.1, DT)
     p = tmp_path / "t.csv"
@@ -105,7 +108,8 @@ def test_a_length_column_without_mechanics_is_read_as_imposed(tmp_path):
     settings, _ = trials.stimulation(tr, {"amplitude": 6.6})
     assert settings["mechanics"] == 1.0
     assert np.allclose(tr.length[1], -0.04) and tr.length[0][0] == 0.0 and tr.length[0][-1] == t[-1]
-    assert len(tr.length[0]) == len(t) // 5 + 2
+    assert len(trials.length_knots(tr.time, tr.data["L"], tolerance=0.0)[0]) == len(t) // 5 + 2
+    assert len(tr.length[0]) == 2
 
 
 def test_predict_checks_an_imposed_length_trial_as_it_runs(fmu_path, native, preparation):
