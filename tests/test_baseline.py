@@ -235,3 +235,17 @@ def test_the_verdict_names_a_cause_only_once_it_is_tested():
     assert said == ratios[0]
     # the same pair at the ratio the parameters make: no such cause
     assert trust.amplitude_ratios(["twitch", "tetanus"], [tw_model, tet_data], [tw_model, tet_model], rests) == ["", ""]
+
+
+def test_a_joint_fit_fails_when_more_than_a_tenth_of_its_trials_are_lost():
+    """One trial below R2 0.5 fails a pair; in a joint fit of 12 it is named and the fit stands;
+    two of 12 fail it, and the reason counts the other."""
+    def verdict(r2):
+        names = [f"t{k}" for k in range(len(r2))]
+        return trust.judge([], {}, {}, np.zeros((0, 0)), [], names, r2)
+    assert verdict([0.99, 0.3]).status == "failed"
+    one = verdict([0.99] * 11 + [-0.6])
+    assert one.status == "ok" and any(w.startswith("1 of 12 trials below R2 0.5") for w in one.warnings)
+    assert any(w.startswith("t11: R2 -0.600") for w in one.warnings)
+    two = verdict([0.99] * 10 + [-0.6, 0.2])
+    assert two.status == "failed" and "t10" in two.reason and "(and 1 more trial below 0.5)" in two.reason

@@ -16,7 +16,8 @@ import numpy as np
 from muscle_fmu.model.equations import ModelError
 
 R2_WARN = 0.9         # a trial below: flagged
-R2_FAIL = 0.5         # a trial below: the fit failed
+R2_FAIL = 0.5         # a trial below: the fit failed, where more than FAIL_SHARE of the trials are
+FAIL_SHARE = 0.1      # (one trial of up to ten; GMe1's 34 trials fit well but its shortest QR, R2 -0.65)
 CORRELATED = 0.99     # |correlation| above: the pair is not separated by the data
 STEP = 1e-4           # finite-difference step in the scaled coordinates
 
@@ -80,9 +81,15 @@ def judge(labels: list[str], values: dict[str, float], stderr: dict[str, float],
     v = Verdict()
     causes = causes or ["check its stimulation and units, or the start values (--set, --bounds)"] * len(r2)
     worst = min(range(len(r2)), key=lambda k: r2[k])
-    if r2[worst] < R2_FAIL:
+    lost = sum(r < R2_FAIL for r in r2)
+    if lost > FAIL_SHARE * len(r2):
         v.status = "failed"
-        v.reason = f"the model does not follow {trial_names[worst]} (R2 {r2[worst]:.3f} < {R2_FAIL}): {causes[worst]}"
+        others = f" (and {lost - 1} more trial{'s' if lost > 2 else ''} below {R2_FAIL})" if lost > 1 else ""
+        v.reason = (f"the model does not follow {trial_names[worst]} (R2 {r2[worst]:.3f} < {R2_FAIL}){others}: "
+                    f"{causes[worst]}")
+    elif lost:
+        v.warnings.append(f"{lost} of {len(r2)} trials below R2 {R2_FAIL} (at most a tenth of a joint fit's trials "
+                          "before it fails): the fit stands on the others; each is named below")
     for name, r, cause in zip(trial_names, r2, causes):
         if r < R2_WARN:
             v.warnings.append(f"{name}: R2 {r:.3f} < {R2_WARN}: the fit does not follow this trial: {cause}")
