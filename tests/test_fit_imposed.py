@@ -7,6 +7,7 @@ must recover the force-length and the series stiffness, and predict the cycle.""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -248,3 +249,46 @@ def test_the_fits_difference_jacobian_agrees_with_a_converged_one(fmu_path, prep
         e[k] = np.sqrt(np.finfo(float).eps)
         old.append(np.linalg.norm((residuals(z + e, 1e-6) - r0) / e[k] - exact) / np.linalg.norm(exact))
     assert max(old) > 1.0
+
+
+def test_search_defaults_follow_an_imposed_length_and_yield_to_the_user():
+    """Every trial at an imposed length: baseline rest, unweighted, one local search from the
+    data's start, no screen, no Ding yardstick, and a note that says so; what the user gives
+    wins and is not noted; isometric trials keep the general defaults, unnoted."""
+    from muscle_fmu.fit import identify
+    from muscle_fmu.fit.trials import Trial
+    imposed = [Trial("a", "a.csv", np.zeros(3), {}, length=(np.zeros(2), np.zeros(2)))]
+    isometric = [Trial("b", "b.csv", np.zeros(3), {})]
+    chosen, notes = identify.search_defaults(imposed, {})
+    assert chosen == {"baseline": "rest", "weights": "none", "starts": 1, "screen": 0, "ding": False}
+    assert notes == ["chosen for trials at an imposed length: baseline rest, weights none, starts 1, screen 0, "
+                     "ding False (docs/identification.md; give them to override)"]
+    chosen, notes = identify.search_defaults(imposed, {"weights": "range", "starts": 3, "screen": None})
+    assert chosen["weights"] == "range" and chosen["starts"] == 3 and "weights" not in notes[0]
+    chosen, notes = identify.search_defaults(imposed + isometric, {})
+    assert chosen == identify.DEFAULTS and notes == []
+
+
+def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation, tmp_path, capsys):
+    """Only --columns and the settings of the synthetic muscle (its amplitude and s_Ca): the
+    command chooses force-length, the passive force and a_mc2 beside its default set, and
+    every name whose truth is inside its bounds comes back within 4 reported standard errors
+    or 1 %; a_mc2 (truth 0, below its bounds) ends where its effect at the trials' top speed
+    is below 1 % of the viscosity."""
+    from muscle_fmu.fit import identify
+    _, fit, _ = preparation
+    out = tmp_path / "bare.json"
+    code = cli.main(["identify", *map(str, fit), "--fmu", str(fmu_path), "--columns", COLUMNS, "--set",
+                     "amplitude=6.6", "--set", "s_Ca=1000", "--out", str(out), "--workers", "1", "--quiet"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    doc = json.loads(out.read_text())
+    assert doc["fitted"] == identify.DEFAULT_FITTED + ["fl_w", "x_opt", "f_pe", "l_pe", "a_mc2"]
+    assert any(w.startswith("chosen for trials at an imposed length: baseline rest") for w in doc["warnings"])
+    got, se = doc["parameters"], doc["standard_error"]
+    for name, truth in TRUTH.items():
+        if name == "alpha":            # its scaled coordinate is the recovery rate -ln(alpha)
+            assert abs(math.log(got[name]) - math.log(truth)) <= max(4 * se[name] / got[name], 1e-2 * 34.5), name
+            continue
+        assert abs(got[name] - truth) <= max(4.0 * se[name], 1e-2 * abs(truth)), (name, got[name], se[name])
+    assert got["a_mc2"] * 1.0 < 1e-2        # e^{-a_mc2 v} at the quick release's 1 m/s
