@@ -1,17 +1,20 @@
-"""The rat gastrocnemius at imposed lengths (issue 25): per rat of ../shared/data/rat_gm, fit
-the quick-release, step-ramp and isometric trials (QR + SR + ISOM) with the length imposed,
+"""The rat gastrocnemius at imposed lengths (issues 25, 33): per rat of ../shared/data/rat_gm,
+fit the quick-release, step-ramp and isometric trials (QR + SR + ISOM) with the one command a
+user runs, from scratch,
+
+    muscle-fmu identify RAT/QR/*.csv RAT/SR/*.csv RAT/ISOM/*.csv \
+        --columns "time=Time [s],L=Lmtc [m],stim=STIM [ ],f=fGM [N]" --set amplitude=6.6 --out RAT.json
+
 predict every stretch-shortening cycle (SSC), and report the RMSD as a percentage of the
 maximal isometric force on the anchor's interval, beside the data authors' Hill-type model.
-Run by hand. The fits in docs/identification/rat_gm (docs/identification.md says which),
-each a local search from the fit without a_mc2 (GMe1 26 min, GMe2 3 min, one core each):
+Run by hand (about 40 s a rat on 2 cores):
 
-    .venv/bin/python docs/make_rat_gm.py RAT --weights none --dt 0.002 --starts 0 --screen 0 \
-        --fit a_mc2,k_sr,tau_sr --start-from docs/identification/rat_gm \
-        --start-set k_sr=1e-5,tau_sr=2 --workers 1 --out DIR
+    .venv/bin/python docs/make_rat_gm.py [GMe1 GMe2] [--out DIR] [-- identify's options]
     .venv/bin/python docs/make_rat_gm.py GMe1 GMe2 --from DIR   # table, figure (the fits as they are)
 
-Writes DIR/<rat>_summary.json (parameters, RMSD per trial), DIR/table.md and the figure beside
-DIR, DIR/../rat_ssc.png (DIR defaults to docs/identification/rat_gm).
+Writes DIR/<rat>.json (identify's), DIR/<rat>_summary.json (parameters, RMSD per trial),
+DIR/table.md and the figure beside DIR, DIR/../rat_ssc.png (DIR defaults to
+docs/identification/rat_gm).
 
 The interval and the scale are the anchor's (its analysis `analysis/model-pred`, in the
 data's source repository): from the first pulse's onset to the end of the last pulse, plus
@@ -35,17 +38,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "rat_gm"
 COLUMNS = {"time": "Time [s]", "L": "Lmtc [m]", "stim": "STIM [ ]", "f": "fGM [N]"}
-FITTED = ["f_max", "c_0", "k_s0", "alpha", "a_c2", "a_mc1", "t_0", "fl_w", "x_opt", "f_pe", "l_pe", "a_ms"]
-# s_Ca 1000 L/mol: the calcium sigmoid's slope, 10x the reading-7 default, so that f_ce at rest
-# is 0 (at 100 L/mol it is -1.9 % of f_max: -0.34 N on a 18 N muscle, which a length change
-# would scale with the force-length factor)
-# a_mc2 0: no velocity decay of the viscosity, unless --fit names it (then 0 is its start; at
-# an imposed length eq. 13 is explicit and the load spring's bound c_0 > a_mc1 f_max e^-2
-# does not apply). Any fitted name's value here is a start, never an override (main).
-BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
-SEARCH = {"weights": "range"}          # identify's options (weights, workers, fatigue, dt, starts, ...)
-START = {}                             # rat: a local search's start (--start-from)
-START_VALUES = {}                      # start values of fitted names (--start-set), not held
+BASE = {"amplitude": 6.6}             # the command's --set: the nerve's pulses have no recorded voltage
 ANCHOR = {"QR": 3.4, "SR": 2.5, "ISOM": 4.8, "SSC": 4.9}          # % of maximal isometric force, 3 rats
 ANCHOR_SSC = {"GMe1": 5.4, "GMe2": 4.2}
 TAIL = 0.1   # s after the last pulse (ISOM)
@@ -100,44 +93,54 @@ def rmsd(pred, kind: str, fmax: float) -> float:
     return 100.0 * float(np.sqrt(np.mean((pred.predicted[w] - pred.measured[w]) ** 2))) / fmax
 
 
-def run(rat: str, fitted: list[str], out: Path, fmu, earlier: Path | None = None) -> dict:
-    """Fit and predict one rat; with `earlier` (a folder of this script's summaries) the fit
-    is read from there and only the predictions run."""
-    from muscle_fmu.fit import identify, predict
+def identify_command(rat: str, out: Path, extra: list[str]) -> list[str]:
+    """The one command, as a user types it (less the program's name)."""
+    paths = [str(p) for k in ("QR", "SR", "ISOM") for p in sorted((DATA / rat / k).glob("*.csv"))]
+    columns = ",".join(f"{k}={v}" for k, v in COLUMNS.items())
+    return ["identify", *paths, "--columns", columns, "--set", f"amplitude={BASE['amplitude']}",
+            "--out", str(out), "--quiet", *extra]
+
+
+def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None) -> dict:
+    """Fit (the one command) and predict one rat; with `earlier` (a folder of this script's
+    outputs) the fit is read from there and only the predictions run."""
+    from muscle_fmu import cli
+    from muscle_fmu.fit import param_files, predict
     kinds = {k: trials(rat, k) for k in ("QR", "SR", "ISOM", "SSC")}
-    fit_set = kinds["QR"] + kinds["SR"] + kinds["ISOM"]
-    t0 = time.perf_counter()
-    if earlier is not None:
-        old = json.loads((earlier / f"{rat}_summary.json").read_text())
-        res = identify.FitResult(old["parameters"], old["fitted"], [], [], [], [], old["stderr"], [],
-                                 old["model_runs"], old["fit_seconds"], 0.0, [], [], [])
-        fit_seconds = old["fit_seconds"]
-    else:
-        config = identify.FitConfig(fitted=fitted, base={**BASE, **START_VALUES}, baseline="rest", ding=False,
-                                    start=START.get(rat, {}), **SEARCH)
-        res = identify.identify(fit_set, fmu, config)
+    fit_json = (earlier or out) / f"{rat}.json"
+    if earlier is None:
+        out.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        code = cli.main(identify_command(rat, fit_json, ["--fmu", str(fmu), *extra]))
         fit_seconds = time.perf_counter() - t0
+        if code not in (0, 3):      # 3: a trial the model does not follow; the fit is written and judged here
+            raise SystemExit(f"identify exited with {code}")
+    else:
+        fit_seconds = json.loads((earlier / f"{rat}_summary.json").read_text())["fit_seconds"]
+    doc = json.loads(fit_json.read_text())
+    parameters = param_files.read(fit_json)
+    held = dict(BASE)
     measured_max = max_isometric(kinds["ISOM"])
-    held = {k: v for k, v in BASE.items() if k not in res.fitted}   # never over a fitted value (--from too)
-    fmax, fmax_length = model_max_isometric(res.parameters, held, fmu)
+    fmax, fmax_length = model_max_isometric(parameters, held, fmu)
     rows = {}
     for kind, group in kinds.items():
-        preds = predict.predict(res.parameters, group, fmu, held, baseline="rest")
+        preds = predict.predict(parameters, group, fmu, held, baseline="rest")
         rows[kind] = {"rmsd": [rmsd(p, kind, fmax) for p in preds],
                       "rmsd_measured": [rmsd(p, kind, measured_max) for p in preds],
                       "r2": [p.r2 for p in preds], "names": [p.trial.name for p in preds]}
         if kind == "SSC":
             rows[kind]["preds"] = preds
-    summary = {"rat": rat, "fit_seconds": fit_seconds, "model_runs": res.model_runs, "f_iso_max": fmax,
+    summary = {"rat": rat, "command": "muscle-fmu " + " ".join(identify_command(rat, Path(f"{rat}.json"), extra)),
+               "fit_seconds": fit_seconds, "model_runs": doc["model_runs"], "f_iso_max": fmax,
                "f_iso_max_length": fmax_length, "f_iso_max_measured": measured_max,
-               # every setting its runs used: the imposed length (mechanics = 1) and the held values
-               "parameters": {**res.parameters, "mechanics": 1.0}, "stderr": res.stderr, "fitted": res.fitted,
-               "weights": SEARCH["weights"], "base": held,
+               "parameters": parameters, "stderr": doc["standard_error"], "fitted": doc["fitted"],
+               "weights": doc["weighting"], "base": held, "chosen": [w for w in doc["warnings"]
+                                                                    if w.startswith(("chosen", "held"))],
                "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
                "rmsd_measured_mean": {k: float(np.mean(v["rmsd_measured"])) for k, v in rows.items()},
                "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()}}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    if earlier is None:
+        (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
     summary["ssc_preds"] = rows["SSC"]["preds"]
     return summary
 
@@ -181,42 +184,17 @@ def figure(summaries: list[dict], path: Path) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description="the rat fits with the one command; after --, identify's options")
     ap.add_argument("rats", nargs="*", default=["GMe1", "GMe2"])
-    ap.add_argument("--fit", default="", help="extra fitted names, e.g. a_cl")
-    ap.add_argument("--weights", default="range", help="identify's trial weights: range | noise | none")
-    ap.add_argument("--fatigue", help="identify's --fatigue: store | capacity (default: none)")
-    ap.add_argument("--workers", type=int, help="worker processes of the fit (default: every core)")
-    ap.add_argument("--from", dest="earlier", help="a folder of earlier summaries: predict from their fits")
-    ap.add_argument("--hold", default="", help="NAME=VALUE,...: held (not fitted), e.g. c_0=2")
-    ap.add_argument("--dt", type=float, default=5e-4, help="identify's resampling interval [s]")
-    ap.add_argument("--starts", type=int, default=4, help="identify's local searches")
-    ap.add_argument("--screen", type=int, default=256, help="identify's Sobol screen (0: none)")
-    ap.add_argument("--start-from", help="a folder of earlier summaries: one more local search from each rat's "
-                    "parameters there (with --starts 0 the only one)")
-    ap.add_argument("--progress", action="store_true", help="identify's progress bar on stderr")
-    ap.add_argument("--start-set", default="", help="NAME=VALUE,...: start values of fitted names (e.g. k_sr, "
-                    "whose table value 0 has no scale to search from)")
+    ap.add_argument("--from", dest="earlier", help="a folder of earlier outputs: predict from their fits")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"),
-                    help="the summaries and table.md; the figure goes beside it (its parent)")
-    args = ap.parse_args()
+                    help="the fits, summaries and table.md; the figure goes beside it (its parent)")
+    args, extra = ap.parse_known_args()
+    extra = [a for a in extra if a != "--"]
     from muscle_fmu.fmu.build import build
     fmu = build()
-    SEARCH.update(weights=args.weights, workers=args.workers, fatigue=args.fatigue, progress=args.progress,
-                  dt=args.dt, starts=args.starts, screen=args.screen)
-    held = {k: float(v) for k, v in (kv.split("=") for kv in args.hold.split(",") if kv)}
-    BASE.update(held)
-    fitted = [n for n in FITTED if n not in held] + [n for n in args.fit.split(",") if n]
     earlier = Path(args.earlier) if args.earlier else None
-    for name in fitted:     # a fitted name's BASE value is its start, never an override of the fit
-        if name in BASE:
-            START_VALUES[name] = BASE.pop(name)
-    START_VALUES.update({k: float(v) for k, v in (kv.split("=") for kv in args.start_set.split(",") if kv)})
-    if args.start_from:
-        for rat in args.rats:
-            old = json.loads((Path(args.start_from) / f"{rat}_summary.json").read_text())["parameters"]
-            START[rat] = {k: old[k] for k in fitted if k in old and k not in START_VALUES}
-    summaries = [run(rat, fitted, Path(args.out), fmu, earlier) for rat in args.rats]
+    summaries = [run(rat, Path(args.out), fmu, extra, earlier) for rat in args.rats]
     print(table(summaries))
     (Path(args.out) / "table.md").write_text(table(summaries) + "\n")
     figure(summaries, Path(args.out).parent / "rat_ssc.png")   # docs/identification/ by default
