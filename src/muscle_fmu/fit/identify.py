@@ -131,8 +131,9 @@ def default_fitted(trials: list[Trial], base: dict) -> tuple[list[str], list[str
     return names, notes
 
 
-# What identify does by default where every trial's length is imposed (a servomotor rig, one
-# preparation): chosen on rat GMe1 and judged on GMe2, held out (docs/identification.md)
+# What the identify command does by default where every trial's length is imposed (a
+# servomotor rig, one preparation; cli.cmd_identify applies search_defaults, FitConfig keeps
+# the general ones): chosen on rat GMe1 and judged on GMe2, held out (docs/identification.md)
 IMPOSED = {
     # the passive force (f_pe) is the model's account of the resting tension at each length; a
     # stepped baseline took it over (GMe1: SSC predicted 5.11 % with auto, 4.94 % with rest)
