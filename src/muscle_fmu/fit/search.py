@@ -250,8 +250,8 @@ def trf_ftol(n: int) -> float:
     """least_squares' ftol: it stops when a step lowers the cost by less than this relative
     amount, here 1/n for n residuals, one mean squared residual: a change of the cost the data
     cannot resolve (a parameter moved by a fraction of its standard error). At the default
-    1e-8 the rat fits crawled: GMe1's cost was within 0.1 % of its end after 15 s and then
-    fell by 1e-5 relative per step for minutes. Never below least_squares' own 1e-8."""
+    1e-8 the rat fits crawled: GMe1's cost was within 0.5 % of its end after 15 s (1 worker)
+    and 0.1 % after 27 s, then fell by 1e-5 relative per step for minutes. Never below least_squares' own 1e-8."""
     return max(1e-8, 1.0 / max(n, 1))
 
 
