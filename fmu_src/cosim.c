@@ -210,8 +210,7 @@ static int integrate_piece(Model *m, CaPiece *pc, double t_b, long *budget, doub
                            Sampler *sampler)
 {
     double t = m->time, y = P(x_ce), k[7], y_new, err;
-    double h_max = release_step_cap(pc, t);
-    double h = fmin(m->h > 0.0 ? m->h : 1e-5, h_max);
+    double h_max, h = m->h > 0.0 ? m->h : 1e-5;    /* cut to the release's cap in the loop */
     if (rhs(m, pc, t, y, &k[0]))
         return -1;
     while (t < t_b && (*budget)-- > 0) {

@@ -97,7 +97,8 @@ def top_speed(tr: Trial) -> float:
 def _speed(trials: list[Trial]) -> dict[str, float]:
     """a_mc2 = 1 / (the median top speed of the moving trials): GMe1 8.0 s/m (its fit 9.7)."""
     speeds = [top_speed(tr) for tr in trials if tr.length is not None and float(np.ptp(tr.length[1])) > MOVING]
-    return {"a_mc2": 1.0 / float(np.median(speeds))} if speeds and np.median(speeds) > 0.0 else {}
+    typical = float(np.median(speeds)) if speeds else 0.0
+    return {"a_mc2": 1.0 / typical} if typical > 0.0 else {}
 
 
 def _force_length(rows, x_opt: float, l_pe: float) -> dict[str, float]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from muscle_fmu.fit.baseline import rest_level
 from muscle_fmu.model.equations import ModelError
 
 R2_WARN = 0.9         # a trial below: flagged
@@ -211,9 +212,7 @@ def _contracts_alone(e: Evidence, rest: float, m_rest: float, amp: float) -> str
                 "force's sign and units")
     # the onsets where each force leaves its rest by one level: a timing error moves that; a slow
     # rise does not (at 20 % of its own peak GMe1's slow QR10 read as a +77 ms lag)
-    pre = e.t < e.first
-    noise = float(np.std(e.f[pre])) if pre.sum() >= 4 else 0.0
-    level = max(DEPART_NOISE * noise, DEPART * amp)
+    level = max(DEPART_NOISE * rest_level(e.t, e.f, e.first)[1], DEPART * amp)
     t_data, t_model = _onset(e.t, e.f - rest, e.first, level), _onset(e.t, e.model - m_rest, e.first, level)
     step = float(np.median(np.diff(e.t))) if len(e.t) > 1 else 0.0
     if t_data is not None and t_model is not None and abs(t_data - t_model) > max(LAG_OFF, 3.0 * step):
