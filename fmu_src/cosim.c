@@ -26,7 +26,7 @@ static double piece_x(Model *m, CaPiece *pc, double t, double x_ce)
 {
     PieceValues c;
     ca_piece_eval(m, pc, t, &c);
-    return model_x(m, c.ca, c.fc, t, x_ce);
+    return model_x(m, c.act, c.fc, t, x_ce);
 }
 
 /* Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner, Solving ODEs I). */
@@ -127,7 +127,7 @@ static int emit_samples(Model *m, Sampler *s, CaPiece *pc, double t, double t1, 
     int status = 0;
     while (status == 0 && s->next < s->n && s->t[s->next] <= t1) {
         double ts = s->t[s->next], theta = fmin((ts - t) / h, 1.0);
-        StageValues sv = {0.0, 0.0, {0.0, 0.0, 1.0, 1.0, 0.0}, 0};
+        StageValues sv = {0.0, 0.0, {0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0}, 0};
         if (s->charge) {
             sv.q = model_charge_after(m, m->st.q, m->st.v_q, ts - m->st.t_q);
             sv.q_d = model_charge_after(m, m->st.q_d, m->st.v_d, ts - m->st.t_d);

@@ -1,12 +1,13 @@
 /* The fatigue extensions' states on a release piece (docs/model.md, sections 4-5): the SR
- * store and the force capacity. Model core: no FMI types. */
+ * store and the force capacity; and the activation's Ca_act (section 7) on the same panels:
+ * its closed form there cancels where k_rec nears 1/tau. Model core: no FMI types. */
 #ifndef MUSCLE_FATIGUE_H
 #define MUSCLE_FATIGUE_H
 
 #include "stages.h"
 
-/* Calcium, the store and the force capacity dt after the start of a piece on which the
- * release is on, for release coefficient a_c1. */
-MUSCLE_INTERNAL void fatigue_release(CaPiece *p, double a_c1, double dt, double *ca, double *sr, double *fc);
+/* Calcium, the store, the force capacity and the activation dt after the start of a piece
+ * on which the release is on, for release coefficient a_c1. */
+MUSCLE_INTERNAL void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out);
 
 #endif

@@ -206,8 +206,8 @@ static inline void spring_rates(const Model *m, const PieceValues *c, const Acti
                          double *beta, double *gw)
 {
     double s = ks + P(k_l);
-    *gw = P(a_ms) * a->by_ca * c->dca / (s * s);
-    if (P(k_fc) > 0.0)   /* k_s also moves with the capacity: d f_ce/dt = fc f' dCa/dt + f dfc/dt */
+    *gw = P(a_ms) * a->by_ca * c->dact / (s * s);
+    if (P(k_fc) > 0.0)   /* k_s also moves with the capacity: d f_ce/dt = fc f' dCa_act/dt + f dfc/dt */
         *gw += P(a_ms) * a->fresh * c->dfc / (s * s);
     *beta = ks / s;
     if (length_on(m))
@@ -218,7 +218,7 @@ static inline void spring_rates(const Model *m, const PieceValues *c, const Acti
 static void spring_rates_at(const Model *m, const PieceValues *c, double x_ce, double *beta, double *gw)
 {
     Active a;
-    active(m, c->ca, c->fc, x_ce, &a);
+    active(m, c->act, c->fc, x_ce, &a);
     spring_rates(m, c, &a, x_ce, P(a_ms) * a.f + P(k_s0), beta, gw);
 }
 
@@ -226,7 +226,7 @@ int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double 
 {
     Active a;
     double ks, dpe;
-    active(m, c->ca, c->fc, x_ce, &a);
+    active(m, c->act, c->fc, x_ce, &a);
     if (k_s(m, a.f, &ks))
         return -1;
     double fpe = passive(m, x_ce, &dpe);
@@ -300,7 +300,7 @@ int model_partials(Model *m, Partials *p)
     const PieceValues *c = &sv.c;
     double x_ce = P(x_ce), ks, v;
     Active a;
-    active(m, c->ca, c->fc, x_ce, &a);
+    active(m, c->act, c->fc, x_ce, &a);
     if (k_s(m, a.f, &ks) || model_ce_rate(m, c, m->time, x_ce, &v, NULL))
         return -1;
     p->fce[0] = a.by_x;   /* f_ce moves with x_ce only through the force-length */
@@ -427,6 +427,8 @@ int model_check(Model *m)
     if ((P(a_c2) - P(s_Ca)) * P(Ca_th) > 700.0)
         return fail(m, "(a_c2 - s_Ca)*Ca_th = %g overflows eq. (8) at rest; expected <= 700",
                     (P(a_c2) - P(s_Ca)) * P(Ca_th));
+    if (P(tau_act) > 0.0 && P(tau_act) < TAU_ACT_MIN)
+        return fail(m, "tau_act = %g s; expected 0 (the activation off) or at least %g s", P(tau_act), TAU_ACT_MIN);
     if (P(mechanics) != 0.0 && P(mechanics) != 1.0)
         return fail(m, "mechanics = %g; expected 0 (the load spring) or 1 (the imposed length)", P(mechanics));
     double fce0 = f_ce(m, 0.0), ks;
@@ -500,11 +502,11 @@ int model_start(Model *m, double t)
     }
     m->time = t;
     m->h = 0.0;
-    P(q) = P(q_d) = P(Ca) = 0.0;
+    P(q) = P(q_d) = P(Ca) = P(Ca_act) = 0.0;
     P(sr) = P(fc) = 1.0;
     P(x_ce) = x_ce;
     /* rest: no charge, no calcium, the store full, the capacity whole */
-    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0};
+    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0};
     stim_start(&m->stim, m->r, t);
     return 0;
 }
@@ -548,8 +550,9 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(Ca) = sv->c.ca;
     P(sr) = sv->c.sr;
     P(fc) = sv->c.fc;
+    P(Ca_act) = sv->c.act;
     Active a;
-    active(m, sv->c.ca, sv->c.fc, P(x_ce), &a);
+    active(m, sv->c.act, sv->c.fc, P(x_ce), &a);
     double ks;
     if (k_s(m, a.f, &ks))
         return -1;

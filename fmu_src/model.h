@@ -17,6 +17,9 @@
 #define MODEL_MAX_RTOL 1e-2
 #define TOLERANCE_SAFETY 0.1   /* internal rtol per unit of the requested tolerance */
 #define STORE_MAX_RATE_TAU 64.0   /* fatigue: the store's depletion rate times tau, at most */
+/* The activation's shortest time constant: faster than calcium binding is not a lag, and the
+ * release pieces' panels are 1/4 of it long (fatigue.c). */
+#define TAU_ACT_MIN 1e-4
 
 typedef struct Model {
     double r[NUM_VARS];   /* every variable by value reference; states included */

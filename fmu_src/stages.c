@@ -28,6 +28,8 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     p->ca_a = c->ca;
     p->sr_a = c->sr;
     p->fc_a = c->fc;
+    p->act_a = c->act;
+    p->b = P(tau_act) > 0.0 ? 1.0 / P(tau_act) : 0.0;
     p->g = P(k_sr) * P(a_c1);
     p->r = 1.0 / P(tau_sr);
     p->gf = P(k_fc) * P(a_c1);
@@ -44,10 +46,13 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
 }
 
 /* Release off: calcium decays; the store and the capacity refill towards 1 as
- * 1 - (1 - y_a) e^{-dt/tau} (y_a = 1 with their extension off). */
+ * 1 - (1 - y_a) e^{-dt/tau} (y_a = 1 with their extension off); Ca_act follows calcium,
+ * Ca_act_a e^{-b dt} + b Ca_a (e^{-b (dt - s)} * e^{-k s} integrated over the piece). */
 static void off_piece(const CaPiece *p, double dt, PieceValues *out)
 {
     out->ca = p->ca_a * exp(-p->k * dt);
+    if (p->b > 0.0)
+        out->act = p->act_a * exp(-p->b * dt) + p->b * p->ca_a * decay_convolution(p->b, p->k, dt);
     out->dca = -p->k * out->ca;
     out->sr = p->g > 0.0 ? p->sr_a - (1.0 - p->sr_a) * expm1(-p->r * dt) : p->sr_a;
     out->fc = p->gf > 0.0 ? p->fc_a - (1.0 - p->fc_a) * expm1(-p->rf * dt) : p->fc_a;
@@ -76,21 +81,29 @@ static void release_piece(const struct Model *m, const CaPiece *p, double dt, Pi
     out->dfc = 0.0;
 }
 
-void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out)
+static void extended_release(const struct Model *m, CaPiece *p, double dt, PieceValues *out)
 {
-    double dt = fmax(t - p->t_a, 0.0);
-    if (!p->on) {
-        off_piece(p, dt, out);
-        return;
-    }
-    if (!(p->g > 0.0 || p->gf > 0.0)) {
-        release_piece(m, p, dt, out);
-        return;
-    }
-    fatigue_release(p, P(a_c1), dt, &out->ca, &out->sr, &out->fc);
+    fatigue_release(p, P(a_c1), dt, out);
     double d = p->d_inf + (p->d_0 - p->d_inf) * exp(-p->a * dt);
     out->dca = P(a_c1) * d * out->sr - p->k * out->ca;
     out->dfc = p->gf > 0.0 ? -p->gf * d * out->fc + p->rf * (1.0 - out->fc) : 0.0;
+}
+
+void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out)
+{
+    double dt = fmax(t - p->t_a, 0.0);
+    if (!p->on)
+        off_piece(p, dt, out);
+    else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0))
+        release_piece(m, p, dt, out);
+    else
+        extended_release(m, p, dt, out);
+    if (p->b > 0.0) {
+        out->dact = p->b * (out->ca - out->act);
+    } else {   /* off: eq. (8) reads calcium itself */
+        out->act = out->ca;
+        out->dact = out->dca;
+    }
 }
 
 /* The sigmoid zeta_q of eq. (5) smooths the switch over |d| ~ 1/s_q. With d crossing 0 at
@@ -187,6 +200,7 @@ int stages_anchor(struct Model *m, double t)
     m->st.ca = x.c.ca;
     m->st.sr = x.c.sr;
     m->st.fc = x.c.fc;
+    m->st.act = x.c.act;
     return x.crossings;
 }
 
@@ -198,7 +212,7 @@ void stages_set_voltages(struct Model *m)
 
 PieceValues stages_anchor_values(const struct Model *m)
 {
-    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0};
+    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0, m->st.act, 0.0};
 }
 
 double stages_next_crossing(const struct Model *m)

@@ -14,23 +14,26 @@ typedef struct {
                                    delayed voltage from t_d on */
     double sr;                  /* the SR store at t_d (fatigue extension; 1 when it is off) */
     double fc;                  /* the force capacity at t_d (1 when it is off) */
+    double act;                 /* calcium at the contractile sites at t_d (activation; Ca when off) */
 } Stages;
 
 #define STORE_CACHE 512  /* panel ends of a release piece remembered (fatigue.c) */
 
-/* Calcium, the SR store and the force capacity on one piece of constant delayed voltage,
- * with the release on or off throughout.
+/* Calcium, the SR store, the force capacity and the activation on one piece of constant
+ * delayed voltage, with the release on or off throughout.
  * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
 typedef struct {
-    double t_a, ca_a, sr_a, fc_a, d_inf, d_0;
+    double t_a, ca_a, sr_a, fc_a, act_a, d_inf, d_0;
     double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
     double g, r;         /* the store: k_sr a_c1 (0: off) and 1/tau_sr */
     double gf, rf;       /* the force capacity: k_fc a_c1 (0: off) and 1/tau_fc */
+    double b;            /* the activation: 1/tau_act (0: off) */
     int on;
-    /* fatigue on a release piece: Ca, sr and fc at the ends of its first `panels` panels, so
-     * an evaluation continues from the last one before it (the same numbers as recomputing) */
+    /* fatigue or activation on a release piece: Ca, sr, fc and Ca_act at the ends of its first
+     * `panels` panels, so an evaluation continues from the last one before it (the same numbers
+     * as recomputing) */
     int panels;
-    double panel_ca[STORE_CACHE], panel_sr[STORE_CACHE], panel_fc[STORE_CACHE];
+    double panel_ca[STORE_CACHE], panel_sr[STORE_CACHE], panel_fc[STORE_CACHE], panel_act[STORE_CACHE];
 } CaPiece;
 
 /* The stages' values at one time of a piece. */
@@ -38,6 +41,7 @@ typedef struct {
     double ca, dca;             /* calcium and dCa/dt */
     double sr;                  /* the SR store */
     double fc, dfc;             /* the force capacity and dfc/dt */
+    double act, dact;           /* the calcium eq. (8) reads and its rate: Ca_act, or Ca when off */
 } PieceValues;
 
 typedef struct {
@@ -62,7 +66,7 @@ MUSCLE_INTERNAL void stages_at(const struct Model *m, double t, StageValues *out
  * set afterwards, by stages_set_voltages, once the stimulus has applied its events at t. */
 MUSCLE_INTERNAL int stages_anchor(struct Model *m, double t);
 MUSCLE_INTERNAL void stages_set_voltages(struct Model *m);
-/* The anchor's calcium, store and capacity, as a piece starts from them (rates 0). */
+/* The anchor's calcium, store, capacity and activation, as a piece starts from them (rates 0). */
 MUSCLE_INTERNAL PieceValues stages_anchor_values(const struct Model *m);
 /* Next threshold crossing after the anchor under the anchor's delayed voltage, or INFINITY. */
 MUSCLE_INTERNAL double stages_next_crossing(const struct Model *m);

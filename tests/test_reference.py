@@ -103,7 +103,9 @@ def test_committed_references_equal_a_fresh_run(protos, ref_traces):
         committed = Trace.read_csv(reference_files.path_for(name))
         fresh = ref_traces[name]
         assert len(committed.time) == int(round(pr.stop_time / 1e-4)) + 1
-        assert ("sr" in committed.data) == name.startswith("fatigue")   # sr only where it moves
+        p = pr.params()
+        assert ("sr" in committed.data) == (p["k_sr"] > 0.0)              # sr only where it moves
+        assert ("Ca_act" in committed.data) == (p["tau_act"] > 0.0)       # Ca_act only where it is not Ca
         for col in committed.data:
             scale = max(np.abs(fresh[col]).max(), 1e-300)
             assert np.abs(committed[col] - fresh[col]).max() <= 1e-10 * scale, (name, col)

@@ -123,8 +123,10 @@ def reference(muscle: dict | None = None, body: dict | None = None, t_stop: floa
 
 
 def _tension(p, y, n) -> float:
-    fc = y[n - 1] if eq.capacity_on(p) else 1.0
-    ks = eq.k_s(eq.active(y[0], y[1], fc, p)[0], p)
+    names = eq.state_names(p)
+    fc = y[names.index("fc")] if eq.capacity_on(p) else 1.0
+    ca = y[names.index("Ca_act")] if eq.activation_on(p) else y[0]
+    ks = eq.k_s(eq.active(ca, y[1], fc, p)[0], p)
     return eq.end_tension(y[1], ks, y[n])
 
 

@@ -3,7 +3,7 @@
 CONTINUOUS: dependencies of outputs and derivatives on the state x_ce_rel (x_ce, counted
 from the imposed end at an imposed length) and inputs at
 one time instant (Continuous-Time/Event Mode and communication points). Charge,
-delayed charge, calcium, the SR store and the force capacity are functions of time between events, so
+delayed charge, calcium, the activation's Ca_act, the SR store and the force capacity are functions of time between events, so
 at one instant they depend on no state and no input: v_ext reaches them through
 the delay history only (the charge after the instant at which it is set).
 PARAMETERS: the parameters each expression reads. Initial unknowns are the
@@ -26,6 +26,7 @@ CONTINUOUS = {
     "i": ["v_ext"],
     "q_c": [],
     "Ca": [],
+    "Ca_act": [],
     "f_ce": ["x_ce_rel", "x_in"],            # through the force-length extension (x_ce = x_ce_rel + x_in)
     "sr": [],
     "fc": [],
@@ -35,7 +36,7 @@ CONTINUOUS = {
 
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
-    "q_c": [], "Ca": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"] + LENGTH[:3], "sr": [], "fc": [],
+    "q_c": [], "Ca": [], "Ca_act": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"] + LENGTH[:3], "sr": [], "fc": [],
     "der(x_ce_rel)": MECH + ["a_mc1", "a_mc2", "c_0"],
     "stretch": MECH,
 }

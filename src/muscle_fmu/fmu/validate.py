@@ -30,8 +30,8 @@ from muscle_fmu.model.traces import Trace
 
 LIMIT_F = 1e-4   # N: CS at every step, ME at the DefaultExperiment tolerance
 LIMIT_X = 1e-6   # m
-LIMIT_SR = 1e-6  # the fatigue states sr, fc (where on): exact between events in ME as in CS
-FATIGUE_STATES = ("sr", "fc")
+LIMIT_SR = 1e-6  # the stages' sr, fc [1] and Ca_act [mol/L] (where on): exact between events in ME as in CS
+FATIGUE_STATES = ("sr", "fc", "Ca_act")
 CS_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
 # ME: relative tolerance -> limit on max |df| [N]; at loose tolerances what is left is the
 # host's own integration error of the state (docs/hosts.md has the figures). At rtol 1e-4 the
@@ -50,7 +50,7 @@ class Row:
     dx: float
     seconds: float
     limit_f: float = LIMIT_F
-    dsr: float | None = None   # max |dsr|, |dfc| where the reference has them (fatigue on)
+    dsr: float | None = None   # max |dsr|, |dfc|, |dCa_act| where the reference has them (extension on)
     fmi: str = "2.0"
 
     @property
@@ -66,7 +66,7 @@ class Row:
 
 
 HEADER = (f"{'fmi':4s} {'protocol':24s} {'mode':4s} {'setting':>11s} {'max|df| N':>11s} {'max|dx| m':>11s} "
-          f"{'max|dsr,fc|':>10s} {'limit N':>9s} {'time s':>7s}  result")
+          f"{'max|dsr,fc,act|':>10s} {'limit N':>9s} {'time s':>7s}  result")
 
 
 def compare(fmu: Trace, ref: Trace, expected: int) -> tuple[float, float, float | None]:
@@ -159,5 +159,5 @@ def main(fmu: str | None = None, names=None, steps=CS_STEPS) -> int:
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
     files.write_text(project_root() / "validation" / "report" / "validation.txt", text)
     print(f"{len(rows) - len(failed)}/{len(rows)} runs within their limits (|df| <= {LIMIT_F:g} N, "
-          f"|dx| <= {LIMIT_X:g} m and the fatigue states |dsr|, |dfc| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
+          f"|dx| <= {LIMIT_X:g} m and the stages |dsr|, |dfc|, |dCa_act| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
     return 1 if failed else 0

@@ -65,9 +65,20 @@ def capacity_on(p) -> bool:
     return p["k_fc"] > 0.0
 
 
+def activation_on(p) -> bool:
+    """The activation stage (docs/model.md, section 7): eq. (8) reads Ca lagged by tau_act."""
+    return p["tau_act"] > 0.0
+
+
 def state_names(p) -> list[str]:
-    """Continuous states of the reference: Ca and x_ce, then sr and fc where they are on."""
-    return ["Ca", "x_ce"] + (["sr"] if store_on(p) else []) + (["fc"] if capacity_on(p) else [])
+    """Continuous states of the reference: Ca and x_ce, then sr, fc and Ca_act where they are on."""
+    return (["Ca", "x_ce"] + (["sr"] if store_on(p) else []) + (["fc"] if capacity_on(p) else [])
+            + (["Ca_act"] if activation_on(p) else []))
+
+
+def activation_rate(ca: float, ca_act: float, p) -> float:
+    """dCa_act/dt = (Ca - Ca_act)/tau_act: calcium reaching the contractile sites."""
+    return (ca - ca_act) / p["tau_act"]
 
 
 def store_rate(release_full: float, sr: float, p) -> float:

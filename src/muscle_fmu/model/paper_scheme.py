@@ -34,6 +34,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
     decay = p["alpha"] ** dt
     q = np.zeros(n + 1)
     ca, x_ce, sr, fc = np.zeros(n + 1), np.zeros(n + 1), np.ones(n + 1), np.ones(n + 1)
+    act = np.zeros(n + 1)     # Ca_act (the activation on), else calcium itself
     x_ce[0] = eq.rest_x_ce(p, p["f_load"], end.at(0.0)[0] if end else 0.0)
     for k in range(1, n + 1):
         v = volts((k - 1) * dt)
@@ -46,9 +47,14 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
         fc[k] = fc[k - 1] + dt * dfc
         ca[k] = rate * sr[k - 1] * dt + decay * ca[k - 1]
         dca = (ca[k] - ca[k - 1]) / dt
+        if eq.activation_on(p):
+            dca = eq.activation_rate(ca[k - 1], act[k - 1], p)
+            act[k] = act[k - 1] + dt * dca
+        else:
+            act[k] = ca[k]
         at = end.at((k - 1) * dt) if end else None
-        x_ce[k] = x_ce[k - 1] + dt * ce_speed(ca[k], x_ce[k - 1], dca, p, p["f_load"], fc[k], dfc, at)
-    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc}
+        x_ce[k] = x_ce[k - 1] + dt * ce_speed(act[k], x_ce[k - 1], dca, p, p["f_load"], fc[k], dfc, at)
+    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc, "Ca_act": act}
     return _sampled(p, volts, q, states, output_times(t_stop, dt_out), dt, end)
 
 

@@ -23,26 +23,31 @@ RTOL = 1e-12
 
 
 def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
-    """y = [Ca, x_ce], then sr (store on, k_sr > 0) and fc (capacity on, k_fc > 0). With the
+    """y = [Ca, x_ce], then sr (store on, k_sr > 0), fc (capacity on, k_fc > 0) and Ca_act
+    (activation on, tau_act > 0), which eq. (8) then reads instead of Ca. With the
     mechanics imposed, `length` gives the end displacement and velocity at each time, or
     `end_of(t, y)` from the state (a body's states after the muscle's: bodies/actuator.py)."""
-    n = len(eq.state_names(p))
+    at = {name: k for k, name in enumerate(eq.state_names(p))}
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
-    store, capacity = eq.store_on(p), eq.capacity_on(p)
+    store, capacity, activation = eq.store_on(p), eq.capacity_on(p), eq.activation_on(p)
 
     def rhs(t, y):
         ca, x_ce = y[0], y[1]
         release = eq.release_rate(charge.q(t - t0), p)
-        sr = y[2] if store else 1.0
-        fc = y[n - 1] if capacity else 1.0
+        sr = y[at["sr"]] if store else 1.0
+        fc = y[at["fc"]] if capacity else 1.0
         dca = release * sr - kr * ca
         dfc = eq.capacity_rate(release, fc, p) if capacity else 0.0
+        # the calcium eq. (8) reads and its rate: Ca_act with the activation on, else Ca
+        ca_f, dca_f = (y[at["Ca_act"]], eq.activation_rate(ca, y[at["Ca_act"]], p)) if activation else (ca, dca)
         end = length.at(t) if length is not None else end_of(t, y) if end_of is not None else None
-        out = [dca, ce_speed(ca, x_ce, dca, p, f_load, fc, dfc, end)]
+        out = [dca, ce_speed(ca_f, x_ce, dca_f, p, f_load, fc, dfc, end)]
         if store:
             out.append(eq.store_rate(release, sr, p))
         if capacity:
             out.append(dfc)
+        if activation:
+            out.append(dca_f)
         return out
     return rhs
 
@@ -228,11 +233,11 @@ def _integrate_from_the_end(p, charge, length, pts, t_out, y, rtol, atol, method
 
 def rest_state(p, x_in: float = 0.0) -> np.ndarray:
     """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole."""
-    rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0}
+    rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0, "Ca_act": 0.0}
     return np.array([rest[n] for n in eq.state_names(p)])
 
 
-ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13}   # at rtol = RTOL
+ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13}   # at rtol = RTOL
 
 
 def tolerances(p, rtol: float = RTOL) -> list[float]:
@@ -269,10 +274,13 @@ def _stretch_event(p):
     if p["k_p0"] == 0.0:
         return None
 
+    names = eq.state_names(p)
+
     def x_event(t, y):
         ca, x_ce = y[0], y[1]
-        fc = y[-1] if eq.capacity_on(p) else 1.0
-        ks = eq.k_s(eq.active(ca, x_ce, fc, p)[0], p)
+        fc = y[names.index("fc")] if eq.capacity_on(p) else 1.0
+        ca_f = y[names.index("Ca_act")] if eq.activation_on(p) else ca
+        ks = eq.k_s(eq.active(ca_f, x_ce, fc, p)[0], p)
         return eq.displacement(x_ce, eq.tension(x_ce, ks, p, p["f_load"]), ks)
     x_event.terminal = True
     x_event.direction = 0.0
@@ -297,12 +305,13 @@ def outputs_trace(p, t_out, q, v, y, ends=None) -> Trace:
     y = np.atleast_2d(np.asarray(y, dtype=float))
     states = dict(zip(eq.state_names(p), y.T))
     ca, x_ce = states["Ca"], states["x_ce"]
-    cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "f_ce")}
+    ca_f = states.get("Ca_act", ca)            # what eq. (8) reads
+    cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce")}
     for name in ("sr", "fc"):
         cols[name] = states[name] if name in states else np.ones(len(t_out))
     imposed = eq.imposed(p)
     for n in range(len(t_out)):
-        fce = eq.active(ca[n], x_ce[n], cols["fc"][n], p)[0]
+        fce = eq.active(ca_f[n], x_ce[n], cols["fc"][n], p)[0]
         ks = eq.k_s(fce, p)
         if imposed:
             x = ends[n] if ends is not None else p["x_in"]
@@ -312,5 +321,5 @@ def outputs_trace(p, t_out, q, v, y, ends=None) -> Trace:
             x = eq.displacement(x_ce[n], f, ks)
         cols["f"][n], cols["x"][n] = f, x
         cols["v"][n], cols["i"][n], cols["q_c"][n] = v[n], eq.current(q[n], v[n], p), abs(q[n])
-        cols["Ca"][n], cols["f_ce"][n] = ca[n], fce
+        cols["Ca"][n], cols["Ca_act"][n], cols["f_ce"][n] = ca[n], ca_f[n], fce
     return Trace({"time": t_out, **cols})

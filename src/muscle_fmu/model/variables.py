@@ -16,6 +16,7 @@ PROJECT = "project default"
 EXTENSION = "extension (fatigue; docs/model.md, section 4)"
 CAPACITY = "extension (force-capacity fatigue; docs/model.md, section 5)"
 LENGTH = "extension (force-length; docs/model.md, section 6)"
+ACTIVATION = "extension (activation; docs/model.md, section 7)"
 PORT = "extension (imposed length; docs/model.md, section 6)"
 
 
@@ -102,6 +103,9 @@ PARAMETERS = [
        "(0: off, the paper's model)", CAPACITY, low=0.0, high=1e6),
     _p("tau_fc", "s", 10.0, "fatigue: recovery time constant of the force capacity", CAPACITY,
        low=1e-3, high=1e5),
+    _p("tau_act", "s", 0.0, "activation: time constant of the calcium at the contractile sites, "
+       "dCa_act/dt = (Ca - Ca_act)/tau_act, which eq. (8) reads (0: off, the paper's model; "
+       "else at least 1e-4 s)", ACTIVATION, low=0.0, high=10.0),
     _p("fl_w", "m", 0.0, "force-length: width of the active relation exp(-((x_ce - x_opt)/fl_w)^2) "
        "scaling f_max (0: off, the paper's model)", LENGTH, **NONNEG),
     _p("x_opt", "m", 0.0, "force-length: contractile-element shortening x_ce at which the active force "
@@ -151,6 +155,8 @@ OUTPUTS = [
     _out("i", "A", "total electrode current: membrane branch plus v/R_ex", nominal=1e-3),
     _out("q_c", "C", "DHPR charge |q|", nominal=1e-6),
     _out("Ca", "mol/L", "calcium concentration [Ca2+]", nominal=0.1),
+    _out("Ca_act", "mol/L", "calcium at the contractile sites, which eq. (8) reads: Ca lagged by tau_act "
+         "(Ca itself with tau_act = 0)", nominal=0.1),
     _out("f_ce", "N", "contractile-element force", nominal=0.1),
     _out("sr", "1", "releasable SR calcium store, fraction full (1 with the extension off)", nominal=1.0),
     _out("fc", "1", "force capacity: the fraction of f_max the muscle can give (1 with k_fc = 0)", nominal=1.0),
