@@ -13,7 +13,7 @@ from fmu_util import open_fmu, open_fmu3, start, start3
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
-UNKNOWNS = ["der(x_ce_rel)", "f", "x", "v", "i", "Ca", "f_ce", "stretch", "der(x_ce)", "x_ce"]
+UNKNOWNS = ["der(x_ce_rel)", "f", "x", "v", "i", "Ca", "Ca_act", "f_ce", "stretch", "der(x_ce)", "x_ce"]
 KNOWNS = ["x_ce_rel", "f_load", "x_in", "v_in", "v_ext", "amplitude"]
 STEP = {"x_ce_rel": 1e-7, "f_load": 1e-5, "x_in": 1e-7, "v_in": 1e-4, "v_ext": 1e-3, "amplitude": 1e-3}   # central
 SEED = [1.0, 2.0, -3.0, 0.5, -0.25, 4.0]
@@ -26,7 +26,9 @@ CASES = [("tetanus", 0.05, {}), ("tetanus", 0.25, {}), ("tetanus", 0.45, {}), ("
          ("velocity_viscosity", 0.1, {}), ("fatigue_both", 0.3, {}), ("capacity_tetanus", 1.5, {}),
          ("tetanus", 0.1, LENGTH_ON), ("tetanus", 0.45, LENGTH_ON),
          ("imposed_isometric_long", 0.1, {}), ("imposed_ssc_triangle", 0.25, {**VISCOUS, "x_in": -1e-4}),
-         ("imposed_isometric_short", 0.05, {**VISCOUS, "x_in": -1e-4, "v_in": 0.01})]
+         ("imposed_isometric_short", 0.05, {**VISCOUS, "x_in": -1e-4, "v_in": 0.01}),
+         ("activation_tetanus", 0.1, {}), ("activation_tetanus", 0.1, LENGTH_ON),
+         ("imposed_ssc_activation", 0.25, {**VISCOUS, "x_in": -1e-4})]
 
 
 def me_at(unzipped3, name, t, extra=None):

@@ -52,16 +52,19 @@ CSE_CALLS = CS_CALLS + [call("newDiscreteStates"), call("enterEventMode"), call(
 START = [["setupExperiment", [0.0]], ["enterInit", []]]   # most sequences get past initialisation
 
 
-# a third of the sequences run at an imposed length (mechanics = 1) with the force-length on
+# a third of the sequences run at an imposed length (mechanics = 1) with the force-length and
+# the activation stage on; a third on the load spring with the activation and the SR store on
 IMPOSED = [["setReal", [VALUE_REFERENCE[n], v]] for n, v in
-           (("mechanics", 1.0), ("k_s0", 1e3), ("fl_w", 3e-3), ("a_cl", 100.0), ("f_pe", 0.2), ("x_in", 1e-3))]
+           (("mechanics", 1.0), ("k_s0", 1e3), ("fl_w", 3e-3), ("a_cl", 100.0), ("f_pe", 0.2), ("x_in", 1e-3),
+            ("tau_act", 0.01))]
+EXTENDED = [["setReal", [VALUE_REFERENCE[n], v]] for n, v in (("tau_act", 0.005), ("k_sr", 0.05))]
 LENGTH_CALLS = [call("setReal", st.sampled_from([VALUE_REFERENCE["x_in"], VALUE_REFERENCE["v_in"]]), VALUES)] * 3
 
 
 def sequences(calls):
     body = st.lists(st.one_of(calls + LENGTH_CALLS), min_size=20, max_size=80)
     return st.tuples(st.booleans(), st.integers(0, 2), body).map(
-        lambda p: (START + (IMPOSED if p[1] == 0 else []) + [["exitInit", []]] if p[0] else []) + p[2])
+        lambda p: (START + {0: IMPOSED, 1: EXTENDED}.get(p[1], []) + [["exitInit", []]] if p[0] else []) + p[2])
 
 
 class Child:

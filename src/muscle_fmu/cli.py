@@ -141,7 +141,7 @@ def cmd_identify(args) -> int:
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=base, dt=args.dt, budget=args.budget, method=args.method,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler,
-        fatigue=args.fatigue, progress=not args.quiet, offset_margin=args.offset_margin,
+        fatigue=args.fatigue, activation=args.activation, progress=not args.quiet, offset_margin=args.offset_margin,
         notes=notes + search_notes, **search)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
@@ -592,6 +592,11 @@ def parser() -> argparse.ArgumentParser:
                    help="how the trials of a joint fit count: each by its own force range (default), "
                    "by its noise level, or unweighted (summed squared error in N^2; the default where every "
                    "trial's length is imposed)")
+    i.add_argument("--activation", nargs="?", const="auto", default="off", choices=["off", "on", "auto"],
+                   help="the activation stage (tau_act: eq. (8) reads calcium lagged by it; docs/model.md, "
+                        "section 7): off (default, the paper's model), on (fit tau_act), or auto (the default "
+                        "when given alone): fit it and keep it only where it lowers the cost beyond what one "
+                        "more parameter explains; the report says which and why")
     i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
                    help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
                    "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "

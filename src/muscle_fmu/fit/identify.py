@@ -27,7 +27,7 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import baseline, ding, lengths, mechanism, repair, responses, scales, search, trust, watch
+from muscle_fmu.fit import activation, baseline, ding, lengths, mechanism, repair, responses, scales, search, trust, watch
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
@@ -60,6 +60,7 @@ class FitConfig:
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
     weights: str = "range"         # how trials count in a joint fit: range | noise | none
     fatigue: str | None = None     # also fit a fatigue mechanism: store | capacity | auto (the data's choice)
+    activation: str = "off"        # the activation stage (tau_act): off | on | auto (the data's choice)
     start_per_trial: list[dict[str, float]] = field(default_factory=list)   # ... with these per-trial values
     start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
                                                             # fit's optimum; shared parameters)
@@ -107,6 +108,7 @@ class FitResult:
     search: search.SearchReport = field(default_factory=search.SearchReport)
     ding: ding.DingFit | None = None      # the Ding 2003 baseline fitted to the same trials
     fatigue: mechanism.Choice | None = None   # --fatigue auto: what was chosen, and why
+    activation: activation.Choice | None = None   # --activation auto: whether the stage was kept, and why
     long_trains: int = 0           # trials with a train of >= LONG_TRAIN pulses
     long: list[bool] = field(default_factory=list)   # per trial: whether its train is that long
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
@@ -165,8 +167,19 @@ def search_defaults(trials: list[Trial], given: dict) -> tuple[dict, list[str]]:
 
 
 def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
-    """One fit as the config asks: with the fatigue mechanism the data support, with what
-    they do not determine held (--fit auto), or plain."""
+    """One fit as the config asks: with the activation stage and the fatigue mechanism the
+    data support, with what they do not determine held (--fit auto), or plain."""
+    if config.activation not in activation.CHOICES:
+        raise ModelError(f"--activation {config.activation}: expected one of {', '.join(activation.CHOICES)}")
+    if config.activation == "auto":
+        return activation.choose(trials, library, config, _fit_fatigue)
+    if config.activation == "on" and "tau_act" not in config.fitted:
+        config = dataclasses.replace(config, fitted=config.fitted + activation.NAMES)
+    return _fit_fatigue(trials, library, config)
+
+
+def _fit_fatigue(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
+    """fit_any below the activation's choice: the fatigue mechanism, --fit auto, or plain."""
     if config.fatigue == "auto":
         return mechanism.choose(trials, library, config, fit_auto if config.auto else fit)
     if config.fatigue in MECHANISMS:
@@ -237,6 +250,7 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
     params.update(lengths.starts(trials, params, movable))   # before the scales: they run the model
+    params.update(activation.starts(params, movable))
     estimates, notes = scales.from_data(trials, params, library, config.dt, movable)
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))

@@ -1,0 +1,184 @@
+"""The activation stage (docs/model.md, section 7): eq. (8) reads Ca_act, calcium lagged by
+tau_act. Off (tau_act = 0) nothing changes (tests/test_fatigue.py compares the FMU with the
+one before any extension on the paper's protocols, and the validation references of those
+protocols are unchanged); on, the batch library and both FMUs agree with the reference solver,
+which integrates Ca_act as an ODE state; the closed forms agree with analytic solutions and
+with the Taylor panels that carry Ca_act where the store is on; identify recovers tau_act and
+--activation auto keeps it only where the trials have a lag."""
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from muscle_fmu import cli
+from muscle_fmu.fit import activation, identify, trials
+from muscle_fmu.fmu.run import simulate_fmu
+from muscle_fmu.model import equations as eq, paper_scheme, reference, reference_files
+from muscle_fmu.model.params import resolve
+from muscle_fmu.model.protocols import load_all
+from muscle_fmu.model.traces import Trace
+from test_identify import write_trial
+
+TWITCH = {"amplitude": 6.6, "train_duration": 1e-3}       # one pulse at t = 0
+
+
+@pytest.mark.parametrize("name", ["activation_tetanus", "imposed_ssc_activation"])
+def test_batch_follows_the_reference(native, name):
+    """Measured: |df| <= 7.3e-10 N (load spring, with the store) and 4.2e-10 N (imposed length),
+    |dCa_act| <= 2.3e-9 mol/L."""
+    p, ref = load_all()[name], Trace.read_csv(reference_files.path_for(name))
+    out = native.run(p.settings, ref.time, p.v_ext, outputs=("f", "Ca", "Ca_act"), rtol=1e-11, length=p.length)
+    assert np.abs(out[:, 0] - ref["f"]).max() <= 1e-8
+    assert np.abs(out[:, 1] - ref["Ca"]).max() <= 5e-9
+    assert np.abs(out[:, 2] - ref["Ca_act"]).max() <= 5e-9
+    lag = ref.time[np.argmax(ref["Ca_act"])] - ref.time[np.argmax(ref["Ca"])]
+    assert lag > 0.0                       # the stage does lag: its peak comes after calcium's
+
+
+def test_off_the_release_ca_act_is_the_analytic_convolution(native):
+    """After the twitch's release (t_0 = 21.5 ms, one 0.4 ms pulse) calcium decays as
+    Ca(t1) e^{-k s}, so Ca_act(t1 + s) = Ca_act(t1) e^{-s/T} + Ca(t1) (e^{-k s} - e^{-s/T}) / (1 - k T)."""
+    T = 0.02
+    s_set = {**TWITCH, "tau_act": T}
+    p = resolve(s_set)
+    k = eq.k_rec(p)
+    t1, times = 0.04, np.array([0.04, 0.05, 0.08, 0.2])
+    out = native.run(s_set, times, outputs=("Ca", "Ca_act"), rtol=1e-12)
+    ca1, a1 = out[0]
+    s = times - t1
+    expected = a1 * np.exp(-s / T) + ca1 * (np.exp(-k * s) - np.exp(-s / T)) / (1.0 - k * T)
+    assert out[:, 1] == pytest.approx(expected, rel=1e-12)
+    assert out[:, 0] == pytest.approx(ca1 * np.exp(-k * s), rel=1e-12)
+
+
+@pytest.mark.parametrize("steps", [(), ((0.1, -3.6), (0.2, 0.0))], ids=["tetanus", "held_voltage"])
+def test_panels_and_closed_forms_agree(native, steps):
+    """With the store on (a negligible k_sr) Ca_act is summed on the store's Taylor panels and
+    never takes the closed-form tail; alone it is in closed form: the two agree to rounding
+    (a held voltage makes one long release piece, where the tail takes over)."""
+    base = {"tau_act": 0.01, **({"amplitude": 0.0} if steps else {})}
+    t = np.arange(1, 601) * 1e-3 * 0.5
+    closed = native.run(base, t, steps, outputs=("f", "Ca_act"), rtol=1e-12)
+    panels = native.run({**base, "k_sr": 1e-12}, t, steps, outputs=("f", "Ca_act"), rtol=1e-12)
+    assert np.abs(panels[:, 1] - closed[:, 1]).max() <= 1e-10 * np.abs(closed[:, 1]).max()
+    assert np.abs(panels[:, 0] - closed[:, 0]).max() <= 1e-9
+
+
+def test_a_held_release_takes_ca_act_to_calcium_s_equilibrium(native):
+    """v_ext = -3.6 V from 0.1 s on: d = C 3.6 V - q_th is constant on the delayed side, calcium
+    goes to a_c1 d / k_rec and Ca_act to the same value."""
+    s = {"amplitude": 0.0, "tau_act": 0.02}
+    p = resolve(s)
+    ca_inf = p["a_c1"] * (p["C"] * 3.6 - p["q_th"]) / eq.k_rec(p)
+    out = native.run(s, [1.2], [(0.1, -3.6)], outputs=("Ca", "Ca_act"), rtol=1e-11)[0]
+    assert out == pytest.approx([ca_inf, ca_inf], rel=1e-9)
+
+
+def test_model_exchange_ca_act_is_exact_whatever_the_host_tolerance(unzipped, protos):
+    """Ca_act is a stage, not a host state: at rtol 1e-3 it is still the reference's."""
+    p = protos["activation_tetanus"]
+    ref = Trace.read_csv(reference_files.path_for("activation_tetanus"))
+    tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode="ModelExchange", relative_tolerance=1e-3)
+    on_grid = np.isin(np.round(tr["time"], 9), np.round(ref.time, 9))
+    assert on_grid.sum() == len(ref.time)
+    assert np.abs(tr["Ca_act"][on_grid] - ref["Ca_act"]).max() <= 5e-9
+
+
+def test_off_ca_act_is_calcium(native, protos):
+    p = protos["tetanus"]
+    out = native.run(p.settings, np.arange(1, 601) * 1e-3, outputs=("Ca", "Ca_act"))
+    assert np.array_equal(out[:, 0], out[:, 1])
+
+
+def test_the_paper_scheme_carries_the_stage(protos):
+    """Euler at dt = 1e-5 s: within 1 % of the peak force of the reference (measured 0.46 %), and
+    Ca_act no further off than the scheme's calcium (eq. 7's step; measured 2.3 % against 4.6 %
+    of their peaks): the lag smooths the error it is given."""
+    p = protos["activation_tetanus"]
+    ref = Trace.read_csv(reference_files.path_for("activation_tetanus"))
+    euler = paper_scheme.simulate(p.settings, p.stop_time)
+    assert np.abs(euler["f"] - ref["f"]).max() <= 0.01 * ref["f"].max()
+    rel = {c: np.abs(euler[c] - ref[c]).max() / ref[c].max() for c in ("Ca", "Ca_act")}
+    assert rel["Ca_act"] <= rel["Ca"]
+
+
+def test_a_lag_shorter_than_the_core_resolves_is_refused(native):
+    with pytest.raises(eq.ModelError, match=r"tau_act = 5e-05 s; expected 0 \(the activation off\) or at "
+                                            r"least 0.0001 s"):
+        native.run({"tau_act": 5e-5}, [0.1])
+    assert activation.BOUND_LO == 1e-4     # the fit's lower bound is the core's limit
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(amplitude=st.floats(0.0, 20.0), frequency=st.floats(1.0, 200.0), tau_act=st.floats(1e-4, 10.0),
+       k_sr=st.sampled_from([0.0, 0.05]), v_ext=st.floats(-10.0, 10.0))
+def test_finite_and_between_zero_and_calcium_s_peak(native, amplitude, frequency, tau_act, k_sr, v_ext):
+    s = {"amplitude": amplitude, "frequency": frequency, "pulse_width": min(4e-4, 0.5 / frequency),
+         "tau_act": tau_act, "k_sr": k_sr}
+    out = native.run(s, np.arange(1, 301) * 1e-3, [(0.05, v_ext), (0.15, 0.0)], outputs=("f", "Ca", "Ca_act"))
+    assert np.isfinite(out).all()
+    assert out[:, 2].min() >= -1e-12 and out[:, 2].max() <= out[:, 1].max() * (1 + 1e-9) + 1e-15
+
+
+# --- in a fit
+
+PAIR = {"twitch": {"amplitude": 6.6, "frequency": 35.0, "train_duration": 1e-3},
+        "tetanus": {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.3}}
+LAG = {"tau_act": 0.015}
+# alpha held at the truth: for a twitch's calcium (an impulse decaying at k_rec) the lag and the
+# recovery trade along a valley (measured: fitted together from the data's start they end at
+# tau_act 9.3 ms, k_rec 58 1/s against the truth's 15 ms, 72 1/s, at a cost 3e-5 above the
+# truth's), so one of the two must come from elsewhere (docs/identification.md)
+FITTED = ["f_max", "c_0"]
+
+
+def _pair(folder, extra: dict, seed: int) -> list:
+    """A twitch and a tetanus from the reference solver with `extra`, 1 % Gaussian noise."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for name, proto in PAIR.items():
+        tr = reference.simulate({**proto, **extra}, 0.6, dt_out=5e-4)
+        f = tr["f"] + rng.normal(0.0, 0.01 * np.abs(tr["f"]).max(), len(tr.time))
+        out.append(write_trial(folder / f"{name}.csv", tr.time, {"f": f}, proto))
+    return out
+
+
+def _config(**kw):
+    return identify.FitConfig(fitted=list(FITTED), base={"t_0": 0.0215}, starts=1, screen=0, ding=False,
+                              progress=False, **kw)
+
+
+def test_identify_recovers_tau_act(fmu_path, tmp_path):
+    loaded = [trials.load(f) for f in _pair(tmp_path, LAG, 3)]
+    res = identify.identify(loaded, fmu_path, _config(activation="on"))
+    assert res.fitted == FITTED + ["tau_act"]
+    se = res.stderr["tau_act"]
+    assert 0.0 < se < 0.1 * LAG["tau_act"]
+    assert abs(res.parameters["tau_act"] - LAG["tau_act"]) <= 3.0 * se
+    assert min(res.r2) > 0.99
+
+
+def test_auto_keeps_the_stage_only_where_the_trials_lag(fmu_path, tmp_path, capsys):
+    """The same pair with and without a lag: auto keeps the stage on the first (the fit
+    without it is far worse) and holds it off on the second (it lowers the cost by no more
+    than chance); the JSON and the table say which and why."""
+    for sub in ("lag", "prompt"):
+        (tmp_path / sub).mkdir()
+    lagging, prompt = _pair(tmp_path / "lag", LAG, 5), _pair(tmp_path / "prompt", {}, 5)
+    res = identify.identify([trials.load(f) for f in lagging], fmu_path, _config(activation="auto"))
+    assert res.activation.chosen == "on" and "tau_act" in res.fitted
+    assert res.activation.cost["on"] < 0.5 * res.activation.cost["off"]
+    out = tmp_path / "fit.json"
+    code = cli.main(["identify", *map(str, prompt), "--fit", ",".join(FITTED), "--set", "t_0=0.0215",
+                     "--starts", "1", "--screen", "0", "--no-baseline", "--activation", "--fmu", str(fmu_path),
+                     "--out", str(out), "--quiet"])
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert doc["activation"]["chosen"] == "off" and "tau_act" not in doc["fitted"]
+    assert doc["parameters"]["tau_act"] == 0.0
+    # the search with the stage runs to the shortest lag (0.1 ms) and gains nothing (measured: cost
+    # 1.0014 of the fit without it; the bound keeps it from reaching 0, which is off)
+    assert doc["activation"]["cost"]["on"] >= activation.SUPPORT * doc["activation"]["cost"]["off"]
+    assert doc["activation"]["tau_act"] <= 1e-3
+    assert "activation stage: off" in capsys.readouterr().out
