@@ -93,6 +93,38 @@ def rmsd(pred, kind: str, fmax: float) -> float:
     return 100.0 * float(np.sqrt(np.mean((pred.predicted[w] - pred.measured[w]) ** 2))) / fmax
 
 
+RIPPLE_HZ = 50.0     # the ripple: the force's RMS above this frequency (issue 35)
+BURST_GAP = 0.05     # s: pulses further apart than this start a new burst
+
+
+def ripple(pred, kind: str) -> float:
+    """The predicted force's RMS above RIPPLE_HZ over the measured's, on the anchor's interval
+    (4th-order Butterworth high-pass, forwards and backwards)."""
+    from scipy.signal import butter, sosfiltfilt
+    dt = float(np.median(np.diff(pred.time)))
+    sos = butter(4, RIPPLE_HZ, "highpass", fs=1.0 / dt, output="sos")
+    w = interval(pred.trial, kind, pred.time)
+    hp = [sosfiltfilt(sos, y)[w] for y in (pred.predicted, pred.measured)]
+    return float(np.sqrt(np.mean(hp[0] ** 2)) / max(np.sqrt(np.mean(hp[1] ** 2)), 1e-300))
+
+
+def burst_ratios(pred) -> list[float]:
+    """Per burst (pulses closer than BURST_GAP), the measured peak over the predicted peak,
+    each less the force before the burst, from its first onset to the next burst (or +0.2 s)."""
+    onsets = sorted(a for a, v in pred.trial.v_ext_steps if v != 0.0)
+    starts = [onsets[0]] + [b for a, b in zip(onsets, onsets[1:]) if b - a > BURST_GAP]
+    ends = starts[1:] + [onsets[-1] + 0.2]
+    out = []
+    for a, b in zip(starts, ends):
+        w, before = (pred.time >= a) & (pred.time < b), (pred.time < a) & (pred.time >= a - 0.02)
+        if not w.any() or not before.any():
+            continue
+        meas = pred.measured[w].max() - pred.measured[before].mean()
+        model = pred.predicted[w].max() - pred.predicted[before].mean()
+        out.append(float(meas / model) if model > 0.0 else float("nan"))
+    return out
+
+
 def identify_command(rat: str, out: Path, extra: list[str]) -> list[str]:
     """The one command, as a user types it (less the program's name)."""
     paths = [str(p) for k in ("QR", "SR", "ISOM") for p in sorted((DATA / rat / k).glob("*.csv"))]
@@ -130,6 +162,8 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None)
                       "r2": [p.r2 for p in preds], "names": [p.trial.name for p in preds]}
         if kind == "SSC":
             rows[kind]["preds"] = preds
+            rows[kind]["ripple"] = [ripple(p, kind) for p in preds]
+            rows[kind]["bursts"] = [burst_ratios(p) for p in preds]
     summary = {"rat": rat, "command": "muscle-fmu " + " ".join(identify_command(rat, Path(f"{rat}.json"), extra)),
                "fit_seconds": fit_seconds, "model_runs": doc["model_runs"], "f_iso_max": fmax,
                "f_iso_max_length": fmax_length, "f_iso_max_measured": measured_max,
@@ -138,7 +172,9 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None)
                                                                     if w.startswith(("chosen", "held"))],
                "rmsd_mean": {k: float(np.mean(v["rmsd"])) for k, v in rows.items()},
                "rmsd_measured_mean": {k: float(np.mean(v["rmsd_measured"])) for k, v in rows.items()},
-               "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()}}
+               "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()},
+               "ssc_ripple": dict(zip(rows["SSC"]["names"], rows["SSC"]["ripple"])),
+               "ssc_bursts": dict(zip(rows["SSC"]["names"], rows["SSC"]["bursts"]))}
     if earlier is None:
         (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
     summary["ssc_preds"] = rows["SSC"]["preds"]
@@ -147,18 +183,29 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None)
 
 def table(summaries: list[dict]) -> str:
     lines = ["| rat | trials | QR | SR | ISOM | SSC (predicted) | SSC, % of the measured maximum | "
-             "maximal isometric force: fitted / measured | fit time |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "maximal isometric force: fitted / measured | SSC ripple, predicted / measured (median) | "
+             "SSC per-burst measured / predicted peak, median by burst (1st, 2nd, 3rd) | fit time |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         m, n = s["rmsd_mean"], s["rmsd_measured_mean"]
         counts = "/".join(str(len(s["per_trial"][k])) for k in ("QR", "SR", "ISOM", "SSC"))
         lines.append(f"| {s['rat']} (this model) | {counts} | {m['QR']:.2f} | {m['SR']:.2f} | {m['ISOM']:.2f} | "
                      f"**{m['SSC']:.2f}** | {n['SSC']:.2f} | {s['f_iso_max']:.2f} / {s['f_iso_max_measured']:.2f} N | "
+                     f"{np.median(list(s['ssc_ripple'].values())):.2f} | {_bursts_text(s['ssc_bursts'])} | "
                      f"{s['fit_seconds']:.0f} s |")
-        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | |")
+        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | | | |")
     lines.append(f"| 3 rats (Hill-type, anchor) | | {ANCHOR['QR']} | {ANCHOR['SR']} | {ANCHOR['ISOM']} | "
-                 f"{ANCHOR['SSC']} | | | |")
+                 f"{ANCHOR['SSC']} | | | | | |")
     return "\n".join(lines)
+
+
+def _bursts_text(bursts: dict) -> str:
+    """The median of measured / predicted peak over the trials, for each burst index."""
+    by_index = {}
+    for ratios in bursts.values():
+        for k, r in enumerate(ratios):
+            by_index.setdefault(k, []).append(r)
+    return ", ".join(f"{np.nanmedian(by_index[k]):.3f}" for k in sorted(by_index) if k < 3)
 
 
 def figure(summaries: list[dict], path: Path) -> None:
