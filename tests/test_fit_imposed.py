@@ -292,3 +292,36 @@ def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation
             continue
         assert abs(got[name] - truth) <= max(4.0 * se[name], 1e-2 * abs(truth)), (name, got[name], se[name])
     assert got["a_mc2"] * 1.0 < 1e-2        # e^{-a_mc2 v} at the quick release's 1 m/s
+
+
+def test_a_stretch_shortening_cycle_among_the_trials_leaves_the_starts_to_the_held_ones(fmu_path, preparation,
+                                                                                      tmp_path, capsys):
+    """The same bare command with the SSC trial added to the fitted set. Its burst (12 pulses)
+    is the longest train and its length moves before the burst: the force-length start, the
+    twitch/tetanus pair and the dead time's lag are read from the trials held at their length
+    (on rat GMe1 with every 4th SSC trial added, the longest trains at one length gave no
+    force-length start and the lag put t_0 on its bound, where TRF's first step was 3e-11 long:
+    the fit ended at its start, every trial's R2 below 0). Every name whose truth is inside its
+    bounds within 4 reported standard errors or 1 %."""
+    _, fit, ssc = preparation
+    out = tmp_path / "with_ssc.json"
+    code = cli.main(["identify", *map(str, fit), str(ssc), "--fmu", str(fmu_path), "--columns", COLUMNS, "--set",
+                     "amplitude=6.6", "--set", "s_Ca=1000", "--out", str(out), "--workers", "1", "--quiet"])
+    assert code == 0, capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    got, se = doc["parameters"], doc["standard_error"]
+    for name, truth in TRUTH.items():
+        if name == "alpha":
+            assert abs(math.log(got[name]) - math.log(truth)) <= max(4 * se[name] / got[name], 1e-2 * 34.5), name
+            continue
+        assert abs(got[name] - truth) <= max(4.0 * se[name], 1e-2 * abs(truth)), (name, got[name], se[name])
+
+
+def test_trf_starts_inside_its_bounds():
+    """least_squares' TRF from a point on a bound moves it 1e-10 inside and its steps stay that
+    short; the search starts at least 1e-3 of each finite range inside."""
+    from muscle_fmu.fit.search import INSIDE, inside
+    lo, hi = [0.0, -1.0, -np.inf], [1.0, 1.0, np.inf]
+    z = inside([0.0, 2.0, 5.0], lo, hi)
+    assert z.tolist() == [INSIDE * 1.0, 1.0 - INSIDE * 2.0, 5.0]
+    assert inside([0.5, 0.0, -3.0], lo, hi).tolist() == [0.5, 0.0, -3.0]    # inside already: unchanged

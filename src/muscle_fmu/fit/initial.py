@@ -12,6 +12,7 @@ from scipy.optimize import least_squares
 from muscle_fmu import parallel
 from muscle_fmu.fit.baseline import rest_level
 from muscle_fmu.fit.entries import make_entry
+from muscle_fmu.fit.lengths import steady
 from muscle_fmu.fit.problem import Problem
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model import equations as eq
@@ -81,13 +82,18 @@ def onset(t: np.ndarray, f: np.ndarray, before: float, level: float) -> float | 
 
 
 def dead_time_from_lag(problem: Problem) -> float | None:
-    """t_0 = measured onset lag - the model's own lag with t_0 = 0 (median over trials)."""
+    """t_0 = measured onset lag - the model's own lag with t_0 = 0 (median over trials, those
+    held at their length where there are any: a moving length's force changes before the
+    contraction does, and a stretch-shortening cycle's onset read there put the median at 0)."""
     probe = copy.copy(problem)            # same trials and resampled data, no dead time
     probe.params = {**problem.params, "t_0": 0.0}
     probe.entries = [e for e in problem.entries if e.name != "t_0"]
     model = probe.predict(np.zeros(len(probe.entries)))
     lags = []
-    for tr, (t, f), m in zip(problem.trials, problem.data, model):
+    held = [steady(tr) for tr in problem.trials]
+    for tr, (t, f), m, use in zip(problem.trials, problem.data, model, held):
+        if any(held) and not use:
+            continue
         s = first_stimulus(tr, {**problem.params, **tr.settings})
         level = onset_level(t, f, s)     # the same level for data and model: no bias from noise
         a, b = onset(t, f, s, level), onset(t, m, s, level)

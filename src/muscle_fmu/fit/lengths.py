@@ -81,10 +81,12 @@ def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, floa
     """Start values of those of NAMES in `names`, from the imposed-length trials: the
     force-length from trials at two lengths or more, k_s0 from a quick change of length
     (or, on absolute lengths, a series strain); {} without imposed-length trials."""
-    rows = [per_trial(tr, {**params, **tr.settings}) for tr in trials if tr.length is not None]
+    imposed = [tr for tr in trials if tr.length is not None]
+    rows = [per_trial(tr, {**params, **tr.settings}) for tr in imposed]
     if not rows or not names & set(NAMES):
         return {}
-    out = {**_force_length(rows, params["x_opt"], params["l_pe"]), **_series(trials, rows), **_speed(trials)}
+    held = [r for r, tr in zip(rows, imposed) if steady(tr)]
+    out = {**_force_length(rows, params["x_opt"], params["l_pe"], held), **_series(trials, rows), **_speed(trials)}
     return {n: v for n, v in out.items() if n in names}
 
 
@@ -101,11 +103,20 @@ def _speed(trials: list[Trial]) -> dict[str, float]:
     return {"a_mc2": 1.0 / typical} if typical > 0.0 else {}
 
 
-def _force_length(rows, x_opt: float, l_pe: float) -> dict[str, float]:
-    """The active relation from the longest trains at several lengths; the passive force from
-    the resting forces (at one length only: its level there, rising over the table's l_pe)."""
-    most = max(r[3] for r in rows)
-    top = [r for r in rows if r[3] == most and r[2] > 0.0]
+def steady(tr: Trial) -> bool:
+    """A trial whose length stays within MOVING (isometric, or a quick release's give): its
+    peak is the force at its length. A moving one's (a ramp, a stretch-shortening cycle) is not."""
+    return tr.length is None or float(np.ptp(tr.length[1])) <= MOVING
+
+
+def _force_length(rows, x_opt: float, l_pe: float, held=None) -> dict[str, float]:
+    """The active relation from the longest trains at several lengths, among the trials held at
+    their length (`held`, where there are any: a stretch-shortening cycle's long bursts at one
+    length would otherwise be all it reads); the passive force from the resting forces (at one
+    length only: its level there, rising over the table's l_pe)."""
+    pool = held or rows
+    most = max(r[3] for r in pool)
+    top = [r for r in pool if r[3] == most and r[2] > 0.0]
     found = _active(np.array([r[0] for r in top]), np.array([r[2] for r in top])) if top else None
     out = {}
     if found is not None:

@@ -28,6 +28,7 @@ from scipy.optimize import least_squares
 from muscle_fmu import parallel
 from muscle_fmu.fit.baseline import rest_level
 from muscle_fmu.fit.problem import Problem
+from muscle_fmu.fit.lengths import steady
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.variables import BY_NAME
@@ -176,7 +177,10 @@ def _short_train_pair(trials: list[Trial], counts: list[int], stims: list[float]
     trains = [k for k, n in enumerate(counts) if n > 1]
     if not trains:
         return [], []
-    fewest, most = min(counts[k] for k in trains), max(counts[k] for k in trains)
+    # the tetanus among the trials held at their length where there are any: a moving length's
+    # force (a stretch-shortening cycle's bursts) is not the ratio a_c2 sets
+    held = [k for k in trains if steady(trials[k])] or trains
+    fewest, most = min(counts[k] for k in trains), max(counts[k] for k in held)
     if fewest == most or fewest > SHORT_TRAIN:
         return [], trains
 
@@ -184,7 +188,7 @@ def _short_train_pair(trials: list[Trial], counts: list[int], stims: list[float]
         tr = trials[k]
         return float(np.interp(stims[k], tr.length[0], tr.length[1])) if tr.length is not None else 0.0
     pairs = [(abs(rest_length(a) - rest_length(b)), rest_length(a), a, b) for a in trains if counts[a] == fewest
-             for b in trains if counts[b] == most]
+             for b in held if counts[b] == most]
     _, _, short, long = min(pairs)      # the same length; of those the longest muscle (x_in = -L smallest)
     return [short], [long] + [k for k in trains if k not in (short, long)]
 

@@ -239,11 +239,25 @@ def solve_trf(problem: Problem, z0, progress: Progress, start: int, starts: int,
 
     try:
         with threadpool_limits(1):
-            sol = least_squares(residuals, np.clip(z0, lo, hi), jac=jac, bounds=(lo, hi), method="trf",
+            sol = least_squares(residuals, inside(z0, lo, hi), jac=jac, bounds=(lo, hi), method="trf",
                                 x_scale=1.0, max_nfev=100 * len(z0), ftol=trf_ftol(len(r0)))
     except OutOfBudget:         # the budget ran out: end at the best point reached
         return best.z, best.cost
     return sol.x, float(sol.fun @ sol.fun)
+
+
+INSIDE = 1e-3    # of a bounded range: how far inside its bounds TRF starts
+
+
+def inside(z0, lo, hi) -> np.ndarray:
+    """z0 clipped to the box and moved at least INSIDE of each finite range off its bounds.
+    least_squares' TRF starts a point on a bound 1e-10 inside it, and its scaling then makes
+    every step as short: on GMe1's trials with the SSC added, t_0 started at its bound 0 and
+    the first step was 3e-11 long, so ftol ended the search at the start (cost 2.1e6 N^2)."""
+    z = np.clip(np.asarray(z0, dtype=float), lo, hi)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    margin = np.where(np.isfinite(hi - lo), INSIDE * (hi - lo), 0.0)
+    return np.minimum(np.maximum(z, lo + margin), hi - margin)
 
 
 def trf_ftol(n: int) -> float:
