@@ -11,6 +11,7 @@ Run by hand (about 40 s a rat on 2 cores):
 
     .venv/bin/python docs/make_rat_gm.py [GMe1 GMe2] [--out DIR] [-- identify's options]
     .venv/bin/python docs/make_rat_gm.py GMe1 GMe2 --from DIR   # table, figure (the fits as they are)
+    .venv/bin/python docs/make_rat_gm.py --ssc-every 4 --out DIR  # every 4th SSC trial fitted too, the rest predicted
 
 Writes DIR/<rat>.json (identify's), DIR/<rat>_summary.json (parameters, RMSD per trial),
 DIR/table.md and the figure beside DIR, DIR/../rat_ssc.png (DIR defaults to
@@ -125,17 +126,25 @@ def burst_ratios(pred) -> list[float]:
     return out
 
 
-def identify_command(rat: str, out: Path, extra: list[str]) -> list[str]:
+def ssc_fitted(rat: str, every: int) -> list[Path]:
+    """With --ssc-every K, every K-th SSC trial (sorted by name) joins the fitted set; the
+    others are predicted (0: none, the SSC trials are all predicted)."""
+    return sorted((DATA / rat / "SSC").glob("*.csv"))[::every] if every > 0 else []
+
+
+def identify_command(rat: str, out: Path, extra: list[str], every: int = 0) -> list[str]:
     """The one command, as a user types it (less the program's name)."""
     paths = [str(p) for k in ("QR", "SR", "ISOM") for p in sorted((DATA / rat / k).glob("*.csv"))]
+    paths += [str(p) for p in ssc_fitted(rat, every)]
     columns = ",".join(f"{k}={v}" for k, v in COLUMNS.items())
     return ["identify", *paths, "--columns", columns, "--set", f"amplitude={BASE['amplitude']}",
             "--out", str(out), "--quiet", *extra]
 
 
-def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None) -> dict:
+def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None, every: int = 0) -> dict:
     """Fit (the one command) and predict one rat; with `earlier` (a folder of this script's
-    outputs) the fit is read from there and only the predictions run."""
+    outputs) the fit is read from there and only the predictions run. every > 0: every
+    every-th SSC trial is fitted too, and the SSC figures are the other trials' (held out)."""
     from muscle_fmu import cli
     from muscle_fmu.fit import param_files, predict
     kinds = {k: trials(rat, k) for k in ("QR", "SR", "ISOM", "SSC")}
@@ -143,7 +152,7 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None)
     if earlier is None:
         out.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
-        code = cli.main(identify_command(rat, fit_json, ["--fmu", str(fmu), *extra]))
+        code = cli.main(identify_command(rat, fit_json, ["--fmu", str(fmu), *extra], every))
         fit_seconds = time.perf_counter() - t0
         if code not in (0, 3):      # 3: a trial the model does not follow; the fit is written and judged here
             raise SystemExit(f"identify exited with {code}")
@@ -154,6 +163,8 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None)
     held = dict(BASE)
     measured_max = max_isometric(kinds["ISOM"])
     fmax, fmax_length = model_max_isometric(parameters, held, fmu)
+    in_fit = {p.stem for p in ssc_fitted(rat, every)}
+    kinds["SSC"] = [tr for tr in kinds["SSC"] if tr.name not in in_fit]      # predicted: held out of the fit
     rows = {}
     for kind, group in kinds.items():
         preds = predict.predict(parameters, group, fmu, held, baseline="rest")
@@ -164,7 +175,8 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None)
             rows[kind]["preds"] = preds
             rows[kind]["ripple"] = [ripple(p, kind) for p in preds]
             rows[kind]["bursts"] = [burst_ratios(p) for p in preds]
-    summary = {"rat": rat, "command": "muscle-fmu " + " ".join(identify_command(rat, Path(f"{rat}.json"), extra)),
+    summary = {"rat": rat, "command": "muscle-fmu " + " ".join(identify_command(rat, Path(f"{rat}.json"), extra, every)),
+               "ssc_in_fit": sorted(in_fit),
                "fit_seconds": fit_seconds, "model_runs": doc["model_runs"], "f_iso_max": fmax,
                "f_iso_max_length": fmax_length, "f_iso_max_measured": measured_max,
                "parameters": parameters, "stderr": doc["standard_error"], "fitted": doc["fitted"],
@@ -189,6 +201,8 @@ def table(summaries: list[dict]) -> str:
     for s in summaries:
         m, n = s["rmsd_mean"], s["rmsd_measured_mean"]
         counts = "/".join(str(len(s["per_trial"][k])) for k in ("QR", "SR", "ISOM", "SSC"))
+        if s.get("ssc_in_fit"):
+            counts += f" (+{len(s['ssc_in_fit'])} SSC fitted)"
         lines.append(f"| {s['rat']} (this model) | {counts} | {m['QR']:.2f} | {m['SR']:.2f} | {m['ISOM']:.2f} | "
                      f"**{m['SSC']:.2f}** | {n['SSC']:.2f} | {s['f_iso_max']:.2f} / {s['f_iso_max_measured']:.2f} N | "
                      f"{np.median(list(s['ssc_ripple'].values())):.2f} | {_bursts_text(s['ssc_bursts'])} | "
@@ -234,6 +248,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description="the rat fits with the one command; after --, identify's options")
     ap.add_argument("rats", nargs="*", default=["GMe1", "GMe2"])
     ap.add_argument("--from", dest="earlier", help="a folder of earlier outputs: predict from their fits")
+    ap.add_argument("--ssc-every", type=int, default=0, help="fit every K-th SSC trial too (by name) and predict "
+                    "the others (default 0: the SSC trials are all predicted)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "identification" / "rat_gm"),
                     help="the fits, summaries and table.md; the figure goes beside it (its parent)")
     args, extra = ap.parse_known_args()
@@ -241,7 +257,7 @@ def main() -> None:
     from muscle_fmu.fmu.build import build
     fmu = build()
     earlier = Path(args.earlier) if args.earlier else None
-    summaries = [run(rat, Path(args.out), fmu, extra, earlier) for rat in args.rats]
+    summaries = [run(rat, Path(args.out), fmu, extra, earlier, args.ssc_every) for rat in args.rats]
     print(table(summaries))
     (Path(args.out) / "table.md").write_text(table(summaries) + "\n")
     figure(summaries, Path(args.out).parent / "rat_ssc.png")   # docs/identification/ by default
