@@ -6,9 +6,10 @@ cycle) from their recorded position and stimulus, and compare the net work per c
 measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min later in the
 run order). Run by hand (a few minutes on 2 cores):
 
-    .venv/bin/python docs/make_workloops.py
+    .venv/bin/python docs/make_workloops.py [--activation auto] [--plot PNG]
 
-Prints the table and writes docs/identification/workloops.png.
+Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
+identify's: the activation stage off (default), on, or kept where the fit asks for it.
 
 Units as workloopR's vignettes use them: the files are as recorded through a lever of gear
 ratio 2, so the force is doubled and the position halved (fix_GR(GR = 2)). The position is
@@ -64,6 +65,11 @@ def work(f: np.ndarray, L: np.ndarray, bounds) -> np.ndarray:
 
 
 def main() -> None:
+    import argparse
+    ap = argparse.ArgumentParser(description="workloopR's loops predicted from a fit of twitch, tetanus and wl_01")
+    ap.add_argument("--activation", default="off", choices=["off", "on", "auto"], help="identify's --activation")
+    ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
+    args = ap.parse_args()
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -76,9 +82,12 @@ def main() -> None:
     fmu = build()
     fit_set = [load("twitch"), load("tetanus"), load("wl_01_4pulse")]
     fitted = list(identify.DEFAULT_FITTED) + ["f_pe", "l_pe"]     # the loops are mostly passive force
-    config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False)
+    config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False,
+                                activation=args.activation)
     res = identify.identify(fit_set, fmu, config)
     print("fit R2 (twitch, tetanus, wl_01):", ", ".join(f"{r:.4f}" for r in res.r2))
+    if res.activation:
+        print(res.activation.text())
     print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted})
     native = NativeModel(fmu)
     rows, measured_works = [], {}
@@ -102,7 +111,7 @@ def main() -> None:
     axes[0][0].set_ylabel("force [N] (x2)")
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    out = ROOT / "docs" / "identification" / "workloops.png"
+    out = Path(args.plot)
     fig.savefig(out, dpi=110)
     print("| recording | cycles | measured net work per cycle [mJ] | predicted [mJ] | mean error [mJ] |")
     print("|---|---|---|---|---|")
