@@ -16,6 +16,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
+from muscle_fmu.model.equations import ModelError
+
 NAMES = ["tau_act"]
 START = 0.01          # s
 BOUND_LO = 1e-4       # s: fmu_src/model.h TAU_ACT_MIN, the shortest lag the core takes
@@ -63,7 +65,6 @@ def supported(off, on) -> bool:
 def choose(trials, library: bytes, config, fit: Callable):
     """The fit with the activation stage where the trials support it; `fit(trials, library,
     config)` fits one configuration (with the fatigue choice inside)."""
-    from muscle_fmu.model.equations import ModelError
     plain = dataclasses.replace(config, activation="off", fitted=[n for n in config.fitted if n not in NAMES])
     off = fit(trials, library, plain)
     choice = Choice(cost={"off": off.cost}, r2={"off": list(off.r2)})

@@ -98,7 +98,7 @@ def top_speed(tr: Trial) -> float:
 
 def _speed(trials: list[Trial]) -> dict[str, float]:
     """a_mc2 = 1 / (the median top speed of the moving trials): GMe1 8.0 s/m (its fit 9.7)."""
-    speeds = [top_speed(tr) for tr in trials if tr.length is not None and float(np.ptp(tr.length[1])) > MOVING]
+    speeds = [top_speed(tr) for tr in trials if not steady(tr)]
     typical = float(np.median(speeds)) if speeds else 0.0
     return {"a_mc2": 1.0 / typical} if typical > 0.0 else {}
 
@@ -171,7 +171,7 @@ def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str]]:
     passive = np.array([r[1] for r in rows])
     noise = max(trial_noise(tr.data["f"]) for tr in imposed)
     distinct = np.unique(np.round(lengths / SEVERAL))
-    moving = [tr.name for tr in imposed if float(np.ptp(tr.length[1])) > MOVING]
+    moving = [tr.name for tr in imposed if not steady(tr)]
     names, notes = [], []
     if len(distinct) >= 2:
         names += ["fl_w", "x_opt"]
