@@ -9,6 +9,13 @@
 
 #define P(name) (m->r[VR_##name])
 
+#define SIGMOID_ONE 37.0   /* exp(-37) = 8.5e-17 < 2^-53 */
+
+/* max and min of two numbers for the right-hand side's hot paths, where the operands are
+ * finite: inline, where fmax and fmin are library calls (their NaN rules need them). */
+static inline double larger(double a, double b) { return a > b ? a : b; }
+static inline double smaller(double a, double b) { return a < b ? a : b; }
+
 static int fail(Model *m, const char *fmt, ...)
 {
     va_list ap;
@@ -18,9 +25,12 @@ static int fail(Model *m, const char *fmt, ...)
     return -1;
 }
 
-/* 1/(1+exp(-z)) without overflow for any z. */
+/* 1/(1+exp(-z)) without overflow for any z. From z = 37 on, exp(-z) < 2^-53 and 1 + exp(-z)
+ * rounds to 1: the value is 1.0 exactly, without the exp (half the calls on a tetanus's plateau). */
 static double sigmoid(double z)
 {
+    if (z >= SIGMOID_ONE)
+        return 1.0;
     if (z >= 0.0)
         return 1.0 / (1.0 + exp(-z));
     double e = exp(z);
@@ -165,10 +175,10 @@ static int check_viscosity(Model *m, double A, double kappa)
 static int solve_u(Model *m, double A, double b, double g, double rhs, double *root)
 {
     double c0 = P(c_0);
-    double lo = g + rhs / (c0 + fmax(A, 0.0)), hi = g + rhs / (c0 + fmin(A, 0.0));
+    double lo = g + rhs / (c0 + larger(A, 0.0)), hi = g + rhs / (c0 + smaller(A, 0.0));
     if (lo > hi) { double t = lo; lo = hi; hi = t; }
-    double tol = 8e-16 * fmax(fmax(fabs(lo), fabs(hi)), fabs(g));   /* a few ulps of u's scale */
-    double u = fmin(fmax(g + rhs / (A * decay(b * fabs(g + rhs / (A + c0))) + c0), lo), hi);
+    double tol = 8e-16 * larger(larger(fabs(lo), fabs(hi)), fabs(g));   /* a few ulps of u's scale */
+    double u = smaller(larger(g + rhs / (A * decay(b * fabs(g + rhs / (A + c0))) + c0), lo), hi);
     for (int k = 0; k < 200; k++) {
         double e = decay(b * fabs(u)), h = (A * e + c0) * (u - g) - rhs;
         if (h == 0.0) { *root = u; return 0; }

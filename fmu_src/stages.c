@@ -91,7 +91,7 @@ static void extended_release(const struct Model *m, CaPiece *p, double dt, Piece
 
 void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out)
 {
-    double dt = fmax(t - p->t_a, 0.0);
+    double dt = t - p->t_a > 0.0 ? t - p->t_a : 0.0;   /* fmax is a library call: every RHS comes here */
     if (!p->on)
         off_piece(p, dt, out);
     else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0))
