@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 
 from muscle_fmu import cli
 from muscle_fmu.fit import activation, identify, trials
@@ -113,10 +113,16 @@ def test_a_lag_shorter_than_the_core_resolves_is_refused(native):
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(amplitude=st.floats(0.0, 20.0), frequency=st.floats(1.0, 200.0), tau_act=st.floats(1e-4, 10.0),
        k_sr=st.sampled_from([0.0, 0.05]), v_ext=st.floats(-10.0, 10.0))
+@example(amplitude=0.0, frequency=1.0, tau_act=1e-4, k_sr=0.05, v_ext=4.0)     # the case hypothesis found
 def test_finite_and_between_zero_and_calcium_s_peak(native, amplitude, frequency, tau_act, k_sr, v_ext):
     s = {"amplitude": amplitude, "frequency": frequency, "pulse_width": min(4e-4, 0.5 / frequency),
          "tau_act": tau_act, "k_sr": k_sr}
-    out = native.run(s, np.arange(1, 301) * 1e-3, [(0.05, v_ext), (0.15, 0.0)], outputs=("f", "Ca", "Ca_act"))
+    # Ca_act peaks where it meets falling calcium, so on one grid its largest sample is below
+    # calcium's largest once a sample falls between calcium's peak and that meeting (a few
+    # lags later): the grid is 10 us, 10x finer than the shortest lag. On a 1 ms grid
+    # hypothesis found tau_act 1e-4 s with Ca_act at 10.42178 and calcium's samples at most 10.42131.
+    t = np.arange(1, 30_001) * 1e-5
+    out = native.run(s, t, [(0.05, v_ext), (0.15, 0.0)], outputs=("f", "Ca", "Ca_act"))
     assert np.isfinite(out).all()
     assert out[:, 2].min() >= -1e-12 and out[:, 2].max() <= out[:, 1].max() * (1 + 1e-9) + 1e-15
 
