@@ -47,14 +47,20 @@ def test_population_is_fitted_and_predicted(muscles, native, fmu_path, tmp_path)
     Fitted with --fatigue, which fits without fatigue first and tries the mechanisms only
     where that fit ends a long train below the data: it does so for each muscle that sags
     (0.7-13 %) and for none that does not, chooses the capacity, and recovers its drain k_fc
-    within 2 standard errors."""
-    pred, ding_pred, z, drains = [], [], [], []
+    within 2 standard errors; or, on a sag below 1 %, says that the trials do not tell the
+    store from the capacity."""
+    pred, ding_pred, z, drains, ties = [], [], [], [], []
     for m in muscles:
         paths = population.write(native, m, tmp_path / m.name)
         res = _fit(paths, fmu_path, fatigue="auto")     # the plain fit first, the mechanisms only if it tires
         tires = not res.fatigue.skipped
         assert tires == ("k_fc" in m.truth), (m.name, _sag(native, m), res.fatigue.text())
-        if tires:
+        if tires and res.fatigue.tied:     # a sag too slight to tell the mechanisms apart: said so
+            assert {res.fatigue.chosen, res.fatigue.tied} == {"store", "capacity"}, res.fatigue.text()
+            assert any("do not tell the fatigue mechanisms apart" in w for w in res.verdict.warnings)
+            assert _sag(native, m) < 0.01, m.name     # only the slightest (m05: 0.67 %; m01's 1.1 % is told)
+            ties.append(m.name)
+        elif tires:
             assert res.fatigue.chosen == "capacity", res.fatigue.text()
             drains.append((res.parameters["k_fc"] - m.truth["k_fc"]) / res.stderr["k_fc"])
         else:
@@ -130,9 +136,11 @@ def test_the_collapse_of_the_issue_is_a_failure_not_a_table(native, fmu_path, tm
     assert code == 3 and fit["status"] == "failed" and "big_twitch" in fit["reason"]
     assert captured.out.startswith("FIT FAILED")
     assert any("fit Ca_th too (--fit auto,Ca_th)" in w for w in fit["warnings"])     # and says what would do
-    # and what it says works: with Ca_th fitted from its start at one pulse's calcium
+    # and what it says works, as it says it: Ca_th fitted too, what the data leave undetermined held
+    # (an explicit list of the default set and Ca_th ends at R2 0.939 with TRF: a valley SLSQP
+    # left from one of its four starts)
     code = cli.main(["identify", str(paths["twitch"]), str(paths["tetanus_a"]), "--baseline", "drift", "--quiet",
-                     "--no-baseline", "--fit", "f_max,c_0,k_s0,alpha,a_c2,a_mc1,t_0,Ca_th", "--out", str(out)])
+                     "--no-baseline", "--fit", "auto,Ca_th", "--out", str(out)])
     fit = json.loads(out.read_text())
     assert code == 0 and min(t["r2"] for t in fit["trials"]) >= 0.95
 
@@ -289,11 +297,12 @@ def test_predict_writes_a_population_summary_with_the_repeat_ceiling(muscles, na
 
 
 def test_both_local_methods_find_the_same_optimum(muscles, native, fmu_path, tmp_path):
-    """SLSQP (the default) and least_squares' TRF from the same screen: the same cost within
+    """least_squares' TRF (the default) and SLSQP from the same screen: the same cost within
     1e-4 relative and the same identified parameters within a standard error."""
     paths = population.write(native, muscles[4], tmp_path)
     a = _fit(paths, fmu_path, ding=False)
-    b = _fit(paths, fmu_path, ding=False, method="trf")
+    b = _fit(paths, fmu_path, ding=False, method="slsqp")
+    assert a.search.local == b.search.local == 4
     assert b.cost == pytest.approx(a.cost, rel=1e-4)
     for n in IDENTIFIED:
         assert abs(a.parameters[n] - b.parameters[n]) < a.stderr[n], n

@@ -579,10 +579,10 @@ def parser() -> argparse.ArgumentParser:
                    "start values (default 256; 0 where every trial's length is imposed; 0: none)")
     i.add_argument("--budget", type=float, metavar="SECONDS", help="the whole fit's time budget, the screen and the "
                    "first local search included: it ends at its best point so far and says so")
-    i.add_argument("--method", choices=["auto", "slsqp", "trf"], default="auto", help="the local search: SLSQP "
-                   "with the viscosity constraints, or least_squares' trust-region reflective method (2x faster "
-                   "where the model fits, 2-4x slower where it does not: docs/identification.md); auto (default): "
-                   "trf where a trial's length is imposed, where SLSQP stalls, slsqp otherwise")
+    i.add_argument("--method", choices=["auto", "slsqp", "trf"], default="auto", help="the local search: "
+                   "least_squares' trust-region reflective method (the viscosity constraints as a penalty), or SLSQP "
+                   "with the constraints (2-4x slower on every set measured: docs/identification.md); auto "
+                   "(default): trf")
     i.add_argument("--dt", type=float, default=5e-4, help="resampling interval of the force [s]")
     i.add_argument("--plot", help="PNG of measured vs fitted force")
     i.add_argument("--fmu", help="FMU whose batch library runs the model (default: build it)")

@@ -52,8 +52,8 @@ class FitConfig:
     screen: int = 256              # points of the Sobol screen (0: none)
     budget: float | None = None    # s: the whole fit's time budget (it ends at its best point so far)
     deadline: float | None = None  # time.time() the budget ends at (identify sets it once for all stages)
-    method: str = "auto"           # the local search: slsqp | trf (search.METHODS) | auto: trf where a
-                                   # trial's length is imposed, slsqp otherwise (by measurement)
+    method: str = "auto"           # the local search: slsqp | trf (search.METHODS) | auto: trf (by
+                                   # measurement, local_method)
     dt: float = 5e-4
     seed: int = 0
     progress: bool = True
@@ -288,17 +288,19 @@ def _dead_time(problem: Problem, config: FitConfig) -> float | None:
     return lag
 
 
-def local_method(trials: list[Trial], method: str) -> str:
-    """--method auto: least_squares' TRF at an imposed length (the synthetic rat-like
-    preparation: TRF reaches the noise floor, cost 0.117 N^2 from the data's start, where
-    SLSQP stops at 29.4), SLSQP on the isometric bench (2-4x faster on workloopR)."""
-    if method != "auto":
-        return method
-    return "trf" if any(tr.length is not None for tr in trials) else "slsqp"
+def local_method(method: str) -> str:
+    """--method auto: least_squares' TRF, on every kind of trial. At an imposed length the
+    synthetic rat-like preparation reaches the noise floor with it (cost 0.117 N^2 from the
+    data's start, where SLSQP stops at 29.4). On the isometric bench SLSQP used to be faster
+    (workloopR 2-4x), but only while TRF's difference step was least_squares' 1.5e-8 at z = 0;
+    with trf_step it is TRF: the synthetic 3 s pair 3.6 s against 8-10 s, the workloopR
+    twitch + tetanus 2.0 s against 6.1 s, the synthetic population's median fit 1.9 s against
+    4.1 s, at the same or a lower cost (docs/identification.md has the table)."""
+    return "trf" if method == "auto" else method
 
 
 def fit(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
-    config = dataclasses.replace(config, method=local_method(trials, config.method))
+    config = dataclasses.replace(config, method=local_method(config.method))
     for names, what in ((config.fitted, "--fit"), (config.per_trial, "--per-trial"), (config.base, "--set"),
                         (config.bounds, "--bounds")):
         check_names(names, what)

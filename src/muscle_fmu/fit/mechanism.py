@@ -11,8 +11,9 @@ the measured sag in both. A mechanism is supported when it lowers the cost by mo
 chance would with its two parameters (the drop, in residual variances, above the
 chi-square 0.999 quantile with 2 degrees of freedom, 13.8) and by at least 1 - SUPPORT of
 it (so a model's own small misfit is not called fatigue); of those, the lower cost wins,
-and if none is, the fit without fatigue stands. The result says what was chosen, with
-every candidate's cost and R2; the verdict names a recovery time constant the trials do
+and if none is, the fit without fatigue stands (two supported mechanisms closer than
+CHI2_1_999 residual variances are reported as not told apart). The result says what was
+chosen, with every candidate's cost and R2; the verdict names a recovery time constant the trials do
 not determine (one train shows the drain more than the recovery), and where a long train
 has a step baseline and the best fit not chosen moves a parameter by more than CONFOUND
 standard errors, it says that the trials do not tell fatigue from the lost resting tension,
@@ -30,6 +31,7 @@ from muscle_fmu.model.equations import ModelError
 
 SUPPORT = 0.99         # a mechanism must bring the cost below this fraction of no fatigue's
 CHI2_2_999 = 13.82     # and lower it by this many residual variances (chi-square, 2 dof, p = 0.001)
+CHI2_1_999 = 10.83     # two mechanisms whose costs differ by fewer are not told apart (1 dof, p = 0.001)
 CONFOUND = 2.0         # standard errors a parameter moves with an unsupported mechanism: named
 
 
@@ -43,6 +45,8 @@ class Choice:
     confounded: dict[str, float] = dataclasses.field(default_factory=dict)   # parameter -> its value in
     #                                     the best fit not chosen, where it moved (_confounded)
     confounded_with: str = ""                             # ... that fit's mechanism (none | store | capacity)
+    tied: str = ""                                        # a supported mechanism the trials do not tell
+    #                                     from the chosen one (_tie)
 
     def text(self) -> str:
         if self.skipped:
@@ -53,7 +57,8 @@ class Choice:
         none = " ".join(f"{r:.4f}" for r in self.r2["none"])
         rule = f"a significant drop of the cost, to below {SUPPORT:g} of the fit without fatigue, R2 {none}"
         why = f"none supported ({rule})" if self.chosen == "none" else f"supported: {rule}"
-        return f"fatigue mechanism chosen: {self.chosen} ({why}); " + "; ".join(parts)
+        tie = f"; not told apart from the {self.tied}" if self.tied else ""
+        return f"fatigue mechanism chosen: {self.chosen} ({why}{tie}); " + "; ".join(parts)
 
 
 def choose(trials, library: bytes, config, fit: Callable):
@@ -82,6 +87,7 @@ def choose(trials, library: bytes, config, fit: Callable):
     choice.chosen = min(supported, key=lambda n: results[n].cost) if supported else "none"
     result = results[choice.chosen]
     result.seconds, result.model_runs, result.fatigue = seconds, runs, choice
+    _tie(results, supported, choice)
     if len(results) > 1 and _stepped_train(base):
         _confounded(results, choice)
     if result is not base:           # the fit without fatigue has its comparison already
@@ -89,6 +95,24 @@ def choose(trials, library: bytes, config, fit: Callable):
         if base.ding:
             result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, base.ding.r2)
     return result
+
+
+def _tie(results: dict, supported: list[str], choice: Choice) -> None:
+    """Where both mechanisms are supported and their costs differ by less than CHI2_1_999
+    residual variances, the lower cost is chance: say that the trials do not tell them apart,
+    with both costs (a slight sag on one train: synthetic muscle m05, which has the capacity,
+    gave the store 0.988989 and the capacity 0.988998 of no fatigue's cost)."""
+    others = [n for n in supported if n != choice.chosen]
+    if not others:
+        return
+    chosen, other = results[choice.chosen], results[others[0]]
+    if (other.cost - chosen.cost) / _variance(chosen) >= CHI2_1_999:
+        return
+    choice.tied = others[0]
+    chosen.verdict.warnings.append(
+        f"these trials do not tell the fatigue mechanisms apart: the {others[0]} reaches a cost "
+        f"{other.cost / chosen.cost:.5f} of the {choice.chosen}'s, within {CHI2_1_999:g} residual variances; "
+        f"the {choice.chosen} is kept for its lower cost, and either may be the muscle's")
 
 
 def _stepped_train(base) -> bool:
@@ -151,10 +175,14 @@ def nested(trials, library: bytes, config, fit: Callable):
     return best
 
 
-def _supported(base, res) -> bool:
+def _variance(res) -> float:
+    """A fit's residual variance: its cost over the residuals less the fitted count."""
     n = sum(len(t) for t in res.times)
-    variance = res.cost / max(n - len(res.fitted), 1)
-    return res.cost < SUPPORT * base.cost and (base.cost - res.cost) > CHI2_2_999 * variance
+    return res.cost / max(n - len(res.fitted), 1)
+
+
+def _supported(base, res) -> bool:
+    return res.cost < SUPPORT * base.cost and (base.cost - res.cost) > CHI2_2_999 * _variance(res)
 
 
 def _refine(config, base, mechanism: str):
