@@ -163,8 +163,10 @@ def nested(trials, library: bytes, config, fit: Callable):
     own = fit(trials, library, dataclasses.replace(config, baseline_forms=base.baseline_forms))
     drain, recovery = MECHANISMS[config.fatigue]
     near = _refine(config, base, config.fatigue)
-    near = dataclasses.replace(near, start={**near.start, drain: NESTED_DRAIN * own.parameters[drain],
-                                            recovery: own.parameters[recovery]})
+    # from the optimum alone (starts 0): the own fit has run the search from the data's start
+    # already, with the same baseline forms, so that second search would repeat it to the bit
+    near = dataclasses.replace(near, starts=0, start={**near.start, drain: NESTED_DRAIN * own.parameters[drain],
+                                                      recovery: own.parameters[recovery]})
     refined = fit(trials, library, near)
     best = own if own.cost <= refined.cost else refined
     best.seconds = own.seconds + base.seconds + refined.seconds
