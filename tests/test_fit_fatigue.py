@@ -189,6 +189,31 @@ def test_a_mechanism_is_supported_only_by_a_significant_and_real_drop():
     assert 0.03 / variance > 13.82
 
 
+def test_two_supported_mechanisms_closer_than_chance_are_not_told_apart():
+    """Both mechanisms supported: costs within chi-square(1) 0.999 (10.83) residual variances
+    of each other are a tie, said in the choice and the verdict; farther apart they are not."""
+    from types import SimpleNamespace as Fit
+    from muscle_fmu.fit.mechanism import Choice, _tie
+    times = [np.zeros(5000), np.zeros(5000)]                # 10,000 residuals, 9 fitted numbers
+
+    def fit(cost):
+        return Fit(cost=cost, times=times, fitted=["x"] * 9, verdict=Fit(warnings=[]))
+    variance = 0.9 / (10_000 - 9)
+    for gap, tied in ((10.0, True), (11.0, False)):          # in residual variances
+        results = {"store": fit(0.9), "capacity": fit(0.9 + gap * variance)}
+        choice = Choice(chosen="store", cost={"none": 1.0, **{n: r.cost for n, r in results.items()}},
+                        r2={"none": [0.98], "store": [0.99], "capacity": [0.99]})
+        _tie(results, ["store", "capacity"], choice)
+        assert (choice.tied == "capacity") == tied, gap
+        said = [w for w in results["store"].verdict.warnings if "do not tell the fatigue mechanisms apart" in w]
+        assert len(said) == (1 if tied else 0)
+        assert ("not told apart from the capacity" in choice.text()) == tied
+    one = {"store": fit(0.9)}
+    choice = Choice(chosen="store")
+    _tie(one, ["store"], choice)                             # one supported mechanism: nothing to tell apart
+    assert choice.tied == ""
+
+
 def test_a_plain_fit_of_a_fading_train_says_the_muscle_tires(fmu_path, fading):
     loaded = [trials.load(fading[0])]
     res = identify.identify(loaded, fmu_path, identify.FitConfig(fitted=["f_max"], base={"t_0": 0.0215}, dt=DT,
