@@ -7,7 +7,7 @@ twitch and the tetanus), so a fit starts near the muscle it is given, whatever i
 The fitted parameters minimise the joint, per-trial weighted squared force error
 (problem.py, each trial's baseline held to its resting tension) on scaled parameters
 (entries.py: log where the lower bound is positive): search.py screens the box around the
-start, then runs local searches (SLSQP, or TRF) from the best points within a time budget. Every
+start, then runs local searches (TRF, or SLSQP) from the best points within a time budget. Every
 model run goes through the batch library (one C call per run, native.NativeModel), at a
 tolerance the data's noise allows; the final residuals are computed at the default
 accuracy. The screen, the local searches, or with fewer searches than workers the

@@ -4,8 +4,9 @@
    |z| <= SCREEN_SPAN around the start values from the data (scaled coordinates: a factor
    e^2 = 7.4 either way for log parameters), cut to each parameter's bounds; each point is
    one cost evaluation (the model refuses some: they drop out).
-2. Local searches (SLSQP, viscosity constraints) from the data's start and the best
-   screened points, `starts` in all, while the time budget lasts (the first always runs).
+2. Local searches (least_squares' TRF, or SLSQP with the viscosity constraints: --method)
+   from the data's start and the best screened points, `starts` in all, while the time
+   budget lasts (the first always runs).
 3. How many distinct minima the local searches found, and how far apart their costs are.
 The result depends on neither the number of workers nor where they run: the design is
 seeded, every task a pure function of its inputs.
