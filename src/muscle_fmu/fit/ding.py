@@ -18,11 +18,13 @@ starts where the paper's fit put the contraction's onset); least_squares in log 
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import lfilter
 
 from muscle_fmu.fit.baseline import rest_level
 from muscle_fmu.fit.problem import Problem, score
@@ -30,30 +32,39 @@ from muscle_fmu.fit.trials import first_stimulus, pulse_onsets
 
 TAU_C = 0.020                 # s, fixed in the published model
 GRID = 5e-4                   # s, the integration grid (F within 6e-5 of its converged value, relative)
-WINDOW = 30.0                 # tau_c after each pulse that C_N is summed over
 NAMES = ("A", "tau_1", "tau_2", "K_m", "R_0")
 UNITS = {"A": "N/s", "tau_1": "s", "tau_2": "s", "K_m": "1", "R_0": "1"}
 # published values for human quadriceps (Ding et al. 2002/2003), A scaled to the data
 TYPICAL = {"tau_1": 0.044, "tau_2": 0.124, "K_m": 0.103, "R_0": 1.143}
 BOUNDS = {"A": (1e-9, 1e9), "tau_1": (1e-4, 10.0), "tau_2": (0.0, 10.0), "K_m": (1e-6, 1e3), "R_0": (1.0, 1e3)}
-BLOCK = 50.0                  # largest growth of B within one block
+# largest growth of B within one block: e^500 = 1.4e217, times A <= 1e9 (BOUNDS) and a sum
+# over 1e6 grid points stays below 1e308; a fit that drives tau_1 to its 1e-4 s bound makes
+# B grow by 3e4 over a 3 s record, and at 50 a block that took 600 Python steps a run
+BLOCK = 500.0
 
 
 def activation(t: np.ndarray, onsets: list[float], R_0: float) -> np.ndarray:
-    """C_N on the regular grid t for pulses at `onsets` (all pulses at once: each pulse's
-    window of WINDOW tau_c, beyond which s e^-s < 1e-11, added into the grid)."""
+    """C_N on the regular grid t for pulses at `onsets`, as two recursive filters (lfilter):
+    a pulse at t_i whose first grid point lies d after it contributes, j steps later,
+    R_i e^{-d/tau_c} (d/tau_c + j h/tau_c) a^j with a = e^{-h/tau_c}, so the impulses
+    R_i e^{-d/tau_c} d/tau_c pass 1/(1 - a z^-1) and the impulses R_i e^{-d/tau_c} pass
+    (h/tau_c) a z^-1 / (1 - a z^-1)^2. Exact where a window of each pulse summed directly
+    (30 tau_c, 120,000 terms for a 100-pulse train: 6 ms a call) cut the tail at 1e-11."""
     if not onsets:
         return np.zeros_like(t)
     ti = np.asarray(onsets, dtype=float)
     r = np.ones_like(ti)
     r[1:] = 1.0 + (R_0 - 1.0) * np.exp(-np.diff(ti) / TAU_C)
     h = t[1] - t[0]
-    n = int(WINDOW * TAU_C / h) + 1
     first = np.searchsorted(t, ti)                              # the first grid point at or after t_i
-    idx = first[:, None] + np.arange(n)[None, :]
-    ok = idx < len(t)
-    s = (t[np.minimum(idx, len(t) - 1)] - ti[:, None]) / TAU_C
-    return np.bincount(idx[ok], weights=(r[:, None] * s * np.exp(-s))[ok], minlength=len(t))
+    inside = first < len(t)
+    first, ti, r = first[inside], ti[inside], r[inside]
+    d = (t[first] - ti) / TAU_C
+    weight = r * np.exp(-d)
+    u0 = np.bincount(first, weights=weight * d, minlength=len(t))
+    u1 = np.bincount(first, weights=weight, minlength=len(t))
+    a = math.exp(-h / TAU_C)
+    return lfilter([1.0], [1.0, -a], u0) + lfilter([0.0, a * h / TAU_C], [1.0, -2.0 * a, a * a], u1)
 
 
 def force(t: np.ndarray, onsets: list[float], p: dict) -> np.ndarray:
