@@ -11,7 +11,7 @@ charge or mechanics.
 tau_c = 20 ms is fixed, as published; A, tau_1, tau_2, K_m and R_0 are fitted. F is
 integrated on a 0.5 ms grid (trapezoid rule): the linear equation's
 solution F(t) = e^{-B(t)} (F(0) + int A x e^{B}) with B = int 1/(tau_1 + tau_2 x), in
-blocks where B grows by at most 50 (no overflow). It is fitted as identify fits the
+blocks where B grows by at most BLOCK = 500 (no overflow). It is fitted as identify fits the
 paper's model: the same resampled trials, each weighted by its force range, each
 baseline of the form the paper's fit chose, solved the same way (fit/baseline.py; a step
 starts where the paper's fit put the contraction's onset); least_squares in log parameters.
