@@ -27,8 +27,8 @@ from scipy.optimize import least_squares
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.baseline import rest_level
-from muscle_fmu.fit.problem import Problem
 from muscle_fmu.fit.lengths import steady
+from muscle_fmu.fit.problem import Problem
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.variables import BY_NAME
