@@ -158,23 +158,28 @@ static inline double k_p(const Model *m, double x)
 
 #define E_MINUS_2 0.1353352832366127   /* e^-2 */
 
-/* c(u)(u - g) increasing in u = dx/dt, so the viscosity equation has one root. */
-static int check_viscosity(Model *m, double A, double kappa)
+/* The viscosity's velocity-independent part c_0 + a_mc3 f_ce (docs/model.md, section 8):
+ * with a_mc3 = 0 it is c_0 itself, the paper's eq. (13). */
+static inline double visc_floor(const Model *m, double fce)
 {
-    double c0 = P(c_0);
+    return P(a_mc3) > 0.0 ? P(c_0) + P(a_mc3) * fce : P(c_0);
+}
+
+/* c(u)(u - g) increasing in u = dx/dt, so the viscosity equation has one root. */
+static int check_viscosity(Model *m, double A, double kappa, double c0)
+{
     if (A > 0.0 && !(c0 > A * E_MINUS_2 / decay(kappa)))
-        return fail(m, "viscosity not monotonic: c_0 = %g N.s/m must exceed "
+        return fail(m, "viscosity not monotonic: c_0 + a_mc3*f_ce = %g N.s/m must exceed "
                     "a_mc1*f_ce*e^-2 = %g N.s/m", c0, A * E_MINUS_2 / decay(kappa));
     if (A < 0.0 && !(c0 > -A * (1.0 + kappa)))
-        return fail(m, "viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive: c_0 = %g N.s/m "
-                    "must exceed |a_mc1*f_ce|*(1 + a_mc2*|g|) = %g N.s/m", c0, -A * (1.0 + kappa));
+        return fail(m, "viscosity c = a_mc1*f_ce*exp(..) + a_mc3*f_ce + c_0 not positive: c_0 + a_mc3*f_ce = "
+                    "%g N.s/m must exceed |a_mc1*f_ce|*(1 + a_mc2*|g|) = %g N.s/m", c0, -A * (1.0 + kappa));
     return 0;
 }
 
 /* Root of (A e^{-b|u|} + c0)(u - g) = rhs: Newton kept inside a shrinking bracket. */
-static int solve_u(Model *m, double A, double b, double g, double rhs, double *root)
+static int solve_u(Model *m, double A, double b, double c0, double g, double rhs, double *root)
 {
-    double c0 = P(c_0);
     double lo = g + rhs / (c0 + larger(A, 0.0)), hi = g + rhs / (c0 + smaller(A, 0.0));
     if (lo > hi) { double t = lo; lo = hi; hi = t; }
     double tol = 8e-16 * larger(larger(fabs(lo), fabs(hi)), fabs(g));   /* a few ulps of u's scale */
@@ -195,15 +200,15 @@ static int solve_u(Model *m, double A, double b, double g, double rhs, double *r
 /* dx_ce/dt from c v_ce = net with dx/dt = beta v_ce + g (eqs. 13-14). */
 static int ce_velocity(Model *m, double net, double fce, double g, double beta, double *v)
 {
-    double A = P(a_mc1) * fce, b = P(a_mc2), c0 = P(c_0);
+    double A = P(a_mc1) * fce, b = P(a_mc2), c0 = visc_floor(m, fce);
     if (b == 0.0) {
         if (!(A + c0 > 0.0))
-            return fail(m, "viscosity c = a_mc1*f_ce + c_0 = %g N.s/m; expected > 0", A + c0);
+            return fail(m, "viscosity c = a_mc1*f_ce + a_mc3*f_ce + c_0 = %g N.s/m; expected > 0", A + c0);
         *v = net / (A + c0);
         return 0;
     }
     double u = 0.0;
-    if (check_viscosity(m, A, b * fabs(g)) || solve_u(m, A, b, g, beta * net, &u))
+    if (check_viscosity(m, A, b * fabs(g), c0) || solve_u(m, A, b, c0, g, beta * net, &u))
         return -1;
     *v = (u - g) / beta;
     return 0;
@@ -243,9 +248,10 @@ int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double 
     if (model_imposed(m)) {   /* eq. (13) at the imposed speed: explicit */
         double x, v;
         model_end(m, t, &x, &v);
-        double visc = P(a_mc1) * a.f * decay(P(a_mc2) * fabs(v)) + P(c_0);
+        double visc = P(a_mc1) * a.f * decay(P(a_mc2) * fabs(v)) + visc_floor(m, a.f);
         if (!(visc > 0.0))
-            return fail(m, "viscosity c = a_mc1*f_ce*exp(-a_mc2|v_in|) + c_0 = %g N.s/m; expected > 0", visc);
+            return fail(m, "viscosity c = a_mc1*f_ce*exp(-a_mc2|v_in|) + a_mc3*f_ce + c_0 = %g N.s/m; "
+                        "expected > 0", visc);
         *dx_ce = (a.f + fpe - k_p(m, x) * x_ce - ks * (x_ce - x)) / visc;
         if (speed)
             *speed = v;
@@ -265,19 +271,22 @@ int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double 
     return 0;
 }
 
-/* d(dx_ce/dt) from the differentials of net, A = a_mc1 f_ce, beta and g (eqs. 13-14), at the
- * solved rate v: implicit differentiation of (A e^{-b|u|} + c_0)(u - g) = beta net, u = beta v + g. */
+/* d(dx_ce/dt) from the differentials of net, A = a_mc1 f_ce, beta, g and c0 = c_0 + a_mc3 f_ce
+ * (eqs. 13-14), at the solved rate v: implicit differentiation of (A e^{-b|u|} + c0)(u - g) =
+ * beta net, u = beta v + g. */
 static double ce_velocity_change(const Model *m, double fce, double g, double beta, double v, double net,
-                                 const double d[4])
+                                 const double d[5])
 {
-    double dnet = d[0], dA = d[1], dbeta = d[2], dg = d[3];
-    double A = P(a_mc1) * fce, b = P(a_mc2), c0 = P(c_0);
+    double dnet = d[0], dA = d[1], dbeta = d[2], dg = d[3], dc0 = d[4];
+    double A = P(a_mc1) * fce, b = P(a_mc2), c0 = visc_floor(m, fce);
     if (b == 0.0)
-        return dnet / (A + c0) - (dA != 0.0 ? net * dA / ((A + c0) * (A + c0)) : 0.0);
+        return dnet / (A + c0) - (dA + dc0 != 0.0 ? net * (dA + dc0) / ((A + c0) * (A + c0)) : 0.0);
     double u = beta * v + g, e = decay(b * fabs(u));
     double num = (A * e + c0) * dg + beta * dnet;
     if (dbeta != 0.0 || dA != 0.0)
         num += net * dbeta - e * (u - g) * dA;
+    if (dc0 != 0.0)
+        num -= (u - g) * dc0;
     double du = num / (c0 + A * e * (1.0 - b * copysign(1.0, u) * (u - g)));
     return (du - dg) / beta - (dbeta != 0.0 ? (u - g) * dbeta / (beta * beta) : 0.0);
 }
@@ -290,11 +299,11 @@ static void imposed_partials(const Model *m, const Active *a, double ks, double 
     double fpe = passive(m, x_ce, &dpe), kp = k_p(m, x);
     if (P(k_p0) > 0.0)
         kp_slope = -P(s_x) * kp * (1.0 - sigmoid(-P(s_x) * x));
-    double e = decay(P(a_mc2) * fabs(v)), visc = P(a_mc1) * a->f * e + P(c_0);
+    double e = decay(P(a_mc2) * fabs(v)), visc = P(a_mc1) * a->f * e + visc_floor(m, a->f);
     double f = ks * (x_ce - x), net = a->f + fpe - kp * x_ce - f, dks = P(a_ms) * a->by_x;
     double df[4] = {ks + dks * (x_ce - x), 0.0, -ks, 0.0};
     double dnet[4] = {a->by_x + dpe - kp - df[0], 0.0, -kp_slope * x_ce - df[2], 0.0};
-    double dvisc[4] = {P(a_mc1) * a->by_x * e, 0.0, 0.0,
+    double dvisc[4] = {P(a_mc1) * a->by_x * e + P(a_mc3) * a->by_x, 0.0, 0.0,
                        -P(a_mc1) * a->f * P(a_mc2) * copysign(1.0, v) * e};
     for (int j = 0; j < 4; j++) {
         p->f[j] = df[j];
@@ -344,8 +353,8 @@ int model_partials(Model *m, Partials *p)
         p->f[j] = ks / s * dw[j] + (ds[j] != 0.0 ? ds[j] * w * kl / (s * s) : 0.0);
         p->x[j] = dxc[j] - dw[j] / s + (ds[j] != 0.0 ? w * ds[j] / (s * s) : 0.0);
         double dnet = (j == 0 ? a.by_x + dpe : 0.0) - dkp * p->x[j] * x_ce - kp * dxc[j] - p->f[j];
-        const double d[4] = {dnet, j == 0 ? P(a_mc1) * a.by_x : 0.0, dbeta[j],
-                             gw * dw[j] + (j == 0 ? w * dgw_x : 0.0)};
+        const double d[5] = {dnet, j == 0 ? P(a_mc1) * a.by_x : 0.0, dbeta[j],
+                             gw * dw[j] + (j == 0 ? w * dgw_x : 0.0), j == 0 ? P(a_mc3) * a.by_x : 0.0};
         p->der[j] = ce_velocity_change(m, a.f, gw * w, beta, v, net, d);
     }
     p->f[2] = p->f[3] = p->x[2] = p->x[3] = p->der[2] = p->der[3] = 0.0;
@@ -445,9 +454,10 @@ int model_check(Model *m)
     if (k_s(m, fce0, &ks))
         return -1;
     /* monotonic in dx/dt for the load spring's implicit eq. (13); imposed, it is explicit */
-    if (P(a_mc2) > 0.0 && !model_imposed(m) && check_viscosity(m, P(a_mc1) * P(f_max), 0.0))
+    /* (the condition is linear in f_ce, a_mc3's part included: its two ends cover the range) */
+    if (P(a_mc2) > 0.0 && !model_imposed(m) && check_viscosity(m, P(a_mc1) * P(f_max), 0.0, visc_floor(m, P(f_max))))
         return -1;
-    return check_viscosity(m, P(a_mc1) * fce0, 0.0);
+    return check_viscosity(m, P(a_mc1) * fce0, 0.0, visc_floor(m, fce0));
 }
 
 /* Net force on the damper at rest (Ca = 0) as a function of x_ce, in either mechanics. */

@@ -28,6 +28,7 @@ static const VarInfo TABLE[NUM_VARS] = {
     {"k_fc", "L/mol", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
     {"tau_fc", "s", CAUS_PARAMETER, VAR_FIXED, 10.0, 0.001, 100000.0, 0, 0, 1.0},
     {"tau_act", "s", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 10.0, 0, 0, 1.0},
+    {"a_mc3", "s/m", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
     {"fl_w", "m", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, INFINITY, 0, 0, 1.0},
     {"x_opt", "m", CAUS_PARAMETER, VAR_FIXED, 0.0, -1.0, 1.0, 0, 0, 1.0},
     {"a_cl", "1/m", CAUS_PARAMETER, VAR_FIXED, 0.0, -100000.0, 100000.0, 0, 0, 1.0},

@@ -28,7 +28,12 @@ CASES = [("tetanus", 0.05, {}), ("tetanus", 0.25, {}), ("tetanus", 0.45, {}), ("
          ("imposed_isometric_long", 0.1, {}), ("imposed_ssc_triangle", 0.25, {**VISCOUS, "x_in": -1e-4}),
          ("imposed_isometric_short", 0.05, {**VISCOUS, "x_in": -1e-4, "v_in": 0.01}),
          ("activation_tetanus", 0.1, {}), ("activation_tetanus", 0.1, LENGTH_ON),
-         ("imposed_ssc_activation", 0.25, {**VISCOUS, "x_in": -1e-4})]
+         ("imposed_ssc_activation", 0.25, {**VISCOUS, "x_in": -1e-4}),
+         # the viscosity's floor a_mc3 f_ce: on the load spring (implicit eq. 13) at the rise and the
+         # plateau, with the force-length (f_ce moves with x_ce, so does the floor), and imposed
+         ("viscosity_floor", 0.1, {}), ("viscosity_floor", 0.1, LENGTH_ON),
+         ("imposed_ssc_floor", 0.25, {**VISCOUS, "x_in": -1e-4}),
+         ("imposed_ssc_floor", 0.25, {**VISCOUS, **LENGTH_ON, "mechanics": 1.0, "a_ms": 0.0, "x_in": -1e-4})]
 
 
 def me_at(unzipped3, name, t, extra=None):

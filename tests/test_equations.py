@@ -55,6 +55,25 @@ def test_viscosity_root_satisfies_its_equation():
         assert c * vce == pytest.approx(net, rel=1e-12, abs=1e-15)
 
 
+def test_the_viscosity_floor_enters_eq_13():
+    """a_mc3 f_ce beside c_0 (docs/model.md, section 8): the solved rate satisfies
+    c = a_mc1 f_ce e^{-a_mc2 |u|} + a_mc3 f_ce + c_0 written out here; at an imposed length the
+    explicit c is the same sum; the floor lifts a viscosity the load spring's check refuses
+    without it (a_mc1 f_ce e^-2 = 4.7 N.s/m against c_0 = 2.37 + a_mc3 f_ce = 5.37)."""
+    p = resolve({"a_mc2": 10.0, "a_mc3": 0.3})
+    for fce, net, g in [(0.5, 0.2, 0.0), (0.5, -0.2, 1e-3), (-0.01, 0.05, -2e-3), (10.0, 0.1, 0.0)]:
+        beta = 0.99
+        vce = eq.ce_velocity(net, fce, g, beta, p)
+        u = beta * vce + g
+        c = 3.49 * fce * math.exp(-10.0 * abs(u)) + 0.3 * fce + 2.37
+        assert c * vce == pytest.approx(net, rel=1e-12, abs=1e-15)
+    imposed = resolve({"a_mc2": 10.0, "a_mc3": 0.3, "mechanics": 1.0})
+    assert eq.imposed_viscosity(4.0, 0.05, imposed) == pytest.approx(
+        3.49 * 4.0 * math.exp(-0.5) + 0.3 * 4.0 + 2.37, rel=1e-15)
+    with pytest.raises(eq.ModelError, match="a_mc3"):
+        resolve({"a_mc3": -1.0})
+
+
 def test_non_monotonic_viscosity_is_refused():
     p = resolve({"a_mc2": 10.0})
     with pytest.raises(eq.ModelError, match="c_0"):

@@ -186,7 +186,7 @@ def test_no_nan_output_from_an_overflowing_state(unzipped):
     fmu.setContinuousStates((c_double * 1)(1e308), 1)   # k_l x_ce overflows
     with pytest.raises(FMICallException):
         fmu.getReal([VR["x"]])
-    assert "fmi2GetReal at t = 0 s: viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive" in fmu.log.text()
+    assert "fmi2GetReal at t = 0 s: viscosity c = a_mc1*f_ce*exp(..) + a_mc3*f_ce + c_0 not positive" in fmu.log.text()
     fmu.reset()
     start(fmu, {"a_mc2": 0.0})                 # without the implicit viscosity: f overflows to inf
     fmu.enterContinuousTimeMode()

@@ -37,7 +37,7 @@ CONTINUOUS = {
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
     "q_c": [], "Ca": [], "Ca_act": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"] + LENGTH[:3], "sr": [], "fc": [],
-    "der(x_ce_rel)": MECH + ["a_mc1", "a_mc2", "c_0"],
+    "der(x_ce_rel)": MECH + ["a_mc1", "a_mc2", "a_mc3", "c_0"],
     "stretch": MECH,
 }
 

@@ -192,13 +192,14 @@ def displacement(x_ce: float, f: float, ks: float) -> float:
 def ce_velocity(net: float, fce: float, g: float, beta: float, p) -> float:
     """Solve c(|dx/dt|) * v_ce = net for v_ce, with dx/dt = beta*v_ce + g.
 
-    c = a_mc1 f_ce exp(-a_mc2 |dx/dt|) + c_0 (eq. 13). The root is unique when
-    c(u)(u - g) is increasing in u = dx/dt; the conditions are checked first.
+    c = a_mc1 f_ce exp(-a_mc2 |dx/dt|) + a_mc3 f_ce + c_0 (eq. 13, with the floor of
+    docs/model.md section 8). The root is unique when c(u)(u - g) is increasing in u = dx/dt;
+    the conditions are checked first.
     """
-    A, b, c0 = p["a_mc1"] * fce, p["a_mc2"], p["c_0"]
+    A, b, c0 = p["a_mc1"] * fce, p["a_mc2"], viscosity_floor(fce, p)
     if b == 0.0:
         if not A + c0 > 0.0:
-            raise ModelError(f"viscosity c = a_mc1*f_ce + c_0 = {A + c0:g} N.s/m; expected > 0")
+            raise ModelError(f"viscosity c = a_mc1*f_ce + a_mc3*f_ce + c_0 = {A + c0:g} N.s/m; expected > 0")
         return net / (A + c0)
     check_viscosity(A, b * abs(g), c0)
     return (_solve_u(A, b, c0, g, beta * net) - g) / beta
@@ -224,16 +225,22 @@ def _solve_u(A, b, c0, g, rhs):
     raise ModelError(f"viscosity equation did not converge (a_mc1*f_ce = {A:g}, a_mc2 = {b:g})")
 
 
+def viscosity_floor(fce: float, p) -> float:
+    """The viscosity's velocity-independent part c_0 + a_mc3 f_ce (c_0 itself with a_mc3 = 0)."""
+    return p["c_0"] + p["a_mc3"] * fce if p["a_mc3"] > 0.0 else p["c_0"]
+
+
 def check_viscosity(A: float, kappa: float, c0: float) -> None:
-    """Monotonicity of c(u)(u-g): A>0 needs c_0 > A e^{kappa-2}; A<0 needs c_0 > |A|(1+kappa)."""
+    """Monotonicity of c(u)(u-g), c0 = c_0 + a_mc3 f_ce: A>0 needs c0 > A e^{kappa-2}; A<0
+    needs c0 > |A|(1+kappa)."""
     if A > 0.0 and not c0 > A * math.exp(kappa - 2.0):
         raise ModelError(
-            f"viscosity not monotonic: c_0 = {c0:g} N.s/m must exceed a_mc1*f_ce*e^-2 = "
+            f"viscosity not monotonic: c_0 + a_mc3*f_ce = {c0:g} N.s/m must exceed a_mc1*f_ce*e^-2 = "
             f"{A * math.exp(kappa - 2.0):g} N.s/m")
     if A < 0.0 and not c0 > -A * (1.0 + kappa):
         raise ModelError(
-            f"viscosity c = a_mc1*f_ce*exp(..) + c_0 not positive: c_0 = {c0:g} N.s/m must exceed "
-            f"|a_mc1*f_ce|*(1 + a_mc2*|g|) = {-A * (1.0 + kappa):g} N.s/m")
+            f"viscosity c = a_mc1*f_ce*exp(..) + a_mc3*f_ce + c_0 not positive: c_0 + a_mc3*f_ce = {c0:g} "
+            f"N.s/m must exceed |a_mc1*f_ce|*(1 + a_mc2*|g|) = {-A * (1.0 + kappa):g} N.s/m")
 
 
 def net_force(x_ce: float, fce: float, f: float, x: float, p, fpe: float = 0.0) -> float:
@@ -243,9 +250,10 @@ def net_force(x_ce: float, fce: float, f: float, x: float, p, fpe: float = 0.0) 
 
 def imposed_viscosity(fce: float, v: float, p) -> float:
     """Eq. (13) at the imposed speed dx/dt = v: explicit, so it need only be positive."""
-    c = p["a_mc1"] * fce * math.exp(-p["a_mc2"] * abs(v)) + p["c_0"]
+    c = p["a_mc1"] * fce * math.exp(-p["a_mc2"] * abs(v)) + viscosity_floor(fce, p)
     if not c > 0.0:
-        raise ModelError(f"viscosity c = a_mc1*f_ce*exp(-a_mc2|v_in|) + c_0 = {c:g} N.s/m; expected > 0")
+        raise ModelError(f"viscosity c = a_mc1*f_ce*exp(-a_mc2|v_in|) + a_mc3*f_ce + c_0 = {c:g} N.s/m; "
+                         "expected > 0")
     return c
 
 

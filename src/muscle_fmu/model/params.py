@@ -61,5 +61,5 @@ def check(p: dict[str, float]) -> None:
     fce0 = eq.f_ce(0.0, p)
     eq.k_s(fce0, p)
     if p["a_mc2"] > 0.0 and not eq.imposed(p):   # imposed, eq. (13) is explicit: c > 0 is enough
-        eq.check_viscosity(p["a_mc1"] * p["f_max"], 0.0, p["c_0"])
-    eq.check_viscosity(p["a_mc1"] * fce0, 0.0, p["c_0"])
+        eq.check_viscosity(p["a_mc1"] * p["f_max"], 0.0, eq.viscosity_floor(p["f_max"], p))
+    eq.check_viscosity(p["a_mc1"] * fce0, 0.0, eq.viscosity_floor(fce0, p))

@@ -17,6 +17,7 @@ EXTENSION = "extension (fatigue; docs/model.md, section 4)"
 CAPACITY = "extension (force-capacity fatigue; docs/model.md, section 5)"
 LENGTH = "extension (force-length; docs/model.md, section 6)"
 ACTIVATION = "extension (activation; docs/model.md, section 7)"
+VISCOSITY = "extension (active viscosity floor; docs/model.md, section 8)"
 PORT = "extension (imposed length; docs/model.md, section 6)"
 
 
@@ -106,6 +107,9 @@ PARAMETERS = [
     _p("tau_act", "s", 0.0, "activation: time constant of the calcium at the contractile sites, "
        "dCa_act/dt = (Ca - Ca_act)/tau_act, which eq. (8) reads (0: off, the paper's model; "
        "else at least 1e-4 s)", ACTIVATION, low=0.0, high=10.0),
+    _p("a_mc3", "s/m", 0.0, "viscosity: velocity-independent viscosity per unit contractile force, "
+       "c = a_mc1 f_ce exp(-a_mc2 |dx/dt|) + a_mc3 f_ce + c_0 (0: off, the paper's eq. 13)", VISCOSITY,
+       low=0.0, high=1e6),
     _p("fl_w", "m", 0.0, "force-length: width of the active relation exp(-((x_ce - x_opt)/fl_w)^2) "
        "scaling f_max (0: off, the paper's model)", LENGTH, **NONNEG),
     _p("x_opt", "m", 0.0, "force-length: contractile-element shortening x_ce at which the active force "
