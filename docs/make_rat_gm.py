@@ -126,6 +126,16 @@ def burst_ratios(pred) -> list[float]:
     return out
 
 
+def rest_misfit(pred) -> float:
+    """The RMS of predicted less measured force [N] where the muscle rests (lengths.rest_windows:
+    from 0.1 s after a burst to the next): an SSC's passive stretches, the drag's measure."""
+    from muscle_fmu.fit import lengths
+    w = np.zeros(len(pred.time), dtype=bool)
+    for a, b in lengths.rest_windows(pred.trial, BASE):
+        w |= (pred.time > a) & (pred.time < b)
+    return float(np.sqrt(np.mean((pred.predicted[w] - pred.measured[w]) ** 2))) if w.any() else float("nan")
+
+
 def ssc_fitted(rat: str, every: int) -> list[Path]:
     """With --ssc-every K, every K-th SSC trial (sorted by name) joins the fitted set; the
     others are predicted (0: none, the SSC trials are all predicted)."""
@@ -175,6 +185,7 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None,
             rows[kind]["preds"] = preds
             rows[kind]["ripple"] = [ripple(p, kind) for p in preds]
             rows[kind]["bursts"] = [burst_ratios(p) for p in preds]
+            rows[kind]["rest"] = [rest_misfit(p) for p in preds]
     summary = {"rat": rat, "command": "muscle-fmu " + " ".join(identify_command(rat, Path(f"{rat}.json"), extra, every)),
                "ssc_in_fit": sorted(in_fit),
                "fit_seconds": fit_seconds, "model_runs": doc["model_runs"], "f_iso_max": fmax,
@@ -186,7 +197,8 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None,
                "rmsd_measured_mean": {k: float(np.mean(v["rmsd_measured"])) for k, v in rows.items()},
                "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()},
                "ssc_ripple": dict(zip(rows["SSC"]["names"], rows["SSC"]["ripple"])),
-               "ssc_bursts": dict(zip(rows["SSC"]["names"], rows["SSC"]["bursts"]))}
+               "ssc_bursts": dict(zip(rows["SSC"]["names"], rows["SSC"]["bursts"])),
+               "ssc_rest": dict(zip(rows["SSC"]["names"], rows["SSC"]["rest"]))}
     if earlier is None:
         (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
     summary["ssc_preds"] = rows["SSC"]["preds"]
@@ -196,8 +208,9 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None,
 def table(summaries: list[dict]) -> str:
     lines = ["| rat | trials | QR | SR | ISOM | SSC (predicted) | SSC, % of the measured maximum | "
              "maximal isometric force: fitted / measured | SSC ripple, predicted / measured (median) | "
-             "SSC per-burst measured / predicted peak, median by burst (1st, 2nd, 3rd) | fit time |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "SSC per-burst measured / predicted peak, median by burst (1st, 2nd, 3rd) | "
+             "SSC at rest: RMS predicted - measured (median) | fit time |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         m, n = s["rmsd_mean"], s["rmsd_measured_mean"]
         counts = "/".join(str(len(s["per_trial"][k])) for k in ("QR", "SR", "ISOM", "SSC"))
@@ -206,11 +219,16 @@ def table(summaries: list[dict]) -> str:
         lines.append(f"| {s['rat']} (this model) | {counts} | {m['QR']:.2f} | {m['SR']:.2f} | {m['ISOM']:.2f} | "
                      f"**{m['SSC']:.2f}** | {n['SSC']:.2f} | {s['f_iso_max']:.2f} / {s['f_iso_max_measured']:.2f} N | "
                      f"{np.median(list(s['ssc_ripple'].values())):.2f} | {_bursts_text(s['ssc_bursts'])} | "
-                     f"{s['fit_seconds']:.0f} s |")
-        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | | | |")
+                     f"{_rest_text(s)} | {s['fit_seconds']:.0f} s |")
+        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | | | | |")
     lines.append(f"| 3 rats (Hill-type, anchor) | | {ANCHOR['QR']} | {ANCHOR['SR']} | {ANCHOR['ISOM']} | "
-                 f"{ANCHOR['SSC']} | | | | | |")
+                 f"{ANCHOR['SSC']} | | | | | | |")
     return "\n".join(lines)
+
+
+def _rest_text(summary: dict) -> str:
+    rest = summary.get("ssc_rest")          # summaries written before the column have none
+    return f"{1e3 * np.nanmedian(list(rest.values())):.0f} mN" if rest else ""
 
 
 def _bursts_text(bursts: dict) -> str:

@@ -16,8 +16,10 @@ import pytest
 from muscle_fmu import cli
 from muscle_fmu.fit import param_files
 
-TRUTH = {"f_max": 12.0, "k_s0": 8000.0, "c_0": 5.0, "a_mc1": 4.0, "a_c2": 3.0, "alpha": 1e-15, "t_0": 0.006,
-         "fl_w": 4e-3, "x_opt": -0.046, "f_pe": 0.1, "l_pe": 2.5e-3}
+# c_0 as a resting rat's: c_0/k_s0 0.31 ms, within a 2 kHz sample (the rats' SSC trials, fitted, give
+# 1.6 N.s/m: a passive stretch at 30 mm/s resists by 0.05 N); the active viscosity has a floor a_mc3
+TRUTH = {"f_max": 12.0, "k_s0": 8000.0, "c_0": 2.5, "a_mc1": 4.0, "a_mc3": 0.5, "a_c2": 3.0, "alpha": 1e-15,
+         "t_0": 0.006, "fl_w": 4e-3, "x_opt": -0.046, "f_pe": 0.1, "l_pe": 2.5e-3}
 BASE = {"amplitude": 6.6, "s_Ca": 1000.0, "a_mc2": 0.0}
 DT = 5e-4          # 2 kHz, as the rat recordings
 NOISE = 2e-3       # N
@@ -81,8 +83,8 @@ def test_identify_recovers_the_force_length_and_predicts_a_cycle(fmu_path, prepa
     got = param_files.read(out)
     stderr = json.loads(out.read_text())["standard_error"]
     # each within 4 reported standard errors or 0.5 % (the command's defaults at an imposed
-    # length: one local search, unweighted; measured: every name within 1.2 of its SEs, c_0
-    # 4.999 +- 0.007. The 3 % c_0 once needed came from the generator's late pulses, not noise)
+    # length: one local search, unweighted; measured: every name within 1.4 of its SEs, c_0
+    # 2.5001 +- 0.0065. The 3 % c_0 once needed came from the generator's late pulses, not noise)
     for name in FITTED.split(","):
         tol = max(4.0 * stderr[name], 5e-3 * abs(TRUTH[name]))
         assert abs(got[name] - TRUTH[name]) <= tol, (name, got[name], stderr[name])
@@ -122,7 +124,7 @@ def test_predict_checks_an_imposed_length_trial_as_it_runs(fmu_path, native, pre
     from muscle_fmu.model.params import resolve
     _, _, ssc = preparation
     tr = trials.load(ssc, dict(kv.split("=") for kv in COLUMNS.split(",")))
-    fast = {**TRUTH, **BASE, "a_mc2": 8.0, "c_0": 1.0}      # a_mc1 f_max e^-2 = 6.5 N.s/m > c_0
+    fast = {**TRUTH, **BASE, "a_mc2": 8.0, "c_0": 1.0, "a_mc3": 0.0}   # a_mc1 f_max e^-2 = 6.5 N.s/m > c_0
     with pytest.raises(ModelError, match="viscosity not monotonic"):
         resolve(fast)                                       # in the load-spring mode: refused
     pred = predict.predict(fast, [tr], fmu_path, baseline="rest")[0]
@@ -180,18 +182,47 @@ def test_identify_chooses_what_the_trials_determine(preparation):
     cols = dict(kv.split("=") for kv in COLUMNS.split(","))
     _, fit, _ = preparation
     isometric = [trials.load(p, cols) for p in fit if p.name.startswith("isom_")]
-    names, notes = identify.default_fitted(isometric, {"amplitude": 6.6})
-    assert names == identify.DEFAULT_FITTED + ["fl_w", "x_opt", "f_pe", "l_pe"]
+    passive = [n for n in identify.DEFAULT_FITTED if n != "c_0"]    # no trial moves the muscle at rest
+    names, floor, notes = identify.default_fitted(isometric, {"amplitude": 6.6})
+    assert names == passive + ["fl_w", "x_opt", "f_pe", "l_pe"] and floor == ["c_0"]
     assert any(n.startswith("chosen: force-length") and "4 resting lengths" in n for n in notes)
     assert any(n.startswith("chosen: the passive force") for n in notes)
-    assert any(n.startswith("held: the viscosity's velocity term a_mc2") for n in notes)
+    assert any(n.startswith("held: the viscosity's velocity term a_mc2 and its floor a_mc3") for n in notes)
+    assert any(n.startswith("held: the passive viscosity c_0 at its floor") for n in notes)
     one = [tr for tr in isometric if tr.name.startswith("isom_1_")]
-    names, notes = identify.default_fitted(one, {"amplitude": 6.6})
-    assert names == identify.DEFAULT_FITTED and any(n.startswith("held: force-length") for n in notes)
+    names, floor, notes = identify.default_fitted(one, {"amplitude": 6.6})
+    assert names == passive and any(n.startswith("held: force-length") for n in notes)
     every = [trials.load(p, cols) for p in fit]
-    names, notes = identify.default_fitted(every, {"amplitude": 6.6, "f_pe": 0.1})
-    assert names[-1] == "a_mc2" and "f_pe" not in names and "l_pe" in names
+    names, floor, notes = identify.default_fitted(every, {"amplitude": 6.6, "f_pe": 0.1})
+    assert names[-2:] == ["a_mc2", "a_mc3"] and "f_pe" not in names and "l_pe" in names
     assert any(n.startswith("chosen: the viscosity's velocity term a_mc2") and "1 trial(s)" in n for n in notes)
+    names, floor, notes = identify.default_fitted(every, {"amplitude": 6.6, "c_0": 3.0})   # --set wins
+    assert "c_0" not in names and floor == []
+
+
+def test_only_a_length_that_moves_the_resting_muscle_chooses_c_0():
+    """lengths.rest_motion counts the length's change where the muscle rests: before the first
+    pulse, from 0.1 s after a burst's last pulse (calcium has decayed) to the next burst, and not
+    in the record's last 50 ms (no force sample sees a servo's return there). A 2 mm stretch at
+    rest chooses c_0; the same stretch within 0.1 s of the burst, or in the last 20 ms, does not."""
+    from muscle_fmu.fit import identify, lengths
+    from muscle_fmu.fit.trials import Trial
+    t = np.arange(0.0, 1.0, DT)
+    onsets = [0.2 + 0.01 * j for j in range(10)]               # last pulse at 0.29 s
+    steps = [s for o in onsets for s in ((o, 6.6), (o + 5e-3, 0.0))]
+
+    def trial(name, a, b):                                      # x_in = -L: a 2 mm stretch from a to b
+        knots = (np.array([0.0, a, b, t[-1]]), np.array([-0.044, -0.044, -0.046, -0.046]))
+        return Trial(f"{name}.csv", t, {"f": np.zeros(len(t))}, v_ext_steps=steps, length=knots)
+
+    rest, early, late = trial("rest", 0.45, 0.55), trial("early", 0.30, 0.35), trial("late", 0.985, 0.995)
+    assert lengths.rest_motion(rest, {}) == pytest.approx(2e-3, rel=1e-12)
+    assert lengths.rest_motion(early, {}) == 0.0 and lengths.rest_motion(late, {}) == 0.0
+    names, floor, notes = identify.default_fitted([early, late], {"amplitude": 6.6})
+    assert "c_0" not in names and floor == ["c_0"]
+    names, floor, notes = identify.default_fitted([early, rest], {"amplitude": 6.6})
+    assert "c_0" in names and floor == [] and any(n.startswith("chosen: the passive viscosity c_0: 1 trial")
+                                                  for n in notes)
 
 
 def test_length_knots_keep_the_movement_within_their_tolerance():
@@ -271,10 +302,11 @@ def test_search_defaults_follow_an_imposed_length_and_yield_to_the_user():
 
 def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation, tmp_path, capsys):
     """Only --columns and the settings of the synthetic muscle (its amplitude and s_Ca): the
-    command chooses force-length, the passive force and a_mc2 beside its default set, and
-    every name whose truth is inside its bounds comes back within 4 reported standard errors
-    or 1 %; a_mc2 (truth 0, below its bounds) ends where its effect at the trials' top speed
-    is below 1 % of the viscosity."""
+    command chooses force-length, the passive force, a_mc2 and a_mc3 beside its default set and
+    holds c_0 at its floor (no trial moves the resting muscle), and every other name whose truth
+    is inside its bounds comes back within 4 reported standard errors or 1 %; a_mc2 (truth 0,
+    below its bounds) ends where its effect at the trials' top speed is below 2 % of the
+    viscosity."""
     from muscle_fmu.fit import identify
     _, fit, _ = preparation
     out = tmp_path / "bare.json"
@@ -283,15 +315,26 @@ def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation
     text = capsys.readouterr().out
     assert code == 0, text
     doc = json.loads(out.read_text())
-    assert doc["fitted"] == identify.DEFAULT_FITTED + ["fl_w", "x_opt", "f_pe", "l_pe", "a_mc2"]
+    passive = [n for n in identify.DEFAULT_FITTED if n != "c_0"]
+    assert doc["fitted"] == passive + ["fl_w", "x_opt", "f_pe", "l_pe", "a_mc2", "a_mc3"]
     assert any(w.startswith("chosen for trials at an imposed length: baseline rest") for w in doc["warnings"])
     got, se = doc["parameters"], doc["standard_error"]
+    # no trial moves the muscle at rest: c_0 is held at its floor, c_0/k_s0 half a 0.5 ms sample
+    # with the quick release's k_s0 start (measured 1.66 N.s/m; 2.0 with the truth's k_s0)
+    assert 0.5 * DT * 0.7 * TRUTH["k_s0"] <= got["c_0"] <= 0.5 * DT * TRUTH["k_s0"]
+    # against the truth's 2.5 that moves the passive force's pair (measured +6.9 % and +7.8 %); with
+    # a_mc2 at 0 the viscosity's two active terms act as one: their sum (measured 4.589 for 4.5)
+    for name, rel in (("f_pe", 0.1), ("l_pe", 0.1)):
+        assert got[name] == pytest.approx(TRUTH[name], rel=rel), name
+    assert got["a_mc1"] + got["a_mc3"] == pytest.approx(TRUTH["a_mc1"] + TRUTH["a_mc3"], rel=0.04)
     for name, truth in TRUTH.items():
+        if name in ("c_0", "f_pe", "l_pe", "a_mc1", "a_mc3"):
+            continue
         if name == "alpha":            # its scaled coordinate is the recovery rate -ln(alpha)
             assert abs(math.log(got[name]) - math.log(truth)) <= max(4 * se[name] / got[name], 1e-2 * 34.5), name
             continue
         assert abs(got[name] - truth) <= max(4.0 * se[name], 1e-2 * abs(truth)), (name, got[name], se[name])
-    assert got["a_mc2"] * 1.0 < 1e-2        # e^{-a_mc2 v} at the quick release's 1 m/s
+    assert got["a_mc2"] * 1.0 < 2e-2        # e^{-a_mc2 v} at the quick release's 1 m/s (1.5 % beside a_mc3)
 
 
 def test_a_stretch_shortening_cycle_among_the_trials_leaves_the_starts_to_the_held_ones(fmu_path, preparation,

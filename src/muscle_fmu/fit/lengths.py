@@ -14,6 +14,10 @@ and its peak active force above that; then, among the trials with the most pulse
   the moving trials' typical top speed, so that the term acts within the speeds recorded
   (the table's 1e-10 s/m, a switch-off, gave a fit whose bounds, x1e3 either way, never
   reach the 8-10 s/m the rat fits find).
+choose() also says which part of the viscosity the trials can see: its floor a_mc3 f_ce
+where the length moves while the muscle is active, its passive part c_0 only where the length
+moves while it rests (else c_0 is held at the smallest value the sampling resolves; docs/model.md,
+section 8).
 Lengths enter as x = -L (the imposed-length port's sign: shortening positive).
 """
 from __future__ import annotations
@@ -156,16 +160,54 @@ MOVING = 1e-3       # m: a trial whose length moves this much has a moving lengt
 PASSIVE_SIGNIFICANT = 5.0   # noise levels the resting force must change by across the lengths
 
 
-def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str]]:
-    """What the imposed-length trials determine beyond identify's default set, and notes of
-    what was chosen and what is held, and why: force-length (fl_w, x_opt) from trials at
-    several resting lengths; the passive force (f_pe, l_pe) where the resting force changes
-    with the length by more than PASSIVE_SIGNIFICANT noise levels; the viscosity's velocity
-    term a_mc2 from a moving length."""
+REST_AFTER = 0.1    # s after a burst's last pulse before the muscle counts as resting (calcium's
+                    # 1/k_rec is 18-22 ms on the rats: five of them)
+END_GUARD = 0.05    # s: a servo's return in a record's last samples is seen by no force sample
+                    # (GMe1's quick releases end with 0.2-0.4 mm in their last 5 ms)
+
+
+def rest_windows(tr: Trial, settings: dict) -> list[tuple[float, float]]:
+    """The intervals where the muscle rests: before the first pulse, from REST_AFTER after a
+    burst's last pulse to the next burst, and to END_GUARD before the record's end (bursts:
+    pulses closer than BURST_GAP); the whole record without pulses."""
+    onsets = sorted(pulse_onsets(tr, settings))
+    if not onsets:
+        return [(float(tr.time[0]), float(tr.time[-1]))]
+    gaps = [(a, b) for a, b in zip(onsets, onsets[1:]) if b - a > BURST_GAP]
+    windows = [(float(tr.time[0]), onsets[0])] + [(a + REST_AFTER, b) for a, b in gaps] \
+        + [(onsets[-1] + REST_AFTER, float(tr.time[-1]) - END_GUARD)]
+    return [(a, b) for a, b in windows if b > a]
+
+
+def rest_motion(tr: Trial, settings: dict) -> float:
+    """The largest change of length [m] within one of the trial's rest_windows (0 without a
+    length)."""
+    if tr.length is None:
+        return 0.0
+    t, x = tr.length
+    largest = 0.0
+    for a, b in rest_windows(tr, settings):
+        inside = x[(t > a) & (t < b)]
+        ends = np.interp([a, b], t, x)
+        largest = max(largest, float(np.ptp(np.concatenate([inside, ends]))))
+    return largest
+
+
+BURST_GAP = 0.05    # s: pulses further apart start a new burst
+
+
+def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str], list[str]]:
+    """What the imposed-length trials determine beyond identify's default set, what of that
+    set they cannot see (held at its floor), and notes of what was chosen and what is held,
+    and why: force-length (fl_w, x_opt) from trials at several resting lengths; the passive
+    force (f_pe, l_pe) where the resting force changes with the length by more than
+    PASSIVE_SIGNIFICANT noise levels; the viscosity's velocity term a_mc2 and its floor a_mc3
+    from a length that moves while the muscle is active; its passive part c_0 only from one
+    that moves while it rests (MOVING, rest_motion), else c_0 at its floor."""
     from muscle_fmu.fit.baseline import trial_noise
     imposed = [tr for tr in trials if tr.length is not None]
     if not imposed:
-        return [], []
+        return [], [], []
     rows = [per_trial(tr, {**params, **tr.settings}) for tr in imposed]
     lengths = np.array([r[0] for r in rows])
     passive = np.array([r[1] for r in rows])
@@ -189,10 +231,21 @@ def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str]]:
         notes.append("held: force-length and the passive force (fl_w, x_opt, f_pe, l_pe): every trial starts at one "
                      "resting length; trials at several lengths determine them")
     if moving:
-        names.append("a_mc2")
-        notes.append(f"chosen: the viscosity's velocity term a_mc2 (with k_s0, c_0, a_mc1): {len(moving)} trial(s) move "
-                     f"the length by more than {MOVING * 1e3:g} mm")
+        names += ["a_mc2", "a_mc3"]
+        notes.append(f"chosen: the viscosity's velocity term a_mc2 and its floor a_mc3 (with k_s0, a_mc1): "
+                     f"{len(moving)} trial(s) move the length by more than {MOVING * 1e3:g} mm")
     else:
-        notes.append(f"held: the viscosity's velocity term a_mc2: no trial moves the length by more than "
-                     f"{MOVING * 1e3:g} mm (a ramp of shortening or stretch determines it)")
-    return names, notes
+        notes.append(f"held: the viscosity's velocity term a_mc2 and its floor a_mc3: no trial moves the length by "
+                     f"more than {MOVING * 1e3:g} mm (a ramp of shortening or stretch determines them)")
+    resting = [tr.name for tr in imposed if rest_motion(tr, {**params, **tr.settings}) > MOVING]
+    floor = []
+    if resting:
+        notes.append(f"chosen: the passive viscosity c_0: {len(resting)} trial(s) move the length by more than "
+                     f"{MOVING * 1e3:g} mm while the muscle rests")
+    else:
+        floor = ["c_0"]
+        notes.append(f"held: the passive viscosity c_0 at its floor (c_0/k_s0 half a sample): no trial moves the "
+                     f"length by more than {MOVING * 1e3:g} mm while the muscle rests (from {REST_AFTER:g} s after "
+                     "a burst); a passive stretch determines it. Fitted from these trials it stands in for the "
+                     "active muscle's and drags every predicted passive stretch (docs/identification.md)")
+    return names, floor, notes

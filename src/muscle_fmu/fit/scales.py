@@ -93,6 +93,9 @@ def k_eff(p: dict, imposed: bool = False) -> float:
 # the rise's tau in c_0 (60 N.s/m) pulled 2 N on every passive stretch of a predicted cycle.
 PASSIVE_SHARE = 0.1
 TAU_MECH_START = 0.01   # s: the mechanics' time constant c_0 / k_eff to start from without a twitch
+# The active viscosity's velocity-independent floor a_mc3 f_ce (docs/model.md, section 8) starts
+# at this share of a_mc1 f_ce: where eq. (13)'s exponential has fallen by e^-2.3 (GMe1 fits 0.25)
+FLOOR_SHARE = 0.1
 
 
 def c_0_floor(trials: list[Trial], params: dict, dt: float) -> float:
@@ -147,10 +150,10 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
         share = PASSIVE_SHARE if tw.length is not None else 1.0
         guesses = {"c_0": share * c_total, "alpha": math.exp(-k_rec)}
         out.update({n: v for n, v in guesses.items() if n in names and _in_range(n, v)})
-    elif "c_0" in names:      # no twitch to time the mechanics: a typical 10 ms on the trials' springs
-        guess = TAU_MECH_START * max(k_eff({**params, **tr.settings}, tr.length is not None) for tr in trials)
-        guess *= PASSIVE_SHARE if imposed else 1.0
-        if _in_range("c_0", guess):
+    else:      # no twitch to time the mechanics: a typical 10 ms on the trials' springs
+        c_total = TAU_MECH_START * max(k_eff({**params, **tr.settings}, tr.length is not None) for tr in trials)
+        guess = c_total * (PASSIVE_SHARE if imposed else 1.0)
+        if "c_0" in names and _in_range("c_0", guess):
             out["c_0"] = guess
     f_max_guess = 1.1 * max(rises)
     if "f_max" in names and _in_range("f_max", f_max_guess):
@@ -162,8 +165,14 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
         out.update(_ratio_scan(pair, {**params, **out}, 0, 1, [rises[tw], rises[te]], names, notes))
     if "a_mc1" in names:
         c_0 = out.get("c_0", params["c_0"])
-        active = c_0 * (1.0 - PASSIVE_SHARE) / PASSIVE_SHARE if imposed else c_0
+        if imposed:   # the active share of the time constant (of c_total where c_0 is held at its floor)
+            active = (1.0 - PASSIVE_SHARE) * c_total if "c_0" not in names else \
+                c_0 * (1.0 - PASSIVE_SHARE) / PASSIVE_SHARE
+        else:
+            active = c_0
         out["a_mc1"] = active / out.get("f_max", params["f_max"])
+    if "a_mc3" in names and "a_mc1" in out:   # the active viscosity's floor starts at a tenth of a_mc1
+        out["a_mc3"] = FLOOR_SHARE * out["a_mc1"]
     return out, notes
 
 
