@@ -188,7 +188,7 @@ def test_identify_chooses_what_the_trials_determine(preparation):
     assert any(n.startswith("chosen: force-length") and "4 resting lengths" in n for n in notes)
     assert any(n.startswith("chosen: the passive force") for n in notes)
     assert any(n.startswith("held: the viscosity's velocity term a_mc2 and its floor a_mc3") for n in notes)
-    assert any(n.startswith("held: the passive viscosity c_0 at its floor") for n in notes)
+    assert any(n.startswith("held: the passive viscosity c_0 at the sampling's resolution") for n in notes)
     one = [tr for tr in isometric if tr.name.startswith("isom_1_")]
     names, floor, notes = identify.default_fitted(one, {"amplitude": 6.6})
     assert names == passive and any(n.startswith("held: force-length") for n in notes)
@@ -303,9 +303,9 @@ def test_search_defaults_follow_an_imposed_length_and_yield_to_the_user():
 def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation, tmp_path, capsys):
     """Only --columns and the settings of the synthetic muscle (its amplitude and s_Ca): the
     command chooses force-length, the passive force, a_mc2 and a_mc3 beside its default set and
-    holds c_0 at its floor (no trial moves the resting muscle), and every other name whose truth
+    holds c_0 where its time constant is one sample (no trial moves the resting muscle), and every other name whose truth
     is inside its bounds comes back within 4 reported standard errors or 1 %; a_mc2 (truth 0,
-    below its bounds) ends where its effect at the trials' top speed is below 2 % of the
+    below its bounds) ends where its effect at the trials' top speed is below 3 % of the
     viscosity."""
     from muscle_fmu.fit import identify
     _, fit, _ = preparation
@@ -319,12 +319,12 @@ def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation
     assert doc["fitted"] == passive + ["fl_w", "x_opt", "f_pe", "l_pe", "a_mc2", "a_mc3"]
     assert any(w.startswith("chosen for trials at an imposed length: baseline rest") for w in doc["warnings"])
     got, se = doc["parameters"], doc["standard_error"]
-    # no trial moves the muscle at rest: c_0 is held at its floor, c_0/k_s0 half a 0.5 ms sample
-    # with the quick release's k_s0 start (measured 1.66 N.s/m; 2.0 with the truth's k_s0)
-    assert 0.5 * DT * 0.7 * TRUTH["k_s0"] <= got["c_0"] <= 0.5 * DT * TRUTH["k_s0"]
-    # against the truth's 2.5 that moves the passive force's pair (measured +6.9 % and +7.8 %); with
-    # a_mc2 at 0 the viscosity's two active terms act as one: their sum (measured 4.589 for 4.5)
-    for name, rel in (("f_pe", 0.1), ("l_pe", 0.1)):
+    # no trial moves the muscle at rest: c_0 is held where c_0/k_s0 is one 0.5 ms sample, with the
+    # quick release's k_s0 start (measured 3.31 N.s/m; 4.0 with the truth's k_s0)
+    assert DT * 0.7 * TRUTH["k_s0"] <= got["c_0"] <= DT * TRUTH["k_s0"]
+    # against the truth's 2.5 that moves the passive force's pair (measured -2.2 % and -0.9 %); with
+    # a_mc2 at 0 the viscosity's two active terms act as one: their sum (measured 4.429 for 4.5)
+    for name, rel in (("f_pe", 0.05), ("l_pe", 0.05)):
         assert got[name] == pytest.approx(TRUTH[name], rel=rel), name
     assert got["a_mc1"] + got["a_mc3"] == pytest.approx(TRUTH["a_mc1"] + TRUTH["a_mc3"], rel=0.04)
     for name, truth in TRUTH.items():
@@ -334,7 +334,7 @@ def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation
             assert abs(math.log(got[name]) - math.log(truth)) <= max(4 * se[name] / got[name], 1e-2 * 34.5), name
             continue
         assert abs(got[name] - truth) <= max(4.0 * se[name], 1e-2 * abs(truth)), (name, got[name], se[name])
-    assert got["a_mc2"] * 1.0 < 2e-2        # e^{-a_mc2 v} at the quick release's 1 m/s (1.5 % beside a_mc3)
+    assert got["a_mc2"] * 1.0 < 3e-2        # e^{-a_mc2 v} at the quick release's 1 m/s (2.2 % beside a_mc3)
 
 
 def test_a_stretch_shortening_cycle_among_the_trials_leaves_the_starts_to_the_held_ones(fmu_path, preparation,

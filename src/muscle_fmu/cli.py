@@ -130,11 +130,11 @@ def cmd_identify(args) -> int:
     fitted, base = _names(args.fit), _settings(args.set)
     auto = "auto" in fitted
     fitted = [n for n in fitted if n != "auto"]
-    notes, floor = [], []
+    notes, held = [], []
     if auto or not fitted:        # the default set and what the trials determine, less what --set holds
-        chosen, floor, notes = identify.default_fitted(loaded, base)
+        chosen, held, notes = identify.default_fitted(loaded, base)
         fitted = chosen + [n for n in fitted if n not in chosen]
-        floor = [n for n in floor if n not in fitted]    # named in --fit: fitted after all
+        held = [n for n in held if n not in fitted]    # named in --fit: fitted after all
     search, search_notes = identify.search_defaults(loaded, {
         "baseline": args.baseline, "weights": args.weights, "starts": args.starts, "screen": args.screen,
         "ding": False if args.no_baseline else None})
@@ -143,7 +143,7 @@ def cmd_identify(args) -> int:
         bounds=_bounds(args.bounds), base=base, dt=args.dt, budget=args.budget, method=args.method,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler,
         fatigue=args.fatigue, activation=args.activation, progress=not args.quiet, offset_margin=args.offset_margin,
-        notes=notes + search_notes, at_floor=floor, **search)
+        notes=notes + search_notes, at_resolution=held, **search)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
     fmu = args.fmu or build()

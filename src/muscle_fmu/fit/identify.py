@@ -72,8 +72,8 @@ class FitConfig:
     workers: int | None = None     # None: every core
     scheduler: str | None = None   # a Dask scheduler address instead of local processes
     notes: list[str] = field(default_factory=list)   # what the command chose to fit and why (default_fitted)
-    at_floor: list[str] = field(default_factory=list)   # held at the smallest value the data resolve (c_0:
-                                                         # trials with no passive motion, default_fitted)
+    at_resolution: list[str] = field(default_factory=list)   # held at what the sampling resolves (c_0: one
+                                                         # sample; trials with no passive motion)
 
 
 @dataclass
@@ -130,11 +130,11 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
 def default_fitted(trials: list[Trial], base: dict) -> tuple[list[str], list[str], list[str]]:
     """What identify fits when --fit does not say: DEFAULT_FITTED, and what imposed-length
     trials determine beyond it (lengths.choose), less what --set holds and what they cannot
-    see; that (held at its floor: FitConfig.at_floor); and the notes."""
-    extra, floor, notes = lengths.choose(trials, {**defaults(), **base})
-    floor = [n for n in floor if n not in base]
-    names = [n for n in DEFAULT_FITTED + extra if n not in base and n not in floor]
-    return names, floor, notes
+    see; that (held: FitConfig.at_resolution); and the notes."""
+    extra, held, notes = lengths.choose(trials, {**defaults(), **base})
+    held = [n for n in held if n not in base]
+    names = [n for n in DEFAULT_FITTED + extra if n not in base and n not in held]
+    return names, held, notes
 
 
 # What the identify command does by default where every trial's length is imposed (a
@@ -254,13 +254,13 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
     params.update(lengths.starts(trials, params, movable))   # before the scales: they run the model
-    floor = "c_0" in config.at_floor and "c_0" not in config.base and "c_0" not in movable
+    floor = "c_0" in config.at_resolution and "c_0" not in config.base and "c_0" not in movable
     if floor:
-        params["c_0"] = scales.c_0_floor(trials, params, config.dt)
+        params["c_0"] = scales.c_0_at_rest(trials, params, config.dt)
     params.update(activation.starts(params, movable))
     estimates, notes = scales.from_data(trials, params, library, config.dt, movable)
     if floor:
-        notes.append(f"held: c_0 = {params['c_0']:.4g} N.s/m, its floor (c_0/k_s0: half a sample interval)")
+        notes.append(f"held: c_0 = {params['c_0']:.4g} N.s/m (c_0/k_s0: one sample interval)")
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate

@@ -16,8 +16,8 @@ and its peak active force above that; then, among the trials with the most pulse
   reach the 8-10 s/m the rat fits find).
 choose() also says which part of the viscosity the trials can see: its floor a_mc3 f_ce
 where the length moves while the muscle is active, its passive part c_0 only where the length
-moves while it rests (else c_0 is held at the smallest value the sampling resolves; docs/model.md,
-section 8).
+moves while it rests (else c_0 is held where its time constant is one sample interval;
+docs/model.md, section 8).
 Lengths enter as x = -L (the imposed-length port's sign: shortening positive).
 """
 from __future__ import annotations
@@ -198,12 +198,12 @@ BURST_GAP = 0.05    # s: pulses further apart start a new burst
 
 def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str], list[str]]:
     """What the imposed-length trials determine beyond identify's default set, what of that
-    set they cannot see (held at its floor), and notes of what was chosen and what is held,
+    set they cannot see (held), and notes of what was chosen and what is held,
     and why: force-length (fl_w, x_opt) from trials at several resting lengths; the passive
     force (f_pe, l_pe) where the resting force changes with the length by more than
     PASSIVE_SIGNIFICANT noise levels; the viscosity's velocity term a_mc2 and its floor a_mc3
     from a length that moves while the muscle is active; its passive part c_0 only from one
-    that moves while it rests (MOVING, rest_motion), else c_0 at its floor."""
+    that moves while it rests (MOVING, rest_motion), else c_0 held (returned second)."""
     from muscle_fmu.fit.baseline import trial_noise
     imposed = [tr for tr in trials if tr.length is not None]
     if not imposed:
@@ -230,22 +230,23 @@ def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str], lis
     else:
         notes.append("held: force-length and the passive force (fl_w, x_opt, f_pe, l_pe): every trial starts at one "
                      "resting length; trials at several lengths determine them")
-    if moving:
-        names += ["a_mc2", "a_mc3"]
-        notes.append(f"chosen: the viscosity's velocity term a_mc2 and its floor a_mc3 (with k_s0, a_mc1): "
-                     f"{len(moving)} trial(s) move the length by more than {MOVING * 1e3:g} mm")
-    else:
-        notes.append(f"held: the viscosity's velocity term a_mc2 and its floor a_mc3: no trial moves the length by "
-                     f"more than {MOVING * 1e3:g} mm (a ramp of shortening or stretch determines them)")
+    more, held, said = _viscosity(imposed, moving, params)
+    return names + more, held, notes + said
+
+
+def _viscosity(imposed: list[Trial], moving: list[str], params: dict) -> tuple[list[str], list[str], list[str]]:
+    """Eq. (13)'s parts the trials show: a_mc2 and a_mc3 where the length moves, c_0 where it
+    moves while the muscle rests (else held); (fitted, held, notes)."""
     resting = [tr.name for tr in imposed if rest_motion(tr, {**params, **tr.settings}) > MOVING]
-    floor = []
-    if resting:
-        notes.append(f"chosen: the passive viscosity c_0: {len(resting)} trial(s) move the length by more than "
-                     f"{MOVING * 1e3:g} mm while the muscle rests")
-    else:
-        floor = ["c_0"]
-        notes.append(f"held: the passive viscosity c_0 at its floor (c_0/k_s0 half a sample): no trial moves the "
-                     f"length by more than {MOVING * 1e3:g} mm while the muscle rests (from {REST_AFTER:g} s after "
-                     "a burst); a passive stretch determines it. Fitted from these trials it stands in for the "
-                     "active muscle's and drags every predicted passive stretch (docs/identification.md)")
-    return names, floor, notes
+    what = f"more than {MOVING * 1e3:g} mm"
+    notes = [f"chosen: the viscosity's velocity term a_mc2 and its floor a_mc3 (with k_s0, a_mc1): {len(moving)} "
+             f"trial(s) move the length by {what}" if moving else
+             f"held: the viscosity's velocity term a_mc2 and its floor a_mc3: no trial moves the length by {what} "
+             "(a ramp of shortening or stretch determines them)"]
+    notes.append(f"chosen: the passive viscosity c_0: {len(resting)} trial(s) move the length by {what} while the "
+                 "muscle rests" if resting else
+                 f"held: the passive viscosity c_0 at the sampling's resolution: no trial moves the length by {what} "
+                 f"while the muscle rests (from {REST_AFTER:g} s after a burst); a passive stretch determines it. "
+                 "Fitted from these trials it stands in for the active muscle's and drags every predicted passive "
+                 "stretch (docs/identification.md)")
+    return (["a_mc2", "a_mc3"] if moving else []), ([] if resting else ["c_0"]), notes

@@ -107,6 +107,14 @@ def c_0_floor(trials: list[Trial], params: dict, dt: float) -> float:
     return 0.5 * step * max(k_eff({**params, **tr.settings}, tr.length is not None) for tr in trials)
 
 
+def c_0_at_rest(trials: list[Trial], params: dict, dt: float) -> float:
+    """The passive viscosity held where no trial moves the resting muscle (lengths.choose): a
+    mechanical time constant c_0 / k_eff of one sample interval, twice c_0_floor. Measured on
+    the rats (docs/identification.md): half a sample predicted the cycles 0.04-0.06 points
+    better and took 61-64 s instead of 41-45 s (the explicit integrator's steps at rest)."""
+    return 2.0 * c_0_floor(trials, params, dt)
+
+
 def _in_range(name: str, value: float) -> bool:
     return math.isfinite(value) and BY_NAME[name].in_range(value)
 
@@ -165,7 +173,7 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
         out.update(_ratio_scan(pair, {**params, **out}, 0, 1, [rises[tw], rises[te]], names, notes))
     if "a_mc1" in names:
         c_0 = out.get("c_0", params["c_0"])
-        if imposed:   # the active share of the time constant (of c_total where c_0 is held at its floor)
+        if imposed:   # the active share of the time constant (of c_total where c_0 is held)
             active = (1.0 - PASSIVE_SHARE) * c_total if "c_0" not in names else \
                 c_0 * (1.0 - PASSIVE_SHARE) / PASSIVE_SHARE
         else:
