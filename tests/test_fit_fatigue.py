@@ -214,6 +214,22 @@ def test_two_supported_mechanisms_closer_than_chance_are_not_told_apart():
     assert choice.tied == ""
 
 
+def test_a_hint_to_try_fatigue_is_answered_once_fatigue_was_tried():
+    """--fatigue auto kept the fit without fatigue after fitting both mechanisms (GMe1's QR + SR +
+    ISOM: 8 trials end 2-7 % below it, the store reached 1.000 of its cost): the hint no longer
+    sends the user to --fatigue; it says what the mechanisms reached. Other warnings stay."""
+    from types import SimpleNamespace as Fit
+    from muscle_fmu.fit import trust
+    from muscle_fmu.fit.mechanism import Choice, _tried
+    hint = f"QR01: the force ends the train 2.9 % of its range below the fit: {trust.TIRES}"
+    base = Fit(verdict=Fit(warnings=[hint, "QR10: R2 -0.652 < 0.9"]))
+    _tried(base, Choice(cost={"none": 2.0, "store": 2.0004, "capacity": 1.99}))
+    said = base.verdict.warnings
+    assert said[1] == "QR10: R2 -0.652 < 0.9" and "--fatigue" not in said[0]
+    assert said[0].startswith("QR01: the force ends the train 2.9 % of its range below the fit: not a fatigue")
+    assert "the store 1.000, the capacity 0.995 of the fit without fatigue" in said[0]
+
+
 def test_a_plain_fit_of_a_fading_train_says_the_muscle_tires(fmu_path, fading):
     loaded = [trials.load(fading[0])]
     res = identify.identify(loaded, fmu_path, identify.FitConfig(fitted=["f_max"], base={"t_0": 0.0215}, dt=DT,

@@ -88,6 +88,8 @@ def choose(trials, library: bytes, config, fit: Callable):
     result = results[choice.chosen]
     result.seconds, result.model_runs, result.fatigue = seconds, runs, choice
     _tie(results, supported, choice)
+    if result is base and len(results) > 1:
+        _tried(base, choice)
     if len(results) > 1 and _stepped_train(base):
         _confounded(results, choice)
     if result is not base:           # the fit without fatigue has its comparison already
@@ -95,6 +97,17 @@ def choose(trials, library: bytes, config, fit: Callable):
         if base.ding:
             result.verdict.warnings += trust.against_baseline([tr.name for tr in trials], result.r2, base.ding.r2)
     return result
+
+
+def _tried(base, choice: Choice) -> None:
+    """The fit without fatigue kept after the mechanisms were fitted: its hints that a train
+    ends below it (trust.fatigue_hint) no longer send the user to --fatigue, which has just
+    run; they say what it found (GMe1's QR + SR + ISOM: 8 trials end 2-7 % low, the store
+    reached a cost of 1.000 of none's)."""
+    costs = ", ".join(f"the {n} {choice.cost[n] / choice.cost['none']:.3f}" for n in choice.cost if n != "none")
+    found = (f"not a fatigue the mechanisms carry: fitted, they reached a cost of {costs} of the fit without "
+             "fatigue (docs/identification.md)")
+    base.verdict.warnings = [w.replace(trust.TIRES, found) for w in base.verdict.warnings]
 
 
 def _tie(results: dict, supported: list[str], choice: Choice) -> None:

@@ -267,6 +267,7 @@ def against_baseline(names: list[str], r2: list[float], baseline: list[float], w
 
 
 SAG_HINT = 0.002      # the data below the fit at the end of a train by this much of its range: tiring
+TIRES = "the muscle tires; try --fatigue (the SR store or the force capacity)"   # mechanism.py rewrites it
 SAG_WINDOW = 0.1      # s, the end of the train looked at (at most a quarter of the train)
 
 
@@ -287,6 +288,6 @@ def fatigue_hint(names: list[str], times, measured, predicted, trains) -> list[t
         short, span = -float(r.mean()), float(np.ptp(f))
         if short > SAG_HINT * span and short > 3.0 * float(r.std()) / math.sqrt(late.sum()):
             out.append((name, f"{name}: the force ends the train {100 * short / span:.1f} % of its range below the fit: "
-                       "the muscle tires; try --fatigue (the SR store or the force capacity)"))
+                       + TIRES))
     return out
 
