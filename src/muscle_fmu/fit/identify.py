@@ -254,12 +254,12 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
     params.update(lengths.starts(trials, params, movable))   # before the scales: they run the model
-    floor = "c_0" in config.at_resolution and "c_0" not in config.base and "c_0" not in movable
-    if floor:
+    held = "c_0" in config.at_resolution and "c_0" not in config.base and "c_0" not in movable
+    if held:
         params["c_0"] = scales.c_0_at_rest(trials, params, config.dt)
     params.update(activation.starts(params, movable))
     estimates, notes = scales.from_data(trials, params, library, config.dt, movable)
-    if floor:
+    if held:
         notes.append(f"held: c_0 = {params['c_0']:.4g} N.s/m (c_0/k_s0: one sample interval)")
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))

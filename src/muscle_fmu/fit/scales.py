@@ -111,7 +111,7 @@ def c_0_at_rest(trials: list[Trial], params: dict, dt: float) -> float:
     """The passive viscosity held where no trial moves the resting muscle (lengths.choose): a
     mechanical time constant c_0 / k_eff of one sample interval, twice c_0_floor. Measured on
     the rats (docs/identification.md): half a sample predicted the cycles 0.04-0.06 points
-    better and took 61-64 s instead of 41-45 s (the explicit integrator's steps at rest)."""
+    better and took 61-64 s against 34-54 s (the explicit integrator's steps at rest)."""
     return 2.0 * c_0_floor(trials, params, dt)
 
 
@@ -179,8 +179,8 @@ def from_data(trials: list[Trial], params: dict, library: bytes, dt: float, name
         else:
             active = c_0
         out["a_mc1"] = active / out.get("f_max", params["f_max"])
-    if "a_mc3" in names and "a_mc1" in out:   # the active viscosity's floor starts at a tenth of a_mc1
-        out["a_mc3"] = FLOOR_SHARE * out["a_mc1"]
+    if "a_mc3" in names:   # the active viscosity's floor starts at a tenth of a_mc1
+        out["a_mc3"] = FLOOR_SHARE * out.get("a_mc1", params["a_mc1"])
     return out, notes
 
 
