@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from muscle_fmu.fit.lengths import BURST_GAP   # pulses further apart start a new burst
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "rat_gm"
 COLUMNS = {"time": "Time [s]", "L": "Lmtc [m]", "stim": "STIM [ ]", "f": "fGM [N]"}
@@ -95,7 +97,6 @@ def rmsd(pred, kind: str, fmax: float) -> float:
 
 
 RIPPLE_HZ = 50.0     # the ripple: the force's RMS above this frequency (issue 35)
-BURST_GAP = 0.05     # s: pulses further apart than this start a new burst
 
 
 def ripple(pred, kind: str) -> float:

@@ -49,3 +49,18 @@ def test_per_burst_ratios_are_measured_over_predicted_peaks_above_each_burst_s_r
         return f
     pred = _pred(t, bumps((2.0, 1.5)), bumps((2.0, 2.0)), first + second)
     assert rat.burst_ratios(pred) == pytest.approx([1.0, 0.75], rel=1e-3)
+
+
+def test_the_drag_at_rest_is_the_misfit_outside_the_bursts_and_their_relaxation(rat):
+    """A burst at 0.3-0.39 s and one at 0.8-0.89 s: the prediction is 1 N off from each burst's
+    first pulse to 0.1 s after its last (the muscle still relaxing) and 50 mN off elsewhere; the
+    yardstick sees only the 50 mN (the record's last 50 ms are left out too, where it is 2 N off)."""
+    t = np.arange(0.0, 1.5, 5e-4)
+    onsets = [0.3 + 0.01 * k for k in range(10)] + [0.8 + 0.01 * k for k in range(10)]
+    measured = 0.1 + 0.01 * np.sin(2 * np.pi * 3.0 * t)
+    off = np.full(len(t), 0.05)
+    off[((t >= 0.3) & (t <= 0.49)) | ((t >= 0.8) & (t <= 0.99))] = 1.0
+    off[t > t[-1] - 0.05] = 2.0
+    pred = _pred(t, measured, measured + off, onsets)
+    pred.trial.time = t
+    assert rat.rest_misfit(pred) == pytest.approx(0.05, rel=1e-12)

@@ -164,6 +164,7 @@ REST_AFTER = 0.1    # s after a burst's last pulse before the muscle counts as r
                     # 1/k_rec is 18-22 ms on the rats: five of them)
 END_GUARD = 0.05    # s: a servo's return in a record's last samples is seen by no force sample
                     # (GMe1's quick releases end with 0.2-0.4 mm in their last 5 ms)
+BURST_GAP = 0.05    # s: pulses further apart start a new burst
 
 
 def rest_windows(tr: Trial, settings: dict) -> list[tuple[float, float]]:
@@ -191,9 +192,6 @@ def rest_motion(tr: Trial, settings: dict) -> float:
         ends = np.interp([a, b], t, x)
         largest = max(largest, float(np.ptp(np.concatenate([inside, ends]))))
     return largest
-
-
-BURST_GAP = 0.05    # s: pulses further apart start a new burst
 
 
 def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str], list[str]]:
