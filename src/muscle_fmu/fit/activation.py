@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
+from muscle_fmu.fit.significance import CHI2, residual_variance
 from muscle_fmu.model.equations import ModelError
 
 NAMES = ["tau_act"]
@@ -24,7 +25,7 @@ BOUND_LO = 1e-4       # s: fmu_src/model.h TAU_ACT_MIN, the shortest lag the cor
 BOUND_HI = 1.0        # s: slower than any twitch's rise
 CHOICES = ("off", "on", "auto")
 SUPPORT = 0.99        # the stage must bring the cost below this fraction of the fit without it
-CHI2_1_999 = 10.83    # and lower it by this many residual variances (chi-square, 1 dof, p = 0.001)
+CHI2_1_999 = CHI2[1]  # and lower it by this many residual variances (chi-square, 1 dof, p = 0.001)
 
 
 def starts(params: dict, movable: set[str]) -> dict[str, float]:
@@ -57,9 +58,7 @@ class Choice:
 
 
 def supported(off, on) -> bool:
-    n = sum(len(t) for t in on.times)
-    variance = on.cost / max(n - len(on.fitted), 1)
-    return on.cost < SUPPORT * off.cost and (off.cost - on.cost) > CHI2_1_999 * variance
+    return on.cost < SUPPORT * off.cost and (off.cost - on.cost) > CHI2_1_999 * residual_variance(on)
 
 
 def choose(trials, library: bytes, config, fit: Callable):

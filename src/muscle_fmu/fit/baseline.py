@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from muscle_fmu.fit.significance import CHI2   # a form's extra terms must beat these
+
 FORMS = ("rest", "drift", "step", "step+drift")
 CHOICES = FORMS + ("auto",)
 STEPPED = ("step", "step+drift")
@@ -43,7 +45,6 @@ TAIL_MAX = 0.3           # s, the longest tail window
 TAIL_MIN = 0.05          # s, the shortest
 TAIL_CHANGE = 0.1        # the force may change across the tail by this much of the contraction
 TAIL_NEAR = 0.6          # ... and lie this near the resting tension (of the contraction)
-CHI2 = {1: 10.83, 2: 13.82}   # chi-square 0.999 quantiles: a form's extra terms must beat these
 SUPPORT = 0.99           # ... and lower the trial's squared error below this fraction
 DRIFT_SIGMAS = 3.0       # standard errors of the pre-stimulus slope that make it a drift (pre_drift)
 

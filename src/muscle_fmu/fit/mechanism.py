@@ -27,11 +27,12 @@ from typing import Callable
 from muscle_fmu.fit import trust
 from muscle_fmu.fit.baseline import STEPPED
 from muscle_fmu.fit.initial import MECHANISMS
+from muscle_fmu.fit.significance import CHI2, residual_variance
 from muscle_fmu.model.equations import ModelError
 
 SUPPORT = 0.99         # a mechanism must bring the cost below this fraction of no fatigue's
-CHI2_2_999 = 13.82     # and lower it by this many residual variances (chi-square, 2 dof, p = 0.001)
-CHI2_1_999 = 10.83     # two mechanisms whose costs differ by fewer are not told apart (1 dof, p = 0.001)
+CHI2_2_999 = CHI2[2]   # and lower it by this many residual variances (chi-square, 2 dof, p = 0.001)
+CHI2_1_999 = CHI2[1]   # two mechanisms whose costs differ by fewer are not told apart (1 dof, p = 0.001)
 CONFOUND = 2.0         # standard errors a parameter moves with an unsupported mechanism: named
 
 
@@ -119,7 +120,7 @@ def _tie(results: dict, supported: list[str], choice: Choice) -> None:
     if not others:
         return
     chosen, other = results[choice.chosen], results[others[0]]
-    if (other.cost - chosen.cost) / _variance(chosen) >= CHI2_1_999:
+    if (other.cost - chosen.cost) / residual_variance(chosen) >= CHI2_1_999:
         return
     choice.tied = others[0]
     chosen.verdict.warnings.append(
@@ -190,14 +191,8 @@ def nested(trials, library: bytes, config, fit: Callable):
     return best
 
 
-def _variance(res) -> float:
-    """A fit's residual variance: its cost over the residuals less the fitted count."""
-    n = sum(len(t) for t in res.times)
-    return res.cost / max(n - len(res.fitted), 1)
-
-
 def _supported(base, res) -> bool:
-    return res.cost < SUPPORT * base.cost and (base.cost - res.cost) > CHI2_2_999 * _variance(res)
+    return res.cost < SUPPORT * base.cost and (base.cost - res.cost) > CHI2_2_999 * residual_variance(res)
 
 
 def _refine(config, base, mechanism: str):
