@@ -96,17 +96,13 @@ def rmsd(pred, kind: str, fmax: float) -> float:
     return 100.0 * float(np.sqrt(np.mean((pred.predicted[w] - pred.measured[w]) ** 2))) / fmax
 
 
-RIPPLE_HZ = 50.0     # the ripple: the force's RMS above this frequency (issue 35)
-
-
 def ripple(pred, kind: str) -> float:
-    """The predicted force's RMS above RIPPLE_HZ over the measured's, on the anchor's interval
-    (4th-order Butterworth high-pass, forwards and backwards)."""
-    from scipy.signal import butter, sosfiltfilt
-    dt = float(np.median(np.diff(pred.time)))
-    sos = butter(4, RIPPLE_HZ, "highpass", fs=1.0 / dt, output="sos")
+    """The issue's ripple: the predicted force's RMS above fit/ripple.RIPPLE_HZ over the
+    measured's, on the anchor's interval (identify's --activation smooth takes the median
+    pulse period of the trains' plateaus instead: fit/ripple.py)."""
+    from muscle_fmu.fit.ripple import high_passed
     w = interval(pred.trial, kind, pred.time)
-    hp = [sosfiltfilt(sos, y)[w] for y in (pred.predicted, pred.measured)]
+    hp = [high_passed(pred.time, y)[w] for y in (pred.predicted, pred.measured)]
     return float(np.sqrt(np.mean(hp[0] ** 2)) / max(np.sqrt(np.mean(hp[1] ** 2)), 1e-300))
 
 
