@@ -188,3 +188,79 @@ def test_auto_keeps_the_stage_only_where_the_trials_lag(fmu_path, tmp_path, caps
     assert doc["activation"]["cost"]["on"] >= activation.SUPPORT * doc["activation"]["cost"]["off"]
     assert doc["activation"]["tau_act"] <= 1e-3
     assert "activation stage: off" in capsys.readouterr().out
+
+
+# --- --activation smooth: the data's ripple chooses the lag
+
+# rat GMe1's fit (QR + SR + ISOM, the one command; docs/identification/rat_gm), rounded: calcium in
+# eq. (8)'s linear part and decaying in 22 ms, the damper's time constant ~21 ms at 10 N. Its force
+# follows each 100 Hz pulse, as the rat's fit does (the rat's plateau ripple: 9x the measured)
+RAT = {"t_0": 0.008, "alpha": 2.9e-20, "a_c2": 9e-6, "f_max": 1.0e4, "k_s0": 1.0e4, "a_mc1": 17.0, "a_mc2": 0.0,
+       "a_mc3": 4.2, "c_0": 3.2, "fl_w": 5.2e-3, "x_opt": -0.0448, "f_pe": 0.18, "l_pe": 3e-3, "amplitude": 6.6,
+       "mechanics": 1.0}
+RAT_FITTED = ["f_max", "alpha", "k_s0", "a_mc1", "t_0"]
+RAT_NOISE = 4e-4      # N: the rats' force noise (GMe1 0.25-0.48 mN), far below their plateau ripple (9-16 mN)
+RAT_COLUMNS = "time=Time [s],L=Lmtc [m],stim=STIM [ ],f=fGM [N]"
+
+
+def _rat_like(native, folder, tau_act: float) -> list:
+    """A 10-pulse isometric train and a 30-pulse train with a 0.2 mm quick release (the rats'
+    QR step), 5 ms gate marks at 100 Hz, 2 kHz, the rats' force noise; the muscle RAT with
+    the lag tau_act."""
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 0.65, 5e-4)
+    release = np.where(t < 0.4, 0.046, np.where(t < 0.402, 0.046 - (t - 0.4) * 0.1, 0.0458))
+    paths = []
+    for name, length, n in (("isom", np.full(len(t), 0.045), 10), ("qr", release, 30)):
+        onsets = [0.2 + j * 0.01 for j in range(n)]
+        gate = np.array([any(o <= tk < o + 5e-3 for o in onsets) for tk in t], dtype=float)
+        steps = [s for o in onsets for s in ((o, 6.6), (o + 5e-3, 0.0))]
+        f = native.run({**RAT, "tau_act": tau_act, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
+        path = folder / f"{name}.csv"
+        np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
+                   delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
+        paths.append(path)
+    return paths
+
+
+def _rat_command(paths, out, fmu_path, *extra):
+    held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
+    return cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
+                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", *held, *extra])
+
+
+def test_smooth_holds_the_lag_a_fused_muscle_shows(native, fmu_path, tmp_path, capsys):
+    """A rat-like muscle whose force lags calcium by 10 ms: fitted without the stage, its
+    plateau ripples about 5x the measured; --activation smooth holds the first lag tried
+    (10 ms, the truth), which brings the ripple to the measured's (the truth's structure:
+    1 within its noise) and the cost far down. The JSON and the report say so; the FMU's
+    parameters carry the lag."""
+    out = tmp_path / "fit.json"
+    assert _rat_command(_rat_like(native, tmp_path, 0.01), out, fmu_path, "--activation", "smooth") == 0
+    doc = json.loads(out.read_text())
+    act = doc["activation"]
+    assert act["mode"] == "smooth" and act["chosen"] == "on"
+    assert act["ripple"]["off"] > 3.0                 # measured 5.05
+    assert act["ripple"]["on"] == pytest.approx(1.0, abs=0.1)
+    assert doc["parameters"]["tau_act"] == pytest.approx(activation.START)
+    assert act["cost"]["on"] < 0.1 * act["cost"]["off"]
+    assert "tau_act" not in doc["fitted"]             # held, not fitted
+    text = capsys.readouterr().out
+    assert "activation stage: on (--activation smooth: without it the force ripples" in text
+
+
+def test_smooth_holds_no_lag_where_the_force_is_as_smooth_as_the_muscle(native, fmu_path, tmp_path, capsys):
+    """The same muscle without a lag: the fit's ripple is the measured's, no lag is held; and a
+    lag given with --set as well is refused, naming both."""
+    paths = _rat_like(native, tmp_path, 0.0)
+    out = tmp_path / "fit.json"
+    assert _rat_command(paths, out, fmu_path, "--activation", "smooth") == 0
+    doc = json.loads(out.read_text())
+    assert doc["activation"]["chosen"] == "off" and doc["parameters"]["tau_act"] == 0.0
+    assert doc["activation"]["ripple"]["off"] == pytest.approx(1.0, abs=0.1)
+    assert "within 2x: no lag held" in capsys.readouterr().out
+    loaded = [trials.load(p, dict(kv.split("=") for kv in RAT_COLUMNS.split(","))) for p in paths]
+    config = identify.FitConfig(fitted=RAT_FITTED, base={**RAT, "tau_act": 0.01}, starts=1, screen=0, ding=False,
+                                progress=False, workers=1, activation="smooth")
+    with pytest.raises(eq.ModelError, match="--activation smooth chooses tau_act from the ripple; --set tau_act"):
+        identify.identify(loaded, fmu_path, config)

@@ -593,11 +593,13 @@ def parser() -> argparse.ArgumentParser:
                    help="how the trials of a joint fit count: each by its own force range (default), "
                    "by its noise level, or unweighted (summed squared error in N^2; the default where every "
                    "trial's length is imposed)")
-    i.add_argument("--activation", nargs="?", const="auto", default="off", choices=["off", "on", "auto"],
+    i.add_argument("--activation", nargs="?", const="auto", default="off", choices=["off", "on", "auto", "smooth"],
                    help="the activation stage (tau_act: eq. (8) reads calcium lagged by it; docs/model.md, "
-                        "section 7): off (default, the paper's model), on (fit tau_act), or auto (the default "
+                        "section 7): off (default, the paper's model), on (fit tau_act), auto (the default "
                         "when given alone): fit it and keep it only where it lowers the cost beyond what one "
-                        "more parameter explains; the report says which and why")
+                        "more parameter explains; or smooth: where the fit without it makes a fused train's "
+                        "force ripple more than 2x the measured above 50 Hz, hold the shortest lag of 10, 14, "
+                        "20 ms that brings it within; the report says which, why, and at what cost")
     i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
                    help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
                    "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "

@@ -10,12 +10,21 @@ optimum (per-trial values and baseline forms too) with tau_act added at START. T
 kept when it lowers the cost by more than chance would with its one parameter (the drop, in
 residual variances, above the chi-square 0.999 quantile with 1 degree of freedom, 10.83) and
 to below SUPPORT of the cost without it, as --fatigue auto decides (fit/mechanism.py).
+
+--activation smooth: the data's ripple chooses the lag instead of the cost. Where the fit
+without the stage leaves a fused train's force rippling more than RIPPLE_MAX times the
+measured (fit/ripple.py), tau_act is held at the first of LAGS (START, 1.41 START, 2 START)
+that brings it within RIPPLE_MAX, each a local search from the fit without it. A fitted lag
+does not do it: the squared error weighs the ripple little (on the rats 1-2 % of the cost)
+and the rises much, so a free tau_act goes back to nothing, or takes calcium's decay while
+calcium becomes fast (docs/identification.md). The report says what the smoothing costs.
 """
 from __future__ import annotations
 
 import dataclasses
 from typing import Callable
 
+from muscle_fmu.fit import ripple
 from muscle_fmu.fit.significance import CHI2, residual_variance
 from muscle_fmu.model.equations import ModelError
 
@@ -23,9 +32,11 @@ NAMES = ["tau_act"]
 START = 0.01          # s
 BOUND_LO = 1e-4       # s: fmu_src/model.h TAU_ACT_MIN, the shortest lag the core takes
 BOUND_HI = 1.0        # s: slower than any twitch's rise
-CHOICES = ("off", "on", "auto")
+CHOICES = ("off", "on", "auto", "smooth")
 SUPPORT = 0.99        # the stage must bring the cost below this fraction of the fit without it
 CHI2_1_999 = CHI2[1]  # and lower it by this many residual variances (chi-square, 1 dof, p = 0.001)
+RIPPLE_MAX = 2.0      # smooth: the predicted ripple the lag must bring the force within, of the measured's
+LAGS = (START, START * 2 ** 0.5, 2 * START)   # smooth: the lags tried, in this order
 
 
 def starts(params: dict, movable: set[str]) -> dict[str, float]:
@@ -40,51 +51,68 @@ class Choice:
     chosen: str = "off"                 # off | on
     cost: dict[str, float] = dataclasses.field(default_factory=dict)
     r2: dict[str, list[float]] = dataclasses.field(default_factory=dict)
-    tau_act: float = 0.0                # the fitted lag (where it was fitted)
+    tau_act: float = 0.0                # the fitted (auto) or held (smooth) lag
     error: str = ""                     # why the fit with the stage could not be made
     skipped: str = ""
+    mode: str = "auto"                  # auto (the cost chooses) | smooth (the ripple chooses)
+    ripple: dict[str, float | None] = dataclasses.field(default_factory=dict)   # off | on | a held lag
+    #                                     ("10 ms"): the predicted force's ripple, of the measured's
 
     def text(self) -> str:
         if self.skipped:
             return f"activation stage: off ({self.skipped})"
         if self.error:
             return f"activation stage: off (its fit failed: {self.error})"
+        if self.mode == "smooth":
+            return self._smooth_text()
         rule = (f"kept where it lowers the cost to below {SUPPORT:g} of the fit without it and by more "
                 f"than {CHI2_1_999:g} residual variances")
         ratio = self.cost["on"] / self.cost["off"]
-        return (f"activation stage: {self.chosen} (tau_act {1e3 * self.tau_act:.3g} ms: cost {ratio:.4f} of the "
+        text = (f"activation stage: {self.chosen} (tau_act {1e3 * self.tau_act:.3g} ms: cost {ratio:.4f} of the "
                 f"fit without it, R2 " + " ".join(f"{r:.4f}" for r in self.r2["on"]) + " against "
                 + " ".join(f"{r:.4f}" for r in self.r2["off"]) + f"; {rule})")
+        kept = self.ripple.get(self.chosen)
+        if kept is not None and kept > RIPPLE_MAX:
+            text += (f"; the fit's force ripples {kept:.2f}x the measured above {ripple.RIPPLE_HZ:g} Hz in the "
+                     "fused trains (it follows each pulse's calcium): --activation smooth holds a lag that "
+                     "smooths it, at the cost it reports")
+        return text
+
+    def _smooth_text(self) -> str:
+        tried = ", ".join(f"{k}: {v:.2f}x" for k, v in self.ripple.items() if k not in ("off", "on") and v is not None)
+        head = (f"activation stage: {self.chosen} (--activation smooth: without it the force ripples "
+                f"{self.ripple['off']:.2f}x the measured above {ripple.RIPPLE_HZ:g} Hz in the fused trains")
+        if self.chosen == "off":
+            return head + f", within {RIPPLE_MAX:g}x: no lag held)"
+        ratio = self.cost["on"] / self.cost["off"]
+        reached = "within" if self.ripple["on"] <= RIPPLE_MAX else "still above"
+        return (head + f"; tau_act held at {1e3 * self.tau_act:.3g} ms ({tried}), {reached} {RIPPLE_MAX:g}x; "
+                f"cost {ratio:.4f} of the fit without it, R2 " + " ".join(f"{r:.4f}" for r in self.r2["on"])
+                + " against " + " ".join(f"{r:.4f}" for r in self.r2["off"]) + ")")
 
 
 def supported(off, on) -> bool:
     return on.cost < SUPPORT * off.cost and (off.cost - on.cost) > CHI2_1_999 * residual_variance(on)
 
 
-def choose(trials, library: bytes, config, fit: Callable):
-    """The fit with the activation stage where the trials support it; `fit(trials, library,
-    config)` fits one configuration (with the fatigue choice inside)."""
-    plain = dataclasses.replace(config, activation="off", fitted=[n for n in config.fitted if n not in NAMES])
-    off = fit(trials, library, plain)
-    choice = Choice(cost={"off": off.cost}, r2={"off": list(off.r2)})
-    if off.stopped:
-        choice.skipped = f"not tried: {off.stopped}"
-        off.activation = choice
-        return off
+def _plain(config):
+    """The config without the stage."""
+    return dataclasses.replace(config, activation="off", fitted=[n for n in config.fitted if n not in NAMES])
+
+
+def _from(plain, off, config):
+    """A local search from the fit without the stage (per-trial values and baseline forms too),
+    with the fatigue mechanism that fit chose."""
     optimum = {n: off.parameters[n] for n in off.fitted if n in off.parameters}
-    refine = dataclasses.replace(
-        plain, fitted=plain.fitted + NAMES, start={**optimum, "tau_act": START}, start_per_trial=list(off.per_trial),
-        screen=0, starts=0, ding=False, baseline_forms=off.baseline_forms)
-    if config.fatigue == "auto" and off.fatigue is not None:     # the mechanism the first fit chose
-        refine = dataclasses.replace(refine, fatigue=None if off.fatigue.chosen == "none" else off.fatigue.chosen)
-    try:
-        on = fit(trials, library, refine)
-    except ModelError as e:
-        choice.error = str(e)
-        off.activation = choice
-        return off
-    choice.cost["on"], choice.r2["on"], choice.tau_act = on.cost, list(on.r2), on.parameters["tau_act"]
-    keep = supported(off, on)
+    near = dataclasses.replace(plain, start=optimum, start_per_trial=list(off.per_trial), screen=0, starts=0,
+                               ding=False, baseline_forms=off.baseline_forms)
+    if config.fatigue == "auto" and off.fatigue is not None:
+        near = dataclasses.replace(near, fatigue=None if off.fatigue.chosen == "none" else off.fatigue.chosen)
+    return near
+
+
+def _settle(off, on, choice: Choice, keep: bool):
+    """The result kept, with both fits' time and runs, and the choice."""
     choice.chosen = "on" if keep else "off"
     result = on if keep else off
     result.seconds, result.model_runs = off.seconds + on.seconds, off.model_runs + on.model_runs
@@ -92,3 +120,68 @@ def choose(trials, library: bytes, config, fit: Callable):
     if keep:
         result.ding, result.fatigue = off.ding, off.fatigue
     return result
+
+
+def choose(trials, library: bytes, config, fit: Callable):
+    """The fit with the activation stage where the trials support it; `fit(trials, library,
+    config)` fits one configuration (with the fatigue choice inside)."""
+    if config.activation == "smooth":
+        return smooth(trials, library, config, fit)
+    plain = _plain(config)
+    off = fit(trials, library, plain)
+    choice = Choice(cost={"off": off.cost}, r2={"off": list(off.r2)}, ripple={"off": ripple.of_fit(trials, off)})
+    if off.stopped:
+        choice.skipped = f"not tried: {off.stopped}"
+        off.activation = choice
+        return off
+    near = _from(plain, off, config)
+    refine = dataclasses.replace(near, fitted=plain.fitted + NAMES, start={**near.start, "tau_act": START})
+    try:
+        on = fit(trials, library, refine)
+    except ModelError as e:
+        choice.error = str(e)
+        off.activation = choice
+        return off
+    choice.cost["on"], choice.r2["on"], choice.tau_act = on.cost, list(on.r2), on.parameters["tau_act"]
+    choice.ripple["on"] = ripple.of_fit(trials, on)
+    return _settle(off, on, choice, supported(off, on))
+
+
+def smooth(trials, library: bytes, config, fit: Callable):
+    """--activation smooth: the fit without the stage, and where its force ripples more than
+    RIPPLE_MAX times the measured, the stage held at the shortest of the LAGS that brings it
+    within (where none does, the one with the least ripple: a lag near calcium's own decay
+    lets the fit make calcium fast instead, and the ripple comes back)."""
+    if "tau_act" in config.base:
+        raise ModelError("--activation smooth chooses tau_act from the ripple; --set tau_act holds it: give one")
+    plain = _plain(config)
+    off = fit(trials, library, plain)
+    choice = Choice(mode="smooth", cost={"off": off.cost}, r2={"off": list(off.r2)},
+                    ripple={"off": ripple.of_fit(trials, off)})
+    if off.stopped or choice.ripple["off"] is None:
+        choice.skipped = (f"not tried: {off.stopped}" if off.stopped else
+                          f"--activation smooth: no train faster than {ripple.RIPPLE_HZ:g} Hz to measure a ripple on")
+        off.activation = choice
+        return off
+    if choice.ripple["off"] <= RIPPLE_MAX:
+        off.activation = choice
+        return off
+    near, fits = _from(plain, off, config), {}
+    for tau in LAGS:
+        try:
+            fits[tau] = fit(trials, library, dataclasses.replace(near, base={**near.base, "tau_act": tau}))
+        except ModelError as e:
+            choice.error = f"tau_act held at {1e3 * tau:.3g} ms: {e}"
+            break
+        choice.ripple[f"{1e3 * tau:.3g} ms"] = ripple.of_fit(trials, fits[tau])
+        if choice.ripple[f"{1e3 * tau:.3g} ms"] <= RIPPLE_MAX or fits[tau].stopped:
+            break
+    if not fits:
+        off.activation = choice
+        return off
+    tau = min(fits, key=lambda k: choice.ripple[f"{1e3 * k:.3g} ms"])
+    on = fits[tau]
+    on.seconds, on.model_runs = sum(f.seconds for f in fits.values()), sum(f.model_runs for f in fits.values())
+    choice.cost["on"], choice.r2["on"], choice.tau_act = on.cost, list(on.r2), tau
+    choice.ripple["on"] = choice.ripple[f"{1e3 * tau:.3g} ms"]
+    return _settle(off, on, choice, True)

@@ -60,7 +60,8 @@ class FitConfig:
     rtol: float | None = None      # the integrator's during the fit; None: from the data's noise
     weights: str = "range"         # how trials count in a joint fit: range | noise | none
     fatigue: str | None = None     # also fit a fatigue mechanism: store | capacity | auto (the data's choice)
-    activation: str = "off"        # the activation stage (tau_act): off | on | auto (the data's choice)
+    activation: str = "off"        # the activation stage (tau_act): off | on | auto (the cost's choice) |
+                                   # smooth (the lag the data's ripple asks for)
     start_per_trial: list[dict[str, float]] = field(default_factory=list)   # ... with these per-trial values
     start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
                                                             # fit's optimum; shared parameters)
@@ -175,7 +176,7 @@ def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult
     data support, with what they do not determine held (--fit auto), or plain."""
     if config.activation not in activation.CHOICES:
         raise ModelError(f"--activation {config.activation}: expected one of {', '.join(activation.CHOICES)}")
-    if config.activation == "auto":
+    if config.activation in ("auto", "smooth"):
         return activation.choose(trials, library, config, _fit_fatigue)
     if config.activation == "on" and "tau_act" not in config.fitted:
         config = dataclasses.replace(config, fitted=config.fitted + activation.NAMES)
