@@ -6,7 +6,7 @@ cycle) from their recorded position and stimulus, and compare the net work per c
 measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min later in the
 run order). Run by hand (a few minutes on 2 cores):
 
-    .venv/bin/python docs/make_workloops.py [--activation auto] [--plot PNG]
+    .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
 identify's: the activation stage off (default), on, or kept where the fit asks for it.
@@ -67,7 +67,7 @@ def work(f: np.ndarray, L: np.ndarray, bounds) -> np.ndarray:
 def main() -> None:
     import argparse
     ap = argparse.ArgumentParser(description="workloopR's loops predicted from a fit of twitch, tetanus and wl_01")
-    ap.add_argument("--activation", default="off", choices=["off", "on", "auto"], help="identify's --activation")
+    ap.add_argument("--activation", default="off", choices=["off", "on", "auto", "smooth"], help="identify's --activation")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
     args = ap.parse_args()
     import matplotlib

@@ -176,6 +176,9 @@ def smooth(trials, library: bytes, config, fit: Callable):
         choice.ripple[f"{1e3 * tau:.3g} ms"] = ripple.of_fit(trials, fits[tau])
         if choice.ripple[f"{1e3 * tau:.3g} ms"] <= RIPPLE_MAX or fits[tau].stopped:
             break
+        # the next lag's search starts where this one ended: nearer than the fit without it
+        near = dataclasses.replace(near, start={n: fits[tau].parameters[n] for n in near.start},
+                                   start_per_trial=list(fits[tau].per_trial))
     if not fits:
         off.activation = choice
         return off
