@@ -235,8 +235,9 @@ def test_smooth_holds_the_lag_a_fused_muscle_shows(native, fmu_path, tmp_path, c
     (10 ms, the truth), which brings the ripple to the measured's (the truth's structure:
     1 within its noise) and the cost far down. The JSON and the report say so; the FMU's
     parameters carry the lag."""
-    out = tmp_path / "fit.json"
-    assert _rat_command(_rat_like(native, tmp_path, 0.01), out, fmu_path, "--activation", "smooth") == 0
+    out, ssv = tmp_path / "fit.json", tmp_path / "fit.ssv"
+    assert _rat_command(_rat_like(native, tmp_path, 0.01), out, fmu_path, "--activation", "smooth",
+                        "--out", str(ssv)) == 0
     doc = json.loads(out.read_text())
     act = doc["activation"]
     assert act["mode"] == "smooth" and act["chosen"] == "on"
@@ -247,6 +248,20 @@ def test_smooth_holds_the_lag_a_fused_muscle_shows(native, fmu_path, tmp_path, c
     assert "tau_act" not in doc["fitted"]             # held, not fitted
     text = capsys.readouterr().out
     assert "activation stage: on (--activation smooth: without it the force ripples" in text
+    from fmpy.ssp.ssd import read_ssv
+    values = {p.name: float(p.value) for p in read_ssv(str(ssv)).parameters}
+    assert values["tau_act"] == pytest.approx(activation.START)      # the FMU runs with the held lag
+
+
+def test_auto_names_a_ripple_it_leaves():
+    """--activation auto chooses by the cost; where the fit it keeps ripples more than 2x the
+    measured, its report says so and names the mode that smooths it; within 2x it says nothing."""
+    rough = activation.Choice(chosen="off", cost={"off": 10.0, "on": 9.99}, r2={"off": [0.99], "on": [0.99]},
+                              tau_act=3e-4, ripple={"off": 4.2, "on": 4.1})
+    assert "ripples 4.20x the measured above 50 Hz" in rough.text() and "--activation smooth" in rough.text()
+    smooth = activation.Choice(chosen="off", cost={"off": 10.0, "on": 9.99}, r2={"off": [0.99], "on": [0.99]},
+                               tau_act=3e-4, ripple={"off": 1.4, "on": 1.4})
+    assert "ripples" not in smooth.text()
 
 
 def test_smooth_holds_no_lag_where_the_force_is_as_smooth_as_the_muscle(native, fmu_path, tmp_path, capsys):
