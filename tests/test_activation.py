@@ -279,3 +279,13 @@ def test_smooth_holds_no_lag_where_the_force_is_as_smooth_as_the_muscle(native, 
                                 progress=False, workers=1, activation="smooth")
     with pytest.raises(eq.ModelError, match="--activation smooth chooses tau_act from the ripple; --set tau_act"):
         identify.identify(loaded, fmu_path, config)
+
+
+def test_smooth_measures_no_ripple_on_unfused_trains(fmu_path, tmp_path):
+    """A twitch and a 35 Hz tetanus: no train is faster than 50 Hz, so there is no fused
+    plateau whose ripple could choose a lag; the stage stays off and the report says why."""
+    loaded = [trials.load(f) for f in _pair(tmp_path, {}, 5)]
+    res = identify.identify(loaded, fmu_path, _config(activation="smooth"))
+    assert res.activation.chosen == "off" and res.parameters["tau_act"] == 0.0
+    assert res.activation.ripple["off"] is None
+    assert "no train faster than 50 Hz" in res.activation.text()
