@@ -178,7 +178,7 @@ def test_identify_chooses_what_the_trials_determine(preparation):
     length choose force-length and the passive force; none moves the length by 1 mm, so a_mc2
     is held; one length holds force-length; the 2 mm quick release (a moving length) chooses
     a_mc2. --set wins over a choice. Every choice and hold is said."""
-    from muscle_fmu.fit import identify, trials
+    from muscle_fmu.fit import identify, lengths, trials
     cols = dict(kv.split("=") for kv in COLUMNS.split(","))
     _, fit, _ = preparation
     isometric = [trials.load(p, cols) for p in fit if p.name.startswith("isom_")]
@@ -186,6 +186,10 @@ def test_identify_chooses_what_the_trials_determine(preparation):
     names, floor, notes = identify.default_fitted(isometric, {"amplitude": 6.6})
     assert names == passive + ["fl_w", "x_opt", "f_pe", "l_pe"] and floor == ["c_0"]
     assert any(n.startswith("chosen: force-length") and "4 resting lengths" in n for n in notes)
+    assert any(n.startswith("held: length-dependent activation (Ca_th, a_cl)") for n in notes)
+    # fitted, the threshold's length dependence starts e-fold across the resting lengths (40-52 mm)
+    assert lengths.starts(isometric, {**identify.defaults(), "amplitude": 6.6}, {"a_cl"}) == \
+        {"a_cl": pytest.approx(1.0 / 0.012, rel=1e-3)}
     assert any(n.startswith("chosen: the passive force") for n in notes)
     assert any(n.startswith("held: the viscosity's velocity term a_mc2 and its floor a_mc3") for n in notes)
     assert any(n.startswith("held: the passive viscosity c_0 at the sampling's resolution") for n in notes)

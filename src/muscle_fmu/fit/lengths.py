@@ -29,7 +29,7 @@ import numpy as np
 from muscle_fmu.fit.baseline import rest_level
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets
 
-NAMES = ("fl_w", "x_opt", "f_pe", "l_pe", "k_s0", "a_mc2")
+NAMES = ("fl_w", "x_opt", "f_pe", "l_pe", "k_s0", "a_mc2", "a_cl")
 SERIES_STRAIN = 0.04      # the series spring's stretch at the largest force, without a quick release
 STEP_WINDOW = 0.004       # s: a quick release's force drop is read over this
 
@@ -90,7 +90,8 @@ def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, floa
     if not rows or not names & set(NAMES):
         return {}
     held = [r for r, tr in zip(rows, imposed) if steady(tr)]
-    out = {**_force_length(rows, params["x_opt"], params["l_pe"], held), **_series(trials, rows), **_speed(trials)}
+    out = {**_force_length(rows, params["x_opt"], params["l_pe"], held), **_series(trials, rows), **_speed(trials),
+           **_threshold_length(rows)}
     return {n: v for n, v in out.items() if n in names}
 
 
@@ -139,6 +140,14 @@ def _force_length(rows, x_opt: float, l_pe: float, held=None) -> dict[str, float
         k = int(np.argmax(lengths))
         out["f_pe"] = float(passive[k] * math.exp((-lengths[k] - x_opt) / l_pe))
     return out
+
+
+def _threshold_length(rows) -> dict[str, float]:
+    """a_cl (where fitted): the calcium threshold e-fold across the trials' resting lengths,
+    a longer muscle the more sensitive (GMe1's fit: 421 1/m over its 6 mm, from this start
+    167; from the table's 10 the search did not move it: docs/identification.md)."""
+    span = float(np.ptp([r[0] for r in rows]))
+    return {"a_cl": 1.0 / span} if span > SEVERAL else {}
 
 
 def _series(trials: list[Trial], rows) -> dict[str, float]:
@@ -217,6 +226,9 @@ def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str], lis
         names += ["fl_w", "x_opt"]
         notes.append(f"chosen: force-length (fl_w, x_opt): {len(imposed)} trials at {len(distinct)} resting lengths "
                      f"({lengths.min() * 1e3:.4g}-{lengths.max() * 1e3:.4g} mm)")
+        notes.append("held: length-dependent activation (Ca_th, a_cl): on the rats it fits isometric and quick-"
+                     "release trials 27-37 % better and predicts their stretch-shortening cycles worse "
+                     "(docs/identification.md); add Ca_th,a_cl to --fit for the better fit of these trials")
         change = float(np.ptp(passive))
         if change > PASSIVE_SIGNIFICANT * noise:
             names += ["f_pe", "l_pe"]
