@@ -16,8 +16,8 @@ without the stage leaves a fused train's force rippling more than RIPPLE_MAX tim
 measured (fit/ripple.py), tau_act is held at the first of LAGS (START, 1.41 START, 2 START)
 that brings it within RIPPLE_MAX, each a local search from the fit without it. A fitted lag
 does not do it: the squared error weighs the ripple little (the residual above 50 Hz is
-1.3 % of GMe1's cost) and the rises much, so a free tau_act goes back to nothing, or takes calcium's decay while
-calcium becomes fast (docs/identification.md). The report says what the smoothing costs.
+1.3 % of GMe1's cost) and the rises much, so a free tau_act goes back to nothing, or takes
+calcium's decay while calcium becomes fast (docs/identification.md). The report says what the smoothing costs.
 """
 from __future__ import annotations
 
