@@ -4,7 +4,9 @@ on 1 and on 2 workers: the wall time (the whole command, start values and report
 the model runs, the cost, and the SSC trials predicted (RMSD in % of the fitted model's
 maximal isometric force, the anchor's interval and scale). Run by hand:
 
-    .venv/bin/python benchmarks/bench_rat_fit.py [GMe1 GMe2] [--workers 1,2]
+    .venv/bin/python benchmarks/bench_rat_fit.py [GMe1 GMe2] [--workers 1,2] [-- identify's options]
+
+(e.g. `-- --activation smooth`: the fit that holds a lag for a smooth force, docs/identification.md)
 
 The target: <= 60 s on 2 cores, SSC at or below the committed fits' before issue 33 (GMe1 4.98 %,
 GMe2 3.79 %; the data authors' Hill-type model 5.4 %, 4.2 %).
@@ -37,7 +39,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rats", nargs="*", default=["GMe1", "GMe2"])
     ap.add_argument("--workers", default="1,2")
-    args = ap.parse_args()
+    args, extra = ap.parse_known_args()
+    extra = [a for a in extra if a != "--"]
     from muscle_fmu import cli
     from muscle_fmu.fmu.build import build
     fmu = build()
@@ -46,7 +49,7 @@ def main() -> None:
             for workers in (int(w) for w in args.workers.split(",")):
                 out = Path(tmp) / f"{rat}_{workers}.json"
                 t0 = time.perf_counter()
-                cli.main(rat_gm.identify_command(rat, out, ["--fmu", str(fmu), "--workers", str(workers)]))
+                cli.main(rat_gm.identify_command(rat, out, ["--fmu", str(fmu), "--workers", str(workers), *extra]))
                 seconds = time.perf_counter() - t0
                 doc = json.loads(out.read_text())
                 cost = doc["search"]["costs"][0]

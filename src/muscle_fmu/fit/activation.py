@@ -160,7 +160,8 @@ def smooth(trials, library: bytes, config, fit: Callable):
                     ripple={"off": ripple.of_fit(trials, off)})
     if off.stopped or choice.ripple["off"] is None:
         choice.skipped = (f"not tried: {off.stopped}" if off.stopped else
-                          f"--activation smooth: no train faster than {ripple.RIPPLE_HZ:g} Hz to measure a ripple on")
+                          f"--activation smooth: no train faster than {ripple.RIPPLE_HZ:g} Hz, sampled faster than "
+                          f"{2 * ripple.RIPPLE_HZ:g} Hz, to measure a ripple on")
         off.activation = choice
         return off
     if choice.ripple["off"] <= RIPPLE_MAX:
