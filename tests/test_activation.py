@@ -289,3 +289,55 @@ def test_smooth_measures_no_ripple_on_unfused_trains(fmu_path, tmp_path):
     assert res.activation.chosen == "off" and res.parameters["tau_act"] == 0.0
     assert res.activation.ripple["off"] is None
     assert "no train faster than 50 Hz" in res.activation.text()
+
+
+# --- smooth's ladder, on stand-in fits whose ripple is known
+
+def _ladder(ripples: dict, failing: float = -1.0):
+    """smooth() with a stand-in fit: at each held lag (off: None) the predicted force is the
+    measured one's slow part with a 100 Hz ripple ripples[lag] times the measured's; the lag
+    `failing` raises as a model the core refuses. Returns the result and the lags fitted."""
+    from types import SimpleNamespace
+    from muscle_fmu.fit.trials import Trial
+    t = np.arange(0.0, 1.0, 5e-4)
+    onsets = [0.3 + 0.01 * k for k in range(40)]
+    tr = Trial(file="train.csv", time=t, data={}, v_ext_steps=[s for a in onsets for s in ((a, 1.0), (a + 1e-3, 0.0))])
+    slow = 10.0 * np.exp(-((t - 0.5) / 0.15) ** 2)
+    wave = 0.01 * np.sin(2 * np.pi * 100.0 * t)
+    tried = []
+
+    def fit(trials_, library, config):
+        lag = config.base.get("tau_act")
+        tried.append(lag)
+        if lag == failing:
+            raise eq.ModelError("refused")
+        return SimpleNamespace(parameters={"tau_act": lag or 0.0}, fitted=["f_max"], per_trial=[{}], times=[t],
+                               measured=[slow + wave], predicted=[slow + ripples[lag] * wave], cost=1.0 + (lag or 0.0),
+                               r2=[0.99], stopped="", seconds=1.0, model_runs=10, ding=None, fatigue=None,
+                               baseline_forms=["rest"])
+
+    config = identify.FitConfig(fitted=["f_max"], activation="smooth")
+    return activation.smooth([tr], b"", config, fit), tried
+
+
+def test_smooth_keeps_the_first_lag_within_and_tries_no_more():
+    a, b, c = activation.LAGS
+    res, tried = _ladder({None: 8.0, a: 1.5, b: 1.0, c: 1.0})
+    assert tried == [None, a] and res.activation.tau_act == a and res.activation.ripple["on"] == pytest.approx(1.5)
+    assert res.seconds == 2.0 and res.model_runs == 20        # both fits counted
+
+
+def test_smooth_keeps_the_least_ripple_where_no_lag_is_within():
+    a, b, c = activation.LAGS
+    res, tried = _ladder({None: 8.0, a: 3.0, b: 2.5, c: 6.0})
+    assert tried == [None, a, b, c] and res.activation.tau_act == b and res.activation.chosen == "on"
+    assert "still above 2x" in res.activation.text()
+
+
+def test_a_lag_the_core_refuses_ends_the_ladder_and_is_said():
+    a, b, c = activation.LAGS
+    res, tried = _ladder({None: 8.0, a: 3.0, b: 1.0, c: 1.0}, failing=b)
+    assert tried == [None, a, b] and res.activation.tau_act == a and res.activation.chosen == "on"
+    assert "14.1 ms: not fitted" in res.activation.text() and "failed" not in res.activation.text()
+    res, tried = _ladder({None: 8.0, a: 3.0}, failing=a)       # the first lag refused: off, and why
+    assert res.activation.chosen == "off" and "its fit failed: tau_act held at 10 ms: refused" in res.activation.text()

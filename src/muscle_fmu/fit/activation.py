@@ -22,6 +22,7 @@ calcium's decay while calcium becomes fast (docs/identification.md). The report 
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Callable
 
 from muscle_fmu.fit import ripple
@@ -79,7 +80,8 @@ class Choice:
         return text
 
     def _smooth_text(self) -> str:
-        tried = ", ".join(f"{k}: {v:.2f}x" for k, v in self.ripple.items() if k not in ("off", "on") and v is not None)
+        tried = ", ".join(f"{k}: {v:.2f}x" if v is not None else f"{k}: not fitted" for k, v in self.ripple.items()
+                          if k not in ("off", "on"))
         head = (f"activation stage: {self.chosen} (--activation smooth: without it the force ripples "
                 f"{self.ripple['off']:.2f}x the measured above {ripple.RIPPLE_HZ:g} Hz in the fused trains")
         if self.chosen == "off":
@@ -147,6 +149,10 @@ def choose(trials, library: bytes, config, fit: Callable):
     return _settle(off, on, choice, supported(off, on))
 
 
+def _or_inf(value: float | None) -> float:
+    return math.inf if value is None else value
+
+
 def smooth(trials, library: bytes, config, fit: Callable):
     """--activation smooth: the fit without the stage, and where its force ripples more than
     RIPPLE_MAX times the measured, the stage held at the shortest of the LAGS that brings it
@@ -172,7 +178,9 @@ def smooth(trials, library: bytes, config, fit: Callable):
         try:
             fits[tau] = fit(trials, library, dataclasses.replace(near, base={**near.base, "tau_act": tau}))
         except ModelError as e:
-            choice.error = f"tau_act held at {1e3 * tau:.3g} ms: {e}"
+            if not fits:                   # nothing to keep: the stage stays off, and why
+                choice.error = f"tau_act held at {1e3 * tau:.3g} ms: {e}"
+            choice.ripple[f"{1e3 * tau:.3g} ms"] = None          # said in the report: not fitted
             break
         choice.ripple[f"{1e3 * tau:.3g} ms"] = ripple.of_fit(trials, fits[tau])
         if choice.ripple[f"{1e3 * tau:.3g} ms"] <= RIPPLE_MAX or fits[tau].stopped:
@@ -183,7 +191,7 @@ def smooth(trials, library: bytes, config, fit: Callable):
     if not fits:
         off.activation = choice
         return off
-    tau = min(fits, key=lambda k: choice.ripple[f"{1e3 * k:.3g} ms"])
+    tau = min(fits, key=lambda k: _or_inf(choice.ripple[f"{1e3 * k:.3g} ms"]))
     on = fits[tau]
     on.seconds, on.model_runs = sum(f.seconds for f in fits.values()), sum(f.model_runs for f in fits.values())
     choice.cost["on"], choice.r2["on"], choice.tau_act = on.cost, list(on.r2), tau
