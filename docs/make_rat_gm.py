@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from muscle_fmu.fit.lengths import BURST_GAP   # pulses further apart start a new burst
+from muscle_fmu.fit.responses import bursts   # pulses closer than its BURST_GAP make a burst
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "rat_gm"
@@ -107,10 +107,10 @@ def ripple(pred, kind: str) -> float:
 
 
 def burst_ratios(pred) -> list[float]:
-    """Per burst (pulses closer than BURST_GAP), the measured peak over the predicted peak,
+    """Per burst (responses.bursts), the measured peak over the predicted peak,
     each less the force before the burst, from its first onset to the next burst (or +0.2 s)."""
     onsets = sorted(a for a, v in pred.trial.v_ext_steps if v != 0.0)
-    starts = [onsets[0]] + [b for a, b in zip(onsets, onsets[1:]) if b - a > BURST_GAP]
+    starts = [burst[0] for burst in bursts(onsets)]
     ends = starts[1:] + [onsets[-1] + 0.2]
     out = []
     for a, b in zip(starts, ends):

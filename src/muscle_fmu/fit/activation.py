@@ -22,7 +22,6 @@ calcium's decay while calcium becomes fast (docs/identification.md). The report 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Callable
 
 from muscle_fmu.fit import ripple
@@ -68,10 +67,7 @@ class Choice:
             return self._smooth_text()
         rule = (f"kept where it lowers the cost to below {SUPPORT:g} of the fit without it and by more "
                 f"than {CHI2_1_999:g} residual variances")
-        ratio = self.cost["on"] / self.cost["off"]
-        text = (f"activation stage: {self.chosen} (tau_act {1e3 * self.tau_act:.3g} ms: cost {ratio:.4f} of the "
-                f"fit without it, R2 " + " ".join(f"{r:.4f}" for r in self.r2["on"]) + " against "
-                + " ".join(f"{r:.4f}" for r in self.r2["off"]) + f"; {rule})")
+        text = f"activation stage: {self.chosen} (tau_act {1e3 * self.tau_act:.3g} ms: {self._against()}; {rule})"
         kept = self.ripple.get(self.chosen)
         if kept is not None and kept > RIPPLE_MAX:
             text += (f"; the fit's force ripples {kept:.2f}x the measured above {ripple.RIPPLE_HZ:g} Hz in the "
@@ -86,11 +82,15 @@ class Choice:
                 f"{self.ripple['off']:.2f}x the measured above {ripple.RIPPLE_HZ:g} Hz in the fused trains")
         if self.chosen == "off":
             return head + f", within {RIPPLE_MAX:g}x: no lag held)"
-        ratio = self.cost["on"] / self.cost["off"]
         reached = "within" if self.ripple["on"] <= RIPPLE_MAX else "still above"
-        return (head + f"; tau_act held at {1e3 * self.tau_act:.3g} ms ({tried}), {reached} {RIPPLE_MAX:g}x; "
-                f"cost {ratio:.4f} of the fit without it, R2 " + " ".join(f"{r:.4f}" for r in self.r2["on"])
-                + " against " + " ".join(f"{r:.4f}" for r in self.r2["off"]) + ")")
+        return head + f"; tau_act held at {1e3 * self.tau_act:.3g} ms ({tried}), {reached} {RIPPLE_MAX:g}x; " \
+            f"{self._against()})"
+
+    def _against(self) -> str:
+        """The fit with the stage against the one without: cost ratio and R2."""
+        return (f"cost {self.cost['on'] / self.cost['off']:.4f} of the fit without it, R2 "
+                + " ".join(f"{r:.4f}" for r in self.r2["on"]) + " against "
+                + " ".join(f"{r:.4f}" for r in self.r2["off"]))
 
 
 def supported(off, on) -> bool:
@@ -127,8 +127,6 @@ def _settle(off, on, choice: Choice, keep: bool):
 def choose(trials, library: bytes, config, fit: Callable):
     """The fit with the activation stage where the trials support it; `fit(trials, library,
     config)` fits one configuration (with the fatigue choice inside)."""
-    if config.activation == "smooth":
-        return smooth(trials, library, config, fit)
     plain = _plain(config)
     off = fit(trials, library, plain)
     choice = Choice(cost={"off": off.cost}, r2={"off": list(off.r2)}, ripple={"off": ripple.of_fit(trials, off)})
@@ -149,8 +147,8 @@ def choose(trials, library: bytes, config, fit: Callable):
     return _settle(off, on, choice, supported(off, on))
 
 
-def _or_inf(value: float | None) -> float:
-    return math.inf if value is None else value
+def _label(tau: float) -> str:
+    return f"{1e3 * tau:.3g} ms"
 
 
 def smooth(trials, library: bytes, config, fit: Callable):
@@ -164,36 +162,34 @@ def smooth(trials, library: bytes, config, fit: Callable):
     off = fit(trials, library, plain)
     choice = Choice(mode="smooth", cost={"off": off.cost}, r2={"off": list(off.r2)},
                     ripple={"off": ripple.of_fit(trials, off)})
+    off.activation = choice
     if off.stopped or choice.ripple["off"] is None:
         choice.skipped = (f"not tried: {off.stopped}" if off.stopped else
                           f"--activation smooth: no train faster than {ripple.RIPPLE_HZ:g} Hz, sampled faster than "
                           f"{2 * ripple.RIPPLE_HZ:g} Hz, to measure a ripple on")
-        off.activation = choice
         return off
     if choice.ripple["off"] <= RIPPLE_MAX:
-        off.activation = choice
         return off
-    near, fits = _from(plain, off, config), {}
+    near, fits, ripples = _from(plain, off, config), {}, {}
     for tau in LAGS:
         try:
             fits[tau] = fit(trials, library, dataclasses.replace(near, base={**near.base, "tau_act": tau}))
         except ModelError as e:
             if not fits:                   # nothing to keep: the stage stays off, and why
-                choice.error = f"tau_act held at {1e3 * tau:.3g} ms: {e}"
-            choice.ripple[f"{1e3 * tau:.3g} ms"] = None          # said in the report: not fitted
+                choice.error = f"tau_act held at {_label(tau)}: {e}"
+            choice.ripple[_label(tau)] = None          # said in the report: not fitted
             break
-        choice.ripple[f"{1e3 * tau:.3g} ms"] = ripple.of_fit(trials, fits[tau])
-        if choice.ripple[f"{1e3 * tau:.3g} ms"] <= RIPPLE_MAX or fits[tau].stopped:
+        ripples[tau] = choice.ripple[_label(tau)] = ripple.of_fit(trials, fits[tau])
+        if ripples[tau] <= RIPPLE_MAX or fits[tau].stopped:
             break
         # the next lag's search starts where this one ended: nearer than the fit without it
         near = dataclasses.replace(near, start={n: fits[tau].parameters[n] for n in near.start},
                                    start_per_trial=list(fits[tau].per_trial))
     if not fits:
-        off.activation = choice
         return off
-    tau = min(fits, key=lambda k: _or_inf(choice.ripple[f"{1e3 * k:.3g} ms"]))
+    tau = min(ripples, key=ripples.get)
     on = fits[tau]
     on.seconds, on.model_runs = sum(f.seconds for f in fits.values()), sum(f.model_runs for f in fits.values())
     choice.cost["on"], choice.r2["on"], choice.tau_act = on.cost, list(on.r2), tau
-    choice.ripple["on"] = choice.ripple[f"{1e3 * tau:.3g} ms"]
+    choice.ripple["on"] = ripples[tau]
     return _settle(off, on, choice, True)

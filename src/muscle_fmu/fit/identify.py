@@ -176,7 +176,9 @@ def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult
     data support, with what they do not determine held (--fit auto), or plain."""
     if config.activation not in activation.CHOICES:
         raise ModelError(f"--activation {config.activation}: expected one of {', '.join(activation.CHOICES)}")
-    if config.activation in ("auto", "smooth"):
+    if config.activation == "smooth":
+        return activation.smooth(trials, library, config, _fit_fatigue)
+    if config.activation == "auto":
         return activation.choose(trials, library, config, _fit_fatigue)
     if config.activation == "on" and "tau_act" not in config.fitted:
         config = dataclasses.replace(config, fitted=config.fitted + activation.NAMES)

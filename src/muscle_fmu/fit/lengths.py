@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from muscle_fmu.fit.baseline import rest_level
+from muscle_fmu.fit.responses import BURST_GAP, bursts
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets
 
 NAMES = ("fl_w", "x_opt", "f_pe", "l_pe", "k_s0", "a_mc2", "a_cl")
@@ -173,19 +174,17 @@ REST_AFTER = 0.1    # s after a burst's last pulse before the muscle counts as r
                     # 1/k_rec is 18-22 ms on the rats: five of them)
 END_GUARD = 0.05    # s: a servo's return in a record's last samples is seen by no force sample
                     # (GMe1's quick releases end with 0.2-0.4 mm in their last 5 ms)
-BURST_GAP = 0.05    # s: pulses further apart start a new burst
-
 
 def rest_windows(tr: Trial, settings: dict) -> list[tuple[float, float]]:
     """The intervals where the muscle rests: before the first pulse, from REST_AFTER after a
     burst's last pulse to the next burst, and to END_GUARD before the record's end (bursts:
     pulses closer than BURST_GAP); the whole record without pulses."""
-    onsets = sorted(pulse_onsets(tr, settings))
-    if not onsets:
+    trains = bursts(pulse_onsets(tr, settings))
+    if not trains:
         return [(float(tr.time[0]), float(tr.time[-1]))]
-    gaps = [(a, b) for a, b in zip(onsets, onsets[1:]) if b - a > BURST_GAP]
-    windows = [(float(tr.time[0]), onsets[0])] + [(a + REST_AFTER, b) for a, b in gaps] \
-        + [(onsets[-1] + REST_AFTER, float(tr.time[-1]) - END_GUARD)]
+    windows = [(float(tr.time[0]), trains[0][0])] \
+        + [(last[-1] + REST_AFTER, nxt[0]) for last, nxt in zip(trains, trains[1:])] \
+        + [(trains[-1][-1] + REST_AFTER, float(tr.time[-1]) - END_GUARD)]
     return [(a, b) for a, b in windows if b > a]
 
 

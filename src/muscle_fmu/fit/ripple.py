@@ -1,24 +1,25 @@
 """The ripple: how much of each pulse a fused train's force still shows (issue 35).
 
-A muscle stimulated faster than it relaxes fuses its twitches: at 100 Hz the rat's force
-is smooth. The model's force follows each pulse's calcium through the damper alone, so it
-can carry several times the measured ripple at the same mean force. The measure here: the
-force above RIPPLE_HZ (a 4th-order Butterworth high-pass run forwards and backwards, so it
-shifts nothing), its RMS over each pulse period of a train's plateau (a pulse's onset to
-the next one's, for pulses closer than BURST_GAP and faster than RIPPLE_HZ: slower trains
-are unfused, their ripple is the twitch itself; from RISE after the train's first pulse:
-before it the content above RIPPLE_HZ is the rise's curvature, the twitch's shape), and the
-median period over the trials. The median, because a quick release or a ramp's corner puts a step's content above RIPPLE_HZ
-into a few periods of a train (measured on rat GMe1: pooled over the samples, the step-ramps'
-steps make the measured ripple 1.2x where the median period's is 6.7x, as the isometric
-trains' 5.1x). The ratio is the predicted median's over the measured's.
+A muscle stimulated faster than it relaxes fuses its twitches: at 100 Hz the rat's force is
+smooth. The model's force follows each pulse's calcium through the damper alone, so it can
+carry several times the measured ripple at the same mean force. The measure here: the force
+above RIPPLE_HZ (a 4th-order Butterworth high-pass run forwards and backwards, so it shifts
+nothing), its RMS over each pulse period of a train's plateau (a pulse's onset to the next
+one's, within a burst (fit/responses.py) and faster than RIPPLE_HZ: slower trains are
+unfused, their ripple is the twitch itself; from RISE after the train's first pulse: before
+it the content above RIPPLE_HZ is the rise's curvature, the twitch's shape), and the median
+period over the trials. The median, because a quick release or a ramp's corner puts a step's
+content above RIPPLE_HZ into a few periods of a train (measured on rat GMe1: pooled over the
+samples, the step-ramps' steps make the measured ripple 1.2x where the median period's is
+6.7x, as the isometric trains' 5.1x). The ratio is the predicted median's over the
+measured's.
 """
 from __future__ import annotations
 
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from muscle_fmu.fit.lengths import BURST_GAP   # pulses further apart start a new burst
+from muscle_fmu.fit.responses import bursts
 from muscle_fmu.fit.trials import Trial, pulse_onsets
 
 RIPPLE_HZ = 50.0     # Hz: the ripple is the force above this frequency
@@ -29,14 +30,8 @@ RISE = 0.05          # s: a train's rise, left out (5 periods at 100 Hz; the rat
 def periods(onsets: list[float]) -> list[tuple[float, float]]:
     """Each pulse's period on a train's plateau (RISE or more after the burst's first pulse),
     for trains faster than RIPPLE_HZ: to the next pulse of its burst."""
-    onsets = sorted(onsets)
-    out, first = [], onsets[0] if onsets else 0.0
-    for a, b in zip(onsets, onsets[1:]):
-        if b - a > BURST_GAP:
-            first = b
-        elif 1.0 / (b - a) > RIPPLE_HZ and a - first >= RISE - 1e-9:
-            out.append((a, b))
-    return out
+    return [(a, b) for burst in bursts(onsets) for a, b in zip(burst, burst[1:])
+            if 1.0 / (b - a) > RIPPLE_HZ and a - burst[0] >= RISE - 1e-9]
 
 
 def high_passed(time: np.ndarray, force: np.ndarray) -> np.ndarray:
