@@ -13,6 +13,8 @@ Run by hand (about 40 s a rat on 2 cores):
     .venv/bin/python docs/make_rat_gm.py GMe1 GMe2 --from DIR   # table, figure (the fits as they are)
     .venv/bin/python docs/make_rat_gm.py --ssc-every 4 --out DIR  # every 4th SSC trial fitted too, the rest predicted
 
+The SSC cell also gives the mean without the trials where the muscle did not answer a burst
+(fit/responses.py; GMe1 SSC PB02_2's third), which the anchor's figure keeps.
 Writes DIR/<rat>.json (identify's), DIR/<rat>_summary.json (parameters, RMSD per trial),
 DIR/table.md and the figure beside DIR, DIR/../rat_ssc.png (DIR defaults to
 docs/identification/rat_gm).
@@ -183,6 +185,7 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None,
             rows[kind]["ripple"] = [ripple(p, kind) for p in preds]
             rows[kind]["bursts"] = [burst_ratios(p) for p in preds]
             rows[kind]["rest"] = [rest_misfit(p) for p in preds]
+            rows[kind]["unanswered"] = [p.trial.name for p in preds if p.unanswered]   # responses.py
     summary = {"rat": rat, "command": "muscle-fmu " + " ".join(identify_command(rat, Path(f"{rat}.json"), extra, every)),
                "ssc_in_fit": sorted(in_fit),
                "fit_seconds": fit_seconds, "model_runs": doc["model_runs"], "f_iso_max": fmax,
@@ -195,7 +198,8 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None,
                "per_trial": {k: dict(zip(v["names"], v["rmsd"])) for k, v in rows.items()},
                "ssc_ripple": dict(zip(rows["SSC"]["names"], rows["SSC"]["ripple"])),
                "ssc_bursts": dict(zip(rows["SSC"]["names"], rows["SSC"]["bursts"])),
-               "ssc_rest": dict(zip(rows["SSC"]["names"], rows["SSC"]["rest"]))}
+               "ssc_rest": dict(zip(rows["SSC"]["names"], rows["SSC"]["rest"])),
+               "ssc_unanswered": rows["SSC"]["unanswered"]}
     if earlier is None:
         (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
     summary["ssc_preds"] = rows["SSC"]["preds"]
@@ -214,13 +218,23 @@ def table(summaries: list[dict]) -> str:
         if s.get("ssc_in_fit"):
             counts += f" (+{len(s['ssc_in_fit'])} SSC fitted)"
         lines.append(f"| {s['rat']} (this model) | {counts} | {m['QR']:.2f} | {m['SR']:.2f} | {m['ISOM']:.2f} | "
-                     f"**{m['SSC']:.2f}** | {n['SSC']:.2f} | {s['f_iso_max']:.2f} / {s['f_iso_max_measured']:.2f} N | "
+                     f"**{m['SSC']:.2f}**{_answered_text(s)} | {n['SSC']:.2f} | {s['f_iso_max']:.2f} / {s['f_iso_max_measured']:.2f} N | "
                      f"{np.median(list(s['ssc_ripple'].values())):.2f} | {_bursts_text(s['ssc_bursts'])} | "
                      f"{_rest_text(s)} | {s['fit_seconds']:.0f} s |")
         lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | | | | |")
     lines.append(f"| 3 rats (Hill-type, anchor) | | {ANCHOR['QR']} | {ANCHOR['SR']} | {ANCHOR['ISOM']} | "
                  f"{ANCHOR['SSC']} | | | | | | |")
     return "\n".join(lines)
+
+
+def _answered_text(summary: dict) -> str:
+    """The SSC mean without the trials with a burst the muscle did not answer (responses.py:
+    the stimulus channel marks it, the force stays at rest), which no model predicts; the
+    anchor's figure keeps them, so the headline does too."""
+    skip = summary.get("ssc_unanswered") or []        # summaries written before the column have none
+    rest = [v for k, v in summary["per_trial"]["SSC"].items() if k not in skip]
+    names = ", ".join(n.split("_SSC_")[-1].removesuffix("_OR") for n in skip)
+    return f" ({np.mean(rest):.2f} without {names}: a burst not answered)" if skip else ""
 
 
 def _rest_text(summary: dict) -> str:
