@@ -6,27 +6,35 @@
 
 #define P(name) (m->r[VR_##name])
 
-/* On one piece calcium is in closed form (stages.c); only x_ce is integrated. */
-static int rhs(Model *m, CaPiece *pc, double t, double x_ce, double *dx_ce)
+/* On one piece calcium is in closed form (stages.c); the states x_ce and fd (the force
+ * depression) are integrated: y[0] = x_ce, y[1] = fd. With the depression off (k_fd = 0) fd
+ * stays 0 and adds nothing to the error norm: x_ce takes the steps it took alone. */
+#define NY 2
+
+static int rhs(Model *m, CaPiece *pc, double t, const double y[NY], double dy[NY])
 {
     PieceValues c;
     ca_piece_eval(m, pc, t, &c);
-    return model_ce_rate(m, &c, t, x_ce, dx_ce, NULL);
+    if (model_ce_rate(m, &c, t, y[0], y[1], &dy[0], NULL))
+        return -1;
+    dy[1] = P(k_fd) > 0.0 ? model_depression_rate(m, model_ce_force(m, &c, y[0], y[1]), dy[0], y[1])
+                          : -y[1] / P(tau_fd);
+    return 0;
 }
 
-static int speed(Model *m, CaPiece *pc, double t, double x_ce, double *u)
+static int speed(Model *m, CaPiece *pc, double t, const double y[NY], double *u)
 {
     PieceValues c;
     double v;
     ca_piece_eval(m, pc, t, &c);
-    return model_ce_rate(m, &c, t, x_ce, &v, u);
+    return model_ce_rate(m, &c, t, y[0], y[1], &v, u);
 }
 
-static double piece_x(Model *m, CaPiece *pc, double t, double x_ce)
+static double piece_x(Model *m, CaPiece *pc, double t, const double y[NY])
 {
     PieceValues c;
     ca_piece_eval(m, pc, t, &c);
-    return model_x(m, c.act, c.fc, t, x_ce);
+    return model_x(m, c.act, c.fc, t, y[0]);
 }
 
 /* Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner, Solving ODEs I). */
@@ -60,44 +68,53 @@ static double stretch_scale(const Model *m, double t, double y, double h, double
     return fmax(fabs(y - x0), fabs(yt - x1));
 }
 
+/* fd's error scale: its nominal (the variable table's 0.1) as the absolute part. */
+#define FD_SCALE 0.1
+
 /* One step of size h from (t, y) with k[0] = f(t, y): y_new, k[6] = f(t+h, y_new), error norm. */
-static int dopri_step(Model *m, CaPiece *pc, double t, double y, double h, double k[7],
-                      double *y_new, double *err)
+static int dopri_step(Model *m, CaPiece *pc, double t, const double y[NY], double h, double k[7][NY],
+                      double y_new[NY], double *err)
 {
     const double c[4] = {C2, C3, C4, C5};
-    double yt = y;
+    double yt[NY];
     for (int s = 1; s <= 6; s++) {
-        double acc = 0.0;
-        for (int j = 0; j < s; j++)
-            acc += A[s - 1][j] * k[j];
-        yt = y + h * acc;
+        for (int i = 0; i < NY; i++) {
+            double acc = 0.0;
+            for (int j = 0; j < s; j++)
+                acc += A[s - 1][j] * k[j][i];
+            yt[i] = y[i] + h * acc;
+        }
         double ts = s <= 4 ? t + c[s - 1] * h : t + h;
-        if (rhs(m, pc, ts, yt, &k[s]))
+        if (rhs(m, pc, ts, yt, k[s]))
             return -1;
     }
-    *y_new = yt;
-    double e = 0.0;
-    for (int j = 0; j < 7; j++)
-        e += E[j] * k[j];
-    double sc = atol_x(m) + m->rtol * stretch_scale(m, t, y, h, yt);
-    *err = isfinite(yt) ? fabs(h * e / sc) : INFINITY;
+    double e[NY] = {0.0, 0.0};
+    for (int i = 0; i < NY; i++) {
+        y_new[i] = yt[i];
+        for (int j = 0; j < 7; j++)
+            e[i] += E[j] * k[j][i];
+    }
+    double sc = atol_x(m) + m->rtol * stretch_scale(m, t, y[0], h, yt[0]);
+    double sd = m->rtol * (COSIM_ATOL_PER_RTOL * FD_SCALE + fmax(fabs(y[1]), fabs(yt[1])));
+    double e0 = fabs(h * e[0] / sc), e1 = e[1] != 0.0 ? fabs(h * e[1] / sd) : 0.0;
+    *err = isfinite(yt[0]) && isfinite(yt[1]) ? fmax(e0, e1) : INFINITY;
     return 0;
 }
 
 /* With k_p0 > 0 the stretch switch x = 0 ends a step: the largest h' <= h whose
  * end lies just across the switch (bisection; the piece past it is < 1e-15 s). */
-static int stretch_crossing(Model *m, CaPiece *pc, double t, double y, double *h,
-                            double k[7], double *y_new, double *err)
+static int stretch_crossing(Model *m, CaPiece *pc, double t, const double y[NY], double *h,
+                            double k[7][NY], double y_new[NY], double *err)
 {
     double x0 = piece_x(m, pc, t, y);
-    if (!(P(k_p0) > 0.0) || (x0 < 0.0) == (piece_x(m, pc, t + *h, *y_new) < 0.0))
+    if (!(P(k_p0) > 0.0) || (x0 < 0.0) == (piece_x(m, pc, t + *h, y_new) < 0.0))
         return 0;
     double lo = 0.0, hi = *h;
     while (hi - lo > 1e-15 * fmax(1.0, fabs(t))) {
         double mid = 0.5 * (lo + hi);
         if (dopri_step(m, pc, t, y, mid, k, y_new, err))
             return -1;
-        if ((piece_x(m, pc, t + mid, *y_new) < 0.0) == (x0 < 0.0)) lo = mid; else hi = mid;
+        if ((piece_x(m, pc, t + mid, y_new) < 0.0) == (x0 < 0.0)) lo = mid; else hi = mid;
     }
     *h = hi;
     return dopri_step(m, pc, t, y, hi, k, y_new, err);
@@ -109,24 +126,31 @@ static const double D[7] = {-12715105075.0 / 11282082432.0, 0.0, 87487479700.0 /
                             -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
                             -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
 
-static double dense(double y, double y1, double h, const double k[7], double theta)
+static double dense_one(double y, double y1, double h, double k[7][NY], int i, double theta)
 {
-    double dy = y1 - y, b = h * k[0] - dy, c = dy - h * k[6] - b, d = 0.0;
+    double dy = y1 - y, b = h * k[0][i] - dy, c = dy - h * k[6][i] - b, d = 0.0;
     for (int j = 0; j < 7; j++)
-        d += D[j] * k[j];
+        d += D[j] * k[j][i];
     d *= h;
     return y + theta * (dy + (1.0 - theta) * (b + theta * (c + (1.0 - theta) * d)));
 }
 
+static void dense(const double y[NY], const double y1[NY], double h, double k[7][NY], double theta,
+                  double out[NY])
+{
+    for (int i = 0; i < NY; i++)
+        out[i] = theta >= 1.0 ? y1[i] : dense_one(y[i], y1[i], h, k, i, theta);
+}
+
 /* Emit the samples in (t, t1] from the accepted step of size h; m is restored afterwards.
  * On a piece the voltages are constant: the stages come from the piece's closed forms. */
-static int emit_samples(Model *m, Sampler *s, CaPiece *pc, double t, double t1, double h, double y,
-                        double y1, const double k[7])
+static int emit_samples(Model *m, Sampler *s, CaPiece *pc, double t, double t1, double h, const double y[NY],
+                        const double y1[NY], double k[7][NY])
 {
-    double t_keep = m->time, x_keep = m->r[VR_x_ce];
+    double t_keep = m->time, x_keep = m->r[VR_x_ce], fd_keep = m->r[VR_fd];
     int status = 0;
     while (status == 0 && s->next < s->n && s->t[s->next] <= t1) {
-        double ts = s->t[s->next], theta = fmin((ts - t) / h, 1.0);
+        double ts = s->t[s->next], yy[NY];
         StageValues sv = {0.0, 0.0, {0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0}, 0};
         if (s->charge) {
             sv.q = model_charge_after(m, m->st.q, m->st.v_q, ts - m->st.t_q);
@@ -134,12 +158,15 @@ static int emit_samples(Model *m, Sampler *s, CaPiece *pc, double t, double t1, 
         }
         ca_piece_eval(m, pc, ts, &sv.c);
         m->time = ts;
-        m->r[VR_x_ce] = theta >= 1.0 ? y1 : dense(y, y1, h, k, theta);
+        dense(y, y1, h, k, fmin((ts - t) / h, 1.0), yy);
+        m->r[VR_x_ce] = yy[0];
+        m->r[VR_fd] = yy[1];
         status = s->emit(s, m, &sv);
         s->next++;
     }
     m->time = t_keep;
     m->r[VR_x_ce] = x_keep;
+    m->r[VR_fd] = fd_keep;
     return status;
 }
 
@@ -153,21 +180,22 @@ static int kink_matters(const Model *m)
     return P(a_mc2) * P(f_max) / P(c_0) > m->rtol;
 }
 
-static int viscosity_kink(Model *m, CaPiece *pc, double t, double y, double *h, double k[7],
-                          double *y_new, double *err)
+static int viscosity_kink(Model *m, CaPiece *pc, double t, const double y[NY], double *h, double k[7][NY],
+                          double y_new[NY], double *err)
 {
     double u_lo, u_hi;
     if (!kink_matters(m))
         return 0;
-    if (speed(m, pc, t, y, &u_lo) || speed(m, pc, t + *h, *y_new, &u_hi))
+    if (speed(m, pc, t, y, &u_lo) || speed(m, pc, t + *h, y_new, &u_hi))
         return -1;
     if (!(u_lo * u_hi < 0.0))
         return 0;
-    double lo = 0.0, hi = 1.0, y1 = *y_new, floor = 1e-13 * fmax(1.0, fabs(t));
+    double lo = 0.0, hi = 1.0, y1[NY] = {y_new[0], y_new[1]}, floor = 1e-13 * fmax(1.0, fabs(t));
     for (int it = 0, side = 0; it < 60 && (hi - lo) * *h > floor; it++) {
         double theta = fmin(fmax(lo + (hi - lo) * u_lo / (u_lo - u_hi), lo + 1e-3 * (hi - lo)),
-                            hi - 1e-3 * (hi - lo)), u;
-        if (speed(m, pc, t + theta * *h, dense(y, y1, *h, k, theta), &u))
+                            hi - 1e-3 * (hi - lo)), u, yy[NY];
+        dense(y, y1, *h, k, theta, yy);
+        if (speed(m, pc, t + theta * *h, yy, &u))
             return -1;
         if ((u < 0.0) == (u_lo < 0.0)) {
             lo = theta; u_lo = u;
@@ -204,22 +232,22 @@ static double release_step_cap(const CaPiece *pc, double t)
     return COSIM_RELEASE_STEP * fmax(tau, s);
 }
 
-/* Integrate x_ce across one smooth piece [m->time, t_b], or part of it
+/* Integrate x_ce and fd across one smooth piece [m->time, t_b], or part of it
  * when *budget runs out (then the piece is shortened: *t_reached < t_b). */
 static int integrate_piece(Model *m, CaPiece *pc, double t_b, long *budget, double *t_reached,
                            Sampler *sampler)
 {
-    double t = m->time, y = P(x_ce), k[7], y_new, err;
+    double t = m->time, y[NY] = {P(x_ce), P(fd)}, k[7][NY], y_new[NY], err;
     double h_max, h = m->h > 0.0 ? m->h : 1e-5;    /* cut to the release's cap in the loop */
-    if (rhs(m, pc, t, y, &k[0]))
+    if (rhs(m, pc, t, y, k[0]))
         return -1;
     while (t < t_b && (*budget)-- > 0) {
         h = fmin(h, h_max = release_step_cap(pc, t));
         int last = h >= t_b - t;
         double step = last ? t_b - t : h;
-        if (dopri_step(m, pc, t, y, step, k, &y_new, &err)
-            || stretch_crossing(m, pc, t, y, &step, k, &y_new, &err)
-            || (err <= 1.0 && viscosity_kink(m, pc, t, y, &step, k, &y_new, &err)))
+        if (dopri_step(m, pc, t, y, step, k, y_new, &err)
+            || stretch_crossing(m, pc, t, y, &step, k, y_new, &err)
+            || (err <= 1.0 && viscosity_kink(m, pc, t, y, &step, k, y_new, &err)))
             return -1;
         if (step < t_b - t) last = 0;
         double fac = err > 0.0 ? 0.9 * pow(err, -0.2) : 5.0;
@@ -227,21 +255,24 @@ static int integrate_piece(Model *m, CaPiece *pc, double t_b, long *budget, doub
             if (sampler && emit_samples(m, sampler, pc, t, last ? t_b : t + step, step, y, y_new, k))
                 return -1;
             t = last ? t_b : t + step;
-            y = y_new;
-            k[0] = k[6];
+            for (int i = 0; i < NY; i++) {
+                y[i] = y_new[i];
+                k[0][i] = k[6][i];
+            }
             if (!last || step == h)
                 h = fmin(step * fmin(5.0, fmax(0.2, fac)), h_max);
         } else {
             h = step * fmax(0.2, fmin(1.0, fac));
             if (!(h > 1e-15 * fmax(1.0, fabs(t)))) {
                 snprintf(m->message, MODEL_MESSAGE_SIZE,
-                         "integrator step size underflow at t = %.17g s (x_ce = %g m)", t, y);
+                         "integrator step size underflow at t = %.17g s (x_ce = %g m, fd = %g)", t, y[0], y[1]);
                 return -1;
             }
         }
     }
     m->h = h;
-    P(x_ce) = y;
+    P(x_ce) = y[0];
+    P(fd) = y[1];
     *t_reached = t;
     return 0;
 }

@@ -366,6 +366,7 @@ int inst_set_states(Instance *inst, const char *fn, const double x[], size_t nx)
         if (!isfinite(x[k]))
             return inst_refuse(inst, "%s: %s = %g; expected a finite value", fn, var_info(STATES[k])->name, x[k]);
     inst->m.r[VR_x_ce] = x[0] + model_state_origin(&inst->m);
+    inst->m.r[VR_fd] = x[1];
     return ST_OK;
 }
 
@@ -374,6 +375,7 @@ int inst_get_states(Instance *inst, const char *fn, double x[], size_t nx)
     if (bad_size(inst, fn, "nx", nx, NUM_STATES, x))
         return ST_ERROR;
     x[0] = inst->m.r[VR_x_ce] - model_state_origin(&inst->m);
+    x[1] = inst->m.r[VR_fd];
     return ST_OK;
 }
 
@@ -384,6 +386,7 @@ int inst_get_nominals(Instance *inst, const char *fn, double x[], size_t nx)
     /* the state's scale follows the stiffness it works against (the table's value before) */
     int known = !(inst->state & (S_INSTANTIATED | S_INIT));
     x[0] = known ? model_x_scale(&inst->m, FORCE_NOMINAL) : var_info(STATES[0])->nominal;
+    x[1] = var_info(STATES[1])->nominal;
     return ST_OK;
 }
 

@@ -82,8 +82,16 @@ static int length_on(const Model *m)
     return P(fl_w) > 0.0 || P(a_cl) != 0.0;
 }
 
-/* The contractile force fc FL(x_ce) f_ce(Ca; Ca_th(x_ce)) and its slopes (model.h: Active). */
-static inline void active(const Model *m, double ca, double fc, double x_ce, Active *a)
+/* The force depression's factor 1/(1 + fd) on the contractile force (docs/model.md, section 9);
+ * off (k_fd = 0) it is 1, the paper's model. A state a host sets below 0 depresses nothing. */
+static inline double depression(const Model *m, double fd)
+{
+    return P(k_fd) > 0.0 ? 1.0 / (1.0 + larger(fd, 0.0)) : 1.0;
+}
+
+/* The contractile force fc FL(x_ce) f_ce(Ca; Ca_th(x_ce)) and its slopes (model.h: Active),
+ * before the depression fd, and the depression's factor d. */
+static inline void active(const Model *m, double ca, double fc, double x_ce, double fd, Active *a)
 {
     double fl = 1.0, dfl = 0.0, th = P(Ca_th), dth = 0.0, slope;
     if (P(fl_w) > 0.0) {
@@ -100,6 +108,20 @@ static inline void active(const Model *m, double ca, double fc, double x_ce, Act
     a->f = fc * a->fresh;
     a->by_ca = fc * fl * slope;
     a->by_x = fc * (dfl * base - fl * slope * dth);
+    a->d = depression(m, fd);
+}
+
+double model_ce_force(const Model *m, const PieceValues *c, double x_ce, double fd)
+{
+    Active a;
+    active(m, c->act, c->fc, x_ce, fd, &a);
+    return a.d * a.f;
+}
+
+double model_depression_rate(const Model *m, double f_ce, double dx_ce, double fd)
+{
+    double grow = P(k_fd) > 0.0 ? P(k_fd) * larger(f_ce, 0.0) * larger(dx_ce, 0.0) : 0.0;
+    return grow - fd / P(tau_fd);
 }
 
 /* The parallel element's passive force f_pe exp(-(x_ce - x_opt)/l_pe) and its slope by x_ce. */
@@ -233,38 +255,39 @@ static inline void spring_rates(const Model *m, const PieceValues *c, const Acti
 static void spring_rates_at(const Model *m, const PieceValues *c, double x_ce, double *beta, double *gw)
 {
     Active a;
-    active(m, c->act, c->fc, x_ce, &a);
+    active(m, c->act, c->fc, x_ce, 0.0, &a);   /* k_s reads the force before the depression */
     spring_rates(m, c, &a, x_ce, P(a_ms) * a.f + P(k_s0), beta, gw);
 }
 
-int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double *dx_ce, double *speed)
+int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double fd, double *dx_ce,
+                  double *speed)
 {
     Active a;
     double ks, dpe;
-    active(m, c->act, c->fc, x_ce, &a);
+    active(m, c->act, c->fc, x_ce, fd, &a);
     if (k_s(m, a.f, &ks))
         return -1;
-    double fpe = passive(m, x_ce, &dpe);
+    double fpe = passive(m, x_ce, &dpe), fa = a.d * a.f;   /* fa: the force balance's, depressed */
     if (model_imposed(m)) {   /* eq. (13) at the imposed speed: explicit */
         double x, v;
         model_end(m, t, &x, &v);
-        double visc = P(a_mc1) * a.f * decay(P(a_mc2) * fabs(v)) + visc_floor(m, a.f);
+        double visc = P(a_mc1) * fa * decay(P(a_mc2) * fabs(v)) + visc_floor(m, fa);
         if (!(visc > 0.0))
             return fail(m, "viscosity c = a_mc1*f_ce*exp(-a_mc2|v_in|) + a_mc3*f_ce + c_0 = %g N.s/m; "
                         "expected > 0", visc);
-        *dx_ce = (a.f + fpe - k_p(m, x) * x_ce - ks * (x_ce - x)) / visc;
+        *dx_ce = (fa + fpe - k_p(m, x) * x_ce - ks * (x_ce - x)) / visc;
         if (speed)
             *speed = v;
         return 0;
     }
     double f = tension(m, x_ce, ks), x = x_ce - f / ks;
-    double net = a.f + fpe - k_p(m, x) * x_ce - f, beta, gw;
+    double net = fa + fpe - k_p(m, x) * x_ce - f, beta, gw;
     spring_rates(m, c, &a, x_ce, ks, &beta, &gw);
     double g = (P(k_l) * x_ce + P(f_load)) * gw;
     if (!(beta > 0.0))
         return fail(m, "the force-length slope makes the muscle's speed fall as its CE shortens "
                     "(dx/dx_ce = %g); expected > 0: lower a_ms or widen fl_w", beta);
-    if (ce_velocity(m, net, a.f, g, beta, dx_ce))
+    if (ce_velocity(m, net, fa, g, beta, dx_ce))
         return -1;
     if (speed)
         *speed = beta * *dx_ce + g;
@@ -291,24 +314,45 @@ static double ce_velocity_change(const Model *m, double fce, double g, double be
     return (du - dg) / beta - (dbeta != 0.0 ? (u - g) * dbeta / (beta * beta) : 0.0);
 }
 
-/* Imposed mechanics: f = k_s (x_ce - x), der = net / c(v), by x_ce, f_load, x_in, v_in. */
-static void imposed_partials(const Model *m, const Active *a, double ks, double x_ce, double t, Partials *p)
+/* d f_ce / d fd: the force before the depression times d(1/(1 + fd))/d fd. */
+static double by_depression(const Model *m, const Active *a, double fd)
+{
+    return P(k_fd) > 0.0 && fd >= 0.0 ? -a->d * a->d * a->f : 0.0;
+}
+
+/* Imposed mechanics: f = k_s (x_ce - x), der = net / c(v), by x_ce, f_load, x_in, v_in, fd. */
+static void imposed_partials(const Model *m, const Active *a, double ks, double x_ce, double fd, double t,
+                             Partials *p)
 {
     double x, v, dpe, kp_slope = 0.0;
     model_end(m, t, &x, &v);
     double fpe = passive(m, x_ce, &dpe), kp = k_p(m, x);
     if (P(k_p0) > 0.0)
         kp_slope = -P(s_x) * kp * (1.0 - sigmoid(-P(s_x) * x));
-    double e = decay(P(a_mc2) * fabs(v)), visc = P(a_mc1) * a->f * e + visc_floor(m, a->f);
-    double f = ks * (x_ce - x), net = a->f + fpe - kp * x_ce - f, dks = P(a_ms) * a->by_x;
-    double df[4] = {ks + dks * (x_ce - x), 0.0, -ks, 0.0};
-    double dnet[4] = {a->by_x + dpe - kp - df[0], 0.0, -kp_slope * x_ce - df[2], 0.0};
-    double dvisc[4] = {P(a_mc1) * a->by_x * e + P(a_mc3) * a->by_x, 0.0, 0.0,
-                       -P(a_mc1) * a->f * P(a_mc2) * copysign(1.0, v) * e};
-    for (int j = 0; j < 4; j++) {
+    double fa = a->d * a->f, fa_x = a->d * a->by_x, fa_d = by_depression(m, a, fd);   /* depressed */
+    double e = decay(P(a_mc2) * fabs(v)), visc = P(a_mc1) * fa * e + visc_floor(m, fa);
+    double f = ks * (x_ce - x), net = fa + fpe - kp * x_ce - f, dks = P(a_ms) * a->by_x;
+    double df[NUM_KNOWNS] = {ks + dks * (x_ce - x), 0.0, -ks, 0.0, 0.0};
+    double dnet[NUM_KNOWNS] = {fa_x + dpe - kp - df[0], 0.0, -kp_slope * x_ce - df[2], 0.0, fa_d};
+    double dvisc[NUM_KNOWNS] = {P(a_mc1) * fa_x * e + P(a_mc3) * fa_x, 0.0, 0.0,
+                                -P(a_mc1) * fa * P(a_mc2) * copysign(1.0, v) * e,
+                                P(a_mc1) * fa_d * e + P(a_mc3) * fa_d};
+    for (int j = 0; j < NUM_KNOWNS; j++) {
         p->f[j] = df[j];
         p->x[j] = j == 2 ? 1.0 : 0.0;
         p->der[j] = dnet[j] / visc - net * dvisc[j] / (visc * visc);
+    }
+}
+
+/* der(fd) = k_fd max(f_ce, 0) max(der(x_ce), 0) - fd/tau_fd by the knowns, from f_ce's and
+ * der(x_ce)'s partials (p->fce, p->der) at f_ce = fa, der(x_ce) = u. */
+static void depression_partials(const Model *m, double fa, double u, Partials *p)
+{
+    for (int j = 0; j < NUM_KNOWNS; j++) {
+        double d = 0.0;
+        if (P(k_fd) > 0.0)
+            d = P(k_fd) * ((fa > 0.0 ? p->fce[j] : 0.0) * larger(u, 0.0) + larger(fa, 0.0) * (u > 0.0 ? p->der[j] : 0.0));
+        p->dfd[j] = d - (j == 4 ? 1.0 / P(tau_fd) : 0.0);
     }
 }
 
@@ -317,15 +361,18 @@ int model_partials(Model *m, Partials *p)
     StageValues sv;
     stages_at(m, m->time, &sv);
     const PieceValues *c = &sv.c;
-    double x_ce = P(x_ce), ks, v;
+    double x_ce = P(x_ce), fd = P(fd), ks, v;
     Active a;
-    active(m, c->act, c->fc, x_ce, &a);
-    if (k_s(m, a.f, &ks) || model_ce_rate(m, c, m->time, x_ce, &v, NULL))
+    active(m, c->act, c->fc, x_ce, fd, &a);
+    if (k_s(m, a.f, &ks) || model_ce_rate(m, c, m->time, x_ce, fd, &v, NULL))
         return -1;
-    p->fce[0] = a.by_x;   /* f_ce moves with x_ce only through the force-length */
+    double fa = a.d * a.f, fa_x = a.d * a.by_x, fa_d = by_depression(m, &a, fd);   /* depressed */
+    p->fce[0] = fa_x;   /* f_ce moves with x_ce only through the force-length */
     p->fce[1] = p->fce[2] = p->fce[3] = 0.0;
+    p->fce[4] = fa_d;
     if (model_imposed(m)) {
-        imposed_partials(m, &a, ks, x_ce, m->time, p);
+        imposed_partials(m, &a, ks, x_ce, fd, m->time, p);
+        depression_partials(m, fa, v, p);
         return 0;
     }
     double kl = P(k_l), s = ks + kl, beta, gw, dpe;
@@ -333,7 +380,7 @@ int model_partials(Model *m, Partials *p)
     double w = kl * x_ce + P(f_load);          /* the springs' load: f = (ks/s) w */
     double x = x_ce - w / s, fpe = passive(m, x_ce, &dpe);
     double kp = k_p(m, x), dkp = P(k_p0) > 0.0 ? -P(s_x) * kp * (1.0 - sigmoid(-P(s_x) * x)) : 0.0;
-    double net = a.f + fpe - kp * x_ce - tension(m, x_ce, ks);
+    double net = fa + fpe - kp * x_ce - tension(m, x_ce, ks);
     /* with the force-length on, f_ce moves with x_ce, so do k_s and s, and beta and gw through
      * second derivatives of f_ce: those two come from a central difference (they carry a_ms,
      * 3e-9 1/m by default); with it off they do not depend on x_ce */
@@ -352,12 +399,17 @@ int model_partials(Model *m, Partials *p)
     for (int j = 0; j < 2; j++) {
         p->f[j] = ks / s * dw[j] + (ds[j] != 0.0 ? ds[j] * w * kl / (s * s) : 0.0);
         p->x[j] = dxc[j] - dw[j] / s + (ds[j] != 0.0 ? w * ds[j] / (s * s) : 0.0);
-        double dnet = (j == 0 ? a.by_x + dpe : 0.0) - dkp * p->x[j] * x_ce - kp * dxc[j] - p->f[j];
-        const double d[5] = {dnet, j == 0 ? P(a_mc1) * a.by_x : 0.0, dbeta[j],
-                             gw * dw[j] + (j == 0 ? w * dgw_x : 0.0), j == 0 ? P(a_mc3) * a.by_x : 0.0};
-        p->der[j] = ce_velocity_change(m, a.f, gw * w, beta, v, net, d);
+        double dnet = (j == 0 ? fa_x + dpe : 0.0) - dkp * p->x[j] * x_ce - kp * dxc[j] - p->f[j];
+        const double d[5] = {dnet, j == 0 ? P(a_mc1) * fa_x : 0.0, dbeta[j],
+                             gw * dw[j] + (j == 0 ? w * dgw_x : 0.0), j == 0 ? P(a_mc3) * fa_x : 0.0};
+        p->der[j] = ce_velocity_change(m, fa, gw * w, beta, v, net, d);
     }
+    /* by fd: only the force balance and the viscosity read the depressed force (k_s does not) */
+    const double dd[5] = {fa_d, P(a_mc1) * fa_d, 0.0, 0.0, P(a_mc3) * fa_d};
+    p->der[4] = ce_velocity_change(m, fa, gw * w, beta, v, net, dd);
     p->f[2] = p->f[3] = p->x[2] = p->x[3] = p->der[2] = p->der[3] = 0.0;
+    p->f[4] = p->x[4] = 0.0;
+    depression_partials(m, fa, v, p);
     return 0;
 }
 
@@ -376,7 +428,7 @@ double model_x(const Model *m, double ca, double fc, double t, double x_ce)
         return x;
     }
     Active a;
-    active(m, ca, fc, x_ce, &a);
+    active(m, ca, fc, x_ce, 0.0, &a);   /* k_s: the force before the depression */
     double ks = P(a_ms) * a.f + P(k_s0);
     return x_ce - tension(m, x_ce, ks) / ks;
 }
@@ -465,7 +517,7 @@ static double rest_net(Model *m, double x_ce, double t)
 {
     Active a;
     double dpe;
-    active(m, 0.0, 1.0, x_ce, &a);
+    active(m, 0.0, 1.0, x_ce, 0.0, &a);   /* at rest: no depression */
     double ks = P(a_ms) * a.f + P(k_s0), fpe = passive(m, x_ce, &dpe);
     if (model_imposed(m)) {
         double x, v;
@@ -500,6 +552,7 @@ int model_start(Model *m, double t)
     if (k_s(m, fce0, &ks))
         return -1;
     m->t_in = t;
+    P(fd) = 0.0;     /* the depression starts from none */
     double x_ce;
     int extended = length_on(m) || P(f_pe) > 0.0;
     if (model_imposed(m)) {
@@ -572,12 +625,12 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(fc) = sv->c.fc;
     P(Ca_act) = sv->c.act;
     Active a;
-    active(m, sv->c.act, sv->c.fc, P(x_ce), &a);
+    active(m, sv->c.act, sv->c.fc, P(x_ce), P(fd), &a);
     double ks;
     if (k_s(m, a.f, &ks))
         return -1;
     double v = m->stim.v;
-    P(f_ce) = a.f;
+    P(f_ce) = a.d * a.f;
     if (model_imposed(m)) {
         double x_end, v_end;
         model_end(m, m->time, &x_end, &v_end);
@@ -609,9 +662,10 @@ int model_evaluate(Model *m)
     stages_at(m, m->time, &sv);
     if (model_outputs_from(m, &sv))
         return -1;
-    if (model_ce_rate(m, &sv.c, m->time, P(x_ce), &P(der_x_ce), NULL))
+    if (model_ce_rate(m, &sv.c, m->time, P(x_ce), P(fd), &P(der_x_ce), NULL))
         return -1;
     P(der_x_ce_rel) = P(der_x_ce) - (model_imposed(m) ? P(v_in) : 0.0);
+    P(der_fd) = model_depression_rate(m, P(f_ce), P(der_x_ce), P(fd));
     return 0;
 }
 

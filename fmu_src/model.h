@@ -46,15 +46,22 @@ MUSCLE_INTERNAL int model_start(Model *m, double t);       /* resting equilibriu
 MUSCLE_INTERNAL int model_events(Model *m);
 
 /* The contractile force fc FL(x_ce) f_ce(Ca; a(x_ce)) (f), its slopes by Ca and by x_ce, and
- * FL f_ce at unit capacity (fresh; the capacity's rate term of k_s). */
+ * FL f_ce at unit capacity (fresh; the capacity's rate term of k_s), all before the force
+ * depression; d = 1/(1 + fd), the depression's factor, which the force balance and the
+ * viscosity read (d f) and k_s does not (docs/model.md, section 9). */
 typedef struct {
-    double f, by_ca, by_x, fresh;
+    double f, by_ca, by_x, fresh, d;
 } Active;
 
-/* dx_ce/dt at time t for calcium ca, its rate dca and the state x_ce (eqs. 10-16); with speed
- * not NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt| kink. */
-MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double *dx_ce,
-                                  double *speed);
+/* dx_ce/dt at time t for calcium ca, its rate dca and the states x_ce, fd (eqs. 10-16); with
+ * speed not NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt|
+ * kink. */
+MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double fd,
+                                  double *dx_ce, double *speed);
+/* The contractile force f_ce (after the depression fd) for the stages c at x_ce. */
+MUSCLE_INTERNAL double model_ce_force(const Model *m, const PieceValues *c, double x_ce, double fd);
+/* dfd/dt = k_fd max(f_ce, 0) max(dx_ce/dt, 0) - fd/tau_fd, f_ce the depressed contractile force. */
+MUSCLE_INTERNAL double model_depression_rate(const Model *m, double f_ce, double dx_ce, double fd);
 /* The length is imposed (mechanics = 1), not the load spring's. */
 MUSCLE_INTERNAL int model_imposed(const Model *m);
 /* Where the FMI state x_ce_rel counts x_ce from at m->time: the imposed end, or 0 on the load spring. */
@@ -74,11 +81,13 @@ MUSCLE_INTERNAL double model_next_event(const Model *m, double after);
 #define NUM_EVENT_INDICATORS 1
 MUSCLE_INTERNAL void model_event_indicators(const Model *m, double z[NUM_EVENT_INDICATORS]);
 
-/* The partial derivatives at this instant (stages at m->time, the state x_ce in r[]) of the
- * force f, the displacement x, der(x_ce) and f_ce, by x_ce ([0]), f_load ([1]), x_in ([2]) and
- * v_in ([3]): the Jacobian of the Model Exchange right-hand side and outputs (instance.h). */
+/* The partial derivatives at this instant (stages at m->time, the states x_ce and fd in r[]) of
+ * the force f, the displacement x, der(x_ce), f_ce and der(fd), by x_ce ([0]), f_load ([1]),
+ * x_in ([2]), v_in ([3]) and fd ([4]): the Jacobian of the Model Exchange right-hand side and
+ * outputs (instance.h). */
+#define NUM_KNOWNS 5
 typedef struct {
-    double f[4], x[4], der[4], fce[4];
+    double f[NUM_KNOWNS], x[NUM_KNOWNS], der[NUM_KNOWNS], fce[NUM_KNOWNS], dfd[NUM_KNOWNS];
 } Partials;
 MUSCLE_INTERNAL int model_partials(Model *m, Partials *p);
 

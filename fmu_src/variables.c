@@ -29,6 +29,8 @@ static const VarInfo TABLE[NUM_VARS] = {
     {"tau_fc", "s", CAUS_PARAMETER, VAR_FIXED, 10.0, 0.001, 100000.0, 0, 0, 1.0},
     {"tau_act", "s", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 10.0, 0, 0, 1.0},
     {"a_mc3", "s/m", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
+    {"k_fd", "1/J", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
+    {"tau_fd", "s", CAUS_PARAMETER, VAR_FIXED, 0.2, 0.001, 10000.0, 0, 0, 1.0},
     {"fl_w", "m", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, INFINITY, 0, 0, 1.0},
     {"x_opt", "m", CAUS_PARAMETER, VAR_FIXED, 0.0, -1.0, 1.0, 0, 0, 1.0},
     {"a_cl", "1/m", CAUS_PARAMETER, VAR_FIXED, 0.0, -100000.0, 100000.0, 0, 0, 1.0},
@@ -60,7 +62,9 @@ static const VarInfo TABLE[NUM_VARS] = {
     {"x_ce", "m", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.001},
     {"der(x_ce)", "m/s", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
     {"x_ce_rel", "m", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.001},
+    {"fd", "1", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.1},
     {"der(x_ce_rel)", "m/s", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
+    {"der(fd)", "1/s", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
     {"stretch", "m", CAUS_LOCAL, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 0.001},
     {"time", "s", CAUS_INDEPENDENT, VAR_CONTINUOUS, 0.0, -INFINITY, INFINITY, 0, 0, 1.0},
 };

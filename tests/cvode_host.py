@@ -8,7 +8,7 @@ event policies:
 - "fmpy": the same loop, re-initialised after every event (what fmpy.simulate_fmu does).
 
 It counts CVode's internal steps, right-hand-side evaluations and Jacobian evaluations.
-With jacobian=True it gives CVode the FMU's analytic Jacobian d der(x_ce_rel)/d x_ce_rel
+With jacobian=True it gives CVode the FMU's analytic Jacobian d der(states)/d states
 (fmi2GetDirectionalDerivative) instead of CVode's difference quotient, which costs one
 right-hand side per Jacobian (counted as 'lin_rhs').
 """
@@ -25,7 +25,7 @@ from fmpy.sundials.nvector_serial import NV_DATA_S, N_Vector
 from fmu_util import open_fmu
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.traces import COLUMNS, Trace
-from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model.variables import STATE_NAMES, VALUE_REFERENCE as VR
 
 _steps = sundials_cvode.CVodeGetNumSteps
 _steps.argtypes, _steps.restype = [c_void_p, POINTER(c_long)], c_int
@@ -46,14 +46,20 @@ _lin_rhs.argtypes, _lin_rhs.restype = [c_void_p, POINTER(c_long)], c_int
 _COUNTERS = {"steps": _steps, "rhs": _rhs, "jac": _jac_evals, "lin_rhs": _lin_rhs}
 
 
-def _analytic_jacobian(fmu):
-    """CVode's Jacobian callback over the FMU's directional derivative (one state)."""
-    der, x_ce = VR["der(x_ce_rel)"], VR["x_ce_rel"]
+def _analytic_jacobian(fmu, nx: int):
+    """CVode's Jacobian callback over the FMU's directional derivatives: d der(state_i) / d
+    state_j, column by column (CVode's dense matrix is column-major)."""
+    ders = [VR[f"der({n})"] for n in STATE_NAMES]
+    states = [VR[n] for n in STATE_NAMES]
 
     def jac(t, y, fy, matrix, user_data, tmp1, tmp2, tmp3):
         fmu.setTime(t)
-        fmu.setContinuousStates(NV_DATA_S(cast(y, N_Vector)), 1)
-        _matrix_data(matrix)[0] = fmu.getDirectionalDerivative([der], [x_ce], [1.0])[0]
+        fmu.setContinuousStates(NV_DATA_S(cast(y, N_Vector)), nx)
+        data = _matrix_data(matrix)
+        for j, known in enumerate(states):
+            column = fmu.getDirectionalDerivative(ders, [known], [1.0])
+            for i in range(nx):
+                data[i + j * nx] = column[i]
         return 0
     return _JacFn(jac)
 
@@ -90,7 +96,7 @@ def simulate_me(unzipped, settings: dict, t_stop: float, rtol: float, policy: st
                          get_nominals=fmu.getNominalsOfContinuousStates, set_time=fmu.setTime,
                          input=_NoInput(), startTime=0.0, relativeTolerance=rtol, maxNumSteps=100000)
     if jacobian:
-        solver.jac_ = _analytic_jacobian(fmu)      # kept alive with the solver
+        solver.jac_ = _analytic_jacobian(fmu, nx)      # kept alive with the solver
         assert _set_jac(solver.cvode_mem, solver.jac_) == 0
     pending = sorted((float(t), float(v)) for t, v in v_ext_steps)
     out_vr = [VR[c] for c in COLUMNS[1:]]

@@ -144,27 +144,27 @@ def model_exchange_actuator(unzipped, body, rtol=1e-6, t_stop=0.4):
     from muscle_fmu.model.variables import VALUE_REFERENCE as VR
     fmu = open_fmu(unzipped, "ME", name="me_actuator")
     start(fmu, {**A.MUSCLE, "x_in": body["x_start"], "v_in": body["v_start"]})
-    one = (c_double * 1)()
+    mx = (c_double * 2)()          # the muscle's states: x_ce_rel, fd
     ends = [body["x_start"], body["v_start"]]
 
     def set_x(x, n):
-        ends[:] = [x[1], x[2]]
+        ends[:] = [x[2], x[3]]
         fmu.setReal([VR["x_in"], VR["v_in"]], ends)   # the end first: the state is counted from it
-        one[0] = x[0]
-        fmu.setContinuousStates(one, 1)
+        mx[0], mx[1] = x[0], x[1]
+        fmu.setContinuousStates(mx, 2)
 
     def get_x(x, n):
-        fmu.getContinuousStates(one, 1)
-        x[0], x[1], x[2] = one[0], ends[0], ends[1]
+        fmu.getContinuousStates(mx, 2)
+        x[0], x[1], x[2], x[3] = mx[0], mx[1], ends[0], ends[1]
 
     def get_dx(dx, n):
-        fmu.getDerivatives(one, 1)
+        fmu.getDerivatives(mx, 2)
         f = fmu.getReal([VR["f"]])[0]
-        dx[0], dx[1] = one[0], ends[1]
-        dx[2] = (f - body["k"] * (ends[0] - body["x_rest"]) - body["d"] * ends[1]) / body["m"]
+        dx[0], dx[1], dx[2] = mx[0], mx[1], ends[1]
+        dx[3] = (f - body["k"] * (ends[0] - body["x_rest"]) - body["d"] * ends[1]) / body["m"]
 
     def nominals(x, n):
-        x[0], x[1], x[2] = 1e-4, 1e-3, 1e-2
+        x[0], x[1], x[2], x[3] = 1e-4, 0.1, 1e-3, 1e-2
 
     def events():
         while True:
@@ -175,7 +175,7 @@ def model_exchange_actuator(unzipped, body, rtol=1e-6, t_stop=0.4):
     nxt = events()
     fmu.enterContinuousTimeMode()
     no_input = type("NoInput", (), {"apply": lambda self, t: None})()   # the host sets x_in, v_in itself
-    solver = CVodeSolver(nx=3, nz=1, get_x=get_x, set_x=set_x, get_dx=get_dx, get_z=fmu.getEventIndicators,
+    solver = CVodeSolver(nx=4, nz=1, get_x=get_x, set_x=set_x, get_dx=get_dx, get_z=fmu.getEventIndicators,
                          get_nominals=nominals, set_time=fmu.setTime, input=no_input, startTime=0.0,
                          relativeTolerance=rtol, maxNumSteps=100000)
     t, k, f = 0.0, 1, [fmu.getReal([VR["f"]])[0]]

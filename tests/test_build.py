@@ -46,8 +46,9 @@ def test_model_description_matches_the_table(fmu_path):
         assert v.description == var.description and v.unit == var.unit
         if var.start is not None:
             assert float(v.start) == var.start
-    assert STATE_NAMES == ["x_ce_rel"]              # charge and calcium are closed-form
-    assert md.numberOfContinuousStates == 1 and float(by_name["x_ce_rel"].nominal) == 1e-3
+    assert STATE_NAMES == ["x_ce_rel", "fd"]        # charge and calcium are closed-form
+    assert md.numberOfContinuousStates == 2 and float(by_name["x_ce_rel"].nominal) == 1e-3
+    assert float(by_name["fd"].nominal) == 0.1
     units = {u.name: u for u in md.unitDefinitions}
     assert {v.unit for v in VARIABLES} <= set(units)
     ohm = units["Ohm"].baseUnit
@@ -56,7 +57,7 @@ def test_model_description_matches_the_table(fmu_path):
     assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce", "sr", "fc"]
     assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATE_NAMES]
     assert {u.variable.name for u in md.initialUnknowns} == {"f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce", "sr", "fc",
-                                                             "x_ce_rel", "der(x_ce_rel)"}
+                                                             "x_ce_rel", "der(x_ce_rel)", "fd", "der(fd)"}
     fixed = {v.name for v in md.modelVariables if v.variability == "tunable"}
     assert fixed == {"k_l", "pulse_width", "train_start", "train_duration"}
 
@@ -135,7 +136,7 @@ def test_documentation_holds_equations_and_table(fmu_path):
     parsed.feed(page)
     assert ("d<i>Ca</i>/d<i>t</i> = <i>a</i><sub>c1</sub> (<i>q</i>′ − <i>q</i><sub>th</sub>) ζ<sub>q</sub> − "
             "<i>k</i><sub>rec</sub> <i>Ca</i>") in page                  # eq. (4), typeset
-    assert page.count("<table class='equations'>") == 12 and "<pre>" not in page   # sections 1-8
+    assert page.count("<table class='equations'>") == 13 and "<pre>" not in page   # sections 1-9
     assert "<h2>1. Electrical stage (eqs. 1-2)</h2>" in page and "![" not in page and "](" not in page
     assert parsed.rows == len(VARIABLES) + 1                     # the header and one per variable
     assert parsed.images and all(f"documentation/{src}" in z.namelist() for src in parsed.images)

@@ -1,8 +1,8 @@
-"""Directional derivatives (FMI 2.0 and 3.0): the exact Jacobian of der(x_ce_rel) and of the
-outputs with respect to the state x_ce_rel and the inputs, against central finite differences
+"""Directional derivatives (FMI 2.0 and 3.0): the exact Jacobian of der(x_ce_rel), der(fd) and of
+the outputs with respect to the states x_ce_rel, fd and the inputs, against central finite differences
 of the FMU's own right-hand side at instants that exercise every branch of eqs. (10)-(16):
 rising, plateau and relaxing force, the parallel spring when stretched, the
-velocity-dependent viscosity, and both fatigue extensions."""
+velocity-dependent viscosity, both fatigue extensions and the force depression."""
 from ctypes import c_double
 
 import numpy as np
@@ -11,12 +11,14 @@ from fmpy.fmi1 import FMICallException
 
 from fmu_util import open_fmu, open_fmu3, start, start3
 from muscle_fmu.model.protocols import load_all
-from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+from muscle_fmu.model.variables import STATE_NAMES, VALUE_REFERENCE as VR
 
-UNKNOWNS = ["der(x_ce_rel)", "f", "x", "v", "i", "Ca", "Ca_act", "f_ce", "stretch", "der(x_ce)", "x_ce"]
-KNOWNS = ["x_ce_rel", "f_load", "x_in", "v_in", "v_ext", "amplitude"]
-STEP = {"x_ce_rel": 1e-7, "f_load": 1e-5, "x_in": 1e-7, "v_in": 1e-4, "v_ext": 1e-3, "amplitude": 1e-3}   # central
-SEED = [1.0, 2.0, -3.0, 0.5, -0.25, 4.0]
+UNKNOWNS = ["der(x_ce_rel)", "f", "x", "v", "i", "Ca", "Ca_act", "f_ce", "stretch", "der(x_ce)", "x_ce", "der(fd)"]
+KNOWNS = ["x_ce_rel", "f_load", "x_in", "v_in", "v_ext", "amplitude", "fd"]
+STEP = {"x_ce_rel": 1e-7, "f_load": 1e-5, "x_in": 1e-7, "v_in": 1e-4, "v_ext": 1e-3, "amplitude": 1e-3,
+        "fd": 1e-6}   # central
+SEED = [1.0, 2.0, -3.0, 0.5, -0.25, 4.0, -1.5]
+STATES = ("x_ce_rel", "fd")
 # the force-length on the load spring: f_ce moves with x_ce, and so do k_s and the speed terms
 LENGTH_ON = {"fl_w": 4e-3, "x_opt": 5e-3, "a_cl": 200.0, "f_pe": 0.05, "l_pe": 2e-3, "a_ms": 500.0}
 # at an imposed length: v_in through eq. 13, k_p's switch on x_in (stretched by 0.1 mm: off the
@@ -33,7 +35,14 @@ CASES = [("tetanus", 0.05, {}), ("tetanus", 0.25, {}), ("tetanus", 0.45, {}), ("
          # plateau, with the force-length (f_ce moves with x_ce, so does the floor), and imposed
          ("viscosity_floor", 0.1, {}), ("viscosity_floor", 0.1, LENGTH_ON),
          ("imposed_ssc_floor", 0.25, {**VISCOUS, "x_in": -1e-4}),
-         ("imposed_ssc_floor", 0.25, {**VISCOUS, **LENGTH_ON, "mechanics": 1.0, "a_ms": 0.0, "x_in": -1e-4})]
+         ("imposed_ssc_floor", 0.25, {**VISCOUS, **LENGTH_ON, "mechanics": 1.0, "a_ms": 0.0, "x_in": -1e-4}),
+         # the force depression: on the load spring (implicit eq. 13; k_s reads the force before the
+         # depression) at the rise, with the force-length and the floor, and imposed while shortening
+         ("depression_tetanus", 0.1, {}), ("depression_tetanus", 0.1, {**LENGTH_ON, "a_mc3": 2.0}),
+         # (shortening at v_in = 10 mm/s, off eq. 13's |v_in| kink)
+         ("imposed_ssc_depression", 0.25, {**VISCOUS, "x_in": -1e-4, "v_in": 0.01}),
+         ("imposed_ssc_depression", 0.25, {**VISCOUS, **LENGTH_ON, "a_mc3": 2.0, "mechanics": 1.0, "a_ms": 0.0,
+                                           "x_in": -1e-4, "v_in": 0.01})]
 
 
 def me_at(unzipped3, name, t, extra=None):
@@ -64,9 +73,10 @@ def finite_differences(me):
         vals = []
         for sign in (1, -1):
             me.setFMUState(saved)
-            if known == "x_ce_rel":           # the state; x_in then moves x_ce with it
-                x = me.getFloat64([VR["x_ce_rel"]])[0]
-                me.setContinuousStates((c_double * 1)(x + sign * STEP[known]), 1)
+            if known in STATES:               # a state; x_in then moves x_ce with it
+                x = me.getFloat64([VR[n] for n in STATES])
+                x[STATES.index(known)] += sign * STEP[known]
+                me.setContinuousStates((c_double * 2)(*x), 2)
             else:
                 base = me.getFloat64([VR[known]])[0]
                 me.setFloat64([VR[known]], [base + sign * STEP[known]])
@@ -116,7 +126,7 @@ def test_directional_derivative_refuses_what_it_cannot_give(unzipped3):
         me.getDirectionalDerivative([VR["f"]], [VR["x_ce_rel"]], [1.0])
     assert "in Initialization Mode" in me.log.text()
     me.exitInitializationMode()
-    for unknowns, knowns, seed, what in (([VR["f"]], [VR["k_l"]], [1.0], f"known {VR['k_l']} is not the state x_ce_rel"),
+    for unknowns, knowns, seed, what in (([VR["f"]], [VR["k_l"]], [1.0], f"known {VR['k_l']} is not a state"),
                                         ([VR["k_l"]], [VR["x_ce_rel"]], [1.0], f"unknown {VR['k_l']} is not an output"),
                                         ([VR["f"]], [VR["x_ce_rel"]], [float("nan")], "seed[0] = nan"),
                                         ([999], [VR["x_ce_rel"]], [1.0], "unknown 999")):
@@ -135,9 +145,12 @@ def test_cvode_uses_the_analytic_jacobian(unzipped):
     p = load_all()["preload_stretched"]
     dq, c_dq = simulate_me(unzipped, dict(p.settings), p.stop_time, 1e-6)
     jac, c_jac = simulate_me(unzipped, dict(p.settings), p.stop_time, 1e-6, jacobian=True)
-    assert c_dq["lin_rhs"] == c_dq["jac"] > 10 and c_jac["lin_rhs"] == 0 and c_jac["jac"] > 10
+    # a difference quotient costs one right-hand side per state (x_ce_rel, fd) and Jacobian
+    assert c_dq["lin_rhs"] == len(STATE_NAMES) * c_dq["jac"] and c_dq["jac"] > 10
+    assert c_jac["lin_rhs"] == 0 and c_jac["jac"] > 10
     assert abs(c_jac["steps"] - c_dq["steps"]) <= 0.02 * c_dq["steps"]
-    assert np.abs(jac["f"] - dq["f"]).max() <= 1e-7
+    # measured 7.4e-7 N with two states (the Newton iterations part where fd's column enters)
+    assert np.abs(jac["f"] - dq["f"]).max() <= 2e-6
 
 
 SET_CASES = [(v, mode) for v in ("2.0", "3.0") for mode in ("CS", "ME event", "ME continuous")]
@@ -164,8 +177,8 @@ def _imposed_instance(unzipped, unzipped3, version, mode):
         (fmu.newDiscreteStates if version == "2.0" else fmu.updateDiscreteStates)()
         fmu.enterContinuousTimeMode()
         fmu.setTime(0.02)
-        x = get([VR["x_ce_rel"]])[0]
-        fmu.setContinuousStates((c_double * 1)(x + 2e-5), 1)
+        x, fd = get([VR["x_ce_rel"], VR["fd"]])
+        fmu.setContinuousStates((c_double * 2)(x + 2e-5, fd), 2)
     return fmu, get, setr
 
 

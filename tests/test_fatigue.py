@@ -1,5 +1,6 @@
 """The fatigue extension (docs/model.md, section 4). Off (the default) the model is the one
-of every earlier release (bit for bit in ME; in CS within 2e-9 N since issue 33's release
+of every earlier release (in ME bit for bit until the force depression's state fd joined
+x_ce_rel, now within the host's tolerance; in CS within 2e-9 N since issue 33's release
 step cap); on, the FMU's store and calcium (Taylor panels on release pieces, closed form
 elsewhere) agree with the reference solver, which integrates
 the store as an ODE state, and with analytic limits; the store stays in [0, 1] and is
@@ -23,6 +24,7 @@ from muscle_fmu.model.traces import Trace
 # with build/muscle.fmu of commit 7764891, before the extension existed.
 BEFORE = Path(__file__).parent / "data" / "fmu_before_fatigue.npz"
 CS_SINCE_THE_CAP = 2e-9    # N: CS against the FMU before the extension; measured max 6.2e-10 N (external_dc)
+ME_SINCE_THE_SECOND_STATE = 5e-5   # N: ME (fmpy's CVode, rtol 1e-6) since the state fd; measured 2.9e-5 N
 FATIGUE_PROTOCOLS = ["fatigue_tetanus", "fatigue_high_frequency", "capacity_tetanus", "fatigue_both"]
 TRAIN = {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.3}
 TIMES = np.arange(1, 6001) * 1e-4
@@ -37,8 +39,10 @@ def test_fmu_without_the_extension_is_the_fmu_before_it(unzipped, protos, mode):
         p = protos[name]
         tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode=mode, step=1e-4, v_ext_steps=p.v_ext)
         assert np.array_equal(tr["time"][::10], before[f"{name}/{mode}/time"]), name
-        # CS: the release's step cap follows the charge's transient since issue 33 (cosim.c)
-        limit = 1e-12 if mode == "ModelExchange" else CS_SINCE_THE_CAP
+        # CS: the release's step cap follows the charge's transient since issue 33 (cosim.c); ME:
+        # bit for bit until the force depression's state fd joined x_ce_rel (issue 35), now
+        # within fmpy's integration error at its rtol 1e-6 (measured 2.9e-5 N, stiff_load)
+        limit = ME_SINCE_THE_SECOND_STATE if mode == "ModelExchange" else CS_SINCE_THE_CAP
         assert np.abs(tr["f"][::10] - before[f"{name}/{mode}/f"]).max() <= limit, name
         assert np.abs(tr["Ca"][::10] - before[f"{name}/{mode}/Ca"]).max() <= 1e-12, name
         assert np.all(tr["sr"] == 1.0) and np.all(tr["fc"] == 1.0), name

@@ -107,8 +107,8 @@ def test_refused_in_step_mode_and_still_usable(unzipped3, undisturbed, k):
 IN_CONTINUOUS_TIME = [   # (call on an ME instance in Continuous-Time Mode, message)
     (lambda f: f.setFloat64([VR["k_l"]], [50.0]), f"fmi3SetFloat64: k_l (value reference {VR['k_l']}) is a tunable parameter; "
                                                   "it can only be set in Event Mode or between steps"),
-    (lambda f: f.setContinuousStates((c_double * 2)(0.0, 0.0), 2), "fmi3SetContinuousStates: nx = 2; expected 1"),
-    (lambda f: f.setContinuousStates((c_double * 1)(float("inf")), 1), "x_ce_rel = inf; expected a finite value"),
+    (lambda f: f.setContinuousStates((c_double * 1)(0.0), 1), "fmi3SetContinuousStates: nx = 1; expected 2"),
+    (lambda f: f.setContinuousStates((c_double * 2)(float("inf"), 0.0), 2), "x_ce_rel = inf; expected a finite value"),
     (lambda f: f.getEventIndicators((c_double * 3)(), 3),
      "fmi3GetEventIndicators: the number of event indicators = 3; expected 1"),
     (lambda f: f.fmi3EnterStepMode(f.component), "fmi3EnterStepMode: only for Co-Simulation; this instance is "

@@ -150,11 +150,14 @@ def test_me_rejects_non_finite_states(unzipped):
     start(fmu)
     fmu.enterContinuousTimeMode()
     with pytest.raises(FMICallException):
-        fmu.setContinuousStates((c_double * 1)(math.nan), 1)
+        fmu.setContinuousStates((c_double * 2)(math.nan, 0.0), 2)
     assert "x_ce_rel = nan; expected a finite value" in fmu.log.text()
     with pytest.raises(FMICallException):
+        fmu.setContinuousStates((c_double * 2)(0.0, math.inf), 2)
+    assert "fd = inf; expected a finite value" in fmu.log.text()
+    with pytest.raises(FMICallException):
         fmu.setContinuousStates((c_double * 4)(0.0, 0.0, 0.0, 0.0), 4)   # the old state set
-    assert "nx = 4; expected 1" in fmu.log.text()
+    assert "nx = 4; expected 2" in fmu.log.text()
     fmu.reset()
 
 
@@ -183,14 +186,14 @@ def test_no_nan_output_from_an_overflowing_state(unzipped):
     fmu = open_fmu(unzipped, kind="ME")
     start(fmu)
     fmu.enterContinuousTimeMode()
-    fmu.setContinuousStates((c_double * 1)(1e308), 1)   # k_l x_ce overflows
+    fmu.setContinuousStates((c_double * 2)(1e308, 0.0), 2)   # k_l x_ce overflows
     with pytest.raises(FMICallException):
         fmu.getReal([VR["x"]])
     assert "fmi2GetReal at t = 0 s: viscosity c = a_mc1*f_ce*exp(..) + a_mc3*f_ce + c_0 not positive" in fmu.log.text()
     fmu.reset()
     start(fmu, {"a_mc2": 0.0})                 # without the implicit viscosity: f overflows to inf
     fmu.enterContinuousTimeMode()
-    fmu.setContinuousStates((c_double * 1)(1e308), 1)
+    fmu.setContinuousStates((c_double * 2)(1e308, 0.0), 2)
     with pytest.raises(FMICallException):
         fmu.getReal([VR["x"]])
     assert "f = inf at t = 0 s: the state" in fmu.log.text()

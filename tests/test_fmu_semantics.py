@@ -29,12 +29,16 @@ def test_every_protocol_validates_in_me_and_cs(fmu_path, tmp_path):
     assert max(r.df for r in cs) < 1e-6      # measured 1.6e-7 N
     me = [r for r in rows if r.mode == "ME" and r.setting == 1e-6]
     paper = [r.df for r in me if not r.protocol.startswith(("fatigue", "imposed", "activation"))]
-    assert max(paper) < 1e-5                 # the goal at the DefaultExperiment tolerance
+    # the goal at the DefaultExperiment tolerance was 1e-5 N (8.3e-6 with one state); with the
+    # force depression's state fd beside x_ce_rel CVode's RMS norm averages over two states
+    # (src/muscle_fmu/fmu/validate.py): measured 2.8e-5 N (stiff_load)
+    assert max(paper) < 4e-5
     # at an imposed length (length_host.py sets x_in at every evaluation) the host's own error
     # of the state x_ce - x_in: measured 1.56e-5 N on the work-loop sine (its 400 knots are
-    # steps of the state's rate), 9.7e-7 N on the paper's tendon, 7.1e-6 N or less on the others
+    # steps of the state's rate), 9.7e-7 N on the paper's tendon, 7.1e-6 N or less on the others;
+    # with two states 1.96e-5 N at most
     imposed = {r.protocol: r.df for r in me if r.protocol.startswith("imposed")}
-    assert max(imposed.values()) < 2e-5
+    assert max(imposed.values()) < 3e-5
     assert imposed["imposed_paper_tendon"] < 1e-5        # 7.6e-3 N with x_ce as the state
     # with the fatigue extension the tetanus ripples down the steep part of f_ce(Ca), and
     # the host's error grows with it (measured 2.5e-5 and 2.6e-5 N; it falls 8x per decade of rtol;
@@ -116,9 +120,10 @@ def test_v_ext_reaches_the_delayed_charge_after_t_0(unzipped):
 def test_starts_at_rest(unzipped):
     fmu = open_fmu(unzipped, kind="ME")
     start(fmu, {"train_start": 0.1})
-    der, z = (c_double * 1)(), (c_double * 1)()
-    fmu.getDerivatives(der, 1)
+    der, z = (c_double * 2)(), (c_double * 1)()
+    fmu.getDerivatives(der, 2)
     assert abs(der[0]) < 1e-15       # x_ce at its resting equilibrium
+    assert der[1] == 0.0 and get(fmu, "fd") == [0.0]   # no depression at rest
     fmu.getEventIndicators(z, 1)
     assert z[0] == 1.0               # no stretch switch with k_p0 = 0
     assert get(fmu, "q_c", "Ca") == [0.0, 0.0]

@@ -30,7 +30,7 @@ def test_fmusim_like_host_matches_the_reference(unzipped, name):
     trace, counts = simulate_me(unzipped, p.settings, p.stop_time, 1e-6, "fmusim", v_ext_steps=p.v_ext)
     ref = Trace.read_csv(reference_files.path_for(name))
     assert max_df(trace, ref) <= LIMIT_F
-    assert max_df(trace, ref) < 3e-5                     # measured 1.6e-5 at most
+    assert max_df(trace, ref) < 5e-5                     # measured 3.5e-5 at most (1.6e-5 with one state)
     assert counts["steps"] > 0
 
 
@@ -64,8 +64,8 @@ def test_values_set_in_event_mode_restart_the_host(unzipped):
     fmu.setReal([VR["k_l"]], [400.0])
     (_, _, nominals, values, _, _) = fmu.newDiscreteStates()
     assert values and nominals
-    nominal = (c_double * 1)()
-    fmu.getNominalsOfContinuousStates(nominal, 1)
+    nominal = (c_double * 2)()
+    fmu.getNominalsOfContinuousStates(nominal, 2)
     assert nominal[0] == pytest.approx(0.1 / (400.0 * 6.15e6 / (400.0 + 6.15e6)), rel=1e-12)
     fmu.setReal([VR["amplitude"]], [5.0])           # read at the next onset: nothing to restart
     (_, _, nominals, values, _, _) = fmu.newDiscreteStates()
@@ -90,10 +90,10 @@ def test_derivative_past_unhandled_events_is_exact(unzipped):
         info = _event(careful)
     for fmu in (lazy, careful):
         fmu.setTime(t_probe)
-        fmu.setContinuousStates((c_double * 1)(x_ce), 1)
-    der = [(c_double * 1)(), (c_double * 1)()]
-    lazy.getDerivatives(der[0], 1)
-    careful.getDerivatives(der[1], 1)
+        fmu.setContinuousStates((c_double * 2)(x_ce, 0.0), 2)
+    der = [(c_double * 2)(), (c_double * 2)()]
+    lazy.getDerivatives(der[0], 2)
+    careful.getDerivatives(der[1], 2)
     assert der[0][0] == pytest.approx(der[1][0], rel=1e-12)
     a, b = get(lazy, "Ca", "q_d"), get(careful, "Ca", "q_d")
     assert a[0] > 0.1 and a == pytest.approx(b, rel=1e-12)
@@ -107,14 +107,14 @@ STALE = "OMSimulator 2.1.3 does this in Model Exchange"
 def _rhs_calls(fmu, n, stale: bool):
     """n right-hand-side evaluations as a CVode host makes them; `stale`: as OMSimulator
     2.1.3 does, setting the last communication point (0) again before asking."""
-    x, dx = (c_double * 1)(), (c_double * 1)()
-    fmu.getContinuousStates(x, 1)
+    x, dx = (c_double * 2)(), (c_double * 2)()
+    fmu.getContinuousStates(x, 2)
     for k in range(1, n + 1):
         fmu.setTime(k * 1e-4)
-        fmu.setContinuousStates(x, 1)
+        fmu.setContinuousStates(x, 2)
         if stale:
             fmu.setTime(0.0)
-        fmu.getDerivatives(dx, 1)
+        fmu.getDerivatives(dx, 2)
 
 
 def test_a_host_that_sets_a_stale_time_is_warned_once(unzipped):
@@ -135,7 +135,7 @@ def test_a_correct_host_is_not_warned(unzipped):
     fmu.enterContinuousTimeMode()
     _rhs_calls(fmu, 50, stale=False)
     fmu.setTime(2e-3)                           # set back once, then evaluated: a rejected step
-    fmu.getDerivatives((c_double * 1)(), 1)
+    fmu.getDerivatives((c_double * 2)(), 2)
     assert STALE not in fmu.log.text()
 
 

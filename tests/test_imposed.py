@@ -1,9 +1,11 @@
 """The imposed-length port and the force-length extension (docs/model.md, section 6).
 
 - The load-spring mode (mechanics = 0, the default) is the FMU it was before the port: golden
-  traces from commit d64c4e0 (tests/data/make_spring_golden.py), bit for bit in Model
-  Exchange; in Co-Simulation within 5e-9 N, since the release's step cap follows the charge's
-  transient (cosim.c, issue 33; measured 2.6e-9 N at most, calcium unchanged).
+  traces from commit d64c4e0 (tests/data/make_spring_golden.py): in Model Exchange bit for bit
+  until the force depression's state fd joined x_ce_rel (issue 35), now within the host's
+  tolerance (calcium exact); in Co-Simulation within 5e-9 N, since the release's step cap
+  follows the charge's transient (cosim.c, issue 33; measured 2.6e-9 N at most, calcium
+  unchanged).
 - At an imposed length the batch library and the FMUs follow the reference model (scipy,
   an independent integration of the same equations), and steady states follow from the
   equations solved by hand here.
@@ -54,7 +56,14 @@ def test_load_spring_mode_is_the_fmu_before_the_port(fmu_path, fmu3_path, versio
     for k, case in enumerate(golden.CASES):
         now, before = golden.run(str(fmu), kind, case), data[f"{version}_{kind}_{k}"]
         if kind == "ModelExchange":
-            assert np.array_equal(now, before), (version, kind, case)
+            # the host integrates two states now (x_ce_rel and the force depression fd, 0 here):
+            # at the output times both runs share (a state event can move one), calcium is
+            # exact in both (to rounding: its closed form starts from the last event) and the
+            # force moves within the host's rtol 1e-8 (measured 7.6e-8 N)
+            _, i, j = np.intersect1d(now[:, 0], before[:, 0], return_indices=True)
+            assert len(i) >= 300, (version, kind, case)
+            assert np.allclose(now[i, 4], before[j, 4], rtol=1e-12, atol=1e-300), (version, kind, case)
+            assert np.abs(now[i, 1] - before[j, 1]).max() <= 2e-7, (version, kind, case)
             continue
         # columns: time, f, x, f_ce, Ca (golden.OUTPUTS)
         assert np.array_equal(now[:, [0, 4]], before[:, [0, 4]]), (version, kind, case)
@@ -150,7 +159,7 @@ def ce_at(fmu, x_ce, k_l, f_load):
     x_in at a fixed x_ce, so two evaluations solve it."""
     def at(x):
         fmu.setReal([VR["x_in"]], [x])
-        fmu.setContinuousStates((c_double * 1)(x_ce - x), 1)
+        fmu.setContinuousStates((c_double * 2)(x_ce - x, 0.0), 2)   # (x_ce_rel, fd: no depression)
         return fmu.getReal([VR["f"]])[0]
     x0 = fmu.getReal([VR["x_in"]])[0]
     f0 = at(x0)
@@ -324,22 +333,22 @@ def test_the_state_counts_x_ce_from_the_imposed_end(unzipped):
     fmu.newDiscreteStates()
     fmu.enterContinuousTimeMode()
     fmu.setTime(0.1)                                        # mid-train (the FMU catches up on its events)
-    state, der = (c_double * 1)(2e-4), (c_double * 1)()     # the series spring stretched by 0.2 mm
-    fmu.setContinuousStates(state, 1)
+    state, der = (c_double * 2)(2e-4, 0.0), (c_double * 2)()   # the series spring stretched by 0.2 mm
+    fmu.setContinuousStates(state, 2)
     x_ce, f, v_ce = fmu.getReal([VR["x_ce"], VR["f"], VR["der(x_ce)"]])
     assert x_ce == pytest.approx(1.2e-3, rel=1e-12) and f == pytest.approx(0.2, rel=1e-3)
-    fmu.getDerivatives(der, 1)
+    fmu.getDerivatives(der, 2)
     assert der[0] == pytest.approx(v_ce - 0.01, rel=1e-12)
     fmu.setReal([VR["x_in"]], [1.5e-3])
-    moved = (c_double * 1)()
-    fmu.getContinuousStates(moved, 1)
+    moved = (c_double * 2)()
+    fmu.getContinuousStates(moved, 2)
     assert moved[0] == pytest.approx(state[0], rel=1e-12)   # within rounding of x_ce + dx - x_in
     assert fmu.getReal([VR["x_ce"]])[0] == pytest.approx(x_ce + 5e-4, rel=1e-12)
     assert fmu.getReal([VR["f"]])[0] == pytest.approx(f, rel=1e-12)
     fmu.enterEventMode()
     fmu.setReal([VR["x_in"]], [2e-3])                       # a jump: the CE stays where it is
     changed = fmu.newDiscreteStates()[3]
-    fmu.getContinuousStates(moved, 1)
+    fmu.getContinuousStates(moved, 2)
     assert changed and moved[0] == pytest.approx(state[0] - 5e-4, rel=1e-12)
     ks = 1e3 + resolve({})["a_ms"] * fmu.getReal([VR["f_ce"]])[0]
     assert fmu.getReal([VR["f"]])[0] == pytest.approx(f - ks * 5e-4, rel=1e-9)

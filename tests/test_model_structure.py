@@ -20,23 +20,24 @@ def changed(before, after):
 
 
 def test_continuous_dependencies_are_declared(unzipped):
-    """Mid-tetanus in Continuous-Time Mode: the state and each input moved by 1e-3 relative."""
+    """Mid-tetanus in Continuous-Time Mode, the force depression on: each state and each input
+    moved by 1e-3 relative."""
     fmu = open_fmu(unzipped, kind="ME")
-    start(fmu)
+    start(fmu, {"k_fd": 100.0})
     fmu.enterContinuousTimeMode()
     fmu.setTime(0.0225)                                  # calcium released, charge on
-    x0 = (c_double * 1)(2e-3)                           # shortened
-    fmu.setContinuousStates(x0, 1)
+    x0 = (c_double * 2)(2e-3, 0.1)                      # shortened, depressed
+    fmu.setContinuousStates(x0, 2)
     base = unknowns(fmu)
     for k, name in enumerate(STATE_NAMES):
-        x = (c_double * 1)(*x0)
+        x = (c_double * 2)(*x0)
         x[k] *= 1.001
-        fmu.setContinuousStates(x, 1)
+        fmu.setContinuousStates(x, 2)
         got = changed(base, unknowns(fmu))
         declared = {u for u in UNKNOWNS if name in structure.CONTINUOUS[u]}
         assert got <= declared, (name, got - declared)
         assert got, name                                   # and it does act on something
-    fmu.setContinuousStates(x0, 1)
+    fmu.setContinuousStates(x0, 2)
     for name in ("v_ext", "f_load"):                       # amplitude, frequency act at onsets only
         fmu.setReal([VR[name]], [0.01])
         got = changed(base, unknowns(fmu))
@@ -53,13 +54,13 @@ def test_continuous_dependencies_at_an_imposed_length_are_declared(unzipped):
                 "x_in": 1e-3, "v_in": 0.01})
     fmu.enterContinuousTimeMode()
     fmu.setTime(0.0225)
-    x0 = (c_double * 1)(2e-4)                           # x_ce_rel = x_ce - x_in: x_ce 1.2 mm
-    fmu.setContinuousStates(x0, 1)
+    x0 = (c_double * 2)(2e-4, 0.0)                      # x_ce_rel = x_ce - x_in: x_ce 1.2 mm
+    fmu.setContinuousStates(x0, 2)
     base = unknowns(fmu)
-    fmu.setContinuousStates((c_double * 1)(2e-4 * 1.001), 1)
+    fmu.setContinuousStates((c_double * 2)(2e-4 * 1.001, 0.0), 2)
     got = changed(base, unknowns(fmu))
     assert "f_ce" in got and got <= {u for u in UNKNOWNS if "x_ce_rel" in structure.CONTINUOUS[u]}, got
-    fmu.setContinuousStates(x0, 1)
+    fmu.setContinuousStates(x0, 2)
     for name, value in (("x_in", 1.001e-3), ("v_in", 0.02)):
         fmu.setReal([VR[name]], [value])
         got = changed(base, unknowns(fmu))

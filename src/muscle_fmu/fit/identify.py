@@ -27,7 +27,8 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import activation, baseline, ding, lengths, mechanism, repair, responses, scales, search, trust, watch
+from muscle_fmu.fit import (activation, baseline, depression, ding, lengths, mechanism, repair, responses, scales,
+                            search, trust, watch)
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
@@ -130,9 +131,11 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
 
 def default_fitted(trials: list[Trial], base: dict) -> tuple[list[str], list[str], list[str]]:
     """What identify fits when --fit does not say: DEFAULT_FITTED, and what imposed-length
-    trials determine beyond it (lengths.choose), less what --set holds and what they cannot
-    see; that (held: FitConfig.at_resolution); and the notes."""
+    trials determine beyond it (lengths.choose, depression.choose), less what --set holds and
+    what they cannot see; that (held: FitConfig.at_resolution); and the notes."""
     extra, held, notes = lengths.choose(trials, {**defaults(), **base})
+    more, said = depression.choose(trials, {**defaults(), **base})
+    extra, notes = extra + more, notes + said
     held = [n for n in held if n not in base]
     names = [n for n in DEFAULT_FITTED + extra if n not in base and n not in held]
     return names, held, notes
@@ -257,6 +260,7 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     params.update(fit_electrical(trials, params))
     movable = {n for n in config.fitted if n not in config.base and n not in per_trial}
     params.update(lengths.starts(trials, params, movable))   # before the scales: they run the model
+    params.update(depression.starts(trials, params, movable))
     held = "c_0" in config.at_resolution and "c_0" not in config.base and "c_0" not in movable
     if held:
         params["c_0"] = scales.c_0_at_rest(trials, params, config.dt)

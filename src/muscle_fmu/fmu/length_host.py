@@ -47,7 +47,7 @@ class _Fmu:
             f.instantiate()
             f.setupExperiment(tolerance=rtol, startTime=0.0)
             f.enterInitializationMode()
-        self.f, self.nz = f, md.numberOfEventIndicators
+        self.f, self.nx, self.nz = f, md.numberOfContinuousStates, md.numberOfEventIndicators
         for name, value in settings.items():
             self.set(name, value)
         f.exitInitializationMode()
@@ -91,7 +91,7 @@ def simulate_length(unzipped: str, settings: dict, t_stop: float, rtol: float, l
 
     nxt = fmu.events()
     f.enterContinuousTimeMode()
-    solver = CVodeSolver(nx=1, nz=fmu.nz, get_x=f.getContinuousStates, set_x=f.setContinuousStates,
+    solver = CVodeSolver(nx=fmu.nx, nz=fmu.nz, get_x=f.getContinuousStates, set_x=f.setContinuousStates,
                          get_dx=fmu.derivatives, get_z=f.getEventIndicators,
                          get_nominals=f.getNominalsOfContinuousStates, set_time=set_time,
                          input=_NoInput(), startTime=0.0, relativeTolerance=rtol, maxNumSteps=100000)

@@ -1,7 +1,7 @@
 """Which unknowns depend on which knowns: the FMU's <ModelStructure>, in one place.
 
-CONTINUOUS: dependencies of outputs and derivatives on the state x_ce_rel (x_ce, counted
-from the imposed end at an imposed length) and inputs at
+CONTINUOUS: dependencies of outputs and derivatives on the states x_ce_rel (x_ce, counted
+from the imposed end at an imposed length) and fd (the force depression) and inputs at
 one time instant (Continuous-Time/Event Mode and communication points). Charge,
 delayed charge, calcium, the activation's Ca_act, the SR store and the force capacity are functions of time between events, so
 at one instant they depend on no state and no input: v_ext reaches them through
@@ -27,25 +27,28 @@ CONTINUOUS = {
     "q_c": [],
     "Ca": [],
     "Ca_act": [],
-    "f_ce": ["x_ce_rel", "x_in"],            # through the force-length extension (x_ce = x_ce_rel + x_in)
+    "f_ce": ["x_ce_rel", "x_in", "fd"],      # the force-length (x_ce = x_ce_rel + x_in), the depression
     "sr": [],
     "fc": [],
-    "der(x_ce_rel)": ["x_ce_rel", "f_load", "x_in", "v_in"],
+    "der(x_ce_rel)": ["x_ce_rel", "f_load", "x_in", "v_in", "fd"],
+    "der(fd)": ["x_ce_rel", "f_load", "x_in", "v_in", "fd"],    # through f_ce and der(x_ce)
     "stretch": ["x_ce_rel", "f_load", "x_in"],
 }
 
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
-    "q_c": [], "Ca": [], "Ca_act": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca"] + LENGTH[:3], "sr": [], "fc": [],
-    "der(x_ce_rel)": MECH + ["a_mc1", "a_mc2", "a_mc3", "c_0"],
+    "q_c": [], "Ca": [], "Ca_act": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca", "k_fd"] + LENGTH[:3],
+    "sr": [], "fc": [],
+    "der(x_ce_rel)": MECH + ["a_mc1", "a_mc2", "a_mc3", "c_0", "k_fd"],
+    "der(fd)": MECH + ["a_mc1", "a_mc2", "a_mc3", "c_0", "k_fd", "tau_fd"],
     "stretch": MECH,
 }
 
-# Initial values of the states: x_ce starts at the resting equilibrium.
-STATE_INITIAL = {"x_ce_rel": MECH + ["f_load", "x_in"]}
+# Initial values of the states: x_ce starts at the resting equilibrium, fd at 0.
+STATE_INITIAL = {"x_ce_rel": MECH + ["f_load", "x_in"], "fd": []}
 
 OUTPUTS = OUTPUT_NAMES
-DERIVATIVES = ["der(x_ce_rel)"]
+DERIVATIVES = ["der(x_ce_rel)", "der(fd)"]
 INDICATORS = ["stretch"]     # event indicators, in FMI order
 
 
@@ -61,4 +64,4 @@ def initial(name: str) -> set[str]:
 
 def initial_unknowns() -> list[str]:
     """FMI 2.0: outputs, then states with initial="calculated", then derivatives (index order)."""
-    return OUTPUTS + ["x_ce_rel"] + DERIVATIVES
+    return OUTPUTS + ["x_ce_rel", "fd"] + DERIVATIVES

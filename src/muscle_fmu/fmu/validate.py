@@ -37,7 +37,13 @@ CS_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
 # host's own integration error of the state (docs/hosts.md has the figures). At rtol 1e-4 the
 # work-loop sine's 400 knots measure 1.12e-3 N: v_in steps at each, and so does the rate of
 # the state x_ce - x_in (with x_ce as the state it was 0.92e-3 N, and the paper's tendon 2.0 N)
-ME_TOLERANCES = {1e-6: LIMIT_F, 1e-4: 2e-3, 1e-3: 1e-2}
+# With the force depression's state fd beside x_ce_rel (section 9 of docs/model.md) a host's
+# RMS error norm averages over two states, and fd's error is 0 while it is off: the same rtol
+# controls x_ce_rel's error about sqrt(2) more loosely. fmpy's CVode, over the 47 ME runs per
+# tolerance: errors a median 1.39x, 1.34x, 1.24x those with one state at rtol 1e-6, 1e-4,
+# 1e-3, at most 7.1x (stiff_load at 1e-6, 4.0e-6 -> 2.8e-5 N); fatigue_high_frequency at 1e-3
+# 5.8e-3 -> 1.04e-2 N, past the 1e-2 limit one state had. CS is unchanged to the digit.
+ME_TOLERANCES = {1e-6: LIMIT_F, 1e-4: 2e-3, 1e-3: 1.5e-2}
 GRID = reference_files.DT_OUT
 
 

@@ -70,10 +70,28 @@ def activation_on(p) -> bool:
     return p["tau_act"] > 0.0
 
 
+def depression_on(p) -> bool:
+    """Force depression after shortening (docs/model.md, section 9)."""
+    return p["k_fd"] > 0.0
+
+
 def state_names(p) -> list[str]:
-    """Continuous states of the reference: Ca and x_ce, then sr, fc and Ca_act where they are on."""
+    """Continuous states of the reference: Ca and x_ce, then sr, fc, Ca_act and fd where they are on."""
     return (["Ca", "x_ce"] + (["sr"] if store_on(p) else []) + (["fc"] if capacity_on(p) else [])
-            + (["Ca_act"] if activation_on(p) else []))
+            + (["Ca_act"] if activation_on(p) else []) + (["fd"] if depression_on(p) else []))
+
+
+def depression(fd: float, p) -> float:
+    """The factor 1/(1 + fd) on the contractile force that the force balance and the viscosity
+    read (k_s reads the force before it); 1 with the depression off."""
+    return 1.0 / (1.0 + max(fd, 0.0)) if depression_on(p) else 1.0
+
+
+def depression_rate(fce: float, dx_ce: float, fd: float, p) -> float:
+    """dfd/dt = k_fd max(f_ce, 0) max(dx_ce/dt, 0) - fd/tau_fd: the depression grows with the
+    contractile element's shortening work and decays with tau_fd (f_ce after the depression)."""
+    grow = p["k_fd"] * max(fce, 0.0) * max(dx_ce, 0.0) if depression_on(p) else 0.0
+    return grow - fd / p["tau_fd"]
 
 
 def activation_rate(ca: float, ca_act: float, p) -> float:

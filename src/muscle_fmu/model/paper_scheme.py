@@ -35,6 +35,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
     q = np.zeros(n + 1)
     ca, x_ce, sr, fc = np.zeros(n + 1), np.zeros(n + 1), np.ones(n + 1), np.ones(n + 1)
     act = np.zeros(n + 1)     # Ca_act (the activation on), else calcium itself
+    fd = np.zeros(n + 1)      # the force depression (0 while it is off)
     x_ce[0] = eq.rest_x_ce(p, p["f_load"], end.at(0.0)[0] if end else 0.0)
     for k in range(1, n + 1):
         v = volts((k - 1) * dt)
@@ -53,8 +54,12 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
         else:
             act[k] = ca[k]
         at = end.at((k - 1) * dt) if end else None
-        x_ce[k] = x_ce[k - 1] + dt * ce_speed(act[k], x_ce[k - 1], dca, p, p["f_load"], fc[k], dfc, at)
-    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc, "Ca_act": act}
+        speed = ce_speed(act[k], x_ce[k - 1], dca, p, p["f_load"], fc[k], dfc, at, fd[k - 1])
+        if eq.depression_on(p):
+            fce = eq.depression(fd[k - 1], p) * eq.active(act[k], x_ce[k - 1], fc[k], p)[0]
+            fd[k] = fd[k - 1] + dt * eq.depression_rate(fce, speed, fd[k - 1], p)
+        x_ce[k] = x_ce[k - 1] + dt * speed
+    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc, "Ca_act": act, "fd": fd}
     return _sampled(p, volts, q, states, output_times(t_stop, dt_out), dt, end)
 
 

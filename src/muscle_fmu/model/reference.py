@@ -23,13 +23,15 @@ RTOL = 1e-12
 
 
 def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
-    """y = [Ca, x_ce], then sr (store on, k_sr > 0), fc (capacity on, k_fc > 0) and Ca_act
-    (activation on, tau_act > 0), which eq. (8) then reads instead of Ca. With the
+    """y = [Ca, x_ce], then sr (store on, k_sr > 0), fc (capacity on, k_fc > 0), Ca_act
+    (activation on, tau_act > 0), which eq. (8) then reads instead of Ca, and fd (force
+    depression on, k_fd > 0). With the
     mechanics imposed, `length` gives the end displacement and velocity at each time, or
     `end_of(t, y)` from the state (a body's states after the muscle's: bodies/actuator.py)."""
     at = {name: k for k, name in enumerate(eq.state_names(p))}
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
     store, capacity, activation = eq.store_on(p), eq.capacity_on(p), eq.activation_on(p)
+    depression = eq.depression_on(p)
 
     def rhs(t, y):
         ca, x_ce = y[0], y[1]
@@ -41,31 +43,38 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
         # the calcium eq. (8) reads and its rate: Ca_act with the activation on, else Ca
         ca_f, dca_f = (y[at["Ca_act"]], eq.activation_rate(ca, y[at["Ca_act"]], p)) if activation else (ca, dca)
         end = length.at(t) if length is not None else end_of(t, y) if end_of is not None else None
-        out = [dca, ce_speed(ca_f, x_ce, dca_f, p, f_load, fc, dfc, end)]
+        fd = y[at["fd"]] if depression else 0.0
+        dx_ce = ce_speed(ca_f, x_ce, dca_f, p, f_load, fc, dfc, end, fd)
+        out = [dca, dx_ce]
         if store:
             out.append(eq.store_rate(release, sr, p))
         if capacity:
             out.append(dfc)
         if activation:
             out.append(dca_f)
+        if depression:
+            fce = eq.depression(fd, p) * eq.active(ca_f, x_ce, fc, p)[0]
+            out.append(eq.depression_rate(fce, dx_ce, fd, p))
         return out
     return rhs
 
 
-def ce_speed(ca, x_ce, dca, p, f_load, fc=1.0, dfc=0.0, end=None):
+def ce_speed(ca, x_ce, dca, p, f_load, fc=1.0, dfc=0.0, end=None, fd=0.0):
     """dx_ce/dt from the force balance, eq. (14), with c from eq. (13); the force capacity fc
     scales f_ce (and so k_s, whose rate gets the term of dfc/dt). end = (x, v): the imposed
-    end displacement and velocity (mechanics = 1), where eq. (13) is explicit."""
+    end displacement and velocity (mechanics = 1), where eq. (13) is explicit. fd: the force
+    depression, which divides the force the balance and the viscosity read, not k_s's."""
     fce, by_ca, by_x, fresh = eq.active(ca, x_ce, fc, p)
     ks = eq.k_s(fce, p)
     fpe = eq.passive(x_ce, p)[0]
+    fa = eq.depression(fd, p) * fce
     if end is not None:
         x, v = end
-        net = eq.net_force(x_ce, fce, eq.end_tension(x_ce, ks, x), x, p, fpe)
-        return net / eq.imposed_viscosity(fce, v, p)
+        net = eq.net_force(x_ce, fa, eq.end_tension(x_ce, ks, x), x, p, fpe)
+        return net / eq.imposed_viscosity(fa, v, p)
     f = eq.tension(x_ce, ks, p, f_load)
     x = eq.displacement(x_ce, f, ks)
-    net = eq.net_force(x_ce, fce, f, x, p, fpe)
+    net = eq.net_force(x_ce, fa, f, x, p, fpe)
     dks = p["a_ms"] * by_ca * dca                      # the paper's, exactly, with fc = 1
     if dfc:
         dks += p["a_ms"] * fresh * dfc
@@ -76,7 +85,7 @@ def ce_speed(ca, x_ce, dca, p, f_load, fc=1.0, dfc=0.0, end=None):
     if not beta > 0.0:
         raise eq.ModelError(f"the force-length slope makes the muscle's speed fall as its CE shortens "
                             f"(dx/dx_ce = {beta:g}); expected > 0: lower a_ms or widen fl_w")
-    return eq.ce_velocity(net, fce, g, beta, p)
+    return eq.ce_velocity(net, fa, g, beta, p)
 
 
 class Length:
@@ -232,12 +241,14 @@ def _integrate_from_the_end(p, charge, length, pts, t_out, y, rtol, atol, method
 
 
 def rest_state(p, x_in: float = 0.0) -> np.ndarray:
-    """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole."""
-    rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0, "Ca_act": 0.0}
+    """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole,
+    no depression."""
+    rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0, "Ca_act": 0.0,
+            "fd": 0.0}
     return np.array([rest[n] for n in eq.state_names(p)])
 
 
-ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13}   # at rtol = RTOL
+ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13, "fd": 1e-13}   # at rtol = RTOL
 
 
 def tolerances(p, rtol: float = RTOL) -> list[float]:
@@ -310,9 +321,11 @@ def outputs_trace(p, t_out, q, v, y, ends=None) -> Trace:
     for name in ("sr", "fc"):
         cols[name] = states[name] if name in states else np.ones(len(t_out))
     imposed = eq.imposed(p)
+    fd = states.get("fd", np.zeros(len(t_out)))
     for n in range(len(t_out)):
         fce = eq.active(ca_f[n], x_ce[n], cols["fc"][n], p)[0]
-        ks = eq.k_s(fce, p)
+        ks = eq.k_s(fce, p)                    # before the depression
+        fce *= eq.depression(fd[n], p)
         if imposed:
             x = ends[n] if ends is not None else p["x_in"]
             f = eq.end_tension(x_ce[n], ks, x)

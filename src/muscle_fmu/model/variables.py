@@ -18,6 +18,7 @@ CAPACITY = "extension (force-capacity fatigue; docs/model.md, section 5)"
 LENGTH = "extension (force-length; docs/model.md, section 6)"
 ACTIVATION = "extension (activation; docs/model.md, section 7)"
 VISCOSITY = "extension (active viscosity floor; docs/model.md, section 8)"
+DEPRESSION = "extension (force depression after shortening; docs/model.md, section 9)"
 PORT = "extension (imposed length; docs/model.md, section 6)"
 
 
@@ -110,6 +111,10 @@ PARAMETERS = [
     _p("a_mc3", "s/m", 0.0, "viscosity: velocity-independent viscosity per unit contractile force, "
        "c = a_mc1 f_ce exp(-a_mc2 |dx/dt|) + a_mc3 f_ce + c_0 (0: off, the paper's eq. 13)", VISCOSITY,
        low=0.0, high=1e6),
+    _p("k_fd", "1/J", 0.0, "force depression: its growth per joule of the contractile element's shortening "
+       "work, dfd/dt = k_fd f_ce max(dx_ce/dt, 0) - fd/tau_fd (0: off, the paper's model)", DEPRESSION,
+       low=0.0, high=1e6),
+    _p("tau_fd", "s", 0.2, "force depression: its decay time constant", DEPRESSION, low=1e-3, high=1e4),
     _p("fl_w", "m", 0.0, "force-length: width of the active relation exp(-((x_ce - x_opt)/fl_w)^2) "
        "scaling f_max (0: off, the paper's model)", LENGTH, **NONNEG),
     _p("x_opt", "m", 0.0, "force-length: contractile-element shortening x_ce at which the active force "
@@ -167,8 +172,8 @@ OUTPUTS = [
 ]
 
 # The charge, the delayed charge and calcium are exact between events (closed form,
-# docs/model.md); the one continuous state is the mechanics: x_ce, counted from the
-# imposed end at an imposed length. A host controls a state's error relative to its
+# docs/model.md); the continuous states are the mechanics: x_ce, counted from the
+# imposed end at an imposed length, and the force depression fd (0 while it is off). A host controls a state's error relative to its
 # size, and there the force is k_s times the distance from that end, not from an
 # origin the host chose (docs/model.md, section 6). Its nominal is its real scale:
 # importers set absolute tolerances to nominal x rtol.
@@ -179,9 +184,11 @@ LOCALS = [
     Var("der(x_ce)", "local", "m/s", None, "contractile-element shortening velocity dx_ce/dt", PROJECT),
     Var("x_ce_rel", "local", "m", None, "the state: x_ce counted from the imposed end, x_ce - x_in "
         "(mechanics = 1: the series spring's stretch), or x_ce itself (mechanics = 0)", PROJECT, nominal=1e-3),
+    Var("fd", "local", "1", None, "the state of force depression: the contractile force is f_ce/(1 + fd) "
+        "of what it would be (0 with k_fd = 0)", DEPRESSION, nominal=0.1),
 ]
-STATE_NAMES = ["x_ce_rel"]
-_DER_UNITS = {"x_ce_rel": "m/s"}
+STATE_NAMES = ["x_ce_rel", "fd"]
+_DER_UNITS = {"x_ce_rel": "m/s", "fd": "1/s"}
 
 DERIVATIVES = [
     Var(f"der({s})", "local", _DER_UNITS[s], None, f"time derivative of {s}", PROJECT,
