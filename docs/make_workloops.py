@@ -6,10 +6,14 @@ cycle) from their recorded position and stimulus, and compare the net work per c
 measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min later in the
 run order). Run by hand (a few minutes on 2 cores):
 
-    .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--plot PNG]
+    .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--depression auto|off] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
-identify's: the activation stage off (default), on, or kept where the fit asks for it.
+identify's: the activation stage off (default), on, or kept where the fit asks for it;
+--depression auto fits the force depression by identify's rule (fit/depression.py: wl_01 is
+stimulated in each of its shortening phases); off (default, the committed figure) holds it
+off. Measured with auto: tau_fd goes to its 1 ms bound (no depression the loops can see) and
+the net work per cycle moves by at most 0.02 mJ (docs/identification.md).
 
 Units as workloopR's vignettes use them: the files are as recorded through a lever of gear
 ratio 2, so the force is doubled and the position halved (fix_GR(GR = 2)). The position is
@@ -68,13 +72,15 @@ def main() -> None:
     import argparse
     ap = argparse.ArgumentParser(description="workloopR's loops predicted from a fit of twitch, tetanus and wl_01")
     ap.add_argument("--activation", default="off", choices=["off", "on", "auto", "smooth"], help="identify's --activation")
+    ap.add_argument("--depression", default="off", choices=["auto", "off"],
+                    help="the force depression: off (the committed figure), or fitted by identify's rule (auto)")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
     args = ap.parse_args()
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from muscle_fmu.fit import identify
+    from muscle_fmu.fit import depression, identify
     from muscle_fmu.fit.baseline import rest_level
     from muscle_fmu.fit.trials import first_stimulus, stimulation
     from muscle_fmu.fmu.build import build
@@ -82,6 +88,10 @@ def main() -> None:
     fmu = build()
     fit_set = [load("twitch"), load("tetanus"), load("wl_01_4pulse")]
     fitted = list(identify.DEFAULT_FITTED) + ["f_pe", "l_pe"]     # the loops are mostly passive force
+    if args.depression == "auto":       # wl_01 repeats its bursts while the length moves
+        more, notes = depression.choose(fit_set, BASE)
+        fitted += more
+        print("\n".join(notes))
     config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False,
                                 activation=args.activation)
     res = identify.identify(fit_set, fmu, config)
