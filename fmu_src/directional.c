@@ -1,8 +1,9 @@
 /* Directional derivatives (instance.h): sensitivity = J seed, with J the exact partial
  * derivatives at this instant (model_partials, which are by x_ce at fixed x_in). At one instant
- * the outputs and derivatives depend on the states x_ce_rel, fd and the inputs as fmu/structure.py
- * lists: f, x and der(x_ce_rel) on x_ce_rel, f_load (the load spring) and x_in, v_in (the imposed
- * length), der(x_ce_rel), der(fd) and f_ce on fd too; v and i on v_ext; every other unknown on none of them (charge, calcium and the stores
+ * the outputs and derivatives depend on the states x_ce_rel, fd and the inputs as
+ * fmu/structure.py lists: f, x and der(x_ce_rel) on x_ce_rel, f_load (the load spring) and
+ * x_in, v_in (the imposed length), der(x_ce_rel), der(fd) and f_ce on fd too; v and i on
+ * v_ext; every other unknown on none of them (charge, calcium and the stores
  * are functions of time between events; amplitude and frequency act at onsets). A derivative by
  * an input is the change a set of that input makes (instance.c, apply_change): at an imposed
  * length, in Continuous-Time Mode the host holds the state x_ce_rel = x_ce - x_in, so x_in moves

@@ -349,10 +349,9 @@ static void imposed_partials(const Model *m, const Active *a, double ks, double 
 static void depression_partials(const Model *m, double fa, double u, Partials *p)
 {
     for (int j = 0; j < NUM_KNOWNS; j++) {
-        double d = 0.0;
-        if (P(k_fd) > 0.0)
-            d = P(k_fd) * ((fa > 0.0 ? p->fce[j] : 0.0) * larger(u, 0.0) + larger(fa, 0.0) * (u > 0.0 ? p->der[j] : 0.0));
-        p->dfd[j] = d - (j == 4 ? 1.0 / P(tau_fd) : 0.0);
+        double by_force = fa > 0.0 ? p->fce[j] * larger(u, 0.0) : 0.0;
+        double by_speed = u > 0.0 ? larger(fa, 0.0) * p->der[j] : 0.0;
+        p->dfd[j] = (P(k_fd) > 0.0 ? P(k_fd) * (by_force + by_speed) : 0.0) - (j == 4 ? 1.0 / P(tau_fd) : 0.0);
     }
 }
 
