@@ -226,8 +226,10 @@ def choose(trials: list[Trial], params: dict) -> tuple[list[str], list[str], lis
         notes.append(f"chosen: force-length (fl_w, x_opt): {len(imposed)} trials at {len(distinct)} resting lengths "
                      f"({lengths.min() * 1e3:.4g}-{lengths.max() * 1e3:.4g} mm)")
         notes.append("held: length-dependent activation (Ca_th, a_cl): on the rats it fits isometric and quick-"
-                     "release trials 27-37 % better and predicts their stretch-shortening cycles worse "
-                     "(docs/identification.md); add Ca_th,a_cl to --fit for the better fit of these trials")
+                     "release trials 27-37 % better and predicts their stretch-shortening cycles worse; with "
+                     "cycles and the force depression in the fit it fits quick releases at 2.5-2.8 % and "
+                     "predicts the other cycles 0.13-0.18 points worse (docs/identification.md); add "
+                     "Ca_th,a_cl to --fit for the better fit of these trials")
         change = float(np.ptp(passive))
         if change > PASSIVE_SIGNIFICANT * noise:
             names += ["f_pe", "l_pe"]
