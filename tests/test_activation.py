@@ -206,15 +206,18 @@ RAT_COLUMNS = "time=Time [s],L=Lmtc [m],stim=STIM [ ],f=fGM [N]"
 def _rat_like(native, folder, tau_act: float) -> list:
     """A 10-pulse isometric train and a 30-pulse train with a 0.2 mm quick release (the rats'
     QR step), 5 ms gate marks at 100 Hz, 2 kHz, the rats' force noise; the muscle RAT with
-    the lag tau_act."""
+    the lag tau_act, stimulated by the pulses identify reads off the marks (ideal onsets between
+    samples would make data the truth cannot fit: the fit with the lag stopped at 3 % of the
+    cost without it, where it now reaches the noise)."""
     rng = np.random.default_rng(7)
     t = np.arange(0.0, 0.65, 5e-4)
     release = np.where(t < 0.4, 0.046, np.where(t < 0.402, 0.046 - (t - 0.4) * 0.1, 0.0458))
     paths = []
     for name, length, n in (("isom", np.full(len(t), 0.045), 10), ("qr", release, 30)):
         onsets = [0.2 + j * 0.01 for j in range(n)]
-        gate = np.array([any(o <= tk < o + 5e-3 for o in onsets) for tk in t], dtype=float)
-        steps = [s for o in onsets for s in ((o, 6.6), (o + 5e-3, 0.0))]
+        gate = np.array([any(o - 1e-9 <= tk < o + 5e-3 - 1e-9 for o in onsets) for tk in t], dtype=float)
+        edges = np.flatnonzero(np.diff(gate)) + 1          # the pulses as identify reads them off the marks
+        steps = [(float(t[k]), 6.6 if gate[k] else 0.0) for k in edges]
         f = native.run({**RAT, "tau_act": tau_act, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
         path = folder / f"{name}.csv"
         np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
@@ -241,10 +244,10 @@ def test_smooth_holds_the_lag_a_fused_muscle_shows(native, fmu_path, tmp_path, c
     doc = json.loads(out.read_text())
     act = doc["activation"]
     assert act["mode"] == "smooth" and act["chosen"] == "on"
-    assert act["ripple"]["off"] > 3.0                 # measured 5.05
-    assert act["ripple"]["on"] == pytest.approx(1.0, abs=0.1)
+    assert act["ripple"]["off"] > 3.0                 # measured 5.03
+    assert act["ripple"]["on"] == pytest.approx(1.0, abs=0.05)    # measured 0.996
     assert doc["parameters"]["tau_act"] == pytest.approx(activation.START)
-    assert act["cost"]["on"] < 0.1 * act["cost"]["off"]
+    assert act["cost"]["on"] < 1e-3 * act["cost"]["off"]          # the noise floor: measured 1.2e-5 of it
     assert "tau_act" not in doc["fitted"]             # held, not fitted
     text = capsys.readouterr().out
     assert "activation stage: on (--activation smooth: without it the force ripples" in text
