@@ -88,7 +88,7 @@ def main() -> None:
     fmu = build()
     fit_set = [load("twitch"), load("tetanus"), load("wl_01_4pulse")]
     fitted = list(identify.DEFAULT_FITTED) + ["f_pe", "l_pe"]     # the loops are mostly passive force
-    if args.depression == "auto":       # wl_01 repeats its bursts while the length moves
+    if args.depression == "auto":       # wl_01 is stimulated in each of its shortening phases
         more, notes = depression.choose(fit_set, BASE)
         fitted += more
         print("\n".join(notes))

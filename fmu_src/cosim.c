@@ -15,10 +15,10 @@ static int rhs(Model *m, CaPiece *pc, double t, const double y[NY], double dy[NY
 {
     PieceValues c;
     ca_piece_eval(m, pc, t, &c);
-    if (model_ce_rate(m, &c, t, y[0], y[1], &dy[0], NULL))
+    double force;
+    if (model_ce_rate(m, &c, t, y[0], y[1], &dy[0], NULL, &force))
         return -1;
-    dy[1] = P(k_fd) > 0.0 ? model_depression_rate(m, model_ce_force(m, &c, y[0], y[1]), dy[0], y[1])
-                          : -y[1] / P(tau_fd);
+    dy[1] = model_depression_rate(m, force, dy[0], y[1]);
     return 0;
 }
 
@@ -27,7 +27,7 @@ static int speed(Model *m, CaPiece *pc, double t, const double y[NY], double *u)
     PieceValues c;
     double v;
     ca_piece_eval(m, pc, t, &c);
-    return model_ce_rate(m, &c, t, y[0], y[1], &v, u);
+    return model_ce_rate(m, &c, t, y[0], y[1], &v, u, NULL);
 }
 
 static double piece_x(Model *m, CaPiece *pc, double t, const double y[NY])

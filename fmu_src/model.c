@@ -111,13 +111,6 @@ static inline void active(const Model *m, double ca, double fc, double x_ce, dou
     a->d = depression(m, fd);
 }
 
-double model_ce_force(const Model *m, const PieceValues *c, double x_ce, double fd)
-{
-    Active a;
-    active(m, c->act, c->fc, x_ce, fd, &a);
-    return a.d * a.f;
-}
-
 double model_depression_rate(const Model *m, double f_ce, double dx_ce, double fd)
 {
     double grow = P(k_fd) > 0.0 ? P(k_fd) * larger(f_ce, 0.0) * larger(dx_ce, 0.0) : 0.0;
@@ -260,7 +253,7 @@ static void spring_rates_at(const Model *m, const PieceValues *c, double x_ce, d
 }
 
 int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double fd, double *dx_ce,
-                  double *speed)
+                  double *speed, double *force)
 {
     Active a;
     double ks, dpe;
@@ -268,6 +261,8 @@ int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double 
     if (k_s(m, a.f, &ks))
         return -1;
     double fpe = passive(m, x_ce, &dpe), fa = a.d * a.f;   /* fa: the force balance's, depressed */
+    if (force)
+        *force = fa;
     if (model_imposed(m)) {   /* eq. (13) at the imposed speed: explicit */
         double x, v;
         model_end(m, t, &x, &v);
@@ -363,7 +358,7 @@ int model_partials(Model *m, Partials *p)
     double x_ce = P(x_ce), fd = P(fd), ks, v;
     Active a;
     active(m, c->act, c->fc, x_ce, fd, &a);
-    if (k_s(m, a.f, &ks) || model_ce_rate(m, c, m->time, x_ce, fd, &v, NULL))
+    if (k_s(m, a.f, &ks) || model_ce_rate(m, c, m->time, x_ce, fd, &v, NULL, NULL))
         return -1;
     double fa = a.d * a.f, fa_x = a.d * a.by_x, fa_d = by_depression(m, &a, fd);   /* depressed */
     p->fce[0] = fa_x;   /* f_ce moves with x_ce only through the force-length */
@@ -661,7 +656,7 @@ int model_evaluate(Model *m)
     stages_at(m, m->time, &sv);
     if (model_outputs_from(m, &sv))
         return -1;
-    if (model_ce_rate(m, &sv.c, m->time, P(x_ce), P(fd), &P(der_x_ce), NULL))
+    if (model_ce_rate(m, &sv.c, m->time, P(x_ce), P(fd), &P(der_x_ce), NULL, NULL))
         return -1;
     P(der_x_ce_rel) = P(der_x_ce) - (model_imposed(m) ? P(v_in) : 0.0);
     P(der_fd) = model_depression_rate(m, P(f_ce), P(der_x_ce), P(fd));

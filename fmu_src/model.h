@@ -55,11 +55,9 @@ typedef struct {
 
 /* dx_ce/dt at time t for calcium ca, its rate dca and the states x_ce, fd (eqs. 10-16); with
  * speed not NULL also the muscle's speed dx/dt, where the viscosity of eq. (13) has its |dx/dt|
- * kink. */
+ * kink, and with force not NULL the contractile force f_ce after the depression (fd's rate). */
 MUSCLE_INTERNAL int model_ce_rate(Model *m, const PieceValues *c, double t, double x_ce, double fd,
-                                  double *dx_ce, double *speed);
-/* The contractile force f_ce (after the depression fd) for the stages c at x_ce. */
-MUSCLE_INTERNAL double model_ce_force(const Model *m, const PieceValues *c, double x_ce, double fd);
+                                  double *dx_ce, double *speed, double *force);
 /* dfd/dt = k_fd max(f_ce, 0) max(dx_ce/dt, 0) - fd/tau_fd, f_ce the depressed contractile force. */
 MUSCLE_INTERNAL double model_depression_rate(const Model *m, double f_ce, double dx_ce, double fd);
 /* The length is imposed (mechanics = 1), not the load spring's. */

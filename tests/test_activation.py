@@ -203,6 +203,14 @@ RAT_NOISE = 4e-4      # N: the rats' force noise (GMe1 0.25-0.48 mN), far below 
 RAT_COLUMNS = "time=Time [s],L=Lmtc [m],stim=STIM [ ],f=fGM [N]"
 
 
+def marked_pulses(t: np.ndarray, onsets: list[float], width: float = 5e-3, volts: float = 6.6):
+    """(gate, v_ext steps): 5 ms stimulator marks sampled on t, as the rats' STIM column has
+    them, and the pulses identify reads off those marks (their edges at the samples)."""
+    gate = np.array([any(o - 1e-9 <= tk < o + width - 1e-9 for o in onsets) for tk in t], dtype=float)
+    edges = np.flatnonzero(np.diff(gate)) + 1
+    return gate, [(float(t[k]), volts if gate[k] else 0.0) for k in edges]
+
+
 def _rat_like(native, folder, tau_act: float) -> list:
     """A 10-pulse isometric train and a 30-pulse train with a 0.2 mm quick release (the rats'
     QR step), 5 ms gate marks at 100 Hz, 2 kHz, the rats' force noise; the muscle RAT with
@@ -215,9 +223,7 @@ def _rat_like(native, folder, tau_act: float) -> list:
     paths = []
     for name, length, n in (("isom", np.full(len(t), 0.045), 10), ("qr", release, 30)):
         onsets = [0.2 + j * 0.01 for j in range(n)]
-        gate = np.array([any(o - 1e-9 <= tk < o + 5e-3 - 1e-9 for o in onsets) for tk in t], dtype=float)
-        edges = np.flatnonzero(np.diff(gate)) + 1          # the pulses as identify reads them off the marks
-        steps = [(float(t[k]), 6.6 if gate[k] else 0.0) for k in edges]
+        gate, steps = marked_pulses(t, onsets)
         f = native.run({**RAT, "tau_act": tau_act, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
         path = folder / f"{name}.csv"
         np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),

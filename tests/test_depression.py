@@ -18,6 +18,7 @@ from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
+from test_activation import marked_pulses
 
 PROTOCOLS = ["depression_tetanus", "imposed_ssc_depression"]
 
@@ -125,9 +126,7 @@ def _cycles(native, folder, n_cycles: int = 2) -> list:
     paths = []
     for name, length, onsets in (("ssc", ssc, onsets_ssc),
                                  ("isom", np.full(len(t), 0.045), [0.2 + 0.01 * j for j in range(10)])):
-        gate = np.array([any(o - 1e-9 <= tk < o + 5e-3 - 1e-9 for o in onsets) for tk in t], dtype=float)
-        edges = np.flatnonzero(np.diff(gate)) + 1          # the pulses as identify reads them off the marks
-        steps = [(float(t[k]), 6.6 if gate[k] else 0.0) for k in edges]
+        gate, steps = marked_pulses(t, onsets)
         f = native.run({**RAT, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
         path = folder / f"{name}.csv"
         np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, NOISE, len(t))]),

@@ -4,12 +4,12 @@ where it starts.
 The depression grows with the contractile element's shortening work while the muscle is
 active and decays with tau_fd. A trial whose muscle is stimulated in two or more separate
 shortening phases (a stretch-shortening cycle's bursts, a work loop's cycles) shows both:
-the work of one phase's shortening and how much of its effect is left at the next. Isometric, quick-release and step-ramp trials
-do not separate it from the force-length and the viscosity: on rat GMe1, fitted from those
-alone, it took k_fd 26.7 1/J and predicted the cycles worse (4.96 % against 3.73 %); with
-every 4th cycle in the fit it took 13.8 +- 0.1 1/J and predicted the other cycles better
-(2.66 % against 3.07 %); GMe2, held out of the choice, 12.2 +- 0.1 1/J and 2.17 % against
-2.62 % (docs/identification.md). So it is fitted only where such a trial is among the
+the work of one phase's shortening and how much of its effect is left at the next.
+Isometric, quick-release and step-ramp trials do not separate it from the force-length and
+the viscosity: on rat GMe1, fitted from those alone, it took k_fd 26.4 1/J and predicted the
+cycles worse (4.96 % against 3.73 %); with every 4th cycle in the fit it took 13.7 +- 0.1 1/J
+and predicted the other cycles better (2.66 % against 3.07 %); GMe2, held out of the choice,
+12.2 +- 0.1 1/J and 2.17 % against 2.62 % (docs/identification.md). So it is fitted only where such a trial is among the
 fitted ones, and held off otherwise, and the note says which trial to record.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from muscle_fmu.fit.responses import BURST_GAP
 from muscle_fmu.fit.trials import Trial, pulse_onsets
 
 NAMES = ["k_fd", "tau_fd"]
-START_DEPRESSION = 1.0    # the start: one burst's measured work would depress the force by this much
+START_DEPRESSION = 1.0    # the start: one phase's measured work would depress the force by this much
 SHORTENING = 5e-4         # m: a shortening phase counts from this much shortening on
 
 
@@ -45,12 +45,17 @@ def shortening_phases(tr: Trial) -> list[tuple[float, float]]:
     return phases
 
 
-def active_phases(tr: Trial, settings: dict) -> int:
-    """How many of the shortening phases the muscle is active in: a pulse in the phase or in
-    the BURST_GAP before it (a twitch's force lasts that long; workloopR's 2-pulse loop
-    stimulates just before each shortening)."""
+def active_shortening(tr: Trial, settings: dict) -> list[tuple[float, float]]:
+    """The shortening phases the muscle is active in: a pulse in the phase or in the BURST_GAP
+    before it (a twitch's force lasts that long; workloopR's 2-pulse loop stimulates just
+    before each shortening)."""
     onsets = np.array(pulse_onsets(tr, settings))
-    return sum(bool(((onsets >= a - BURST_GAP) & (onsets < b)).any()) for a, b in shortening_phases(tr))
+    return [(a, b) for a, b in shortening_phases(tr) if ((onsets >= a - BURST_GAP) & (onsets < b)).any()]
+
+
+def active_phases(tr: Trial, settings: dict) -> int:
+    """How many of the shortening phases the muscle is active in."""
+    return len(active_shortening(tr, settings))
 
 
 def cycles(trials: list[Trial], params: dict) -> list[str]:
@@ -79,14 +84,14 @@ def phase_work(tr: Trial, settings: dict) -> float:
     """The largest measured work of one active shortening phase [J]: its peak force above the
     rest before the first pulse, times the phase's shortening."""
     t, x = tr.length
-    f, onsets = tr.data["f"], np.array(pulse_onsets(tr, settings))
-    if not len(onsets):
+    phases, f, onsets = active_shortening(tr, settings), tr.data["f"], pulse_onsets(tr, settings)
+    if not phases:
         return 0.0
     rest = rest_level(tr.time, f, float(onsets[0]))[0]
     largest = 0.0
-    for a, b in shortening_phases(tr):
+    for a, b in phases:
         inside = (tr.time >= a) & (tr.time <= b)
-        if inside.any() and ((onsets >= a - BURST_GAP) & (onsets < b)).any():
+        if inside.any():
             largest = max(largest, float(f[inside].max() - rest) * float(np.interp(b, t, x) - np.interp(a, t, x)))
     return largest
 
