@@ -3,6 +3,9 @@ and the first tetanus, predict the second tetanus (another frequency), beside th
 2003 baseline. Prints one row per muscle and the summary.
 
     .venv/bin/python benchmarks/bench_population.py [--muscles 20] [--workers 2] [--no-drift]
+        [--lag] [--activation off|on|auto]
+
+--lag: the muscles of population.with_lag (an activation lag of 3-8 ms, the first none).
 """
 from __future__ import annotations
 
@@ -33,10 +36,14 @@ def main() -> None:
     ap.add_argument("--fit", help="comma-separated parameters (default: identify's default set)")
     ap.add_argument("--auto", action="store_true", help="as --fit auto")
     ap.add_argument("--method", default="slsqp", choices=["slsqp", "trf"])
+    ap.add_argument("--lag", action="store_true", help="muscles with an activation lag (population.with_lag)")
+    ap.add_argument("--activation", default="off", help="identify's --activation")
     args = ap.parse_args()
     fmu = build()
     native = NativeModel(fmu)
     muscles = population.make(native, args.muscles)
+    if args.lag:
+        muscles = population.with_lag(native, muscles)
     rows = []
     print(f"{'muscle':6s} {'f_max':>7s} {'ratio':>6s} {'fit s':>6s} {'R2 tw':>7s} {'R2 tet':>7s} {'pred':>7s} "
           f"{'Ding tw':>7s} {'Ding tet':>8s} {'Ding pr':>7s} {'Ding s':>6s} "
@@ -49,7 +56,8 @@ def main() -> None:
             fit_trials = [trials.load(paths["twitch"]), trials.load(paths["tetanus_a"])]
             fitted = args.fit.split(",") if args.fit else list(identify.DEFAULT_FITTED)
             config = identify.FitConfig(fitted=fitted, progress=False, workers=args.workers, baseline=args.baseline,
-                                        auto=args.auto, method=args.method)
+                                        auto=args.auto, method=args.method,
+                                        activation=args.activation)
             t0 = time.perf_counter()
             res = identify.identify(fit_trials, fmu, config)
             if any("the muscle tires" in w for w in res.verdict.warnings):    # as a user would: --fatigue
@@ -67,7 +75,9 @@ def main() -> None:
                   f"{status:>7s}  " + " ".join(f"{v:6.1f}" for v in z)
                   + (f"  {res.fatigue.chosen}: k_fc {res.parameters['k_fc']:.3g} (true {m.truth['k_fc']:.3g}, "
                      f"z {(res.parameters['k_fc'] - m.truth['k_fc']) / res.stderr['k_fc']:.1f})"
-                     if res.fatigue and res.fatigue.chosen == "capacity" else ""), flush=True)
+                     if res.fatigue and res.fatigue.chosen == "capacity" else "")
+                  + (f"  stage {res.activation.chosen}: tau_act {1e3 * res.parameters.get('tau_act', 0.0):.2f} ms "
+                     f"(true {1e3 * m.truth.get('tau_act', 0.0):.2f})" if res.activation else ""), flush=True)
     r2 = np.array([p.r2 for _, _, p, _ in rows])
     tw = np.array([r.r2[0] for _, r, _, _ in rows])
     secs = np.array([s for *_, s in rows])

@@ -144,6 +144,28 @@ def make(native, n: int = 20, seed: int = 17) -> list[Muscle]:
     return muscles
 
 
+LAG_RANGE = (3e-3, 8e-3)      # s: tau_act, log-uniform (with_lag)
+
+
+def with_lag(native, muscles: list[Muscle], seed: int = 31) -> list[Muscle]:
+    """The same muscles with an activation lag (tau_act, docs/model.md section 7) drawn
+    log-uniform over LAG_RANGE from a stream of their own; the first has none (the stage
+    auto must then not keep). Why: laid beside workloopR's four twitches, the paper's model's
+    twitches rise too abruptly. The rise's shape, (t50 - t10) / (t90 - t50) of the peak: 0.58-0.62
+    on workloopR, 0.44-0.51 on all 20 muscles of make() without a lag, 0.52-0.71 with 3-8 ms
+    (median 0.61 at 5 ms). The twitch/tetanus ratio is the lagged muscle's."""
+    rng, t, out = np.random.default_rng(seed), _times(), []
+    for k, m in enumerate(muscles):
+        tau = 0.0 if k == 0 else math.exp(rng.uniform(*np.log(LAG_RANGE)))
+        truth = {**m.truth, "tau_act": float(tau)}
+        peaks = []
+        for kind in ("twitch", "tetanus_a"):
+            f = native.run({**truth, "k_l": K_L, **m.trials[kind][0]}, t, rtol=1e-10)
+            peaks.append(float(f.max() - f[0]))
+        out.append(Muscle(f"{m.name}_lag", truth, dict(m.trials), peaks[0] / peaks[1], dict(m.loss)))
+    return out
+
+
 def with_loss(muscles: list[Muscle], seed: int = 24) -> list[Muscle]:
     """The same muscles losing resting tension as isolated muscles do (Loss), drawn from a
     stream of their own: the first loses nothing (the form auto must then not take), the

@@ -80,6 +80,39 @@ def test_population_is_fitted_and_predicted(muscles, native, fmu_path, tmp_path)
     assert drains and max(abs(d) for d in drains) <= 2.0, drains
 
 
+@pytest.fixture(scope="module")
+def lagging(muscles, native):
+    return population.with_lag(native, muscles)
+
+
+@pytest.mark.parametrize("k", [2, 18])
+def test_auto_keeps_the_lag_a_population_muscle_has(lagging, native, fmu_path, tmp_path, k):
+    """With an activation lag in the truth (population.with_lag), the plain fit is biased:
+    f_max, a_c2 or alpha more than 4 standard errors from the generating value (m02: 8.5,
+    m18: 110, the largest two of the 19 lagged ones, benchmarks/bench_population.py --lag).
+    --activation auto keeps the stage there, and all three come back within 3.5 standard errors
+    (tau_act itself trades with alpha's decay: docs/identification.md, "The activation stage")."""
+    m = lagging[k]
+    assert m.truth["tau_act"] > 0.0
+    paths = population.write(native, m, tmp_path)
+    plain = _fit(paths, fmu_path, ding=False)
+    z_plain = [(plain.parameters[n] - m.truth[n]) / plain.stderr[n] for n in IDENTIFIED]
+    assert max(abs(v) for v in z_plain) > 4.0, z_plain
+    res = _fit(paths, fmu_path, ding=False, activation="auto")
+    assert res.activation.chosen == "on", res.activation.text()
+    z = [(res.parameters[n] - m.truth[n]) / res.stderr[n] for n in IDENTIFIED]
+    assert max(abs(v) for v in z) <= 3.5, z
+    assert 1e-3 < res.parameters["tau_act"] < 3.0 * m.truth["tau_act"]
+
+
+def test_auto_holds_off_the_lag_a_population_muscle_has_not(lagging, native, fmu_path, tmp_path):
+    """The first muscle of with_lag has none: auto leaves the stage off."""
+    m = lagging[0]
+    assert m.truth["tau_act"] == 0.0
+    res = _fit(population.write(native, m, tmp_path), fmu_path, ding=False, activation="auto")
+    assert res.activation.chosen == "off" and res.parameters.get("tau_act", 0.0) == 0.0, res.activation.text()
+
+
 def _sag(native, m) -> float:
     """The generating muscle's sag on its first tetanus, noise-free (0 for one without k_fc)."""
     if not m.truth.get("k_fc"):
