@@ -273,6 +273,19 @@ def test_auto_names_a_ripple_it_leaves():
     assert "ripples" not in smooth.text()
 
 
+def test_auto_says_when_its_search_ended_above_the_fit_without_the_stage():
+    """A local search from the optimum without the stage, with a lag added, that ends above that
+    optimum has stopped in another valley (workloopR's twitch + tetanus: 2.53x from 10 ms, where
+    SLSQP reaches the lag's lower bound): the report says so, not only the cost ratio."""
+    lost = activation.Choice(chosen="off", cost={"off": 1.0, "on": 2.53}, r2={"off": [0.99], "on": [0.98]},
+                             tau_act=6.9e-3)
+    assert "ended above the fit without it, in another valley (from tau_act 10 ms)" in lost.text()
+    assert "--activation on" in lost.text()
+    kept = activation.Choice(chosen="on", cost={"off": 1.0, "on": 0.9}, r2={"off": [0.99], "on": [0.995]},
+                             tau_act=6.9e-3)
+    assert "another valley" not in kept.text()
+
+
 def test_smooth_holds_no_lag_where_the_force_is_as_smooth_as_the_muscle(native, fmu_path, tmp_path, capsys):
     """The same muscle without a lag: the fit's ripple is the measured's, no lag is held; and a
     lag given with --set as well is refused, naming both."""

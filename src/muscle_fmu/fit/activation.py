@@ -68,6 +68,12 @@ class Choice:
         rule = (f"kept where it lowers the cost to below {SUPPORT:g} of the fit without it and by more "
                 f"than {CHI2_1_999:g} residual variances")
         text = f"activation stage: {self.chosen} (tau_act {1e3 * self.tau_act:.3g} ms: {self._against()}; {rule})"
+        if self.cost["on"] > self.cost["off"]:
+            # a search from the optimum without the stage, plus a lag, cannot lose by the stage itself
+            # (a short lag is nearly the fit without it): it stopped in another valley
+            text += ("; the search with the stage ended above the fit without it, in another valley "
+                     f"(from tau_act {1e3 * START:g} ms): it found no lag that helps, which is not to "
+                     "say there is none; --activation on fits it from the data's start")
         kept = self.ripple.get(self.chosen)
         if kept is not None and kept > RIPPLE_MAX:
             text += (f"; the fit's force ripples {kept:.2f}x the measured above {ripple.RIPPLE_HZ:g} Hz in the "
