@@ -288,20 +288,53 @@ def test_the_fits_difference_jacobian_agrees_with_a_converged_one(fmu_path, prep
 
 def test_search_defaults_follow_an_imposed_length_and_yield_to_the_user():
     """Every trial at an imposed length: baseline rest, unweighted, one local search from the
-    data's start, no screen, no Ding yardstick, and a note that says so; what the user gives
+    data's start, no screen, no Ding yardstick, and a note that says so, with the general search
+    to fit again with where that one fails (identify._wider); what the user gives
     wins and is not noted; isometric trials keep the general defaults, unnoted."""
     from muscle_fmu.fit import identify
     from muscle_fmu.fit.trials import Trial
     imposed = [Trial("a", "a.csv", np.zeros(3), {}, length=(np.zeros(2), np.zeros(2)))]
     isometric = [Trial("b", "b.csv", np.zeros(3), {})]
     chosen, notes = identify.search_defaults(imposed, {})
-    assert chosen == {"baseline": "rest", "weights": "none", "starts": 1, "screen": 0, "ding": False}
+    assert chosen == {"baseline": "rest", "weights": "none", "starts": 1, "screen": 0, "ding": False,
+                      "retry": {"starts": identify.DEFAULTS["starts"], "screen": identify.DEFAULTS["screen"]}}
     assert notes == ["chosen for trials at an imposed length: baseline rest, weights none, starts 1, screen 0, "
                      "ding False (docs/identification.md; give them to override)"]
     chosen, notes = identify.search_defaults(imposed, {"weights": "range", "starts": 3, "screen": None})
     assert chosen["weights"] == "range" and chosen["starts"] == 3 and "weights" not in notes[0]
+    assert "retry" not in chosen           # the user's search is the one run, failed or not
     chosen, notes = identify.search_defaults(imposed + isometric, {})
     assert chosen == identify.DEFAULTS and notes == []
+
+
+def test_a_failed_first_search_is_fitted_again_with_the_wider_one(monkeypatch):
+    """identify: where the search chosen for imposed-length trials fails, the fit runs again with
+    config.retry's search; the lower cost is kept, with both fits' time and runs, and the report
+    says so; a fit that does not fail, or a search the user chose (no retry), runs once."""
+    from muscle_fmu.fit import identify, trust
+    calls = []
+
+    def result(cost, status, seconds):
+        v = trust.Verdict(status=status, reason="the model does not follow q (R2 -1.108 < 0.5)" if status == "failed" else "")
+        return identify.FitResult(parameters={}, fitted=[], per_trial=[], offsets=[], rmse=[], r2=[], stderr={},
+                                  at_bound=[], model_runs=10, seconds=seconds, cost=cost, times=[], measured=[],
+                                  predicted=[], verdict=v)
+
+    def fake(trials, library, config):
+        calls.append((config.starts, config.screen))
+        return result(*{1: (5e4, "failed", 1.0), 4: (7e3, "ok", 2.0)}[config.starts])
+    monkeypatch.setattr(identify, "fit_any", fake)
+    monkeypatch.setattr(identify.parallel, "library_bytes", lambda fmu: b"")
+    retry = {"starts": 4, "screen": 256}
+    res = identify.identify([], "x.fmu", identify.FitConfig(starts=1, screen=0, retry=retry, progress=False))
+    assert calls == [(1, 0), (4, 256)] and res.cost == 7e3 and res.verdict.status == "ok"
+    assert (res.seconds, res.model_runs) == (3.0, 20)
+    assert any("the one local search from the data's start failed (the model does not follow q" in w
+               and "fitted again with starts 4, screen 256: kept, cost 7000 against 5e+04" in w
+               for w in res.verdict.warnings)
+    calls.clear()
+    res = identify.identify([], "x.fmu", identify.FitConfig(starts=1, screen=0, progress=False))
+    assert calls == [(1, 0)] and res.verdict.status == "failed"
 
 
 def test_the_bare_command_fits_a_muscle_at_imposed_lengths(fmu_path, preparation, tmp_path, capsys):

@@ -95,10 +95,41 @@ def test_the_shared_rats_kinds_start_in_every_combination(rat, fmu_path):
 
 
 @needs_rats
-def test_gme1_quick_releases_and_isometric_trials_start(fmu_path):
-    """The set the bare command refused (every QR and ISOM trial of GMe1): it starts, and the
-    note says what was repaired."""
-    group = [trials.load(p, COLUMNS) for k in ("QR", "ISOM") for p in sorted((RATS / "GMe1" / k).glob("*.csv"))]
+def test_gme1_quick_releases_and_isometric_trials_start_from_a_series_strain(fmu_path):
+    """The set the bare command once refused (every QR and ISOM trial of GMe1; its quick releases
+    move the length by less than 0.5 mm, so they give no stiffness): k_s0 starts from a series
+    spring stretched 4 % of the longest resting length at the largest force, computed here from
+    the files, and the start needs no repair (it did while k_s0 started at the table's 6.15e6 N/m:
+    c_0 = 6150 N.s/m against |a_mc1 f_ce(0)| = 50248)."""
+    paths = [p for k in ("QR", "ISOM") for p in sorted((RATS / "GMe1" / k).glob("*.csv"))]
+    group = [trials.load(p, COLUMNS) for p in paths]
+    largest, longest = 0.0, 0.0
+    for p in paths:
+        data = np.genfromtxt(p, delimiter=",", names=True)
+        first = data["Time_s"][np.argmax(data[data.dtype.names[2]] > 4.0)]
+        longest = max(longest, float(np.interp(first, data["Time_s"], data["Lmtc_m"])))
+        largest = max(largest, float(data["fGM_N"].max()))
     res = start_only(group, parallel.library_bytes(fmu_path))
     assert math.isfinite(res.cost)
-    assert any("start repaired" in w for w in res.verdict.warnings), res.verdict.warnings
+    assert res.parameters["k_s0"] == pytest.approx(largest / (0.04 * longest), rel=0.01)
+    assert not any("start repaired" in w for w in res.verdict.warnings), res.verdict.warnings
+
+
+@needs_rats
+@pytest.mark.parametrize("rat", ["GMe1", "GMe2"])
+@pytest.mark.parametrize("kind", ["ISOM", "QR"])
+def test_one_kind_of_a_rat_s_trials_alone_is_fitted(rat, kind, fmu_path):
+    """The bare command's fit of one kind alone, as a user with only isometric trials (or only
+    quick releases) runs it, does not collapse: before k_s0 started from the series strain
+    GMe2's isometric trials ended at f_max 0.027 N with every R2 below 0.04 (a screen and four
+    searches too), its quick releases at R2 -1.1. The fit follows the trials: at most one below
+    R2 0.5 (GMe1's 4-pulse train at 40.5 mm, which the model makes too strong, docs/identification.md),
+    the median at least 0.95."""
+    group = [trials.load(p, COLUMNS) for p in sorted((RATS / rat / kind).glob("*.csv"))]
+    search, _ = identify.search_defaults(group, {})
+    fitted, held, notes = identify.default_fitted(group, {"amplitude": 6.6})
+    config = identify.FitConfig(fitted=fitted, at_resolution=held, base={"amplitude": 6.6}, notes=notes,
+                                progress=False, **search)
+    res = identify.identify(group, fmu_path, config)
+    assert res.verdict.status == "ok", res.verdict.reason
+    assert sum(r < 0.5 for r in res.r2) <= 1 and float(np.median(res.r2)) >= 0.95, res.r2

@@ -76,6 +76,8 @@ class FitConfig:
     notes: list[str] = field(default_factory=list)   # what the command chose to fit and why (default_fitted)
     at_resolution: list[str] = field(default_factory=list)   # held at what the sampling resolves (c_0: one
                                                          # sample; trials with no passive motion)
+    retry: dict = field(default_factory=dict)   # the search to fit again with where this one fails
+                                                # (search_defaults: the general one, where it chose IMPOSED's)
 
 
 @dataclass
@@ -126,7 +128,27 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
     if config.deadline is None:
         config = dataclasses.replace(config, deadline=watch.deadline(config.budget))
     watch.start(config.progress, config.budget)
-    return fit_any(trials, parallel.library_bytes(fmu), config)
+    library = parallel.library_bytes(fmu)
+    result = fit_any(trials, library, config)
+    if result.verdict.status != "failed" or not config.retry or result.stopped:
+        return result
+    return _wider(trials, library, config, result)
+
+
+def _wider(trials: list[Trial], library: bytes, config: FitConfig, failed: FitResult) -> FitResult:
+    """The fit again with config.retry's search (a screen and several local searches) where the
+    one local search chosen for imposed-length trials failed; the lower cost is kept. (GMe2's
+    quick releases alone: one search from the data's start ended with R2 -1.1, the screen and four
+    searches at cost 7099 N^2 with every trial followed.)"""
+    wider = fit_any(trials, library, dataclasses.replace(config, retry={}, **config.retry))
+    kept = wider if wider.cost < failed.cost else failed
+    kept.seconds, kept.model_runs = failed.seconds + wider.seconds, failed.model_runs + wider.model_runs
+    search = ", ".join(f"{k} {v}" for k, v in config.retry.items())
+    kept.verdict.warnings.append(
+        f"the one local search from the data's start failed ({failed.verdict.reason}); fitted again with "
+        f"{search}: " + ("kept, cost {:.4g} against {:.4g}".format(wider.cost, failed.cost) if kept is wider else
+                         "no better (cost {:.4g} against {:.4g}): the first kept".format(wider.cost, failed.cost)))
+    return kept
 
 
 def default_fitted(trials: list[Trial], base: dict) -> tuple[list[str], list[str], list[str]]:
@@ -171,6 +193,8 @@ def search_defaults(trials: list[Trial], given: dict) -> tuple[dict, list[str]]:
     by_data = [k for k in IMPOSED if imposed and given.get(k) is None]
     notes = [f"chosen for trials at an imposed length: {', '.join(f'{k} {chosen[k]}' for k in by_data)} "
              "(docs/identification.md; give them to override)"] if by_data else []
+    if "starts" in by_data and "screen" in by_data:
+        chosen["retry"] = {k: DEFAULTS[k] for k in ("starts", "screen")}
     return chosen, notes
 
 

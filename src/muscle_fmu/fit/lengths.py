@@ -153,17 +153,22 @@ def _threshold_length(rows) -> dict[str, float]:
 
 def _series(trials: list[Trial], rows) -> dict[str, float]:
     """k_s0 from the quick changes of length; without one, on absolute lengths (all of them
-    longer than ten times their spread), from SERIES_STRAIN at the largest force."""
+    longer than ABSOLUTE times their spread), from SERIES_STRAIN at the largest force."""
     quick = [k for tr in trials if tr.length is not None and (k := quick_stiffness(tr)) is not None]
     if quick:
         return {"k_s0": float(np.median(quick))}
     lengths = np.array([r[0] for r in rows])
-    if lengths.min() > 10.0 * max(float(np.ptp(lengths)), 1e-6):
+    if lengths.min() > ABSOLUTE * max(float(np.ptp(lengths)), 1e-6):
         return {"k_s0": max(r[1] + r[2] for r in rows) / (SERIES_STRAIN * float(lengths.max()))}
     return {}
 
 
 SEVERAL = 5e-4      # m: resting lengths this far apart are different lengths
+ABSOLUTE = 1.0      # resting lengths all longer than this times their spread are a muscle's, not a lever's
+                    # position about its zero (workloopR's: -3.0 to +0.6 mm). It was 10: the rats' isometric
+                    # trials (40.5-46.5 mm, 6.8x) fell outside, k_s0 started at the table's 6.15e6 N/m, and a
+                    # fit of them alone collapsed (GMe2: f_max 0.027 N, every R2 below 0.04, a screen and four
+                    # searches too). 1 takes in a force-length study over 0.7-1.3 L_opt (1.17x)
 MOVING = 1e-3       # m: a trial whose length moves this much has a moving length (chosen on GMe1: its step-ramps
                     # move 1.72-12.5 mm, its quick releases and isometric trials 0.18-0.53 mm, the servo's give;
                     # GMe2, held out: 1.87-14.4 against 0.21-0.62 mm)
