@@ -128,7 +128,11 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
     if config.deadline is None:
         config = dataclasses.replace(config, deadline=watch.deadline(config.budget))
     watch.start(config.progress, config.budget)
-    library = parallel.library_bytes(fmu)
+    return fit_retrying(trials, parallel.library_bytes(fmu), config)
+
+
+def fit_retrying(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
+    """fit_any, and where it fails with a search config.retry widens, again with that one."""
     result = fit_any(trials, library, config)
     if result.verdict.status != "failed" or not config.retry or result.stopped:
         return result
@@ -249,7 +253,7 @@ def fit_auto(trials: list[Trial], library: bytes, config: FitConfig) -> FitResul
 def _each_task(shared, group: list[Trial]) -> FitResult | str:
     library, config = shared
     try:
-        return fit_any(group, library, config)
+        return fit_retrying(group, library, config)
     except ModelError as e:          # one bad recording does not stop the study
         return f"{group[0].file if len(group) == 1 else 'group'}: {e}"
 
