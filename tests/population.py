@@ -117,16 +117,22 @@ def _times() -> np.ndarray:
     return np.arange(int(DURATION * RATE)) / RATE
 
 
+def _peaks(native, truth: dict, protocols: dict, t: np.ndarray) -> dict[str, float]:
+    """The twitch's and the first tetanus's rise above rest, noise-free."""
+    out = {}
+    for kind in ("twitch", "tetanus_a"):
+        f = native.run({**truth, "k_l": K_L, **protocols[kind]}, t, rtol=1e-10)
+        out[kind] = float(f.max() - f[0])
+    return out
+
+
 def make(native, n: int = 20, seed: int = 17) -> list[Muscle]:
     """n muscles; `native` is a NativeModel (the batch library)."""
     rng = np.random.default_rng(seed)
     muscles, t = [], _times()
     while len(muscles) < n:
         truth, protocols = _draw(rng), _protocols(rng)
-        peaks = {}
-        for kind in ("twitch", "tetanus_a"):
-            f = native.run({**truth, "k_l": K_L, **protocols[kind]}, t, rtol=1e-10)
-            peaks[kind] = float(f.max() - f[0])
+        peaks = _peaks(native, truth, protocols, t)
         ratio = peaks["twitch"] / peaks["tetanus_a"]
         if not 0.01 <= ratio <= 0.3 or peaks["tetanus_a"] < 0.3 * truth["f_max"]:
             continue                      # outside what real muscles show: draw again
@@ -158,11 +164,9 @@ def with_lag(native, muscles: list[Muscle], seed: int = 31) -> list[Muscle]:
     for k, m in enumerate(muscles):
         tau = 0.0 if k == 0 else math.exp(rng.uniform(*np.log(LAG_RANGE)))
         truth = {**m.truth, "tau_act": float(tau)}
-        peaks = []
-        for kind in ("twitch", "tetanus_a"):
-            f = native.run({**truth, "k_l": K_L, **m.trials[kind][0]}, t, rtol=1e-10)
-            peaks.append(float(f.max() - f[0]))
-        out.append(Muscle(f"{m.name}_lag", truth, dict(m.trials), peaks[0] / peaks[1], dict(m.loss)))
+        peaks = _peaks(native, truth, {kind: settings for kind, (settings, *_) in m.trials.items()}, t)
+        out.append(Muscle(f"{m.name}_lag", truth, dict(m.trials), peaks["twitch"] / peaks["tetanus_a"],
+                          dict(m.loss)))
     return out
 
 

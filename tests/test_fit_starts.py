@@ -6,6 +6,7 @@ every trial, the standard errors), with the bare command's settings (only the am
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 from pathlib import Path
@@ -13,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from muscle_fmu import parallel
+from muscle_fmu import cli, parallel
 from muscle_fmu.fit import identify, repair, trials
 from muscle_fmu.model import equations as eq
 from muscle_fmu.model.equations import ModelError
@@ -118,18 +119,18 @@ def test_gme1_quick_releases_and_isometric_trials_start_from_a_series_strain(fmu
 @needs_rats
 @pytest.mark.parametrize("rat", ["GMe1", "GMe2"])
 @pytest.mark.parametrize("kind", ["ISOM", "QR"])
-def test_one_kind_of_a_rat_s_trials_alone_is_fitted(rat, kind, fmu_path):
+def test_one_kind_of_a_rat_s_trials_alone_is_fitted(rat, kind, fmu_path, tmp_path):
     """The bare command's fit of one kind alone, as a user with only isometric trials (or only
     quick releases) runs it, does not collapse: before k_s0 started from the series strain
     GMe2's isometric trials ended at f_max 0.027 N with every R2 below 0.04 (a screen and four
     searches too), its quick releases at R2 -1.1. The fit follows the trials: at most one below
     R2 0.5 (GMe1's 4-pulse train at 40.5 mm, which the model makes too strong, docs/identification.md),
     the median at least 0.95."""
-    group = [trials.load(p, COLUMNS) for p in sorted((RATS / rat / kind).glob("*.csv"))]
-    search, _ = identify.search_defaults(group, {})
-    fitted, held, notes = identify.default_fitted(group, {"amplitude": 6.6})
-    config = identify.FitConfig(fitted=fitted, at_resolution=held, base={"amplitude": 6.6}, notes=notes,
-                                progress=False, **search)
-    res = identify.identify(group, fmu_path, config)
-    assert res.verdict.status == "ok", res.verdict.reason
-    assert sum(r < 0.5 for r in res.r2) <= 1 and float(np.median(res.r2)) >= 0.95, res.r2
+    out = tmp_path / "fit.json"
+    columns = ",".join(f"{k}={v}" for k, v in COLUMNS.items())
+    code = cli.main(["identify", *map(str, sorted((RATS / rat / kind).glob("*.csv"))), "--columns", columns,
+                     "--set", "amplitude=6.6", "--fmu", str(fmu_path), "--out", str(out), "--quiet"])
+    doc = json.loads(out.read_text())
+    r2 = [t["r2"] for t in doc["trials"]]
+    assert code == 0 and doc["status"] == "ok", doc["reason"]
+    assert sum(r < 0.5 for r in r2) <= 1 and float(np.median(r2)) >= 0.95, r2

@@ -148,10 +148,10 @@ def _wider(trials: list[Trial], library: bytes, config: FitConfig, failed: FitRe
     kept = wider if wider.cost < failed.cost else failed
     kept.seconds, kept.model_runs = failed.seconds + wider.seconds, failed.model_runs + wider.model_runs
     search = ", ".join(f"{k} {v}" for k, v in config.retry.items())
+    outcome = "kept" if kept is wider else "no better, the first kept"
     kept.verdict.warnings.append(
         f"the one local search from the data's start failed ({failed.verdict.reason}); fitted again with "
-        f"{search}: " + ("kept, cost {:.4g} against {:.4g}".format(wider.cost, failed.cost) if kept is wider else
-                         "no better (cost {:.4g} against {:.4g}): the first kept".format(wider.cost, failed.cost)))
+        f"{search}: {outcome}, cost {wider.cost:.4g} against {failed.cost:.4g}")
     return kept
 
 
