@@ -117,6 +117,29 @@ def test_gme1_quick_releases_and_isometric_trials_start_from_a_series_strain(fmu
 
 
 @needs_rats
+def test_gme1_s_a_c2_starts_in_the_linear_regime_where_no_a_c2_makes_its_ratio(fmu_path):
+    """GMe1's QR + ISOM start, with the bare command's names: its 4-pulse train at 40.5 mm rises
+    to half its 36-pulse quick release's there (computed here from the files), and at the start
+    every a_c2 of the scan makes 1.02-1.15 (the mechanics' and calcium's starts set that ratio,
+    not a_c2). So a_c2 starts at the scan's linear end and the note says why; started at the
+    nearest ratio's 39.8 L/mol, saturated, the cycles fit ended in a valley 35 % higher."""
+    from muscle_fmu.fit import scales
+    paths = [p for k in ("QR", "ISOM") for p in sorted((RATS / "GMe1" / k).glob("*.csv"))]
+    group = [trials.load(p, COLUMNS) for p in paths]
+
+    def rise(kind, name):
+        data = np.genfromtxt(RATS / "GMe1" / kind / f"GMe1_{name}_OR.csv", delimiter=",", names=True)
+        return float(data["fGM_N"].max() - data["fGM_N"][:100].mean())
+    assert rise("ISOM", "ISOM06") / rise("QR", "QR06") == pytest.approx(0.50, abs=0.01)
+    names, held, _ = identify.default_fitted(group, {"amplitude": 6.6})
+    config = identify.FitConfig(fitted=names, at_resolution=held, base={"amplitude": 6.6}, screen=0, starts=1,
+                                ding=False, workers=1, progress=False, deadline=0.0)
+    res = identify.fit(group, parallel.library_bytes(fmu_path), config)
+    assert res.parameters["a_c2"] == scales.A_C2_GRID[0]
+    assert any("twitch/tetanus ratio 0.504" in n for n in res.verdict.warnings), res.verdict.warnings
+
+
+@needs_rats
 @pytest.mark.parametrize("rat", ["GMe1", "GMe2"])
 @pytest.mark.parametrize("kind", ["ISOM", "QR"])
 def test_one_kind_of_a_rat_s_trials_alone_is_fitted(rat, kind, fmu_path, tmp_path):
@@ -134,3 +157,61 @@ def test_one_kind_of_a_rat_s_trials_alone_is_fitted(rat, kind, fmu_path, tmp_pat
     r2 = [t["r2"] for t in doc["trials"]]
     assert code == 0 and doc["status"] == "ok", doc["reason"]
     assert sum(r < 0.5 for r in r2) <= 1 and float(np.median(r2)) >= 0.95, r2
+
+
+def _rows(design, l_opt=0.046, width=0.005):
+    """(resting length, passive, active peak, pulses) rows of a muscle whose peak is exactly
+    level_n exp(-((L - l_opt)/width)^2): `design` maps a pulse count to (level, lengths)."""
+    return [(L, 0.0, level * math.exp(-((L - l_opt) / width) ** 2), n)
+            for n, (level, lengths) in design.items() for L in lengths]
+
+
+def test_the_force_length_start_reads_every_train_with_a_level_per_pulse_count():
+    """The active relation's start is exact on a muscle whose peaks are exactly Gaussian in the
+    length with one level per train (the log is then exactly a shared parabola): isometric trains
+    of 4, 7 and 10 pulses at 41-47 mm, and the longest trains, 46 pulses, only at 37.5-39.5 mm, as
+    the rats' quick releases are. Read from the longest trains alone, as before, the start was
+    the rising branch's: an optimum just past 39.5 mm."""
+    from muscle_fmu.fit import lengths
+    isometric = [0.041, 0.043, 0.045, 0.047]
+    rows = _rows({4: (0.5, isometric), 7: (0.8, isometric), 10: (1.0, isometric),
+                  46: (1.1, [0.0375, 0.0385, 0.0395]), 26: (1.05, [0.042, 0.044, 0.048])})
+    l_opt, width = lengths._active(rows)
+    assert l_opt == pytest.approx(0.046, rel=1e-9) and width == pytest.approx(0.005, rel=1e-9)
+    # each train at its own lengths only (no length shared by two counts): still exact
+    rows = _rows({46: (1.1, [0.0375, 0.0385, 0.0395, 0.0405]), 26: (1.05, [0.043, 0.045, 0.047, 0.0485])})
+    assert lengths._active(rows) == pytest.approx((0.046, 0.005), rel=1e-9)
+
+
+def test_the_force_length_start_takes_lengths_within_half_a_millimetre_for_one():
+    """Moving trials' lengths at their first stimulus differ by microns: two lengths 3 mm apart
+    with a few microns' jitter and the same peak are a flat relation (a width above their
+    spread, the optimum beside them), not a parabola through the jitter (before: 0.01 mm); one
+    length alone gives no start."""
+    from muscle_fmu.fit import lengths
+    rng = np.random.default_rng(3)
+    near, far = 0.0445 + 2e-6 * rng.standard_normal(11), 0.0475 + 2e-6 * rng.standard_normal(12)
+    rows = [(L, 0.0, 13.8 + 0.05 * rng.standard_normal(), 31) for L in np.concatenate([near, far])]
+    l_opt, width = lengths._active(rows)
+    assert width > 0.003 and 0.0445 - 0.0031 <= l_opt <= 0.0475 + 0.0031
+    assert lengths._active([r for r in rows if r[0] < 0.046]) is None
+
+
+def test_the_twitch_tetanus_pair_is_taken_at_one_length():
+    """Without a one-pulse trial, the shortest train and the longest train at its own length
+    (within half a millimetre) make the pair whose ratio starts a_c2: GMe1's layout, a 4-pulse
+    train at 40.5 mm beside 36 pulses there and 46 pulses at 39.5 mm on the steep limb, pairs the
+    36; a longer train elsewhere is taken only where no length has both. Without lengths, the
+    longest train."""
+    from muscle_fmu.fit import scales
+    from muscle_fmu.fit.trials import Trial
+    t = np.arange(0.0, 0.5, DT)
+
+    def held(L):          # held at L [m] (x = -L)
+        return Trial(f"at_{L}.csv", t, {"f": np.zeros(len(t))}, length=(np.array([0.0, 0.5]), np.array([-L, -L])))
+    at = [held(0.0405), held(0.0405), held(0.0395), held(0.0425)]
+    counts, stims = [4, 36, 46, 26], [0.1] * 4
+    assert scales._short_train_pair(at, counts, stims) == ([0], [1, 2, 3])
+    assert scales._short_train_pair(at[:1] + at[2:], [4, 46, 26], stims[:3]) == ([0], [1, 2])
+    free = [Trial(f"{n}.csv", t, {"f": np.zeros(len(t))}) for n in range(3)]
+    assert scales._short_train_pair(free, [4, 10, 46], stims[:3]) == ([0], [2, 1])

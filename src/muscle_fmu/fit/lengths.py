@@ -1,9 +1,10 @@
 """Start values of the force-length extension (docs/model.md, section 6) from trials at an
 imposed length: per trial its resting length, its passive force before the first stimulus
-and its peak active force above that; then, among the trials with the most pulses,
+and its peak active force above that; then
 - the active relation exp(-((x - x_opt)/fl_w)^2): a parabola through log(peak) against the
-  length gives the optimum and the width (where the peaks only rise, as on the ascending
-  limb, the optimum is put just past the longest length and the width from the rise);
+  length, shared by every train with one level per pulse count, gives the optimum and the
+  width (where the peaks only rise, as on the ascending limb, the optimum is put just past
+  the longest length and the width from the rise);
 - the passive force f_pe exp(-(x - x_opt)/l_pe): a line through log(passive) against the
   length, weighted to the trials whose passive force stands out from zero.
 - the series stiffness k_s0 from the quickest length change while the muscle is active (a
@@ -45,24 +46,70 @@ def per_trial(tr: Trial, settings: dict) -> tuple[float, float, float, int]:
         len(pulse_onsets(tr, settings))
 
 
-def _active(lengths: np.ndarray, peaks: np.ndarray) -> tuple[float, float] | None:
-    """(L_opt, width) of a Gaussian through the peaks, or None with fewer than two lengths."""
-    if len(np.unique(lengths)) < 2:
+def _levels(lengths: np.ndarray) -> np.ndarray:
+    """Each length's level: lengths within SEVERAL of the previous one share it (a moving
+    trial's length at its first stimulus differs from its neighbours' by microns)."""
+    order = np.argsort(lengths)
+    level = np.zeros(len(lengths), dtype=int)
+    for a, b in zip(order[:-1], order[1:]):
+        level[b] = level[a] + (lengths[b] - lengths[a] > SEVERAL)
+    return level
+
+
+def _active(rows) -> tuple[float, float] | None:
+    """(L_opt, width) of exp(-((L - L_opt)/width)^2) through the rows' active peaks, or None
+    at fewer than two lengths. Every train counts: log(peak) = -((L - L_opt)/width)^2 + b_n,
+    one level b_n per pulse count (a longer train is stronger at every length), so trains of
+    different lengths at different lengths say what they can. (Read from the longest trains
+    alone, as before, the start sat where they sat: GMe2's two 56-pulse quick releases at 38.5
+    and 39.5 mm gave a width of 1.4 mm and an optimum at 39.6 mm where its fit finds 46 mm.)"""
+    rows = [r for r in rows if r[2] > 0.0]
+    raw = np.array([r[0] for r in rows])
+    level = _levels(raw) if rows else np.zeros(0, dtype=int)
+    if len(set(level)) < 2:
         return None
+    lengths = np.array([raw[level == k].mean() for k in level])     # a level's trials at its mean
+    found = _parabola(rows, lengths)
+    return found if found is not None else _monotone(rows, lengths, level)
+
+
+def _parabola(rows, lengths: np.ndarray) -> tuple[float, float] | None:
+    """The shared parabola of log(peak) with one intercept per pulse count; None where the
+    trials do not determine its curvature, where it opens upwards, or where its vertex lies
+    more than the lengths' span beyond them."""
+    counts = sorted({r[3] for r in rows})
+    mid, span = float(lengths.mean()), float(np.ptp(lengths))
+    u = (lengths - mid) / span                       # scaled: the columns' sizes comparable
+    groups = np.array([[float(r[3] == n) for n in counts] for r in rows])
+    design = np.column_stack([u ** 2, u, groups])
+    if np.linalg.matrix_rank(design) < design.shape[1]:
+        return None
+    coef, *_ = np.linalg.lstsq(design, np.log([r[2] for r in rows]), rcond=None)
+    c2, c1 = coef[0] / span ** 2, coef[1] / span
+    if c2 >= 0.0:
+        return None
+    opt = mid - c1 / (2.0 * c2)
+    if not lengths.min() - span <= opt <= lengths.max() + span:
+        return None
+    return float(opt), float(math.sqrt(-1.0 / c2))
+
+
+def _monotone(rows, lengths: np.ndarray, level: np.ndarray) -> tuple[float, float]:
+    """Peaks that only rise (or fall) with the length, as on the ascending limb: the optimum
+    just past the end they rise towards, the width from the strongest train at either end."""
+    peaks = np.array([r[2] for r in rows])
     span = float(np.ptp(lengths))
-    if len(np.unique(lengths)) >= 3:
-        c2, c1, _ = np.polyfit(lengths, np.log(peaks), 2)
-        if c2 < 0.0:
-            opt = -c1 / (2.0 * c2)
-            if lengths.min() - span <= opt <= lengths.max() + span:
-                return float(opt), float(math.sqrt(-1.0 / c2))
-    # rising (or falling) throughout: the optimum just past the end it rises towards
-    hi, lo = lengths.argmax(), lengths.argmin()
-    rising = peaks[hi] > peaks[lo]
+    top, bottom = level == level.max(), level == level.min()
+    near_peak, far_peak = peaks[top].max(), peaks[bottom].max()
+    rising = near_peak > far_peak
+    if not rising:
+        near_peak, far_peak = far_peak, near_peak
     opt = float(lengths.max() + 0.1 * span if rising else lengths.min() - 0.1 * span)
-    near, far = (hi, lo) if rising else (lo, hi)
-    drop = math.log(max(peaks[near] / max(peaks[far], 1e-30), 1.0 + 1e-6))
-    dist = abs(opt - lengths[far]) ** 2 - abs(opt - lengths[near]) ** 2
+    near, far = (lengths[top].mean(), lengths[bottom].mean())
+    if not rising:
+        near, far = far, near
+    drop = math.log(max(near_peak / max(far_peak, 1e-30), 1.0 + 1e-6))
+    dist = abs(opt - far) ** 2 - abs(opt - near) ** 2
     return opt, float(math.sqrt(max(dist, 1e-12) / drop))
 
 
@@ -91,7 +138,8 @@ def starts(trials: list[Trial], params: dict, names: set[str]) -> dict[str, floa
     if not rows or not names & set(NAMES):
         return {}
     held = [r for r, tr in zip(rows, imposed) if steady(tr)]
-    out = {**_force_length(rows, params["x_opt"], params["l_pe"], held), **_series(trials, rows), **_speed(trials),
+    out = {**_force_length(rows, params["x_opt"], params["l_pe"], held, "x_opt" in names),
+           **_series(trials, rows), **_speed(trials),
            **_threshold_length(rows)}
     return {n: v for n, v in out.items() if n in names}
 
@@ -115,20 +163,19 @@ def steady(tr: Trial) -> bool:
     return tr.length is None or float(np.ptp(tr.length[1])) <= MOVING
 
 
-def _force_length(rows, x_opt: float, l_pe: float, held=None) -> dict[str, float]:
-    """The active relation from the longest trains at several lengths, among the trials held at
+def _force_length(rows, x_opt: float, l_pe: float, held=None, moves_optimum: bool = True) -> dict[str, float]:
+    """The active relation from the trains at several lengths, among the trials held at
     their length (`held`, where there are any: a stretch-shortening cycle's long bursts at one
     length would otherwise be all it reads); the passive force from the resting forces (at one
-    length only: its level there, rising over the table's l_pe)."""
-    pool = held or rows
-    most = max(r[3] for r in pool)
-    top = [r for r in pool if r[3] == most and r[2] > 0.0]
-    found = _active(np.array([r[0] for r in top]), np.array([r[2] for r in top])) if top else None
+    length only: its level there, rising over the table's l_pe). f_pe is the passive force at
+    the optimum the model will use: the one found where x_opt is fitted (`moves_optimum`), else
+    the given x_opt (workloopR's fit of f_pe and l_pe alone)."""
+    found = _active(held or rows)
     out = {}
     if found is not None:
         l_opt, width = found
         out = {"x_opt": -l_opt, "fl_w": width}
-        x_opt = -l_opt
+        x_opt = -l_opt if moves_optimum else x_opt
     lengths, passive = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
     use = passive > 0.05 * passive.max()
     if len(np.unique(lengths[use])) >= 2 and passive.max() > 0.0:

@@ -2,7 +2,7 @@
 it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
 
 - The twitch (a trial with one pulse; without one, the shortest train of at most 4 pulses,
-  beside the longest at the same imposed length) is fitted with the shape of the model's linear
+  beside the longest train at its imposed length) is fitted with the shape of the model's linear
   regime on a stiff load: calcium released at once and recovered at rate k_rec, the
   force following through the mechanics' time constant tau = c / k_eff, so
   f = b + A (exp(-k_rec s) - exp(-s / tau)), s = t - onset (and a drifting baseline).
@@ -14,7 +14,8 @@ it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
   Without both kinds of trial, f_max is 1.1 x the largest rise and a_c2 stays. A ratio far
   below what any a_c2 gives means one pulse's calcium is just above the threshold: with
   Ca_th fitted, a grid of Ca_th up to one pulse's calcium is scanned too; without, a note
-  says to fit it.
+  says to fit it (and where the nearest is the grid's saturated end, a_c2 starts at its
+  linear end instead).
 Only names that are fitted and not fixed by --set are moved. Every estimate is checked
 against the table's range and dropped (the table's value kept) where it falls outside.
 """
@@ -27,7 +28,7 @@ from scipy.optimize import least_squares
 
 from muscle_fmu import parallel
 from muscle_fmu.fit.baseline import rest_level
-from muscle_fmu.fit.lengths import steady
+from muscle_fmu.fit.lengths import SEVERAL, steady
 from muscle_fmu.fit.problem import Problem
 from muscle_fmu.fit.trials import Trial, first_stimulus, pulse_onsets, stimulation
 from muscle_fmu.model.equations import ModelError
@@ -189,30 +190,35 @@ SHORT_TRAIN = 4     # pulses: without a twitch, a train this short stands in for
 
 def _short_train_pair(trials: list[Trial], counts: list[int], stims: list[float]) -> tuple[list[int], list[int]]:
     """Without a single-pulse trial, the shortest train (of at most SHORT_TRAIN pulses) as the
-    twitch and the longest as the tetanus, at the same imposed length where lengths are
-    imposed (the rat's 4 and 10 pulses: their ratio sets a_c2 as a twitch's would)."""
+    twitch and the longest train at its length as the tetanus, where lengths are imposed (the
+    rat's 4 and 36 pulses at 40.5 mm: their ratio sets a_c2 as a twitch's would)."""
     trains = [k for k, n in enumerate(counts) if n > 1]
     if not trains:
         return [], []
     # the tetanus among the trials held at their length where there are any: a moving length's
     # force (a stretch-shortening cycle's bursts) is not the ratio a_c2 sets
     held = [k for k in trains if steady(trials[k])] or trains
-    fewest, most = min(counts[k] for k in trains), max(counts[k] for k in held)
-    if fewest == most or fewest > SHORT_TRAIN:
+    fewest = min(counts[k] for k in trains)
+    if fewest == max(counts[k] for k in held) or fewest > SHORT_TRAIN:
         return [], trains
 
     def rest_length(k):
         tr = trials[k]
         return float(np.interp(stims[k], tr.length[0], tr.length[1])) if tr.length is not None else 0.0
-    pairs = [(abs(rest_length(a) - rest_length(b)), rest_length(a), a, b) for a in trains if counts[a] == fewest
-             for b in held if counts[b] == most]
-    _, _, short, long = min(pairs)      # the same length; of those the longest muscle (x_in = -L smallest)
+    # at one length (within SEVERAL) before any other: GMe1's 46 pulses at 39.5 mm beside its
+    # 4 at 40.5 mm, on the steep limb, read as a ratio of 0.68 where the same length gives 0.50,
+    # and started a_c2 in the saturation (39.8 L/mol) where the fits end near the linear regime;
+    # then the longest train, then the longest muscle (x_in = -L smallest)
+    pairs = [(abs(rest_length(a) - rest_length(b)) > SEVERAL, -counts[b], rest_length(a), a, b)
+             for a in trains if counts[a] == fewest for b in held if counts[b] > fewest]
+    *_, short, long = min(pairs)
     return [short], [long] + [k for k in trains if k not in (short, long)]
 
 
 def _nearest(probe: Problem, params: dict, name: str, grid, twitch: int, tetanus: int, want: float):
     """The grid value of `name` whose model twitch/tetanus ratio is nearest `want` (in log),
-    and that ratio; None where fewer than two grid points run."""
+    that ratio, and whether it is the last grid point that ran; None where fewer than two
+    grid points run."""
     ratios = []
     for value in grid:
         try:
@@ -225,7 +231,7 @@ def _nearest(probe: Problem, params: dict, name: str, grid, twitch: int, tetanus
     if np.isfinite(ratios).sum() < 2:
         return None
     k = int(np.nanargmin(np.abs(np.log(ratios / want))))
-    return float(grid[k]), float(ratios[k])
+    return float(grid[k]), float(ratios[k]), k == int(np.nonzero(np.isfinite(ratios))[0][-1])
 
 
 def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: list[float],
@@ -242,6 +248,13 @@ def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: 
     if found[1] > RATIO_MISS * want and "Ca_th" not in names:
         notes.append(f"the twitch/tetanus ratio {want:.3g} is below what a_c2 alone gives ({found[1]:.3g}): "
                      "one pulse's calcium is near the threshold; fit Ca_th too (--fit auto,Ca_th)")
+        if found[2]:
+            # nearest at the saturated end says only that saturation pulls the ratio towards 1,
+            # not that the data ask for it: start in the linear regime, where a_c2 has a gradient
+            # (saturated, 1 - e^{-a_c2 d} is 1 and the search cannot leave it). Started at the
+            # saturated end's 39.8 L/mol, GMe1's cycles fit ended in a valley 35 % above the one
+            # it reaches from the linear regime (docs/identification.md)
+            out["a_c2"] = float(A_C2_GRID[0])
     if found[1] > RATIO_MISS * want and "Ca_th" in names:
         one_pulse = _calcium_peak(probe, {**params, **out}, twitch)
         grid = params["Ca_th"] + (one_pulse - params["Ca_th"]) * (1.0 - np.geomspace(1.0, 1e-3, 16))
