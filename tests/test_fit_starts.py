@@ -5,6 +5,7 @@ their start (a fit whose budget is spent at once: the data's start values, one m
 every trial, the standard errors), with the bare command's settings (only the amplitude)."""
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -134,9 +135,16 @@ def test_gme1_s_a_c2_starts_in_the_linear_regime_where_no_a_c2_makes_its_ratio(f
     names, held, _ = identify.default_fitted(group, {"amplitude": 6.6})
     config = identify.FitConfig(fitted=names, at_resolution=held, base={"amplitude": 6.6}, screen=0, starts=1,
                                 ding=False, workers=1, progress=False, deadline=0.0)
-    res = identify.fit(group, parallel.library_bytes(fmu_path), config)
+    library = parallel.library_bytes(fmu_path)
+    res = identify.fit(group, library, config)
     assert res.parameters["a_c2"] == scales.A_C2_GRID[0]
     assert any("twitch/tetanus ratio 0.504" in n for n in res.verdict.warnings), res.verdict.warnings
+    # with the threshold fitted too (length-dependent activation): the same linear end, and the
+    # threshold's scan, which cannot bring the ratio nearer here, leaves Ca_th at the table's
+    with_threshold = dataclasses.replace(config, fitted=names + ["Ca_th", "a_cl"])
+    res = identify.fit(group, library, with_threshold)
+    assert res.parameters["a_c2"] == scales.A_C2_GRID[0]
+    assert res.parameters["Ca_th"] == identify.defaults()["Ca_th"]
 
 
 @needs_rats

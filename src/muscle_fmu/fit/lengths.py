@@ -99,17 +99,12 @@ def _monotone(rows, lengths: np.ndarray, level: np.ndarray) -> tuple[float, floa
     just past the end they rise towards, the width from the strongest train at either end."""
     peaks = np.array([r[2] for r in rows])
     span = float(np.ptp(lengths))
-    top, bottom = level == level.max(), level == level.min()
-    near_peak, far_peak = peaks[top].max(), peaks[bottom].max()
-    rising = near_peak > far_peak
-    if not rising:
-        near_peak, far_peak = far_peak, near_peak
+    longest, shortest = level == level.max(), level == level.min()
+    rising = peaks[longest].max() > peaks[shortest].max()
+    near, far = (longest, shortest) if rising else (shortest, longest)
     opt = float(lengths.max() + 0.1 * span if rising else lengths.min() - 0.1 * span)
-    near, far = (lengths[top].mean(), lengths[bottom].mean())
-    if not rising:
-        near, far = far, near
-    drop = math.log(max(near_peak / max(far_peak, 1e-30), 1.0 + 1e-6))
-    dist = abs(opt - far) ** 2 - abs(opt - near) ** 2
+    drop = math.log(max(peaks[near].max() / max(peaks[far].max(), 1e-30), 1.0 + 1e-6))
+    dist = (opt - lengths[far].mean()) ** 2 - (opt - lengths[near].mean()) ** 2
     return opt, float(math.sqrt(max(dist, 1e-12) / drop))
 
 

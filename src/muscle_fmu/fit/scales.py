@@ -244,27 +244,35 @@ def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: 
     found = _nearest(probe, params, "a_c2", A_C2_GRID, twitch, tetanus, want)
     if found is None:
         return {}
-    out = {"a_c2": found[0]}
-    if found[1] > RATIO_MISS * want and "Ca_th" not in names:
+    out, ratio = {"a_c2": found[0]}, found[1]
+    missed = ratio > RATIO_MISS * want
+    if missed and found[2]:
+        # nearest at the saturated end says only that saturation pulls the ratio towards 1,
+        # not that the data ask for it: start in the linear regime, where a_c2 has a gradient
+        # (saturated, 1 - e^{-a_c2 d} is 1 and the search cannot leave it). Started at the
+        # saturated end's 39.8 L/mol, GMe1's cycles fit ended in a valley 35 % above the one
+        # it reaches from the linear regime (docs/identification.md)
+        out["a_c2"] = float(A_C2_GRID[0])
+        ratio = _ratio(probe, {**params, **out}, twitch, tetanus)
+    if missed and "Ca_th" not in names:
         notes.append(f"the twitch/tetanus ratio {want:.3g} is below what a_c2 alone gives ({found[1]:.3g}): "
                      "one pulse's calcium is near the threshold; fit Ca_th too (--fit auto,Ca_th)")
-        if found[2]:
-            # nearest at the saturated end says only that saturation pulls the ratio towards 1,
-            # not that the data ask for it: start in the linear regime, where a_c2 has a gradient
-            # (saturated, 1 - e^{-a_c2 d} is 1 and the search cannot leave it). Started at the
-            # saturated end's 39.8 L/mol, GMe1's cycles fit ended in a valley 35 % above the one
-            # it reaches from the linear regime (docs/identification.md)
-            out["a_c2"] = float(A_C2_GRID[0])
-    if found[1] > RATIO_MISS * want and "Ca_th" in names:
+    if missed and "Ca_th" in names:
         one_pulse = _calcium_peak(probe, {**params, **out}, twitch)
         grid = params["Ca_th"] + (one_pulse - params["Ca_th"]) * (1.0 - np.geomspace(1.0, 1e-3, 16))
         moved = _nearest(probe, {**params, **out}, "Ca_th", grid, twitch, tetanus, want)
-        if moved is not None and moved[1] < found[1]:
+        if moved is not None and abs(math.log(moved[1] / want)) < abs(math.log(ratio / want)):
             out["Ca_th"] = moved[0]
     model = _rises(probe, {**params, **out})[tetanus]
     if model > 0.0:
         out["f_max"] = params["f_max"] * rises[tetanus] / model
     return out
+
+
+def _ratio(probe: Problem, params: dict, twitch: int, tetanus: int) -> float:
+    """The model's twitch/tetanus ratio of rises under `params` (inf where the tetanus does not rise)."""
+    r = _rises(probe, params)
+    return r[twitch] / r[tetanus] if r[tetanus] > 0.0 and r[twitch] > 0.0 else math.inf
 
 
 def _calcium_peak(probe: Problem, params: dict, k: int) -> float:
