@@ -5,7 +5,6 @@ their start (a fit whose budget is spent at once: the data's start values, one m
 every trial, the standard errors), with the bare command's settings (only the amplitude)."""
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import json
 import math
@@ -27,10 +26,11 @@ RATS = Path(os.environ.get("MUSCLE_FMU_RAT_GM_DIR", Path(__file__).resolve().par
                            / "rat_gm"))
 
 
-def start_only(group, library) -> identify.FitResult:
-    """The bare command's fit of `group` with its budget spent before the search."""
+def start_only(group, library, **config) -> identify.FitResult:
+    """The bare command's fit of `group` (with `config`'s FitConfig fields) with its budget
+    spent before the search."""
     config = identify.FitConfig(base={"amplitude": 6.6}, screen=0, starts=1, ding=False, workers=1,
-                                progress=False, deadline=0.0)
+                                progress=False, deadline=0.0, **config)
     return identify.fit(group, library, config)
 
 
@@ -133,16 +133,13 @@ def test_gme1_s_a_c2_starts_in_the_linear_regime_where_no_a_c2_makes_its_ratio(f
         return float(data["fGM_N"].max() - data["fGM_N"][:100].mean())
     assert rise("ISOM", "ISOM06") / rise("QR", "QR06") == pytest.approx(0.50, abs=0.01)
     names, held, _ = identify.default_fitted(group, {"amplitude": 6.6})
-    config = identify.FitConfig(fitted=names, at_resolution=held, base={"amplitude": 6.6}, screen=0, starts=1,
-                                ding=False, workers=1, progress=False, deadline=0.0)
     library = parallel.library_bytes(fmu_path)
-    res = identify.fit(group, library, config)
+    res = start_only(group, library, fitted=names, at_resolution=held)
     assert res.parameters["a_c2"] == scales.A_C2_GRID[0]
     assert any("twitch/tetanus ratio 0.504" in n for n in res.verdict.warnings), res.verdict.warnings
     # with the threshold fitted too (length-dependent activation): the same linear end, and the
     # threshold's scan, which cannot bring the ratio nearer here, leaves Ca_th at the table's
-    with_threshold = dataclasses.replace(config, fitted=names + ["Ca_th", "a_cl"])
-    res = identify.fit(group, library, with_threshold)
+    res = start_only(group, library, fitted=names + ["Ca_th", "a_cl"], at_resolution=held)
     assert res.parameters["a_c2"] == scales.A_C2_GRID[0]
     assert res.parameters["Ca_th"] == identify.defaults()["Ca_th"]
 

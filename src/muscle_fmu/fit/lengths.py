@@ -68,7 +68,7 @@ def _active(rows) -> tuple[float, float] | None:
     level = _levels(raw) if rows else np.zeros(0, dtype=int)
     if len(set(level)) < 2:
         return None
-    lengths = np.array([raw[level == k].mean() for k in level])     # a level's trials at its mean
+    lengths = (np.bincount(level, raw) / np.bincount(level))[level]     # a level's trials at its mean
     found = _parabola(rows, lengths)
     return found if found is not None else _monotone(rows, lengths, level)
 

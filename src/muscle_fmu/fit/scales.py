@@ -15,7 +15,7 @@ it is given, whatever its size or units, instead of at the table's 0.7 N muscle.
   below what any a_c2 gives means one pulse's calcium is just above the threshold: with
   Ca_th fitted, a grid of Ca_th up to one pulse's calcium is scanned too; without, a note
   says to fit it (and where the nearest is the grid's saturated end, a_c2 starts at its
-  linear end instead).
+  linear end instead: the first grid point the model runs).
 Only names that are fitted and not fixed by --set are moved. Every estimate is checked
 against the table's range and dropped (the table's value kept) where it falls outside.
 """
@@ -215,23 +215,25 @@ def _short_train_pair(trials: list[Trial], counts: list[int], stims: list[float]
     return [short], [long] + [k for k in trains if k not in (short, long)]
 
 
-def _nearest(probe: Problem, params: dict, name: str, grid, twitch: int, tetanus: int, want: float):
-    """The grid value of `name` whose model twitch/tetanus ratio is nearest `want` (in log),
-    that ratio, and whether it is the last grid point that ran; None where fewer than two
-    grid points run."""
-    ratios = []
+def _ratios(probe: Problem, params: dict, name: str, grid, twitch: int, tetanus: int) -> np.ndarray:
+    """The model's twitch/tetanus ratio of rises at each grid value of `name` (nan where the
+    model refuses the value or a trial does not rise)."""
+    out = []
     for value in grid:
         try:
             r = _rises(probe, {**params, name: float(value)})
         except ModelError:
-            ratios.append(math.nan)
+            out.append(math.nan)
             continue
-        ratios.append(r[twitch] / r[tetanus] if r[tetanus] > 0.0 and r[twitch] > 0.0 else math.nan)
-    ratios = np.array(ratios)
+        out.append(r[twitch] / r[tetanus] if r[tetanus] > 0.0 and r[twitch] > 0.0 else math.nan)
+    return np.array(out)
+
+
+def _nearest(ratios: np.ndarray, want: float) -> int | None:
+    """The index of the ratio nearest `want` (in log); None where fewer than two ran."""
     if np.isfinite(ratios).sum() < 2:
         return None
-    k = int(np.nanargmin(np.abs(np.log(ratios / want))))
-    return float(grid[k]), float(ratios[k]), k == int(np.nonzero(np.isfinite(ratios))[0][-1])
+    return int(np.nanargmin(np.abs(np.log(ratios / want))))
 
 
 def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: list[float],
@@ -241,38 +243,34 @@ def _ratio_scan(probe: Problem, params: dict, twitch: int, tetanus: int, rises: 
     pulse's calcium only just above the threshold) moves the threshold Ca_th instead, where
     it is fitted: a grid up to the calcium of one pulse."""
     want = rises[twitch] / rises[tetanus]
-    found = _nearest(probe, params, "a_c2", A_C2_GRID, twitch, tetanus, want)
-    if found is None:
+    ratios = _ratios(probe, params, "a_c2", A_C2_GRID, twitch, tetanus)
+    k = _nearest(ratios, want)
+    if k is None:
         return {}
-    out, ratio = {"a_c2": found[0]}, found[1]
-    missed = ratio > RATIO_MISS * want
-    if missed and found[2]:
+    nearest, ran = ratios[k], np.nonzero(np.isfinite(ratios))[0]
+    missed = nearest > RATIO_MISS * want
+    if missed and k == ran[-1]:
         # nearest at the saturated end says only that saturation pulls the ratio towards 1,
         # not that the data ask for it: start in the linear regime, where a_c2 has a gradient
         # (saturated, 1 - e^{-a_c2 d} is 1 and the search cannot leave it). Started at the
         # saturated end's 39.8 L/mol, GMe1's cycles fit ended in a valley 35 % above the one
         # it reaches from the linear regime (docs/identification.md)
-        out["a_c2"] = float(A_C2_GRID[0])
-        ratio = _ratio(probe, {**params, **out}, twitch, tetanus)
+        k = ran[0]
+    out = {"a_c2": float(A_C2_GRID[k])}
     if missed and "Ca_th" not in names:
-        notes.append(f"the twitch/tetanus ratio {want:.3g} is below what a_c2 alone gives ({found[1]:.3g}): "
+        notes.append(f"the twitch/tetanus ratio {want:.3g} is below what a_c2 alone gives ({nearest:.3g}): "
                      "one pulse's calcium is near the threshold; fit Ca_th too (--fit auto,Ca_th)")
     if missed and "Ca_th" in names:
         one_pulse = _calcium_peak(probe, {**params, **out}, twitch)
         grid = params["Ca_th"] + (one_pulse - params["Ca_th"]) * (1.0 - np.geomspace(1.0, 1e-3, 16))
-        moved = _nearest(probe, {**params, **out}, "Ca_th", grid, twitch, tetanus, want)
-        if moved is not None and abs(math.log(moved[1] / want)) < abs(math.log(ratio / want)):
-            out["Ca_th"] = moved[0]
+        moved = _ratios(probe, {**params, **out}, "Ca_th", grid, twitch, tetanus)
+        j = _nearest(moved, want)
+        if j is not None and abs(math.log(moved[j] / want)) < abs(math.log(ratios[k] / want)):
+            out["Ca_th"] = float(grid[j])
     model = _rises(probe, {**params, **out})[tetanus]
     if model > 0.0:
         out["f_max"] = params["f_max"] * rises[tetanus] / model
     return out
-
-
-def _ratio(probe: Problem, params: dict, twitch: int, tetanus: int) -> float:
-    """The model's twitch/tetanus ratio of rises under `params` (inf where the tetanus does not rise)."""
-    r = _rises(probe, params)
-    return r[twitch] / r[tetanus] if r[tetanus] > 0.0 and r[twitch] > 0.0 else math.inf
 
 
 def _calcium_peak(probe: Problem, params: dict, k: int) -> float:
