@@ -11,21 +11,6 @@
 #define MUSCLE_BATCH_EXPORT __attribute__((visibility("default")))
 #else
 #define MUSCLE_BATCH_EXPORT
-/* Step by step, for a host that closes a loop (a physics engine): muscle_batch_begin starts
- * from rest at t = 0 with the defaults plus the settings (as muscle_batch_run); each
- * muscle_batch_advance sets n_in inputs (value references of inputs: x_in, v_in, amplitude,
- * frequency, v_ext, f_load; each checked against its range), advances by h with the
- * co-simulation contract (x_in + v_in (t - t_set) within the step), and writes the outputs
- * vr_out at the step's end to out. Both return 0, or -1 with the reason in message. */
-MUSCLE_BATCH_EXPORT int muscle_batch_begin(MuscleBatch *b, const unsigned int *vr, const double *values, size_t n_set,
-                                           double rtol, char *message, size_t message_size);
-MUSCLE_BATCH_EXPORT int muscle_batch_advance(MuscleBatch *b, const unsigned int *vr_in, const double *values,
-                                             size_t n_in, double h, const unsigned int *vr_out, size_t n_vr,
-                                             double *out, char *message, size_t message_size);
-MUSCLE_BATCH_EXPORT double muscle_batch_time(const MuscleBatch *b);
-/* The outputs vr_out now (after begin: at rest, t = 0); 0, or -1 before a good begin. */
-MUSCLE_BATCH_EXPORT int muscle_batch_outputs(const MuscleBatch *b, const unsigned int *vr_out, size_t n_vr, double *out);
-
 #endif
 
 typedef struct MuscleBatch MuscleBatch;   /* one model instance, reused between runs */
