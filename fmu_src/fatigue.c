@@ -1,20 +1,23 @@
 /* See fatigue.h. On a release piece, with s the time since its start,
  *     d(s) = d_inf + b e^{-a s},   b = d_0 - d_inf,
- *     sr'  = -(g d + r) sr + r,    Ca' = a_c1 d sr - k Ca,    fc' = -(gf d + rf) fc + rf,
- *     Ca_act' = b_act (Ca - Ca_act)
- * (g = k_sr a_c1, r = 1/tau_sr, k = k_rec; gf = k_fc a_c1, rf = 1/tau_fc; b_act = 1/tau_act).
+ *     sr'  = -(g d + r) sr + r,    Ca' = a_c1 d sr - k Ca - cap buf',    fc' = -(gf d + rf) fc + rf,
+ *     Ca_act' = b_act (Ca - Ca_act),   buf' = kq Ca (1 - buf) - ro buf
+ * (g = k_sr a_c1, r = 1/tau_sr, k = k_rec; gf = k_fc a_c1, rf = 1/tau_fc; b_act = 1/tau_act;
+ * kq = k_buf/Ca_buf, ro = 1/tau_buf, cap = Ca_buf). With the buffer on, a piece without
+ * release (d = 0) comes here too: its Ca (1 - buf) has no closed form either.
  * The store and the capacity decay as the exponential of an exponential, so there is no
  * closed form: the piece is cut into panels on each of which sr, Ca, fc and Ca_act are
  * Taylor series, summed until the next term is below double rounding. Once b e^{-a s} is
  * negligible the coefficients are constant, and the rest is in closed form (with both the
- * store and the activation on, the panels go on: Ca_act's form would need a third rate). */
+ * store and the activation on, the panels go on: Ca_act's form would need a third rate; with
+ * the buffer on they go on too). */
 #include <math.h>
 
 #include "fatigue.h"
 #include "model.h"
 
 #define PANEL 0.25        /* every rate x panel length <= 1/4: about 13 terms reach 2^-60 */
-#define TERMS 24          /* at most; (1/4)^24/24! = 4.6e-39 */
+/* PANEL_TERMS (stages.h) terms at most; (1/4)^24/24! = 4.6e-39 */
 #define EPS_TERM 8.673617379884035e-19   /* 2^-60 */
 #define TAIL 1e-17        /* |b e^{-a s}| below this times |d_inf|: d is constant */
 
@@ -32,14 +35,19 @@ static int negligible(double term, double sum)
     return fabs(term) <= EPS_TERM * fabs(sum);
 }
 
-/* Advance y = (ca, sr, fc, act) over one panel of length h, where b e^{-a s} = B at its
- * start. The series are summed forwards and stopped once two successive terms of all four
- * are below 2^-60 of their sums (a short panel needs few). */
-static void panel(CaPiece *p, double a_c1, double B, double h, PieceValues *y)
+/* The Taylor series of y = (ca, sr, fc, act, buf) on the panel that starts at s0 with the
+ * values y, where b e^{-a s0} = B (d_inf and B are 0 on a piece without release): the
+ * coefficients, up to the order at which two successive terms of all five are below 2^-60 of
+ * their sums over the whole panel of length h; and those sums, the values at its end, in *end.
+ * The series is kept in *ps (one of p->series): an evaluation inside the same panel sums it
+ * again at its offset instead of building it anew. */
+static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double s0, double B, double h,
+                  const PieceValues *y, PieceValues *end)
 {
-    double D[TERMS], S[TERMS + 1], C[TERMS + 1], F[TERMS + 1], Q[TERMS + 1], term = B;
-    D[0] = p->d_inf + B;
-    for (int n = 1; n < TERMS; n++) {
+    double D[PANEL_TERMS], *C = ps->c[0], *S = ps->c[1], *F = ps->c[2], *Q = ps->c[3], *U = ps->c[4];
+    double term = B;
+    D[0] = (p->on ? p->d_inf : 0.0) + B;
+    for (int n = 1; n < PANEL_TERMS; n++) {
         term *= -p->a / n;
         D[n] = term;
     }
@@ -47,29 +55,63 @@ static void panel(CaPiece *p, double a_c1, double B, double h, PieceValues *y)
     C[0] = y->ca;
     F[0] = y->fc;
     Q[0] = y->act;
-    double sum_s = S[0], sum_c = C[0], sum_f = F[0], sum_q = Q[0], hn = 1.0;
-    int small = 0;
-    for (int n = 0; n < TERMS && small < 2; n++) {
+    U[0] = y->buf;
+    double sum_s = S[0], sum_c = C[0], sum_f = F[0], sum_q = Q[0], sum_u = U[0], hn = 1.0;
+    int small = 0, n = 0;
+    for (; n < PANEL_TERMS && small < 2; n++) {
         /* store off (g = 0): sr stays at 1, only S[0] is non-zero and the product is one term */
         double ds = p->g > 0.0 ? product(D, S, n) : D[n] * S[0];
         S[n + 1] = (-p->g * ds - p->r * S[n] + (n == 0 ? p->r : 0.0)) / (n + 1);
-        C[n + 1] = (a_c1 * ds - p->k * C[n]) / (n + 1);
+        /* the buffer's binding, the series of kq Ca (1 - buf), less its unbinding */
+        double du = p->kq > 0.0 ? p->kq * (C[n] - product(C, U, n)) - p->ro * U[n] : 0.0;
+        U[n + 1] = du / (n + 1);
+        C[n + 1] = (a_c1 * ds - p->k * C[n] - p->cap * du) / (n + 1);
         F[n + 1] = p->gf > 0.0 ? (-p->gf * product(D, F, n) - p->rf * F[n] + (n == 0 ? p->rf : 0.0)) / (n + 1)
                                : 0.0;
         Q[n + 1] = p->b > 0.0 ? p->b * (C[n] - Q[n]) / (n + 1) : 0.0;
         hn *= h;
-        double ts = S[n + 1] * hn, tc = C[n + 1] * hn, tf = F[n + 1] * hn, tq = Q[n + 1] * hn;
+        double ts = S[n + 1] * hn, tc = C[n + 1] * hn, tf = F[n + 1] * hn, tq = Q[n + 1] * hn, tu = U[n + 1] * hn;
         sum_s += ts;
         sum_c += tc;
         sum_f += tf;
         sum_q += tq;
+        sum_u += tu;
         small = negligible(ts, sum_s) && negligible(tc, sum_c) && negligible(tf, sum_f) && negligible(tq, sum_q)
-                    ? small + 1 : 0;
+                    && negligible(tu, sum_u) ? small + 1 : 0;
     }
-    y->sr = sum_s;
-    y->ca = sum_c;
-    y->fc = sum_f;
-    y->act = sum_q;
+    ps->n = n_panel;
+    ps->s0 = s0;
+    ps->h = h;
+    ps->terms = n;
+    *end = *y;
+    end->sr = sum_s;
+    end->ca = sum_c;
+    end->fc = sum_f;
+    end->act = sum_q;
+    end->buf = sum_u;
+}
+
+/* The kept series at offset u (0 <= u <= its panel's length) into y: the series of the states
+ * that move (calcium, then those whose extension is on; the others stay at their value). */
+static void series_at(const CaPiece *p, const PanelSeries *ps, double u, PieceValues *y)
+{
+    int moves[5] = {1, p->g > 0.0, p->gf > 0.0, p->b > 0.0, p->kq > 0.0};
+    double sum[5];
+    for (int v = 0; v < 5; v++) {
+        sum[v] = ps->c[v][0];
+        if (!moves[v])
+            continue;
+        double un = 1.0;
+        for (int n = 1; n <= ps->terms; n++) {
+            un *= u;
+            sum[v] += ps->c[v][n] * un;
+        }
+    }
+    y->ca = sum[0];
+    y->sr = sum[1];
+    y->fc = sum[2];
+    y->act = sum[3];
+    y->buf = sum[4];
 }
 
 /* y' = -(g d_inf + r) y + r for a time u: y relaxes to r/lambda at rate lambda. */
@@ -97,46 +139,130 @@ static void constant_tail(CaPiece *p, double a_c1, double u, PieceValues *y)
     }
 }
 
+/* The fastest rate of the piece's equations without the buffer, which sets the panels'
+ * length: the release transient 1/tau (while `transient`), calcium's recovery, the store's and
+ * the capacity's drain and the activation. Capped for a host that evaluates past an event it has not handled
+ * yet: model_events refuses a faster store, capacity or buffer when it handles it
+ * (STORE_MAX_RATE_TAU). */
+static double base_rate(const CaPiece *p, int transient)
+{
+    double d_max = p->on ? fmax(fabs(p->d_0), fabs(p->d_inf)) : 0.0;
+    double drain = fmax(p->g * d_max + p->r, p->gf > 0.0 ? p->gf * d_max + p->rf : 0.0);
+    return fmin(fmax(fmax(fmax(transient ? p->a : 0.0, p->k), drain), p->b), 2.0 * STORE_MAX_RATE_TAU * p->a);
+}
+
+/* With the buffer on, a panel's length from the state at its start: the sum of the buffer's
+ * rates bounds its two eigenvalues, k + k_buf (1 - buf) for calcium and kq Ca + ro for buf, and
+ * Ca is bounded by the total calcium Ca + Ca_buf buf, which only the release raises (by at most
+ * a_c1 d over the panel). The grid is still fixed: it follows from the piece's start alone. */
+static double buffered_length(const CaPiece *p, double a_c1, double h_base, const PieceValues *y)
+{
+    double grow = p->on ? a_c1 * fmax(fmax(p->d_0, p->d_inf), 0.0) * h_base : 0.0;
+    double total = fabs(y->ca) + p->cap * fabs(y->buf) + grow;
+    double rate = p->k + p->kq * p->cap + p->kq * total + p->ro;
+    return PANEL / fmin(fmax(rate, PANEL / h_base), 2.0 * STORE_MAX_RATE_TAU * p->a);
+}
+
+/* Resume at the latest panel end at or before dt that the piece remembers (its window of the
+ * last STORE_CACHE panel ends reached): the panel's index, with its time in *s0; 0 and 0 when
+ * dt is before the window (then the walk starts from the piece's start). */
+static long resume(const CaPiece *p, double dt, PieceValues *y, double *s0)
+{
+    long lo = 0, hi = p->count;    /* the number of window entries ending at or before dt */
+    while (lo < hi) {
+        long mid = (lo + hi + 1) / 2;
+        if (p->panel_t[(p->first + mid - 1) % STORE_CACHE] <= dt) lo = mid; else hi = mid - 1;
+    }
+    *s0 = 0.0;
+    if (lo == 0)
+        return 0;
+    long n = p->first + lo;        /* panels 0 .. n-1 are behind: resume at panel n */
+    int k = (int)((n - 1) % STORE_CACHE);
+    *s0 = p->panel_t[k];
+    y->ca = p->panel_ca[k];
+    y->sr = p->panel_sr[k];
+    y->fc = p->panel_fc[k];
+    y->act = p->panel_act[k];
+    y->buf = p->panel_buf[k];
+    return n;
+}
+
+/* Panel n has ended at time s (since the piece's start) with the values y: the window grows,
+ * or slides forwards once full, when n is the panel just after it. */
+static void remember(CaPiece *p, long n, double s, const PieceValues *y)
+{
+    if (n != p->first + p->count)
+        return;
+    int k = (int)(n % STORE_CACHE);
+    p->panel_t[k] = s;
+    p->panel_ca[k] = y->ca;
+    p->panel_sr[k] = y->sr;
+    p->panel_fc[k] = y->fc;
+    p->panel_act[k] = y->act;
+    p->panel_buf[k] = y->buf;
+    if (p->count < STORE_CACHE)
+        p->count++;
+    else
+        p->first++;
+}
+
+/* The kept series of panel n, or NULL. */
+static PanelSeries *kept(CaPiece *p, long n)
+{
+    for (int k = 0; k < SERIES_KEPT; k++)
+        if (p->series[k].n == n)
+            return &p->series[k];
+    return NULL;
+}
+
 void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
 {
-    double b = p->d_0 - p->d_inf, d_max = fmax(fabs(p->d_0), fabs(p->d_inf));
-    /* capped for a host that evaluates past an event it has not handled yet: model_events
-     * refuses a faster store or capacity when it handles it (STORE_MAX_RATE_TAU) */
-    double drain = fmax(p->g * d_max + p->r, p->gf > 0.0 ? p->gf * d_max + p->rf : 0.0);
-    double rate = fmin(fmax(fmax(fmax(p->a, p->k), drain), p->b), 2.0 * STORE_MAX_RATE_TAU * p->a);
-    double h = PANEL / rate;
-    PieceValues y = {p->ca_a, 0.0, p->sr_a, p->fc_a, 0.0, p->act_a, 0.0};
-    int tail_closed = !(p->b > 0.0 && p->g > 0.0);
-    long n = (long)fmin(floor(dt / h), p->panels);   /* resume at the last cached panel end before dt */
-    while (n > 0 && n * h > dt)
-        n--;
-    if (n > 0) {
-        y.ca = p->panel_ca[n - 1];
-        y.sr = p->panel_sr[n - 1];
-        y.fc = p->panel_fc[n - 1];
-        y.act = p->panel_act[n - 1];
+    if (!(p->h_base > 0.0)) {     /* the piece's constants: once */
+        p->h_base = PANEL / base_rate(p, p->on);
+        p->h_settled = p->kq > 0.0 ? PANEL / base_rate(p, 0) : p->h_base;
     }
+    double b = p->on ? p->d_0 - p->d_inf : 0.0, h_base = p->h_base, h_settled = p->h_settled, s0;
+    PieceValues y = {p->ca_a, 0.0, p->sr_a, p->fc_a, 0.0, p->act_a, 0.0, p->buf_a};
+    int tail_closed = p->on && !(p->b > 0.0 && p->g > 0.0) && !(p->kq > 0.0);
+    long n = resume(p, dt, &y, &s0);
     for (;; n++) {
-        double s0 = n * h;    /* panel starts on a fixed grid: every evaluation walks the same panels */
         if (s0 >= dt)
             break;
         double B = b * exp(-p->a * s0);
-        if (tail_closed && fabs(B) <= TAIL * fabs(p->d_inf)) {
+        int settled = fabs(B) <= TAIL * fabs(p->d_inf);
+        if (tail_closed && settled) {
             constant_tail(p, a_c1, dt - s0, &y);
             break;
         }
-        int whole = dt - s0 >= h;
-        panel(p, a_c1, B, whole ? h : dt - s0, &y);
-        if (whole && n == p->panels && n < STORE_CACHE) {
-            p->panel_ca[n] = y.ca;
-            p->panel_sr[n] = y.sr;
-            p->panel_fc[n] = y.fc;
-            p->panel_act[n] = y.act;
-            p->panels++;
+        double h = h_base;
+        if (p->kq > 0.0) {   /* the buffer's panels: once the transient is negligible, d is d_inf
+                              * and the panels need not resolve 1/tau (a held voltage's release) */
+            if (settled)
+                B = 0.0;
+            h = buffered_length(p, a_c1, settled ? h_settled : h_base, &y);
         }
+        PieceValues end;
+        PanelSeries *ps = kept(p, n);
+        int built = ps == NULL;
+        if (built) {
+            ps = &p->series[p->next_series];
+            p->next_series = (p->next_series + 1) % SERIES_KEPT;
+            panel(p, ps, a_c1, n, s0, B, h, &y, &end);
+        }
+        if (dt - s0 < ps->h) {            /* dt is inside this panel */
+            series_at(p, ps, dt - s0, &y);
+            break;
+        }
+        if (!built)
+            series_at(p, ps, ps->h, &end);
+        y = end;
+        /* without the buffer the grid is n h_base exactly, as every evaluation computes it */
+        s0 = p->kq > 0.0 ? s0 + h : (n + 1) * h_base;
+        remember(p, n, s0, &y);
     }
     out->ca = y.ca;
     out->sr = fmin(fmax(y.sr, 0.0), 1.0);
     out->fc = fmin(fmax(y.fc, 0.0), 1.0);
     out->act = y.act;
+    out->buf = fmin(fmax(y.buf, 0.0), 1.0);
 }

@@ -569,11 +569,11 @@ int model_start(Model *m, double t)
     }
     m->time = t;
     m->h = 0.0;
-    P(q) = P(q_d) = P(Ca) = P(Ca_act) = 0.0;
+    P(q) = P(q_d) = P(Ca) = P(Ca_act) = P(buf) = 0.0;
     P(sr) = P(fc) = 1.0;
     P(x_ce) = x_ce;
-    /* rest: no charge, no calcium, the store full, the capacity whole */
-    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0};
+    /* rest: no charge, no calcium, the store full, the capacity whole, the buffer empty */
+    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0};
     stim_start(&m->stim, m->r, t);
     return 0;
 }
@@ -594,6 +594,21 @@ static int check_drain(Model *m, const char *name, double k, const char *what)
                 name, k, m->st.v_d, what, name, rate, limit, STORE_MAX_RATE_TAU, 1.0 / rate, name, k * limit / rate);
 }
 
+/* With the calcium buffer on, its binding rate k_buf + (k_buf/Ca_buf) (Ca + Ca_buf buf) (the
+ * total calcium bounds Ca until the next release) must stay within STORE_MAX_RATE_TAU/tau,
+ * where the Taylor panels are short enough (fatigue.c). */
+static int check_buffer(Model *m)
+{
+    double tau = P(R_in) * P(C), total = fabs(m->st.ca) + P(Ca_buf) * m->st.buf;
+    double rate = P(k_buf) + P(k_buf) / P(Ca_buf) * total, limit = STORE_MAX_RATE_TAU / tau;
+    if (!(rate > limit))
+        return 0;
+    return fail(m, "calcium buffer: k_buf = %g 1/s with Ca_buf = %g mol/L binds at k_buf (1 + (Ca + Ca_buf buf)/Ca_buf) "
+                "= %g 1/s at t = %g s (Ca = %g mol/L, buf = %g), above the %g 1/s (%g/tau) its solver resolves; "
+                "expected a larger Ca_buf or a smaller k_buf", P(k_buf), P(Ca_buf), rate, m->time, m->st.ca, m->st.buf,
+                limit, STORE_MAX_RATE_TAU);
+}
+
 int model_events(Model *m)
 {
     int crossings = stages_anchor(m, m->time);
@@ -607,6 +622,8 @@ int model_events(Model *m)
         return -1;
     if (P(k_fc) > 0.0 && check_drain(m, "k_fc", P(k_fc), "the force capacity"))
         return -1;
+    if (P(k_buf) > 0.0 && check_buffer(m))
+        return -1;
     return crossings;
 }
 
@@ -618,6 +635,7 @@ int model_outputs_from(Model *m, const StageValues *sv)
     P(sr) = sv->c.sr;
     P(fc) = sv->c.fc;
     P(Ca_act) = sv->c.act;
+    P(buf) = sv->c.buf;
     Active a;
     active(m, sv->c.act, sv->c.fc, P(x_ce), P(fd), &a);
     double ks;

@@ -24,12 +24,21 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     double q_inf = P(C) * v_d;
     double sign = q_d > 0.0 ? 1.0 : q_d < 0.0 ? -1.0 : (q_inf >= 0.0 ? 1.0 : -1.0);
     p->t_a = t;
-    p->panels = 0;
     p->ca_a = c->ca;
     p->sr_a = c->sr;
     p->fc_a = c->fc;
     p->act_a = c->act;
+    p->buf_a = c->buf;
     p->b = P(tau_act) > 0.0 ? 1.0 / P(tau_act) : 0.0;
+    p->kq = P(k_buf) > 0.0 ? P(k_buf) / P(Ca_buf) : 0.0;
+    p->ro = 1.0 / P(tau_buf);
+    p->cap = P(Ca_buf);
+    p->first = 0;
+    p->count = 0;
+    for (int k = 0; k < SERIES_KEPT; k++)
+        p->series[k].n = -1;
+    p->next_series = 0;
+    p->h_base = p->h_settled = 0.0;
     p->g = P(k_sr) * P(a_c1);
     p->r = 1.0 / P(tau_sr);
     p->gf = P(k_fc) * P(a_c1);
@@ -89,15 +98,31 @@ static void extended_release(const struct Model *m, CaPiece *p, double dt, Piece
     out->dfc = p->gf > 0.0 ? -p->gf * d * out->fc + p->rf * (1.0 - out->fc) : 0.0;
 }
 
+/* The buffer on a piece without release: no closed form (it binds calcium as Ca (1 - buf)), so
+ * the store's Taylor panels carry the piece with the release set to 0. */
+static void buffered_off(const struct Model *m, CaPiece *p, double dt, PieceValues *out)
+{
+    fatigue_release(p, P(a_c1), dt, out);
+    out->dca = -p->k * out->ca;
+    out->dfc = p->gf > 0.0 ? p->rf * (1.0 - out->fc) : 0.0;
+}
+
 void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out)
 {
     double dt = t - p->t_a > 0.0 ? t - p->t_a : 0.0;   /* fmax is a library call: every RHS comes here */
-    if (!p->on)
+    if (!p->on && p->kq > 0.0)
+        buffered_off(m, p, dt, out);
+    else if (!p->on)
         off_piece(p, dt, out);
-    else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0))
+    else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0 || p->kq > 0.0))
         release_piece(m, p, dt, out);
     else
         extended_release(m, p, dt, out);
+    if (p->kq > 0.0) {   /* calcium loses what the buffer binds: dCa/dt -= Ca_buf dbuf/dt */
+        out->dca -= p->cap * (p->kq * out->ca * (1.0 - out->buf) - p->ro * out->buf);
+    } else {
+        out->buf = 0.0;
+    }
     if (p->b > 0.0) {
         out->dact = p->b * (out->ca - out->act);
     } else {   /* off: eq. (8) reads calcium itself */
@@ -201,6 +226,7 @@ int stages_anchor(struct Model *m, double t)
     m->st.sr = x.c.sr;
     m->st.fc = x.c.fc;
     m->st.act = x.c.act;
+    m->st.buf = x.c.buf;
     return x.crossings;
 }
 
@@ -212,7 +238,7 @@ void stages_set_voltages(struct Model *m)
 
 PieceValues stages_anchor_values(const struct Model *m)
 {
-    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0, m->st.act, 0.0};
+    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0, m->st.act, 0.0, m->st.buf};
 }
 
 double stages_next_crossing(const struct Model *m)

@@ -54,9 +54,9 @@ def test_model_description_matches_the_table(fmu_path):
     ohm = units["Ohm"].baseUnit
     assert (ohm.kg, ohm.m, ohm.s, ohm.A) == (1, 2, -3, -2)
     assert units["mol/L"].baseUnit.factor == 1000.0
-    assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce", "sr", "fc"]
+    assert [u.variable.name for u in md.outputs] == ["f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce", "sr", "fc", "buf"]
     assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATE_NAMES]
-    assert {u.variable.name for u in md.initialUnknowns} == {"f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce", "sr", "fc",
+    assert {u.variable.name for u in md.initialUnknowns} == {"f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce", "sr", "fc", "buf",
                                                              "x_ce_rel", "der(x_ce_rel)", "fd", "der(fd)"}
     fixed = {v.name for v in md.modelVariables if v.variability == "tunable"}
     assert fixed == {"k_l", "pulse_width", "train_start", "train_duration"}
@@ -136,7 +136,7 @@ def test_documentation_holds_equations_and_table(fmu_path):
     parsed.feed(page)
     assert ("d<i>Ca</i>/d<i>t</i> = <i>a</i><sub>c1</sub> (<i>q</i>′ − <i>q</i><sub>th</sub>) ζ<sub>q</sub> − "
             "<i>k</i><sub>rec</sub> <i>Ca</i>") in page                  # eq. (4), typeset
-    assert page.count("<table class='equations'>") == 13 and "<pre>" not in page   # sections 1-9
+    assert page.count("<table class='equations'>") == 14 and "<pre>" not in page   # sections 1-10
     assert "<h2>1. Electrical stage (eqs. 1-2)</h2>" in page and "![" not in page and "](" not in page
     assert parsed.rows == len(VARIABLES) + 1                     # the header and one per variable
     assert parsed.images and all(f"documentation/{src}" in z.namelist() for src in parsed.images)

@@ -2,7 +2,7 @@
 the outputs with respect to the states x_ce_rel, fd and the inputs, against central finite differences
 of the FMU's own right-hand side at instants that exercise every branch of eqs. (10)-(16):
 rising, plateau and relaxing force, the parallel spring when stretched, the
-velocity-dependent viscosity, both fatigue extensions and the force depression."""
+velocity-dependent viscosity, both fatigue extensions, the force depression and the calcium buffer."""
 from ctypes import c_double
 
 import numpy as np
@@ -13,7 +13,7 @@ from fmu_util import open_fmu, open_fmu3, start, start3
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.variables import STATE_NAMES, VALUE_REFERENCE as VR
 
-UNKNOWNS = ["der(x_ce_rel)", "f", "x", "v", "i", "Ca", "Ca_act", "f_ce", "stretch", "der(x_ce)", "x_ce", "der(fd)"]
+UNKNOWNS = ["der(x_ce_rel)", "f", "x", "v", "i", "Ca", "Ca_act", "buf", "f_ce", "stretch", "der(x_ce)", "x_ce", "der(fd)"]
 KNOWNS = ["x_ce_rel", "f_load", "x_in", "v_in", "v_ext", "amplitude", "fd"]
 STEP = {"x_ce_rel": 1e-7, "f_load": 1e-5, "x_in": 1e-7, "v_in": 1e-4, "v_ext": 1e-3, "amplitude": 1e-3,
         "fd": 1e-6}   # central
@@ -42,7 +42,11 @@ CASES = [("tetanus", 0.05, {}), ("tetanus", 0.25, {}), ("tetanus", 0.45, {}), ("
          # (shortening at v_in = 10 mm/s, off eq. 13's |v_in| kink)
          ("imposed_ssc_depression", 0.25, {**VISCOUS, "x_in": -1e-4, "v_in": 0.01}),
          ("imposed_ssc_depression", 0.25, {**VISCOUS, **LENGTH_ON, "a_mc3": 2.0, "mechanics": 1.0, "a_ms": 0.0,
-                                           "x_in": -1e-4, "v_in": 0.01})]
+                                           "x_in": -1e-4, "v_in": 0.01}),
+         # the calcium buffer: its binding enters dCa/dt, which k_s's rate term reads (a_ms > 0),
+         # on the load spring during the rise and imposed with the activation stage
+         ("buffer_tetanus", 0.1, {}), ("buffer_tetanus", 0.1, LENGTH_ON),
+         ("imposed_ssc_buffer", 0.25, {**VISCOUS, "x_in": -1e-4})]
 
 
 def me_at(unzipped3, name, t, extra=None):

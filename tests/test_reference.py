@@ -106,6 +106,7 @@ def test_committed_references_equal_a_fresh_run(protos, ref_traces):
         p = pr.params()
         assert ("sr" in committed.data) == (p["k_sr"] > 0.0)              # sr only where it moves
         assert ("Ca_act" in committed.data) == (p["tau_act"] > 0.0)       # Ca_act only where it is not Ca
+        assert ("buf" in committed.data) == (p["k_buf"] > 0.0)            # buf only where the buffer is on
         for col in committed.data:
             scale = max(np.abs(fresh[col]).max(), 1e-300)
             assert np.abs(committed[col] - fresh[col]).max() <= 1e-10 * scale, (name, col)

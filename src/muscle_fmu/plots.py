@@ -14,13 +14,15 @@ STAGES = [  # (column, scale, axis label) per panel
     [("q_c", 1e6, "q_c [uC]"), ("Ca", 1.0, "Ca [mol/L]")],
     [("f", 1.0, "f [N]"), ("x", 1e3, "x [mm]")],
 ]
-FATIGUE = [("sr", 1.0, "SR store sr [1]"), ("fc", 1.0, "force capacity fc [1]")]
+# the stages' states of the extensions, with their values at rest
+EXTENSIONS = [("sr", 1.0, "SR store sr [1]", 1.0), ("fc", 1.0, "force capacity fc [1]", 1.0),
+              ("buf", 1.0, "calcium buffer, bound fraction buf [1]", 0.0)]
 
 
 def _acting(trace: Trace) -> list:
-    """A fourth panel with the fatigue states that move (where an extension is on)."""
-    panel = [c for c in FATIGUE if c[0] in trace.data and (trace[c[0]] != 1.0).any()]
-    return [panel] if panel else []
+    """Panels of two (an axis each side) with the extensions' states that move from rest."""
+    moving = [c[:3] for c in EXTENSIONS if c[0] in trace.data and (trace[c[0]] != c[3]).any()]
+    return [moving[k:k + 2] for k in range(0, len(moving), 2)]
 
 
 def plot_stages(trace: Trace, path, title: str = "") -> None:

@@ -55,14 +55,15 @@ static fmi2Component make(const char *name, fmi2Type type)
     return c;
 }
 
-/* k_sr > 0 switches the fatigue extension on (the SR store, fmu_src/store.c) */
-static void initialise(fmi2Component c, double amplitude, double k_sr)
+/* k_sr > 0 switches the fatigue extension on (the SR store, fmu_src/fatigue.c), k_buf > 0 the
+ * calcium buffer (of capacity ca_buf, tau_buf 0.3 s) */
+static void initialise(fmi2Component c, double amplitude, double k_sr, double k_buf, double ca_buf)
 {
-    const fmi2ValueReference vr[3] = {VR_amplitude, VR_k_l, VR_k_sr};
-    const fmi2Real v[3] = {amplitude, 150.0, k_sr};
+    const fmi2ValueReference vr[6] = {VR_amplitude, VR_k_l, VR_k_sr, VR_k_buf, VR_Ca_buf, VR_tau_buf};
+    const fmi2Real v[6] = {amplitude, 150.0, k_sr, k_buf, ca_buf, 0.3};
     EXPECT(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2True, 0.6), fmi2OK);
     EXPECT(fmi2EnterInitializationMode(c), fmi2OK);
-    EXPECT(fmi2SetReal(c, vr, 3, v), fmi2OK);
+    EXPECT(fmi2SetReal(c, vr, 6, v), fmi2OK);
     fmi2Real f;
     const fmi2ValueReference vr_f = VR_f;
     EXPECT(fmi2GetReal(c, &vr_f, 1, &f), fmi2OK);
@@ -167,7 +168,7 @@ static void co_simulation(void)
     EXPECT(fmi2SetDebugLogging(c, fmi2True, 1, unknown), fmi2Error);
     EXPECT(fmi2SetDebugLogging(c, fmi2True, 1, events), fmi2OK);
     EXPECT(fmi2DoStep(c, 0.0, 1e-3, fmi2True), fmi2Error);          /* before initialisation */
-    initialise(c, 6.6, 0.0);
+    initialise(c, 6.6, 0.0, 0.0, 2.5);
     EXPECT(fmi2ExitInitializationMode(c), fmi2Error);              /* twice */
     const fmi2ValueReference v_ext = VR_v_ext, k_l = VR_k_l;
     double t = 0.0;
@@ -187,10 +188,13 @@ static void co_simulation(void)
     EXPECT(fmi2GetStatus(c, fmi2DoStepStatus, &status), fmi2Error);
     EXPECT(fmi2Terminate(c), fmi2OK);
     EXPECT(fmi2Reset(c), fmi2OK);
-    initialise(c, 4.2, 0.3);
+    initialise(c, 4.2, 0.3, 0.0, 2.5);
     EXPECT(fmi2DoStep(c, 0.0, 0.6, fmi2True), fmi2OK);             /* the whole protocol in one step */
     EXPECT(fmi2Reset(c), fmi2OK);
-    initialise(c, 6.6, 1000.0);                                    /* a store too fast to resolve */
+    initialise(c, 6.6, 1000.0, 0.0, 2.5);                          /* a store too fast to resolve */
+    EXPECT(fmi2DoStep(c, 0.0, 0.6, fmi2True), fmi2Error);
+    EXPECT(fmi2Reset(c), fmi2OK);
+    initialise(c, 6.6, 0.0, 1e5, 0.01);                            /* a buffer too fast to resolve */
     EXPECT(fmi2DoStep(c, 0.0, 0.6, fmi2True), fmi2Error);
     EXPECT(fmi2Reset(c), fmi2OK);
     imposed_length(c);
@@ -202,7 +206,7 @@ static void model_exchange(void)
     fmi2Component c = make("me", fmi2ModelExchange);
     if (!c)
         return;
-    initialise(c, 6.6, 0.05);                                      /* the store on */
+    initialise(c, 6.6, 0.05, 50.0, 2.5);                           /* the store and the buffer on */
     EXPECT(fmi2DoStep(c, 0.0, 1e-3, fmi2True), fmi2Error);          /* not in ME */
     fmi2EventInfo info;
     double x[NUM_STATES], dx[NUM_STATES], nominal[NUM_STATES], z[1], t = 0.0, h = 2e-6;
@@ -245,7 +249,7 @@ static void model_exchange(void)
     EXPECT(fmi2GetDerivatives(c, dx, NUM_STATES), fmi2OK);        /* Error state: last values */
     EXPECT(fmi2EnterContinuousTimeMode(c), fmi2Error);
     EXPECT(fmi2Reset(c), fmi2OK);
-    initialise(c, 6.6, 0.0);
+    initialise(c, 6.6, 0.0, 0.0, 2.5);
     fmi2FreeInstance(c);
 }
 

@@ -33,13 +33,14 @@ static fmi3Instance cs(const char *name, int event_mode, int early)
     return c;
 }
 
-static void initialise(fmi3Instance c, double amplitude, double k_sr)
+/* k_sr > 0 switches the SR store on, k_buf > 0 the calcium buffer (of capacity ca_buf, tau_buf 0.3 s) */
+static void initialise(fmi3Instance c, double amplitude, double k_sr, double k_buf, double ca_buf)
 {
-    const fmi3ValueReference vr[3] = {VR_amplitude, VR_k_l, VR_k_sr};
-    const fmi3Float64 v[3] = {amplitude, 150.0, k_sr};
+    const fmi3ValueReference vr[6] = {VR_amplitude, VR_k_l, VR_k_sr, VR_k_buf, VR_Ca_buf, VR_tau_buf};
+    const fmi3Float64 v[6] = {amplitude, 150.0, k_sr, k_buf, ca_buf, 0.3};
     EXPECT(fmi3EnterInitializationMode(c, fmi3False, 0.0, 0.0, fmi3True, 0.6), fmi3OK);
-    EXPECT(fmi3SetFloat64(c, vr, 3, v, 3), fmi3OK);
-    EXPECT(fmi3SetFloat64(c, vr, 3, v, 2), fmi3Error);               /* nValues */
+    EXPECT(fmi3SetFloat64(c, vr, 6, v, 6), fmi3OK);
+    EXPECT(fmi3SetFloat64(c, vr, 6, v, 5), fmi3Error);               /* nValues */
     fmi3Float64 f;
     const fmi3ValueReference vr_f = VR_f;
     EXPECT(fmi3GetFloat64(c, &vr_f, 1, &f, 1), fmi3OK);
@@ -188,7 +189,7 @@ static void co_simulation(void)
     fmi3Boolean need, stop, early;
     fmi3Float64 reached;
     EXPECT(fmi3DoStep(c, 0.0, 1e-3, fmi3True, &need, &stop, &early, &reached), fmi3Error);   /* before init */
-    initialise(c, 6.6, 0.0);
+    initialise(c, 6.6, 0.0, 0.0, 2.5);
     EXPECT(fmi3ExitInitializationMode(c), fmi3Error);              /* twice */
     EXPECT(fmi3EnterEventMode(c), fmi3Error);                      /* eventModeUsed = false */
     const fmi3ValueReference v_ext = VR_v_ext, k_l = VR_k_l;
@@ -205,10 +206,13 @@ static void co_simulation(void)
     state_functions(c);
     EXPECT(fmi3Terminate(c), fmi3OK);
     EXPECT(fmi3Reset(c), fmi3OK);
-    initialise(c, 4.2, 0.3);
+    initialise(c, 4.2, 0.3, 0.0, 2.5);
     EXPECT(fmi3DoStep(c, 0.0, 0.6, fmi3True, &need, &stop, &early, &reached), fmi3OK);   /* one step */
     EXPECT(fmi3Reset(c), fmi3OK);
-    initialise(c, 6.6, 1000.0);                                    /* a store too fast to resolve */
+    initialise(c, 6.6, 1000.0, 0.0, 2.5);                          /* a store too fast to resolve */
+    EXPECT(fmi3DoStep(c, 0.0, 0.6, fmi3True, &need, &stop, &early, &reached), fmi3Error);
+    EXPECT(fmi3Reset(c), fmi3OK);
+    initialise(c, 6.6, 0.0, 1e5, 0.01);                            /* a buffer too fast to resolve */
     EXPECT(fmi3DoStep(c, 0.0, 0.6, fmi3True, &need, &stop, &early, &reached), fmi3Error);
     EXPECT(fmi3Reset(c), fmi3OK);
     imposed_length(c);
@@ -220,7 +224,7 @@ static void event_mode(void)
     fmi3Instance c = cs("events", 1, 1);
     if (!c)
         return;
-    initialise(c, 6.6, 0.05);
+    initialise(c, 6.6, 0.05, 50.0, 2.5);
     fmi3Boolean need, stop, early, nominals, values, defined;
     fmi3Float64 next, reached, t = 0.0;
     EXPECT(fmi3UpdateDiscreteStates(c, &need, &stop, &nominals, &values, &defined, &next), fmi3OK);
@@ -249,7 +253,7 @@ static void model_exchange(void)
         failures++;
         return;
     }
-    initialise(c, 6.6, 0.05);                                      /* the store on */
+    initialise(c, 6.6, 0.05, 50.0, 2.5);                           /* the store and the buffer on */
     fmi3Boolean need, stop, nominals, values, defined, enter;
     fmi3Float64 next;
     double x[NUM_STATES], dx[NUM_STATES], nominal[NUM_STATES], z[1], t = 0.0, h = 2e-6;
@@ -296,7 +300,7 @@ static void model_exchange(void)
     EXPECT(fmi3GetContinuousStateDerivatives(c, dx, NUM_STATES), fmi3OK);   /* Error state: last values */
     EXPECT(fmi3EnterContinuousTimeMode(c), fmi3Error);
     EXPECT(fmi3Reset(c), fmi3OK);
-    initialise(c, 6.6, 0.0);
+    initialise(c, 6.6, 0.0, 0.0, 2.5);
     fmi3FreeInstance(c);
 }
 

@@ -3,7 +3,8 @@
 CONTINUOUS: dependencies of outputs and derivatives on the states x_ce_rel (x_ce, counted
 from the imposed end at an imposed length) and fd (the force depression) and inputs at
 one time instant (Continuous-Time/Event Mode and communication points). Charge,
-delayed charge, calcium, the activation's Ca_act, the SR store and the force capacity are functions of time between events, so
+delayed charge, calcium, the activation's Ca_act, the SR store, the force capacity and the
+calcium buffer are functions of time between events, so
 at one instant they depend on no state and no input: v_ext reaches them through
 the delay history only (the charge after the instant at which it is set).
 PARAMETERS: the parameters each expression reads. Initial unknowns are the
@@ -30,6 +31,7 @@ CONTINUOUS = {
     "f_ce": ["x_ce_rel", "x_in", "fd"],      # the force-length (x_ce = x_ce_rel + x_in), the depression
     "sr": [],
     "fc": [],
+    "buf": [],
     "der(x_ce_rel)": ["x_ce_rel", "f_load", "x_in", "v_in", "fd"],
     "der(fd)": ["x_ce_rel", "f_load", "x_in", "v_in", "fd"],    # through f_ce and der(x_ce)
     "stretch": ["x_ce_rel", "f_load", "x_in"],
@@ -38,7 +40,7 @@ CONTINUOUS = {
 PARAMETERS = {
     "f": MECH, "x": MECH, "v": PULSES, "i": PULSES + ["R_in", "R_ex", "C"],
     "q_c": [], "Ca": [], "Ca_act": [], "f_ce": ["Ca_th", "a_c2", "f_max", "s_Ca", "k_fd"] + LENGTH[:3],
-    "sr": [], "fc": [],
+    "sr": [], "fc": [], "buf": [],
     "der(x_ce_rel)": MECH + ["a_mc1", "a_mc2", "a_mc3", "c_0", "k_fd"],
     "der(fd)": MECH + ["a_mc1", "a_mc2", "a_mc3", "c_0", "k_fd", "tau_fd"],
     "stretch": MECH,

@@ -30,8 +30,8 @@ from muscle_fmu.model.traces import Trace
 
 LIMIT_F = 1e-4   # N: CS at every step, ME at the DefaultExperiment tolerance
 LIMIT_X = 1e-6   # m
-LIMIT_SR = 1e-6  # the stages' sr, fc [1] and Ca_act [mol/L] (where on): exact between events in ME as in CS
-FATIGUE_STATES = ("sr", "fc", "Ca_act")
+LIMIT_SR = 1e-6  # the stages' sr, fc, buf [1] and Ca_act [mol/L] (where on): exact between events in ME as in CS
+FATIGUE_STATES = ("sr", "fc", "Ca_act", "buf")
 CS_STEPS = (1e-5, 1e-4, 1e-3, 1e-2)
 # ME: relative tolerance -> limit on max |df| [N]; at loose tolerances what is left is the
 # host's own integration error of the state (docs/hosts.md has the figures). At rtol 1e-4 the
@@ -165,5 +165,5 @@ def main(fmu: str | None = None, names=None, steps=CS_STEPS) -> int:
     text = "\n".join([HEADER] + [r.line() for r in rows]) + "\n"
     files.write_text(project_root() / "validation" / "report" / "validation.txt", text)
     print(f"{len(rows) - len(failed)}/{len(rows)} runs within their limits (|df| <= {LIMIT_F:g} N, "
-          f"|dx| <= {LIMIT_X:g} m and the stages |dsr|, |dfc|, |dCa_act| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
+          f"|dx| <= {LIMIT_X:g} m and the stages |dsr|, |dfc|, |dCa_act|, |dbuf| <= {LIMIT_SR:g}; ME at looser tolerances as listed)")
     return 1 if failed else 0

@@ -75,10 +75,22 @@ def depression_on(p) -> bool:
     return p["k_fd"] > 0.0
 
 
+def buffer_on(p) -> bool:
+    """The calcium buffer (docs/model.md, section 10)."""
+    return p["k_buf"] > 0.0
+
+
 def state_names(p) -> list[str]:
-    """Continuous states of the reference: Ca and x_ce, then sr, fc, Ca_act and fd where they are on."""
+    """Continuous states of the reference: Ca and x_ce, then sr, fc, Ca_act, fd and buf where they are on."""
     return (["Ca", "x_ce"] + (["sr"] if store_on(p) else []) + (["fc"] if capacity_on(p) else [])
-            + (["Ca_act"] if activation_on(p) else []) + (["fd"] if depression_on(p) else []))
+            + (["Ca_act"] if activation_on(p) else []) + (["fd"] if depression_on(p) else [])
+            + (["buf"] if buffer_on(p) else []))
+
+
+def buffer_rate(ca: float, buf: float, p) -> float:
+    """dbuf/dt = (k_buf/Ca_buf) Ca (1 - buf) - buf/tau_buf: the buffer binds free calcium while it
+    has room and gives it back with tau_buf; calcium loses Ca_buf dbuf/dt."""
+    return p["k_buf"] / p["Ca_buf"] * ca * (1.0 - buf) - buf / p["tau_buf"]
 
 
 def depression(fd: float, p) -> float:

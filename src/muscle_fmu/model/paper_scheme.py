@@ -36,6 +36,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
     ca, x_ce, sr, fc = np.zeros(n + 1), np.zeros(n + 1), np.ones(n + 1), np.ones(n + 1)
     act = np.zeros(n + 1)     # Ca_act (the activation on), else calcium itself
     fd = np.zeros(n + 1)      # the force depression (0 while it is off)
+    buf = np.zeros(n + 1)     # the calcium buffer's bound fraction (0 while it is off)
     x_ce[0] = eq.rest_x_ce(p, p["f_load"], end.at(0.0)[0] if end else 0.0)
     for k in range(1, n + 1):
         v = volts((k - 1) * dt)
@@ -47,6 +48,9 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
         dfc = eq.capacity_rate(rate, fc[k - 1], p) if eq.capacity_on(p) else 0.0
         fc[k] = fc[k - 1] + dt * dfc
         ca[k] = rate * sr[k - 1] * dt + decay * ca[k - 1]
+        if eq.buffer_on(p):     # the buffer binds what calcium loses (Euler)
+            buf[k] = buf[k - 1] + dt * eq.buffer_rate(ca[k - 1], buf[k - 1], p)
+            ca[k] -= p["Ca_buf"] * (buf[k] - buf[k - 1])
         dca = (ca[k] - ca[k - 1]) / dt
         if eq.activation_on(p):
             dca = eq.activation_rate(ca[k - 1], act[k - 1], p)
@@ -59,7 +63,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
             fce = eq.depression(fd[k - 1], p) * eq.active(act[k], x_ce[k - 1], fc[k], p)[0]
             fd[k] = fd[k - 1] + dt * eq.depression_rate(fce, speed, fd[k - 1], p)
         x_ce[k] = x_ce[k - 1] + dt * speed
-    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc, "Ca_act": act, "fd": fd}
+    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc, "Ca_act": act, "fd": fd, "buf": buf}
     return _sampled(p, volts, q, states, output_times(t_stop, dt_out), dt, end)
 
 

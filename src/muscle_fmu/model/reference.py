@@ -24,14 +24,14 @@ RTOL = 1e-12
 
 def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
     """y = [Ca, x_ce], then sr (store on, k_sr > 0), fc (capacity on, k_fc > 0), Ca_act
-    (activation on, tau_act > 0), which eq. (8) then reads instead of Ca, and fd (force
-    depression on, k_fd > 0). With the
+    (activation on, tau_act > 0), which eq. (8) then reads instead of Ca, fd (force
+    depression on, k_fd > 0) and buf (calcium buffer on, k_buf > 0). With the
     mechanics imposed, `length` gives the end displacement and velocity at each time, or
     `end_of(t, y)` from the state (a body's states after the muscle's: bodies/actuator.py)."""
     at = {name: k for k, name in enumerate(eq.state_names(p))}
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
     store, capacity, activation = eq.store_on(p), eq.capacity_on(p), eq.activation_on(p)
-    depression = eq.depression_on(p)
+    depression, buffer = eq.depression_on(p), eq.buffer_on(p)
 
     def rhs(t, y):
         ca, x_ce = y[0], y[1]
@@ -39,6 +39,8 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
         sr = y[at["sr"]] if store else 1.0
         fc = y[at["fc"]] if capacity else 1.0
         dca = release * sr - kr * ca
+        dbuf = eq.buffer_rate(ca, y[at["buf"]], p) if buffer else 0.0
+        dca -= p["Ca_buf"] * dbuf if buffer else 0.0
         dfc = eq.capacity_rate(release, fc, p) if capacity else 0.0
         # the calcium eq. (8) reads and its rate: Ca_act with the activation on, else Ca
         ca_f, dca_f = (y[at["Ca_act"]], eq.activation_rate(ca, y[at["Ca_act"]], p)) if activation else (ca, dca)
@@ -55,6 +57,8 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
         if depression:
             fce = eq.depression(fd, p) * eq.active(ca_f, x_ce, fc, p)[0]
             out.append(eq.depression_rate(fce, dx_ce, fd, p))
+        if buffer:
+            out.append(dbuf)
         return out
     return rhs
 
@@ -242,13 +246,13 @@ def _integrate_from_the_end(p, charge, length, pts, t_out, y, rtol, atol, method
 
 def rest_state(p, x_in: float = 0.0) -> np.ndarray:
     """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole,
-    no depression."""
+    no depression, the buffer empty."""
     rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0, "Ca_act": 0.0,
-            "fd": 0.0}
+            "fd": 0.0, "buf": 0.0}
     return np.array([rest[n] for n in eq.state_names(p)])
 
 
-ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13, "fd": 1e-13}   # at rtol = RTOL
+ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13, "fd": 1e-13, "buf": 1e-13}   # at rtol = RTOL
 
 
 def tolerances(p, rtol: float = RTOL) -> list[float]:
@@ -320,6 +324,7 @@ def outputs_trace(p, t_out, q, v, y, ends=None) -> Trace:
     cols = {k: np.empty(len(t_out)) for k in ("f", "x", "v", "i", "q_c", "Ca", "Ca_act", "f_ce")}
     for name in ("sr", "fc"):
         cols[name] = states[name] if name in states else np.ones(len(t_out))
+    cols["buf"] = states["buf"] if "buf" in states else np.zeros(len(t_out))
     imposed = eq.imposed(p)
     fd = states.get("fd", np.zeros(len(t_out)))
     for n in range(len(t_out)):

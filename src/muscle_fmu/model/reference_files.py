@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from muscle_fmu.model import reference
-from muscle_fmu.model.equations import activation_on, capacity_on, store_on
+from muscle_fmu.model.equations import activation_on, buffer_on, capacity_on, store_on
 from muscle_fmu.model.protocols import Protocol, load_all, project_root
 from muscle_fmu.model.traces import Trace
 
@@ -16,11 +16,12 @@ def path_for(name: str) -> Path:
 
 
 def compute(proto: Protocol) -> Trace:
-    """The trace; sr, fc and Ca_act only where their extension is on (otherwise they are 1, 1 and
-    Ca throughout), so the paper's protocols' files stay as they were."""
+    """The trace; sr, fc, Ca_act and buf only where their extension is on (otherwise they are 1, 1,
+    Ca and 0 throughout), so the paper's protocols' files stay as they were."""
     trace = reference.simulate(proto.settings, proto.stop_time, DT_OUT, proto.v_ext, length=proto.length)
     p = proto.params()
-    for name, on in (("sr", store_on(p)), ("fc", capacity_on(p)), ("Ca_act", activation_on(p))):
+    for name, on in (("sr", store_on(p)), ("fc", capacity_on(p)), ("Ca_act", activation_on(p)),
+                     ("buf", buffer_on(p))):
         if not on:
             del trace.data[name]
     return trace

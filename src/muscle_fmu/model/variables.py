@@ -19,6 +19,7 @@ LENGTH = "extension (force-length; docs/model.md, section 6)"
 ACTIVATION = "extension (activation; docs/model.md, section 7)"
 VISCOSITY = "extension (active viscosity floor; docs/model.md, section 8)"
 DEPRESSION = "extension (force depression after shortening; docs/model.md, section 9)"
+BUFFER = "extension (calcium buffer; docs/model.md, section 10)"
 PORT = "extension (imposed length; docs/model.md, section 6)"
 
 
@@ -115,6 +116,13 @@ PARAMETERS = [
        "work, dfd/dt = k_fd f_ce max(dx_ce/dt, 0) - fd/tau_fd (0: off, the paper's model)", DEPRESSION,
        low=0.0, high=1e6),
     _p("tau_fd", "s", 0.2, "force depression: its decay time constant", DEPRESSION, low=1e-3, high=1e4),
+    _p("k_buf", "1/s", 0.0, "calcium buffer: uptake rate of the empty buffer, dbuf/dt = (k_buf/Ca_buf) Ca "
+       "(1 - buf) - buf/tau_buf and dCa/dt loses Ca_buf dbuf/dt (0: off, the paper's model)", BUFFER,
+       low=0.0, high=1e5),
+    _p("Ca_buf", "mol/L", 100.0, "calcium buffer: its capacity, the calcium it holds when full", BUFFER,
+       low=1e-6, high=1e6),
+    _p("tau_buf", "s", 0.5, "calcium buffer: the time constant with which it gives calcium back", BUFFER,
+       low=1e-4, high=1e4),
     _p("fl_w", "m", 0.0, "force-length: width of the active relation exp(-((x_ce - x_opt)/fl_w)^2) "
        "scaling f_max (0: off, the paper's model)", LENGTH, **NONNEG),
     _p("x_opt", "m", 0.0, "force-length: contractile-element shortening x_ce at which the active force "
@@ -169,6 +177,7 @@ OUTPUTS = [
     _out("f_ce", "N", "contractile-element force", nominal=0.1),
     _out("sr", "1", "releasable SR calcium store, fraction full (1 with the extension off)", nominal=1.0),
     _out("fc", "1", "force capacity: the fraction of f_max the muscle can give (1 with k_fc = 0)", nominal=1.0),
+    _out("buf", "1", "calcium buffer: the fraction of it bound (0 with k_buf = 0)", nominal=1.0),
 ]
 
 # The charge, the delayed charge and calcium are exact between events (closed form,
