@@ -4,15 +4,24 @@ dbuf/dt = (k_buf/Ca_buf) Ca (1 - buf) - buf/tau_buf, and calcium loses Ca_buf db
 column, tests/test_reference.py); on, the batch library agrees with the reference solver,
 which integrates buf as an ODE state, and with analytic results: the total calcium falls only
 through k_rec, a buffer far from full is linear (two exponentials), and a held release ends
-at the equilibrium of release, recovery and binding."""
+at the equilibrium of release, recovery and binding. In a fit, --buffer auto keeps it where
+rat-like trials have one (and finds it from its start) and holds it off where they have none."""
+import json
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from muscle_fmu import cli
+from muscle_fmu.fit import buffer, identify, trials
 from muscle_fmu.model import equations as eq, paper_scheme, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
+from test_activation import RAT, RAT_COLUMNS, RAT_NOISE, marked_pulses
+from test_fit_starts import COLUMNS
 
 TWITCH = {"amplitude": 6.6, "train_duration": 1e-3}       # one pulse at t = 0
 BUFFER = {"k_buf": 50.0, "Ca_buf": 2.5, "tau_buf": 0.3}
@@ -102,3 +111,102 @@ def test_a_buffer_too_fast_for_the_solver_is_refused(native):
                                             r"expected a larger Ca_buf or a smaller k_buf"):
         native.run({"amplitude": 6.6, "frequency": 35.0, "k_buf": 1e5, "Ca_buf": 0.01}, [0.3])
 
+
+# --- in a fit: rat-like isometric trains (tests/test_activation.py's synthetic rat), 4 and 10
+# pulses at two lengths. With the buffer below the synthetic muscle relaxes as the rats do: half
+# its force 13.0 ms after the peak of 4 pulses and 27.5 ms after 10 (GMe1 and GMe2's isometric
+# trains: 12.5-21.0 and 20.0-28.5 ms); without it 25.5 and 29.0 ms, the mechanics' own decay.
+
+RAT_BUFFER = {"k_buf": 150.0, "tau_buf": 0.3}      # Ca_buf: twice the 4-pulse train's calcium peak
+RAT_FITTED = ["f_max", "alpha", "k_s0", "a_mc1", "t_0"]
+RATS = Path(os.environ.get("MUSCLE_FMU_RAT_GM_DIR", Path(__file__).resolve().parents[2] / "shared" / "data"
+                           / "rat_gm"))
+LENGTHS = (0.045, 0.0465)
+
+
+def _train(n: int):
+    t = np.arange(0.0, 0.65, 5e-4)
+    gate, steps = marked_pulses(t, [0.2 + j * 0.01 for j in range(n)])
+    return t, gate, steps
+
+
+def _relaxation(t, f, stim: float) -> float:
+    """From the peak to where the force has fallen by half its rise above rest."""
+    rest = f[t < stim].mean()
+    k = int(np.argmax(f))
+    below = np.flatnonzero(f[k:] < rest + 0.5 * (f[k] - rest))
+    return float(t[k + below[0]] - t[k])
+
+
+@pytest.fixture(scope="module")
+def rat_buffer(native) -> dict:
+    t, _, steps = _train(4)
+    ca = native.run({**RAT, "amplitude": 0.0}, t, steps, outputs=("Ca",), length=trials.length_knots(t, np.full(len(t), LENGTHS[0])))
+    return {**RAT_BUFFER, "Ca_buf": 2.0 * float(ca.max())}
+
+
+def _rat_trials(native, folder: Path, extra: dict) -> list[Path]:
+    rng = np.random.default_rng(11)
+    folder.mkdir()
+    paths = []
+    for length in LENGTHS:
+        for n in (4, 10):
+            t, gate, steps = _train(n)
+            x = np.full(len(t), length)
+            f = native.run({**RAT, **extra, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, x))
+            path = folder / f"isom_{n}_{len(paths)}.csv"
+            np.savetxt(path, np.column_stack([t, x, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
+                       delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
+            paths.append(path)
+    return paths
+
+
+def test_the_synthetic_muscle_relaxes_as_the_rats_do(native, rat_buffer):
+    """Laid beside the rats' 4- and 10-pulse isometric trains: each relaxation within their range."""
+    files = sorted(RATS.glob("GMe*/ISOM/*.csv"))
+    if not files:
+        pytest.skip(f"rat_gm recordings not found at {RATS} (set MUSCLE_FMU_RAT_GM_DIR)")
+    measured = {4: [], 10: []}
+    for path in files:
+        tr = trials.load(path, COLUMNS)
+        n = len(trials.pulse_onsets(tr, {"amplitude": 6.6}))
+        if n in measured:
+            measured[n].append(_relaxation(tr.time, tr.data["f"], trials.first_stimulus(tr, {"amplitude": 6.6})))
+    for n, times in measured.items():
+        t, _, steps = _train(n)
+        f = native.run({**RAT, **rat_buffer, "amplitude": 0.0}, t, steps,
+                       length=trials.length_knots(t, np.full(len(t), LENGTHS[0])))
+        assert min(times) <= _relaxation(t, f, 0.2) <= max(times), (n, times)
+
+
+def _fit(paths, out: Path, fmu_path) -> dict:
+    held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
+    code = cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
+                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", "--buffer", *held])
+    assert code == 0
+    return json.loads(out.read_text())
+
+
+def test_auto_keeps_the_buffer_where_the_trials_have_one(native, rat_buffer, fmu_path, tmp_path, capsys):
+    """From its start (k_buf at k_rec 45 1/s, Ca_buf at the 4-pulse peak 161 mol/L, tau_buf
+    0.5 s) the search reaches the truth (150 1/s, 322 mol/L, 0.3 s), and auto keeps it (the fit
+    without it is far worse: measured cost 1579 against 8.2e-4 N^2)."""
+    doc = _fit(_rat_trials(native, tmp_path / "buffered", rat_buffer), tmp_path / "fit.json", fmu_path)
+    assert doc["buffer"]["chosen"] == "on" and set(buffer.NAMES) <= set(doc["fitted"])
+    for name, truth in rat_buffer.items():
+        assert doc["parameters"][name] == pytest.approx(truth, rel=0.02)
+        assert abs(doc["parameters"][name] - truth) <= 3.0 * doc["standard_error"][name]
+    assert doc["buffer"]["cost"]["on"] < 0.01 * doc["buffer"]["cost"]["off"]
+    assert "calcium buffer: on" in capsys.readouterr().out
+
+
+def test_auto_holds_the_buffer_off_where_the_trials_have_none(native, fmu_path, tmp_path):
+    doc = _fit(_rat_trials(native, tmp_path / "plain", {}), tmp_path / "fit.json", fmu_path)
+    assert doc["buffer"]["chosen"] == "off" and not set(buffer.NAMES) & set(doc["fitted"])
+    assert doc["parameters"]["k_buf"] == 0.0
+    assert doc["buffer"]["cost"]["on"] >= buffer.SUPPORT * doc["buffer"]["cost"]["off"]
+
+
+def test_buffer_auto_refuses_a_lag_held_without_it(native, fmu_path, tmp_path):
+    with pytest.raises(eq.ModelError, match="--buffer auto refines the fit without the buffer"):
+        identify.fit_any([], b"", identify.FitConfig(buffer="auto", activation="smooth"))

@@ -142,7 +142,8 @@ def cmd_identify(args) -> int:
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=base, dt=args.dt, budget=args.budget, method=args.method,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler,
-        fatigue=args.fatigue, activation=args.activation, progress=not args.quiet, offset_margin=args.offset_margin,
+        fatigue=args.fatigue, activation=args.activation, buffer=args.buffer, progress=not args.quiet,
+        offset_margin=args.offset_margin,
         notes=notes + search_notes, at_resolution=held, **search)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
@@ -600,6 +601,12 @@ def parser() -> argparse.ArgumentParser:
                         "more parameter explains; or smooth: where the fit without it makes a fused train's "
                         "force ripple more than 2x the measured above 50 Hz, hold the shortest lag of 10, 14, "
                         "20 ms that brings it within; the report says which, why, and at what cost")
+    i.add_argument("--buffer", nargs="?", const="auto", default="off", choices=["off", "on", "auto"],
+                   help="the calcium buffer (k_buf, Ca_buf, tau_buf: it binds calcium while it has room and "
+                        "gives it back slowly, so relaxation lengthens with the train; docs/model.md, section "
+                        "10): off (default, the paper's model), on (fit it), auto (the default when given "
+                        "alone): fit it and keep it only where it lowers the cost beyond what three more "
+                        "parameters explain; the report says which and why")
     i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
                    help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
                    "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "

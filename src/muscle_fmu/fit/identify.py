@@ -27,7 +27,7 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import (activation, baseline, depression, ding, lengths, mechanism, repair, responses, scales,
+from muscle_fmu.fit import (activation, baseline, buffer, depression, ding, lengths, mechanism, repair, responses, scales,
                             search, trust, watch)
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
@@ -63,6 +63,7 @@ class FitConfig:
     fatigue: str | None = None     # also fit a fatigue mechanism: store | capacity | auto (the data's choice)
     activation: str = "off"        # the activation stage (tau_act): off | on | auto (the cost's choice) |
                                    # smooth (the lag the data's ripple asks for)
+    buffer: str = "off"            # the calcium buffer (k_buf, Ca_buf, tau_buf): off | on | auto (the cost's choice)
     start_per_trial: list[dict[str, float]] = field(default_factory=list)   # ... with these per-trial values
     start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
                                                             # fit's optimum; shared parameters)
@@ -115,6 +116,7 @@ class FitResult:
     ding: ding.DingFit | None = None      # the Ding 2003 baseline fitted to the same trials
     fatigue: mechanism.Choice | None = None   # --fatigue auto: what was chosen, and why
     activation: activation.Choice | None = None   # --activation auto: whether the stage was kept, and why
+    buffer: buffer.Choice | None = None           # --buffer auto: whether the buffer was kept, and why
     long_trains: int = 0           # trials with a train of >= LONG_TRAIN pulses
     long: list[bool] = field(default_factory=list)   # per trial: whether its train is that long
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
@@ -203,8 +205,17 @@ def search_defaults(trials: list[Trial], given: dict) -> tuple[dict, list[str]]:
 
 
 def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
-    """One fit as the config asks: with the activation stage and the fatigue mechanism the
-    data support, with what they do not determine held (--fit auto), or plain."""
+    """One fit as the config asks: with the calcium buffer, the activation stage and the fatigue
+    mechanism the data support, with what they do not determine held (--fit auto), or plain."""
+    if config.buffer not in buffer.CHOICES:
+        raise ModelError(f"--buffer {config.buffer}: expected one of {', '.join(buffer.CHOICES)}")
+    if config.buffer == "auto":
+        if config.activation == "smooth":
+            raise ModelError("--buffer auto refines the fit without the buffer by a local search, and --activation "
+                             "smooth holds a lag chosen without it: give --buffer on, or --activation auto")
+        return buffer.choose(trials, library, config, fit_any)
+    if config.buffer == "on":
+        config = buffer.with_buffer(config)
     if config.activation not in activation.CHOICES:
         raise ModelError(f"--activation {config.activation}: expected one of {', '.join(activation.CHOICES)}")
     if config.activation == "smooth":
@@ -299,6 +310,9 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
+    for name, value in buffer.starts(trials, params, library, movable).items():   # from the scales' start
+        lo, hi = config.bounds.get(name, (-math.inf, math.inf))
+        params[name] = min(max(value, lo), hi)
     if trials and all(tr.length is not None for tr in trials):
         params["mechanics"] = 1.0    # every run is at an imposed length (trials.stimulation): so is the fit
     return repair.consistent(params, movable, notes), notes

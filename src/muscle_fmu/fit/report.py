@@ -52,6 +52,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "ding2003": res.ding.as_json() if res.ding else None,
         "fatigue": dataclasses.asdict(res.fatigue) if res.fatigue else None,
         "activation": dataclasses.asdict(res.activation) if res.activation else None,
+        "buffer": dataclasses.asdict(res.buffer) if res.buffer else None,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
         "weighting": res.weighting,
@@ -105,6 +106,8 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         lines.append(res.fatigue.text())
     if res.activation:
         lines.append(res.activation.text())
+    if res.buffer:
+        lines.append(res.buffer.text())
     if res.held:
         lines.append("held by --fit auto (the data do not determine them): "
                      + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))

@@ -4,7 +4,7 @@ with the extra parameters, in residual variances above the chi-square 0.999 quan
 their count."""
 from __future__ import annotations
 
-CHI2 = {1: 10.83, 2: 13.82}   # chi-square 0.999 quantiles by degrees of freedom
+CHI2 = {1: 10.83, 2: 13.82, 3: 16.27}   # chi-square 0.999 quantiles by degrees of freedom
 
 
 def residual_variance(res) -> float:
