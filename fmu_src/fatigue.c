@@ -45,12 +45,8 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
                   const PieceValues *y, PieceValues *end)
 {
     double D[PANEL_TERMS], *C = ps->c[0], *S = ps->c[1], *F = ps->c[2], *Q = ps->c[3], *U = ps->c[4];
-    double term = B;
+    double term = B;    /* D[n] = B (-a)^n / n! beside d_inf, made as the series needs it */
     D[0] = (p->on ? p->d_inf : 0.0) + B;
-    for (int n = 1; n < PANEL_TERMS; n++) {
-        term *= -p->a / n;
-        D[n] = term;
-    }
     S[0] = y->sr;
     C[0] = y->ca;
     F[0] = y->fc;
@@ -59,6 +55,10 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
     double sum_s = S[0], sum_c = C[0], sum_f = F[0], sum_q = Q[0], sum_u = U[0], hn = 1.0;
     int small = 0, n = 0;
     for (; n < PANEL_TERMS && small < 2; n++) {
+        if (n > 0) {
+            term *= -p->a / n;
+            D[n] = term;
+        }
         /* store off (g = 0): sr stays at 1, only S[0] is non-zero and the product is one term */
         double ds = p->g > 0.0 ? product(D, S, n) : D[n] * S[0];
         S[n + 1] = (-p->g * ds - p->r * S[n] + (n == 0 ? p->r : 0.0)) / (n + 1);
