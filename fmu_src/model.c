@@ -574,6 +574,7 @@ int model_start(Model *m, double t)
     P(x_ce) = x_ce;
     /* rest: no charge, no calcium, the store full, the capacity whole, the buffer empty */
     m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0};
+    m->piece_valid = 0;
     stim_start(&m->stim, m->r, t);
     return 0;
 }

@@ -30,6 +30,11 @@ typedef struct Model {
     int ramp;             /* mechanics = 1: 1 in co-simulation, where x_in ramps at v_in from t_in */
     double t_in;          /* when x_in or v_in was last set (or the start) */
     char message[MODEL_MESSAGE_SIZE];   /* why the last call failed */
+    /* the calcium piece from the anchor, for the stages at many times after it (stages.c); valid
+     * while the anchor is piece_anchor (model_start clears it: parameters may have changed) */
+    int piece_valid;
+    Stages piece_anchor;
+    CaPiece piece;
     Stimulus stim;        /* last: its delay ring is most of the struct */
 } Model;
 

@@ -1,5 +1,6 @@
 /* See stages.h; the equations are in docs/model.md, "Closed-form stages". */
 #include <math.h>
+#include <string.h>
 
 #include "model.h"
 #include "stages.h"
@@ -171,18 +172,38 @@ static double charge_at(const struct Model *m, double t)
     return model_charge_after(m, q, v, t - t_a);
 }
 
-/* Delayed charge and calcium from t_a to t_b under constant v_d, through every crossing. */
-static void advance(const struct Model *m, double v_d, double t_b, double *t_a, StageValues *x)
+/* The piece that starts at the anchor, kept in the model while the anchor stays: a Model
+ * Exchange host evaluates at many times between two events, and with the panels on (the
+ * buffer's rest between trains) each evaluation continues from the panels the last one
+ * reached instead of walking them again from the anchor. The same numbers either way: the
+ * panels' grid follows from the piece's start alone. */
+static CaPiece *anchor_piece(struct Model *m)
+{
+    if (!(m->piece_valid && memcmp(&m->piece_anchor, &m->st, sizeof m->st) == 0)) {
+        PieceValues at = stages_anchor_values(m);
+        ca_piece_start(m, &m->piece, m->st.t_d, m->st.q_d, m->st.v_d, &at);
+        m->piece_anchor = m->st;
+        m->piece_valid = 1;
+    }
+    return &m->piece;
+}
+
+/* Delayed charge and calcium from t_a to t_b under constant v_d, through every crossing; from
+ * the anchor (`from_anchor`) the first piece is the model's kept one. */
+static void advance(struct Model *m, double v_d, double t_b, double *t_a, StageValues *x, int from_anchor)
 {
     double slack = 1e-13 * fmax(1.0, fabs(t_b));   /* a crossing at t_b within rounding is passed */
-    for (;;) {
-        CaPiece p;
-        ca_piece_start(m, &p, *t_a, x->q_d, v_d, &x->c);
+    for (;; from_anchor = 0) {
+        CaPiece local, *p = &local;
+        if (from_anchor)
+            p = anchor_piece(m);
+        else
+            ca_piece_start(m, p, *t_a, x->q_d, v_d, &x->c);
         double tc = model_threshold_time(m, x->q_d, v_d, INFINITY);
         /* tc finite: near DBL_MAX, t_b + slack rounds to inf, and "no crossing" must stay one */
         int cross = isfinite(tc) && *t_a + tc <= t_b + slack;
         double t_e = cross ? fmin(*t_a + tc, t_b) : t_b;
-        ca_piece_eval(m, &p, t_e, &x->c);
+        ca_piece_eval(m, p, t_e, &x->c);
         x->q_d = model_charge_after(m, x->q_d, v_d, t_e - *t_a);
         *t_a = t_e;
         if (!cross)
@@ -199,19 +220,20 @@ static void advance(const struct Model *m, double v_d, double t_b, double *t_a, 
     }
 }
 
-void stages_at(const struct Model *m, double t, StageValues *out)
+void stages_at(struct Model *m, double t, StageValues *out)
 {
     const Stimulus *s = &m->stim;
     double t_a = m->st.t_d, v_d = m->st.v_d, t_0 = P(t_0);
+    int k = 0;
     out->q_d = m->st.q_d;
     out->c = stages_anchor_values(m);
     out->crossings = 0;
     /* pending changes reach the delayed side in order; the anchor has applied all before t_d */
-    for (int k = 0; k < s->count && change(s, k)->t + t_0 < t; k++) {
-        advance(m, v_d, change(s, k)->t + t_0, &t_a, out);
+    for (; k < s->count && change(s, k)->t + t_0 < t; k++) {
+        advance(m, v_d, change(s, k)->t + t_0, &t_a, out, k == 0);
         v_d = change(s, k)->v;
     }
-    advance(m, v_d, t, &t_a, out);
+    advance(m, v_d, t, &t_a, out, k == 0);
     out->q = charge_at(m, t);
 }
 

@@ -85,8 +85,9 @@ MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, CaPiece *p, double t, 
 /* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
 MUSCLE_INTERNAL double decay_convolution(double k, double a, double t);
 
-/* Values at time t (>= the anchor): walks the pending voltage changes and crossings. */
-MUSCLE_INTERNAL void stages_at(const struct Model *m, double t, StageValues *out);
+/* Values at time t (>= the anchor): walks the pending voltage changes and crossings; the
+ * piece from the anchor is kept in the model (its panels, for the next evaluation). */
+MUSCLE_INTERNAL void stages_at(struct Model *m, double t, StageValues *out);
 /* Move the anchor to time t; returns the number of crossings passed. The voltages are
  * set afterwards, by stages_set_voltages, once the stimulus has applied its events at t. */
 MUSCLE_INTERNAL int stages_anchor(struct Model *m, double t);
