@@ -25,6 +25,7 @@ import dataclasses
 from typing import Callable
 
 from muscle_fmu.fit import ripple
+from muscle_fmu.fit.choice import refined, settle
 from muscle_fmu.fit.significance import CHI2, residual_variance
 from muscle_fmu.model.equations import ModelError
 
@@ -121,13 +122,7 @@ def _from(plain, off, config):
 
 def _settle(off, on, choice: Choice, keep: bool):
     """The result kept, with both fits' time and runs, and the choice."""
-    choice.chosen = "on" if keep else "off"
-    result = on if keep else off
-    result.seconds, result.model_runs = off.seconds + on.seconds, off.model_runs + on.model_runs
-    result.activation = choice
-    if keep:
-        result.ding, result.fatigue = off.ding, off.fatigue
-    return result
+    return settle(off, on, choice, keep, "activation", ("ding", "fatigue"))
 
 
 def choose(trials, library: bytes, config, fit: Callable):
@@ -142,11 +137,8 @@ def choose(trials, library: bytes, config, fit: Callable):
         return off
     near = _from(plain, off, config)
     refine = dataclasses.replace(near, fitted=plain.fitted + NAMES, start={**near.start, "tau_act": START})
-    try:
-        on = fit(trials, library, refine)
-    except ModelError as e:
-        choice.error = str(e)
-        off.activation = choice
+    on = refined(fit, trials, library, refine, off, choice, "activation")
+    if on is None:
         return off
     choice.cost["on"], choice.r2["on"], choice.tau_act = on.cost, list(on.r2), on.parameters["tau_act"]
     choice.ripple["on"] = ripple.of_fit(trials, on)

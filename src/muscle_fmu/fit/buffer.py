@@ -21,9 +21,9 @@ from typing import Callable
 import numpy as np
 
 from muscle_fmu import parallel
+from muscle_fmu.fit.choice import refined, settle
 from muscle_fmu.fit.significance import CHI2, residual_variance
 from muscle_fmu.fit.trials import pulse_onsets, stimulation
-from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.variables import defaults
 
 NAMES = ["k_buf", "Ca_buf", "tau_buf"]
@@ -98,19 +98,9 @@ def choose(trials, library: bytes, config, fit: Callable):
                                activation="on" if kept_lag or plain.activation == "on" else "off")
     if config.fatigue == "auto" and off.fatigue is not None:     # the mechanism the fit without it chose
         near = dataclasses.replace(near, fatigue=None if off.fatigue.chosen == "none" else off.fatigue.chosen)
-    try:
-        on = fit(trials, library, near)
-    except ModelError as e:
-        choice.error = str(e)
-        off.buffer = choice
+    on = refined(fit, trials, library, near, off, choice, "buffer")
+    if on is None:
         return off
     choice.cost["on"], choice.r2["on"] = on.cost, list(on.r2)
     choice.values = {n: on.parameters[n] for n in NAMES}
-    keep = supported(off, on)
-    choice.chosen = "on" if keep else "off"
-    result = on if keep else off
-    result.seconds, result.model_runs = off.seconds + on.seconds, off.model_runs + on.model_runs
-    result.buffer = choice
-    if keep:
-        result.ding, result.fatigue, result.activation = off.ding, off.fatigue, off.activation
-    return result
+    return settle(off, on, choice, supported(off, on), "buffer", ("ding", "fatigue", "activation"))
