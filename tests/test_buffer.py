@@ -16,6 +16,7 @@ from scipy.linalg import expm
 
 from muscle_fmu import cli
 from muscle_fmu.fit import buffer, identify, trials
+from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model import equations as eq, paper_scheme, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
@@ -210,3 +211,17 @@ def test_auto_holds_the_buffer_off_where_the_trials_have_none(native, fmu_path, 
 def test_buffer_auto_refuses_a_lag_held_without_it(native, fmu_path, tmp_path):
     with pytest.raises(eq.ModelError, match="--buffer auto refines the fit without the buffer"):
         identify.fit_any([], b"", identify.FitConfig(buffer="auto", activation="smooth"))
+
+
+def test_model_exchange_buf_is_exact_whatever_the_host_tolerance(unzipped, protos):
+    """buf is a stage, not a host state: at rtol 1e-3 it is still the reference's on every sample
+    (the core keeps the piece from the last event, so CVode's evaluations through the rest after
+    the train continue from the panels the last one reached; measured buf within 1.8e-10, Ca
+    within 2.4e-9 mol/L)."""
+    p = protos["buffer_tetanus"]
+    ref = Trace.read_csv(reference_files.path_for("buffer_tetanus"))
+    tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode="ModelExchange", relative_tolerance=1e-3)
+    on_grid = np.isin(np.round(tr["time"], 9), np.round(ref.time, 9))
+    assert on_grid.sum() == len(ref.time)
+    assert np.abs(tr["buf"][on_grid] - ref["buf"]).max() <= 1e-9
+    assert np.abs(tr["Ca"][on_grid] - ref["Ca"]).max() <= 1e-8
