@@ -208,7 +208,7 @@ def test_auto_holds_the_buffer_off_where_the_trials_have_none(native, fmu_path, 
     assert doc["buffer"]["cost"]["on"] >= buffer.SUPPORT * doc["buffer"]["cost"]["off"]
 
 
-def test_buffer_auto_refuses_a_lag_held_without_it(native, fmu_path, tmp_path):
+def test_buffer_auto_refuses_a_lag_held_without_it():
     with pytest.raises(eq.ModelError, match="--buffer auto refines the fit without the buffer"):
         identify.fit_any([], b"", identify.FitConfig(buffer="auto", activation="smooth"))
 
