@@ -125,6 +125,20 @@ def burst_ratios(pred) -> list[float]:
     return out
 
 
+def relaxation(pred) -> tuple[int, float, float]:
+    """(pulses, measured, predicted [ms]): an isometric train's relaxation, from the force's peak
+    to half its active force (peak less the force before the first pulse); the misfit the calcium
+    buffer is for (docs/identification.md, "The calcium buffer")."""
+    onsets = sorted(a for a, v in pred.trial.v_ext_steps if v != 0.0)
+    before = pred.time < onsets[0]
+
+    def half(force):
+        k = int(np.argmax(force))
+        level = 0.5 * (force[k] + force[before].mean())
+        return 1e3 * (pred.time[k + int(np.argmax(force[k:] < level))] - pred.time[k])
+    return len(onsets), half(pred.measured), half(pred.predicted)
+
+
 def rest_misfit(pred) -> float:
     """The RMS of predicted less measured force [N] where the muscle rests (lengths.rest_windows:
     from 0.1 s after a burst to the next): an SSC's passive stretches, the drag's measure."""
@@ -186,6 +200,8 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None,
             rows[kind]["bursts"] = [burst_ratios(p) for p in preds]
             rows[kind]["rest"] = [rest_misfit(p) for p in preds]
             rows[kind]["unanswered"] = [p.trial.name for p in preds if p.unanswered]   # responses.py
+        if kind == "ISOM":
+            rows[kind]["relaxation"] = [relaxation(p) for p in preds]
     summary = {"rat": rat, "command": "muscle-fmu " + " ".join(identify_command(rat, Path(f"{rat}.json"), extra, every)),
                "ssc_in_fit": sorted(in_fit),
                "fit_seconds": fit_seconds, "model_runs": doc["model_runs"], "f_iso_max": fmax,
@@ -199,7 +215,8 @@ def run(rat: str, out: Path, fmu, extra: list[str], earlier: Path | None = None,
                "ssc_ripple": dict(zip(rows["SSC"]["names"], rows["SSC"]["ripple"])),
                "ssc_bursts": dict(zip(rows["SSC"]["names"], rows["SSC"]["bursts"])),
                "ssc_rest": dict(zip(rows["SSC"]["names"], rows["SSC"]["rest"])),
-               "ssc_unanswered": rows["SSC"]["unanswered"]}
+               "ssc_unanswered": rows["SSC"]["unanswered"],
+               "isom_relaxation": dict(zip(rows["ISOM"]["names"], rows["ISOM"]["relaxation"]))}
     if earlier is None:
         (out / f"{rat}_summary.json").write_text(json.dumps(summary, indent=1, default=float))
     summary["ssc_preds"] = rows["SSC"]["preds"]
@@ -210,8 +227,9 @@ def table(summaries: list[dict]) -> str:
     lines = ["| rat | trials | QR | SR | ISOM | SSC (predicted) | SSC, % of the measured maximum | "
              "maximal isometric force: fitted / measured | SSC ripple, predicted / measured (median) | "
              "SSC per-burst measured / predicted peak, median by burst (1st, 2nd, 3rd) | "
-             "SSC at rest: RMS predicted - measured (median) | fit time |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "SSC at rest: RMS predicted - measured (median) | "
+             "ISOM relaxation, 10 over 4 pulses: measured / fitted | fit time |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         m, n = s["rmsd_mean"], s["rmsd_measured_mean"]
         counts = "/".join(str(len(s["per_trial"][k])) for k in ("QR", "SR", "ISOM", "SSC"))
@@ -220,10 +238,10 @@ def table(summaries: list[dict]) -> str:
         lines.append(f"| {s['rat']} (this model) | {counts} | {m['QR']:.2f} | {m['SR']:.2f} | {m['ISOM']:.2f} | "
                      f"**{m['SSC']:.2f}**{_answered_text(s)} | {n['SSC']:.2f} | {s['f_iso_max']:.2f} / {s['f_iso_max_measured']:.2f} N | "
                      f"{np.median(list(s['ssc_ripple'].values())):.2f} | {_bursts_text(s['ssc_bursts'])} | "
-                     f"{_rest_text(s)} | {s['fit_seconds']:.0f} s |")
-        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | | | | |")
+                     f"{_rest_text(s)} | {_relaxation_text(s)} | {s['fit_seconds']:.0f} s |")
+        lines.append(f"| {s['rat']} (Hill-type, anchor) | | | | | {ANCHOR_SSC.get(s['rat'], float('nan')):.1f} | | | | | | | |")
     lines.append(f"| 3 rats (Hill-type, anchor) | | {ANCHOR['QR']} | {ANCHOR['SR']} | {ANCHOR['ISOM']} | "
-                 f"{ANCHOR['SSC']} | | | | | | |")
+                 f"{ANCHOR['SSC']} | | | | | | | |")
     return "\n".join(lines)
 
 
@@ -240,6 +258,13 @@ def _answered_text(summary: dict) -> str:
 def _rest_text(summary: dict) -> str:
     rest = summary.get("ssc_rest")          # summaries written before the column have none
     return f"{1e3 * np.nanmedian(list(rest.values())):.0f} mN" if rest else ""
+
+
+def _relaxation_text(summary: dict) -> str:
+    """The median relaxation after 10 pulses over the median after 4, measured / fitted."""
+    rows = list((summary.get("isom_relaxation") or {}).values())   # summaries written before have none
+    by = {n: np.median([r[1:] for r in rows if r[0] == n], axis=0) for n in (4, 10) if any(r[0] == n for r in rows)}
+    return f"{by[10][0] / by[4][0]:.2f} / {by[10][1] / by[4][1]:.2f}" if len(by) == 2 else ""
 
 
 def _bursts_text(bursts: dict) -> str:

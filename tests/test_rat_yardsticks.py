@@ -64,3 +64,22 @@ def test_the_drag_at_rest_is_the_misfit_outside_the_bursts_and_their_relaxation(
     pred = _pred(t, measured, measured + off, onsets)
     pred.trial.time = t
     assert rat.rest_misfit(pred) == pytest.approx(0.05, rel=1e-12)
+
+
+def test_the_relaxation_is_peak_to_half_of_the_active_force(rat):
+    """Four pulses from 0.3 s on a 0.2 N rest; the force rises to 2.2 N and then decays
+    exponentially to the rest with 10 ms (measured) and 20 ms (predicted): peak to half is
+    tau ln 2, 6.93 and 13.86 ms, within one sample (0.1 ms)."""
+    t = np.arange(0.0, 0.8, 1e-4)
+    onsets = [0.3 + 0.01 * k for k in range(4)]
+
+    def force(tau):
+        f = np.full(len(t), 0.2)
+        rise, after = (t >= 0.3) & (t < 0.35), t >= 0.35
+        f[rise] += 2.0 * (t[rise] - 0.3) / 0.05
+        f[after] += 2.0 * np.exp(-(t[after] - 0.35) / tau)
+        return f
+    pulses, measured, predicted = rat.relaxation(_pred(t, force(0.010), force(0.020), onsets))
+    assert pulses == 4
+    assert measured == pytest.approx(1e3 * 0.010 * np.log(2.0), abs=0.1)
+    assert predicted == pytest.approx(1e3 * 0.020 * np.log(2.0), abs=0.1)
