@@ -65,6 +65,11 @@ def cycle_bounds(t: np.ndarray, L: np.ndarray) -> list[tuple[int, int]]:
     return peaks
 
 
+def stimulated(t: np.ndarray, bounds, onsets) -> np.ndarray:
+    """Which cycles hold a pulse's onset (the loops' last cycles are passive)."""
+    return np.array([any(t[a] <= o < t[b] for o in onsets) for a, b in bounds])
+
+
 def work(f: np.ndarray, L: np.ndarray, bounds) -> np.ndarray:
     return np.array([-np.trapezoid(f[a:b + 1], L[a:b + 1]) for a, b in bounds])
 
@@ -84,7 +89,7 @@ def main() -> None:
 
     from muscle_fmu.fit import depression, identify
     from muscle_fmu.fit.baseline import rest_level
-    from muscle_fmu.fit.trials import first_stimulus, stimulation
+    from muscle_fmu.fit.trials import first_stimulus, pulse_onsets, stimulation
     from muscle_fmu.fmu.build import build
     from muscle_fmu.fmu.native import NativeModel
     fmu = build()
@@ -115,7 +120,7 @@ def main() -> None:
         bounds = cycle_bounds(tr.time, tr.data["L"])
         wm, wp = work(tr.data["f"], tr.data["L"], bounds), work(model, tr.data["L"], bounds)
         measured_works[name] = wm
-        rows.append((name, wm, wp))
+        rows.append((name, wm, wp, stimulated(tr.time, bounds, pulse_onsets(tr, settings))))
         for k, (a, b) in enumerate(bounds):
             ax.plot(1e3 * tr.data["L"][a:b], tr.data["f"][a:b], color="0.3", lw=0.8,
                     label="measured" if k == 0 else None)
@@ -127,11 +132,14 @@ def main() -> None:
     fig.tight_layout()
     out = Path(args.plot)
     fig.savefig(out, dpi=110)
-    print("| recording | cycles | measured net work per cycle [mJ] | predicted [mJ] | mean error [mJ] |")
-    print("|---|---|---|---|---|")
-    for name, wm, wp in rows:
+    print("| recording | cycles | measured net work per cycle [mJ] | predicted [mJ] | mean error [mJ] | "
+          "mean error, stimulated cycles [mJ] | stimulated cycles within 0.45 mJ |")
+    print("|---|---|---|---|---|---|---|")
+    for name, wm, wp, on in rows:
+        err = 1e3 * (wp - wm)
         print(f"| {name} | {len(wm)} | {' '.join(f'{1e3 * w:.3f}' for w in wm)} | "
-              f"{' '.join(f'{1e3 * w:.3f}' for w in wp)} | {1e3 * np.mean(wp - wm):+.3f} |")
+              f"{' '.join(f'{1e3 * w:.3f}' for w in wp)} | {np.mean(err):+.3f} | {np.mean(err[on]):+.3f} | "
+              f"{int(np.sum(np.abs(err[on]) <= 0.45))} of {int(on.sum())} |")
     a, b = measured_works["wl_01_4pulse"], measured_works["wl_04_4pulse"]
     n = min(len(a), len(b))
     print(f"repeat wl_04 - wl_01 (measured, per cycle) [mJ]: {' '.join(f'{1e3 * d:+.3f}' for d in b[:n] - a[:n])}")
