@@ -180,10 +180,10 @@ def test_the_synthetic_muscle_relaxes_as_the_rats_do(native, rat_buffer):
         assert min(times) <= _relaxation(t, f, 0.2) <= max(times), (n, times)
 
 
-def _fit(paths, out: Path, fmu_path) -> dict:
+def _fit(paths, out: Path, fmu_path, choices=("--buffer",)) -> dict:
     held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
     code = cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
-                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", "--buffer", *held])
+                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", *choices, *held])
     assert code == 0
     return json.loads(out.read_text())
 
@@ -206,6 +206,38 @@ def test_auto_holds_the_buffer_off_where_the_trials_have_none(native, fmu_path, 
     assert doc["buffer"]["chosen"] == "off" and not set(buffer.NAMES) & set(doc["fitted"])
     assert doc["parameters"]["k_buf"] == 0.0
     assert doc["buffer"]["cost"]["on"] >= buffer.SUPPORT * doc["buffer"]["cost"]["off"]
+
+
+LAG = 0.010     # s: the activation lag of the lagged synthetic rat
+
+
+def _recipe_fit(native, rat_buffer, fmu_path, folder: Path, lag: float) -> dict:
+    """The rats' recipe (docs/identification.md, "With the activation stage as well"), --buffer on
+    --activation auto, on the synthetic rat with its buffer and, if lag, an activation lag."""
+    truth = {**rat_buffer, **({"tau_act": lag} if lag else {})}
+    return _fit(_rat_trials(native, folder / "trials", truth), folder / "fit.json", fmu_path,
+                ("--buffer", "on", "--activation", "auto"))
+
+
+@pytest.mark.parametrize("lag", [LAG, 0.0])
+def test_with_the_buffer_on_activation_auto_keeps_a_lag_only_where_the_truth_has_one(
+        native, rat_buffer, fmu_path, tmp_path, lag):
+    """The lag is kept where the truth has one and held off where not; the lag and the buffer
+    are found within 5 % (measured: tau_act -3.6 %, k_buf -2.5 %, Ca_buf -1 %, tau_buf -0.6 %
+    with the lag; the search's shortfall is the test below)."""
+    doc = _recipe_fit(native, rat_buffer, fmu_path, tmp_path, lag)
+    assert doc["activation"]["chosen"] == ("on" if lag else "off")
+    assert doc["parameters"]["tau_act"] == (pytest.approx(lag, rel=0.05) if lag else 0.0)
+    for name, value in rat_buffer.items():
+        assert doc["parameters"][name] == pytest.approx(value, rel=0.05)
+
+
+@pytest.mark.xfail(strict=True, reason="known shortfall: with the buffer and a lag the local search stops at "
+                   "2.0-4.4 mN RMSE where the truth gives the 0.4 mN noise (tau_act 9.64 ms for 10, "
+                   "outside 3 standard errors); docs/identification.md, 'With the activation stage as well'")
+def test_with_the_buffer_and_a_lag_the_search_reaches_the_noise(native, rat_buffer, fmu_path, tmp_path):
+    doc = _recipe_fit(native, rat_buffer, fmu_path, tmp_path, LAG)
+    assert max(tr["rmse"] for tr in doc["trials"]) <= 1.5 * RAT_NOISE
 
 
 def test_buffer_auto_refuses_a_lag_held_without_it():
