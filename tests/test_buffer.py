@@ -233,8 +233,10 @@ def test_with_the_buffer_on_activation_auto_keeps_a_lag_only_where_the_truth_has
 
 
 @pytest.mark.xfail(strict=True, reason="known shortfall: with the buffer and a lag the local search stops at "
-                   "2.0-4.4 mN RMSE where the truth gives the 0.4 mN noise (tau_act 9.64 ms for 10, "
-                   "outside 3 standard errors); docs/identification.md, 'With the activation stage as well'")
+                   "2.0-4.4 mN RMSE where the truth gives the 0.4 mN noise (tau_act 9.64 ms for 10): TRF "
+                   "ends at xtol with its gradient far from 0, in a valley narrower than the forward "
+                   "difference's step (search.trf_step; a step 10x smaller reaches the noise in 10 "
+                   "evaluations); docs/identification.md, 'With the activation stage as well'")
 def test_with_the_buffer_and_a_lag_the_search_reaches_the_noise(native, rat_buffer, fmu_path, tmp_path):
     doc = _recipe_fit(native, rat_buffer, fmu_path, tmp_path, LAG)
     assert max(tr["rmse"] for tr in doc["trials"]) <= 1.5 * RAT_NOISE
