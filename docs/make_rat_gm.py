@@ -54,9 +54,14 @@ def trials(rat: str, kind: str):
     return [tr.load(p, COLUMNS) for p in sorted((DATA / rat / kind).glob("*.csv"))]
 
 
+def onsets_of(trial) -> list[float]:
+    """The times the trial's pulses begin (its stimulation's non-zero steps), in order."""
+    return sorted(a for a, v in trial.v_ext_steps if v != 0.0)
+
+
 def interval(trial, kind: str, t: np.ndarray) -> np.ndarray:
     """The anchor's RMSD interval on the times t: first onset to the last pulse's end (+ TAIL for ISOM)."""
-    onsets = [a for a, v in trial.v_ext_steps if v != 0.0]
+    onsets = onsets_of(trial)
     ends = [a for a, v in trial.v_ext_steps if v == 0.0 and a > min(onsets)]
     end = max(ends) + (TAIL if kind == "ISOM" else 0.0)
     return (t >= min(onsets)) & (t <= end)
@@ -111,7 +116,7 @@ def ripple(pred, kind: str) -> float:
 def burst_ratios(pred) -> list[float]:
     """Per burst (responses.bursts), the measured peak over the predicted peak,
     each less the force before the burst, from its first onset to the next burst (or +0.2 s)."""
-    onsets = sorted(a for a, v in pred.trial.v_ext_steps if v != 0.0)
+    onsets = onsets_of(pred.trial)
     starts = [burst[0] for burst in bursts(onsets)]
     ends = starts[1:] + [onsets[-1] + 0.2]
     out = []
@@ -129,7 +134,7 @@ def relaxation(pred) -> tuple[int, float, float]:
     """(pulses, measured, predicted [ms]): an isometric train's relaxation, from the force's peak
     to half its active force (peak less the force before the first pulse); the misfit the calcium
     buffer is for (docs/identification.md, "The calcium buffer")."""
-    onsets = sorted(a for a, v in pred.trial.v_ext_steps if v != 0.0)
+    onsets = onsets_of(pred.trial)
     before = pred.time < onsets[0]
 
     def half(force):
@@ -263,8 +268,11 @@ def _rest_text(summary: dict) -> str:
 def _relaxation_text(summary: dict) -> str:
     """The median relaxation after 10 pulses over the median after 4, measured / fitted."""
     rows = list((summary.get("isom_relaxation") or {}).values())   # summaries written before have none
-    by = {n: np.median([r[1:] for r in rows if r[0] == n], axis=0) for n in (4, 10) if any(r[0] == n for r in rows)}
-    return f"{by[10][0] / by[4][0]:.2f} / {by[10][1] / by[4][1]:.2f}" if len(by) == 2 else ""
+    by = {n: [r[1:] for r in rows if r[0] == n] for n in (4, 10)}
+    if not (by[4] and by[10]):
+        return ""
+    (m4, p4), (m10, p10) = np.median(by[4], axis=0), np.median(by[10], axis=0)
+    return f"{m10 / m4:.2f} / {p10 / p4:.2f}"
 
 
 def _bursts_text(bursts: dict) -> str:
