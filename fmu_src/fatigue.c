@@ -1,16 +1,18 @@
 /* See fatigue.h. On a release piece, with s the time since its start,
  *     d(s) = d_inf + b e^{-a s},   b = d_0 - d_inf,
  *     sr'  = -(g d + r) sr + r,    Ca' = a_c1 d sr - k Ca - cap buf',    fc' = -(gf d + rf) fc + rf,
- *     Ca_act' = b_act (Ca - Ca_act),   buf' = kq Ca (1 - buf) - ro buf
+ *     Ca_act' = b_act (Ca_lag - Ca_act),   Ca_lag' = b_2 (Ca - Ca_lag),   buf' = kq Ca (1 - buf) - ro buf
  * (g = k_sr a_c1, r = 1/tau_sr, k = k_rec; gf = k_fc a_c1, rf = 1/tau_fc; b_act = 1/tau_act;
+ * b_2 = 1/tau_act2, and Ca_lag is Ca with the second lag off;
  * kq = k_buf/Ca_buf, ro = 1/tau_buf, cap = Ca_buf). With the buffer on, a piece without
- * release (d = 0) comes here too: its Ca (1 - buf) has no closed form either.
+ * release (d = 0) comes here too: its Ca (1 - buf) has no closed form either; with the second
+ * lag on as well (its closed form would be a divided difference of three exponentials).
  * The store and the capacity decay as the exponential of an exponential, so there is no
  * closed form: the piece is cut into panels on each of which sr, Ca, fc and Ca_act are
  * Taylor series, summed until the next term is below double rounding. Once b e^{-a s} is
  * negligible the coefficients are constant, and the rest is in closed form (with both the
  * store and the activation on, the panels go on: Ca_act's form would need a third rate; with
- * the buffer on they go on too). */
+ * the buffer or the second lag on they go on too). */
 #include <math.h>
 
 #include "fatigue.h"
@@ -35,7 +37,7 @@ static int negligible(double term, double sum)
     return fabs(term) <= EPS_TERM * fabs(sum);
 }
 
-/* The Taylor series of y = (ca, sr, fc, act, buf) on the panel that starts at s0 with the
+/* The Taylor series of y = (ca, sr, fc, act, buf, lag) on the panel that starts at s0 with the
  * values y, where b e^{-a s0} = B (d_inf and B are 0 on a piece without release): the
  * coefficients, up to the order at which two successive terms of all five are below 2^-60 of
  * their sums over the whole panel of length h; and those sums, the values at its end, in *end.
@@ -45,6 +47,7 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
                   const PieceValues *y, PieceValues *end)
 {
     double D[PANEL_TERMS], *C = ps->c[0], *S = ps->c[1], *F = ps->c[2], *Q = ps->c[3], *U = ps->c[4];
+    double *L = ps->c[5];   /* Ca_lag: calcium itself with the second lag off */
     double term = B;    /* D[n] = B (-a)^n / n! beside d_inf, made as the series needs it */
     D[0] = (p->on ? p->d_inf : 0.0) + B;
     S[0] = y->sr;
@@ -52,7 +55,8 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
     F[0] = y->fc;
     Q[0] = y->act;
     U[0] = y->buf;
-    double sum_s = S[0], sum_c = C[0], sum_f = F[0], sum_q = Q[0], sum_u = U[0], hn = 1.0;
+    L[0] = p->b2 > 0.0 ? y->lag : y->ca;
+    double sum_s = S[0], sum_c = C[0], sum_f = F[0], sum_q = Q[0], sum_u = U[0], sum_l = L[0], hn = 1.0;
     int small = 0, n = 0;
     for (; n < PANEL_TERMS && small < 2; n++) {
         if (n > 0) {
@@ -68,16 +72,19 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
         C[n + 1] = (a_c1 * ds - p->k * C[n] - p->cap * du) / (n + 1);
         F[n + 1] = p->gf > 0.0 ? (-p->gf * product(D, F, n) - p->rf * F[n] + (n == 0 ? p->rf : 0.0)) / (n + 1)
                                : 0.0;
-        Q[n + 1] = p->b > 0.0 ? p->b * (C[n] - Q[n]) / (n + 1) : 0.0;
+        L[n + 1] = p->b2 > 0.0 ? p->b2 * (C[n] - L[n]) / (n + 1) : C[n + 1];
+        Q[n + 1] = p->b > 0.0 ? p->b * (L[n] - Q[n]) / (n + 1) : 0.0;
         hn *= h;
         double ts = S[n + 1] * hn, tc = C[n + 1] * hn, tf = F[n + 1] * hn, tq = Q[n + 1] * hn, tu = U[n + 1] * hn;
+        double tl = L[n + 1] * hn;
         sum_s += ts;
         sum_c += tc;
         sum_f += tf;
         sum_q += tq;
         sum_u += tu;
+        sum_l += tl;
         small = negligible(ts, sum_s) && negligible(tc, sum_c) && negligible(tf, sum_f) && negligible(tq, sum_q)
-                    && negligible(tu, sum_u) ? small + 1 : 0;
+                    && negligible(tu, sum_u) && negligible(tl, sum_l) ? small + 1 : 0;
     }
     ps->n = n_panel;
     ps->s0 = s0;
@@ -89,15 +96,16 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
     end->fc = sum_f;
     end->act = sum_q;
     end->buf = sum_u;
+    end->lag = sum_l;
 }
 
 /* The kept series at offset u (0 <= u <= its panel's length) into y: the series of the states
  * that move (calcium, then those whose extension is on; the others stay at their value). */
 static void series_at(const CaPiece *p, const PanelSeries *ps, double u, PieceValues *y)
 {
-    int moves[5] = {1, p->g > 0.0, p->gf > 0.0, p->b > 0.0, p->kq > 0.0};
-    double sum[5];
-    for (int v = 0; v < 5; v++) {
+    int moves[6] = {1, p->g > 0.0, p->gf > 0.0, p->b > 0.0, p->kq > 0.0, p->b2 > 0.0};
+    double sum[6];
+    for (int v = 0; v < 6; v++) {
         sum[v] = ps->c[v][0];
         if (!moves[v])
             continue;
@@ -112,6 +120,7 @@ static void series_at(const CaPiece *p, const PanelSeries *ps, double u, PieceVa
     y->fc = sum[2];
     y->act = sum[3];
     y->buf = sum[4];
+    y->lag = p->b2 > 0.0 ? sum[5] : sum[0];
 }
 
 /* y' = -(g d_inf + r) y + r for a time u: y relaxes to r/lambda at rate lambda. */
@@ -148,7 +157,8 @@ static double base_rate(const CaPiece *p, int transient)
 {
     double d_max = p->on ? fmax(fabs(p->d_0), fabs(p->d_inf)) : 0.0;
     double drain = fmax(p->g * d_max + p->r, p->gf > 0.0 ? p->gf * d_max + p->rf : 0.0);
-    return fmin(fmax(fmax(fmax(transient ? p->a : 0.0, p->k), drain), p->b), 2.0 * STORE_MAX_RATE_TAU * p->a);
+    double lags = fmax(p->b, p->b2);
+    return fmin(fmax(fmax(fmax(transient ? p->a : 0.0, p->k), drain), lags), 2.0 * STORE_MAX_RATE_TAU * p->a);
 }
 
 /* With the buffer on, a panel's length from the state at its start: the sum of the buffer's
@@ -184,6 +194,7 @@ static long resume(const CaPiece *p, double dt, PieceValues *y, double *s0)
     y->fc = p->panel_fc[k];
     y->act = p->panel_act[k];
     y->buf = p->panel_buf[k];
+    y->lag = p->panel_lag[k];
     return n;
 }
 
@@ -200,6 +211,7 @@ static void remember(CaPiece *p, long n, double s, const PieceValues *y)
     p->panel_fc[k] = y->fc;
     p->panel_act[k] = y->act;
     p->panel_buf[k] = y->buf;
+    p->panel_lag[k] = y->lag;
     if (p->count < STORE_CACHE)
         p->count++;
     else
@@ -219,11 +231,12 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
 {
     if (!(p->h_base > 0.0)) {     /* the piece's constants: once */
         p->h_base = PANEL / base_rate(p, p->on);
-        p->h_settled = p->kq > 0.0 ? PANEL / base_rate(p, 0) : p->h_base;
+        p->h_settled = p->kq > 0.0 || p->b2 > 0.0 ? PANEL / base_rate(p, 0) : p->h_base;
     }
     double b = p->on ? p->d_0 - p->d_inf : 0.0, h_base = p->h_base, h_settled = p->h_settled, s0;
-    PieceValues y = {p->ca_a, 0.0, p->sr_a, p->fc_a, 0.0, p->act_a, 0.0, p->buf_a};
-    int tail_closed = p->on && !(p->b > 0.0 && p->g > 0.0) && !(p->kq > 0.0);
+    PieceValues y = {p->ca_a, 0.0, p->sr_a, p->fc_a, 0.0, p->act_a, 0.0, p->buf_a, p->b2 > 0.0 ? p->lag_a : p->ca_a};
+    int stretched = p->kq > 0.0 || p->b2 > 0.0;   /* panels that lengthen once the transient is gone */
+    int tail_closed = p->on && !(p->b > 0.0 && p->g > 0.0) && !stretched;
     long n = resume(p, dt, &y, &s0);
     for (;; n++) {
         if (s0 >= dt)
@@ -235,11 +248,13 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
             break;
         }
         double h = h_base;
-        if (p->kq > 0.0) {   /* the buffer's panels: once the transient is negligible, d is d_inf
-                              * and the panels need not resolve 1/tau (a held voltage's release) */
+        if (stretched) {   /* the buffer's or the second lag's panels: once the transient is negligible,
+                            * d is d_inf and the panels need not resolve 1/tau (a held voltage's release) */
             if (settled)
                 B = 0.0;
-            h = buffered_length(p, a_c1, settled ? h_settled : h_base, &y);
+            h = settled ? h_settled : h_base;
+            if (p->kq > 0.0)
+                h = buffered_length(p, a_c1, h, &y);
         }
         PieceValues end;
         PanelSeries *ps = kept(p, n);
@@ -256,8 +271,9 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
         if (!built)
             series_at(p, ps, ps->h, &end);
         y = end;
-        /* without the buffer the grid is n h_base exactly, as every evaluation computes it */
-        s0 = p->kq > 0.0 ? s0 + h : (n + 1) * h_base;
+        /* without the buffer or the second lag the grid is n h_base exactly, as every evaluation
+         * computes it; with them it still follows from the piece's start alone */
+        s0 = stretched ? s0 + h : (n + 1) * h_base;
         remember(p, n, s0, &y);
     }
     out->ca = y.ca;
@@ -265,4 +281,5 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
     out->fc = fmin(fmax(y.fc, 0.0), 1.0);
     out->act = y.act;
     out->buf = fmin(fmax(y.buf, 0.0), 1.0);
+    out->lag = y.lag;
 }

@@ -494,6 +494,11 @@ int model_check(Model *m)
                     (P(a_c2) - P(s_Ca)) * P(Ca_th));
     if (P(tau_act) > 0.0 && P(tau_act) < TAU_ACT_MIN)
         return fail(m, "tau_act = %g s; expected 0 (the activation off) or at least %g s", P(tau_act), TAU_ACT_MIN);
+    if (P(tau_act2) > 0.0 && !(P(tau_act) > 0.0))
+        return fail(m, "tau_act2 = %g s with tau_act = 0: the second lag is the activation's; expected tau_act2 = 0 "
+                    "or tau_act at least %g s", P(tau_act2), TAU_ACT_MIN);
+    if (P(tau_act2) > 0.0 && P(tau_act2) < TAU_ACT_MIN)
+        return fail(m, "tau_act2 = %g s; expected 0 (one lag) or at least %g s", P(tau_act2), TAU_ACT_MIN);
     if (P(mechanics) != 0.0 && P(mechanics) != 1.0)
         return fail(m, "mechanics = %g; expected 0 (the load spring) or 1 (the imposed length)", P(mechanics));
     double fce0 = f_ce(m, 0.0), ks;
@@ -573,7 +578,7 @@ int model_start(Model *m, double t)
     P(sr) = P(fc) = 1.0;
     P(x_ce) = x_ce;
     /* rest: no charge, no calcium, the store full, the capacity whole, the buffer empty */
-    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0};
+    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0};
     m->piece_valid = 0;
     stim_start(&m->stim, m->r, t);
     return 0;

@@ -30,7 +30,9 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     p->fc_a = c->fc;
     p->act_a = c->act;
     p->buf_a = c->buf;
+    p->lag_a = c->lag;
     p->b = P(tau_act) > 0.0 ? 1.0 / P(tau_act) : 0.0;
+    p->b2 = P(tau_act2) > 0.0 ? 1.0 / P(tau_act2) : 0.0;
     p->kq = P(k_buf) > 0.0 ? P(k_buf) / P(Ca_buf) : 0.0;
     p->ro = 1.0 / P(tau_buf);
     p->cap = P(Ca_buf);
@@ -99,8 +101,10 @@ static void extended_release(const struct Model *m, CaPiece *p, double dt, Piece
     out->dfc = p->gf > 0.0 ? -p->gf * d * out->fc + p->rf * (1.0 - out->fc) : 0.0;
 }
 
-/* The buffer on a piece without release: no closed form (it binds calcium as Ca (1 - buf)), so
- * the store's Taylor panels carry the piece with the release set to 0. */
+/* The buffer or the second lag on a piece without release: no closed form (the buffer binds
+ * calcium as Ca (1 - buf); two lags of calcium's decay are a second divided difference of
+ * three exponentials, which cancels where their rates near each other), so the store's Taylor
+ * panels carry the piece with the release set to 0. */
 static void buffered_off(const struct Model *m, CaPiece *p, double dt, PieceValues *out)
 {
     fatigue_release(p, P(a_c1), dt, out);
@@ -111,11 +115,11 @@ static void buffered_off(const struct Model *m, CaPiece *p, double dt, PieceValu
 void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out)
 {
     double dt = t - p->t_a > 0.0 ? t - p->t_a : 0.0;   /* fmax is a library call: every RHS comes here */
-    if (!p->on && p->kq > 0.0)
+    if (!p->on && (p->kq > 0.0 || p->b2 > 0.0))
         buffered_off(m, p, dt, out);
     else if (!p->on)
         off_piece(p, dt, out);
-    else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0 || p->kq > 0.0))
+    else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0 || p->kq > 0.0 || p->b2 > 0.0))
         release_piece(m, p, dt, out);
     else
         extended_release(m, p, dt, out);
@@ -124,8 +128,10 @@ void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out
     } else {
         out->buf = 0.0;
     }
+    if (!(p->b2 > 0.0))   /* one lag (or none): Ca_act follows calcium itself */
+        out->lag = out->ca;
     if (p->b > 0.0) {
-        out->dact = p->b * (out->ca - out->act);
+        out->dact = p->b * (out->lag - out->act);
     } else {   /* off: eq. (8) reads calcium itself */
         out->act = out->ca;
         out->dact = out->dca;
@@ -249,6 +255,7 @@ int stages_anchor(struct Model *m, double t)
     m->st.fc = x.c.fc;
     m->st.act = x.c.act;
     m->st.buf = x.c.buf;
+    m->st.lag = x.c.lag;
     return x.crossings;
 }
 
@@ -260,7 +267,7 @@ void stages_set_voltages(struct Model *m)
 
 PieceValues stages_anchor_values(const struct Model *m)
 {
-    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0, m->st.act, 0.0, m->st.buf};
+    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0, m->st.act, 0.0, m->st.buf, m->st.lag};
 }
 
 double stages_next_crossing(const struct Model *m)

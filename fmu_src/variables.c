@@ -28,6 +28,7 @@ static const VarInfo TABLE[NUM_VARS] = {
     {"k_fc", "L/mol", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
     {"tau_fc", "s", CAUS_PARAMETER, VAR_FIXED, 10.0, 0.001, 100000.0, 0, 0, 1.0},
     {"tau_act", "s", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 10.0, 0, 0, 1.0},
+    {"tau_act2", "s", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 10.0, 0, 0, 1.0},
     {"a_mc3", "s/m", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
     {"k_fd", "1/J", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
     {"tau_fd", "s", CAUS_PARAMETER, VAR_FIXED, 0.2, 0.001, 10000.0, 0, 0, 1.0},

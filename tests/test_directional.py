@@ -46,7 +46,9 @@ CASES = [("tetanus", 0.05, {}), ("tetanus", 0.25, {}), ("tetanus", 0.45, {}), ("
          # the calcium buffer: its binding enters dCa/dt, which k_s's rate term reads (a_ms > 0),
          # on the load spring during the rise and imposed with the activation stage
          ("buffer_tetanus", 0.1, {}), ("buffer_tetanus", 0.1, LENGTH_ON),
-         ("imposed_ssc_buffer", 0.25, {**VISCOUS, "x_in": -1e-4})]
+         ("imposed_ssc_buffer", 0.25, {**VISCOUS, "x_in": -1e-4}),
+         # the activation's second lag: dCa_act/dt reads Ca_lag, which k_s's rate term reads (a_ms > 0)
+         ("second_lag_tetanus", 0.1, {}), ("imposed_ssc_second_lag", 0.25, {**VISCOUS, "x_in": -1e-4})]
 
 
 def me_at(unzipped3, name, t, extra=None):

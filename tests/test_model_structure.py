@@ -80,13 +80,15 @@ def test_initial_dependencies_are_declared(unzipped):
     def values():
         return np.array(fmu.getReal([VR[n] for n in initial]))
 
-    # both mechanics: the load spring (the defaults), then the imposed length with the force-length on
-    imposed = {"mechanics": 1.0, "k_s0": 1e3, "fl_w": 3e-3, "a_cl": 100.0, "f_pe": 0.2, "x_in": 1e-3}
+    # both mechanics: the load spring (the defaults), then the imposed length with the force-length
+    # and the activation on (tau_act2, its second lag, is refused without it: moved on the second pass)
+    imposed = {"mechanics": 1.0, "k_s0": 1e3, "fl_w": 3e-3, "a_cl": 100.0, "f_pe": 0.2, "x_in": 1e-3,
+               "tau_act": 0.01}
     for setting in ({}, imposed):
         for name, value in setting.items():
             fmu.setReal([VR[name]], [value])
         base = values()
-        for name in [v.name for v in PARAMETERS] + INPUTS:
+        for name in [v.name for v in PARAMETERS if setting or v.name != "tau_act2"] + INPUTS:
             start_value = fmu.getReal([VR[name]])[0]
             new = start_value * 1.01 if start_value else 0.01
             if name == "t_0":

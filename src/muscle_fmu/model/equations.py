@@ -70,6 +70,11 @@ def activation_on(p) -> bool:
     return p["tau_act"] > 0.0
 
 
+def second_lag_on(p) -> bool:
+    """The activation's second lag: Ca_act follows Ca_lag, calcium lagged by tau_act2."""
+    return p.get("tau_act2", 0.0) > 0.0
+
+
 def depression_on(p) -> bool:
     """Force depression after shortening (docs/model.md, section 9)."""
     return p["k_fd"] > 0.0
@@ -81,10 +86,10 @@ def buffer_on(p) -> bool:
 
 
 def state_names(p) -> list[str]:
-    """Continuous states of the reference: Ca and x_ce, then sr, fc, Ca_act, fd and buf where they are on."""
+    """Continuous states of the reference: Ca and x_ce, then sr, fc, Ca_act, fd, buf and Ca_lag where they are on."""
     return (["Ca", "x_ce"] + (["sr"] if store_on(p) else []) + (["fc"] if capacity_on(p) else [])
             + (["Ca_act"] if activation_on(p) else []) + (["fd"] if depression_on(p) else [])
-            + (["buf"] if buffer_on(p) else []))
+            + (["buf"] if buffer_on(p) else []) + (["Ca_lag"] if second_lag_on(p) else []))
 
 
 def buffer_rate(ca: float, buf: float, p) -> float:
@@ -107,8 +112,14 @@ def depression_rate(fce: float, dx_ce: float, fd: float, p) -> float:
 
 
 def activation_rate(ca: float, ca_act: float, p) -> float:
-    """dCa_act/dt = (Ca - Ca_act)/tau_act: calcium reaching the contractile sites."""
+    """dCa_act/dt = (Ca - Ca_act)/tau_act: calcium reaching the contractile sites (Ca_lag in
+    place of Ca with the second lag on)."""
     return (ca - ca_act) / p["tau_act"]
+
+
+def second_lag_rate(ca: float, ca_lag: float, p) -> float:
+    """dCa_lag/dt = (Ca - Ca_lag)/tau_act2: the activation's second lag."""
+    return (ca - ca_lag) / p["tau_act2"]
 
 
 def store_rate(release_full: float, sr: float, p) -> float:

@@ -25,13 +25,14 @@ RTOL = 1e-12
 def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
     """y = [Ca, x_ce], then sr (store on, k_sr > 0), fc (capacity on, k_fc > 0), Ca_act
     (activation on, tau_act > 0), which eq. (8) then reads instead of Ca, fd (force
-    depression on, k_fd > 0) and buf (calcium buffer on, k_buf > 0). With the
+    depression on, k_fd > 0), buf (calcium buffer on, k_buf > 0) and Ca_lag (the second
+    lag on, tau_act2 > 0), which Ca_act then follows instead of Ca. With the
     mechanics imposed, `length` gives the end displacement and velocity at each time, or
     `end_of(t, y)` from the state (a body's states after the muscle's: bodies/actuator.py)."""
     at = {name: k for k, name in enumerate(eq.state_names(p))}
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
     store, capacity, activation = eq.store_on(p), eq.capacity_on(p), eq.activation_on(p)
-    depression, buffer = eq.depression_on(p), eq.buffer_on(p)
+    depression, buffer, second = eq.depression_on(p), eq.buffer_on(p), eq.second_lag_on(p)
 
     def rhs(t, y):
         ca, x_ce = y[0], y[1]
@@ -43,7 +44,8 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
         dca -= p["Ca_buf"] * dbuf if buffer else 0.0
         dfc = eq.capacity_rate(release, fc, p) if capacity else 0.0
         # the calcium eq. (8) reads and its rate: Ca_act with the activation on, else Ca
-        ca_f, dca_f = (y[at["Ca_act"]], eq.activation_rate(ca, y[at["Ca_act"]], p)) if activation else (ca, dca)
+        ca_l = y[at["Ca_lag"]] if second else ca      # what Ca_act follows
+        ca_f, dca_f = (y[at["Ca_act"]], eq.activation_rate(ca_l, y[at["Ca_act"]], p)) if activation else (ca, dca)
         end = length.at(t) if length is not None else end_of(t, y) if end_of is not None else None
         fd = y[at["fd"]] if depression else 0.0
         dx_ce = ce_speed(ca_f, x_ce, dca_f, p, f_load, fc, dfc, end, fd)
@@ -59,6 +61,8 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
             out.append(eq.depression_rate(fce, dx_ce, fd, p))
         if buffer:
             out.append(dbuf)
+        if second:
+            out.append(eq.second_lag_rate(ca, ca_l, p))
         return out
     return rhs
 
@@ -248,11 +252,12 @@ def rest_state(p, x_in: float = 0.0) -> np.ndarray:
     """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole,
     no depression, the buffer empty."""
     rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0, "Ca_act": 0.0,
-            "fd": 0.0, "buf": 0.0}
+            "fd": 0.0, "buf": 0.0, "Ca_lag": 0.0}
     return np.array([rest[n] for n in eq.state_names(p)])
 
 
-ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13, "fd": 1e-13, "buf": 1e-13}   # at rtol = RTOL
+ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13, "fd": 1e-13, "buf": 1e-13,
+        "Ca_lag": 1e-13}   # at rtol = RTOL
 
 
 def tolerances(p, rtol: float = RTOL) -> list[float]:

@@ -109,6 +109,9 @@ PARAMETERS = [
     _p("tau_act", "s", 0.0, "activation: time constant of the calcium at the contractile sites, "
        "dCa_act/dt = (Ca - Ca_act)/tau_act, which eq. (8) reads (0: off, the paper's model; "
        "else at least 1e-4 s)", ACTIVATION, low=0.0, high=10.0),
+    _p("tau_act2", "s", 0.0, "activation: a second lag before tau_act's, dCa_lag/dt = (Ca - Ca_lag)/tau_act2, "
+       "which Ca_act then follows in place of Ca (0: one lag; else at least 1e-4 s, with tau_act on)",
+       ACTIVATION, low=0.0, high=10.0),
     _p("a_mc3", "s/m", 0.0, "viscosity: velocity-independent viscosity per unit contractile force, "
        "c = a_mc1 f_ce exp(-a_mc2 |dx/dt|) + a_mc3 f_ce + c_0 (0: off, the paper's eq. 13)", VISCOSITY,
        low=0.0, high=1e6),
@@ -173,7 +176,7 @@ OUTPUTS = [
     _out("q_c", "C", "DHPR charge |q|", nominal=1e-6),
     _out("Ca", "mol/L", "calcium concentration [Ca2+]", nominal=0.1),
     _out("Ca_act", "mol/L", "calcium at the contractile sites, which eq. (8) reads: Ca lagged by tau_act "
-         "(Ca itself with tau_act = 0)", nominal=0.1),
+         "(and tau_act2 before it; Ca itself with tau_act = 0)", nominal=0.1),
     _out("f_ce", "N", "contractile-element force", nominal=0.1),
     _out("sr", "1", "releasable SR calcium store, fraction full (1 with the extension off)", nominal=1.0),
     _out("fc", "1", "force capacity: the fraction of f_max the muscle can give (1 with k_fc = 0)", nominal=1.0),
