@@ -4,14 +4,19 @@ every piece; these tests hold it to the ODE reference, to the analytic impulse r
 lags and to the symmetry of two linear lags in series, and check the fit's choice of it."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from muscle_fmu.fit import activation
 from muscle_fmu.fmu.run import simulate_fmu
 from muscle_fmu.model import equations as eq, paper_scheme, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
+from test_activation import RAT, RAT_NOISE, _rat_command, marked_pulses
+from muscle_fmu.fit import trials
 
 PROTOCOLS = ["second_lag_tetanus", "imposed_ssc_second_lag"]
 TWITCH = {"amplitude": 6.6, "train_duration": 1e-3}       # one pulse at t = 0; its release ends by 40 ms
@@ -104,3 +109,50 @@ def test_the_paper_scheme_carries_the_second_lag():
 def test_a_second_lag_the_core_cannot_take_is_refused(native, settings, message):
     with pytest.raises(eq.ModelError, match=message):
         native.run(settings, [0.1])
+
+
+# --- in a fit: --activation auto tries the second lag where it keeps the first
+
+def _rat_like(native, folder, lags: dict) -> list:
+    """test_activation's rat-like pair (a 10-pulse isometric train and a 30-pulse train with a
+    quick release, 100 Hz, 2 kHz, the rats' noise) from a muscle with the lags `lags`."""
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 0.65, 5e-4)
+    release = np.where(t < 0.4, 0.046, np.where(t < 0.402, 0.046 - (t - 0.4) * 0.1, 0.0458))
+    paths = []
+    for name, length, n in (("isom", np.full(len(t), 0.045), 10), ("qr", release, 30)):
+        gate, steps = marked_pulses(t, [0.2 + j * 0.01 for j in range(n)])
+        f = native.run({**RAT, **lags, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
+        path = folder / f"{name}.csv"
+        np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
+                   delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
+        paths.append(path)
+    return paths
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lags, kept", [({"tau_act": 0.012, "tau_act2": 0.006}, "on"),
+                                        ({"tau_act": 0.012}, "off")], ids=["two_lags", "one_lag"])
+def test_auto_keeps_the_second_lag_only_where_the_muscle_has_it(native, fmu_path, tmp_path, lags, kept):
+    """A rat-like muscle with two lags (12 and 6 ms): auto keeps the first, then the second, which
+    takes the cost to 1.6 % of the one-lag fit's; with one lag it keeps the first and holds the
+    second off (it lowers the cost by no more than chance). The JSON says which.
+    Measured with two lags: tau_act 13.1, tau_act2 5.2 ms, the lags' sum (the mean delay) within
+    2 % of the truth's and their product within 6 %; the cost 37x the noise's, not at it: the
+    search stops early in the lags' narrow valley (tests/test_buffer.py's xfail names the cause,
+    the difference step), so the split between the lags is looser than their sum."""
+    out = tmp_path / "fit.json"
+    assert _rat_command(_rat_like(native, tmp_path, lags), out, fmu_path, "--activation", "auto") == 0
+    doc = json.loads(out.read_text())
+    act = doc["activation"]
+    assert act["chosen"] == "on" and act["second"] == kept
+    assert ("tau_act2" in doc["fitted"]) == (kept == "on")
+    if kept == "on":
+        assert act["cost"]["two"] < 0.05 * act["cost"]["on"]
+        fitted = doc["parameters"]["tau_act"], doc["parameters"]["tau_act2"]
+        assert sum(fitted) == pytest.approx(sum(lags.values()), rel=0.05)
+        assert fitted[0] * fitted[1] == pytest.approx(lags["tau_act"] * lags["tau_act2"], rel=0.15)
+    else:
+        assert act["cost"]["two"] >= activation.SUPPORT * act["cost"]["on"]
+        assert doc["parameters"]["tau_act2"] == 0.0
+        assert doc["parameters"]["tau_act"] == pytest.approx(lags["tau_act"], rel=0.1)

@@ -598,7 +598,8 @@ def parser() -> argparse.ArgumentParser:
                    help="the activation stage (tau_act: eq. (8) reads calcium lagged by it; docs/model.md, "
                         "section 7): off (default, the paper's model), on (fit tau_act), auto (the default "
                         "when given alone): fit it and keep it only where it lowers the cost beyond what one "
-                        "more parameter explains; or smooth: where the fit without it makes a fused train's "
+                        "more parameter explains, then its second lag (tau_act2, two lags in series) by the "
+                        "same rule; or smooth: where the fit without it makes a fused train's "
                         "force ripple more than 2x the measured above 50 Hz, hold the shortest lag of 10, 14, "
                         "20 ms that brings it within; the report says which, why, and at what cost")
     i.add_argument("--buffer", nargs="?", const="auto", default="off", choices=["off", "on", "auto"],

@@ -10,6 +10,11 @@ optimum (per-trial values and baseline forms too) with tau_act added at START. T
 kept when it lowers the cost by more than chance would with its one parameter (the drop, in
 residual variances, above the chi-square 0.999 quantile with 1 degree of freedom, 10.83) and
 to below SUPPORT of the cost without it, as --fatigue auto decides (fit/mechanism.py).
+Where the lag is kept, its second lag (tau_act2: Ca_act follows calcium through two first-order
+lags in series, docs/model.md, section 7) is tried the same way: one local search from the fit
+with one lag, tau_act2 added at START2, kept by the same rule against the one-lag fit. Two lags
+multiply their shares of a pulse train's content (at 100 Hz, 15 ms with 5 ms pass 1/31 of its
+amplitude, 20 ms alone 1/13), so the force can be smooth without the slower rise of one long lag.
 
 --activation smooth: the data's ripple chooses the lag instead of the cost. Where the fit
 without the stage leaves a fused train's force rippling more than RIPPLE_MAX times the
@@ -30,7 +35,10 @@ from muscle_fmu.fit.significance import CHI2, residual_variance
 from muscle_fmu.model.equations import ModelError
 
 NAMES = ["tau_act"]
+SECOND = ["tau_act2"]
 START = 0.01          # s
+START2 = 0.005        # s: the second lag's start, shorter than START (equal lags are the search's saddle:
+#                       the cost is symmetric in the two)
 BOUND_LO = 1e-4       # s: fmu_src/model.h TAU_ACT_MIN, the shortest lag the core takes
 BOUND_HI = 1.0        # s: slower than any twitch's rise
 CHOICES = ("off", "on", "auto", "smooth")
@@ -42,9 +50,12 @@ LAGS = (START, START * 2 ** 0.5, 2 * START)   # smooth: the lags tried, in this 
 
 def starts(params: dict, movable: set[str]) -> dict[str, float]:
     """tau_act's start where it is fitted and off (0) in the settings."""
+    out = {}
     if "tau_act" in movable and not params.get("tau_act", 0.0) > 0.0:
-        return {"tau_act": START}
-    return {}
+        out["tau_act"] = START
+    if "tau_act2" in movable and not params.get("tau_act2", 0.0) > 0.0:
+        out["tau_act2"] = START2
+    return out
 
 
 @dataclasses.dataclass
@@ -58,6 +69,10 @@ class Choice:
     mode: str = "auto"                  # auto (the cost chooses) | smooth (the ripple chooses)
     ripple: dict[str, float | None] = dataclasses.field(default_factory=dict)   # off | on | a held lag
     #                                     ("10 ms"): the predicted force's ripple, of the measured's
+    second: str = ""                    # the second lag (auto, the lag kept): on | off; "" not tried
+    tau_act2: float = 0.0               # its fitted value (tried), kept where second is on
+    tau_act_two: float = 0.0            # tau_act in that fit (tau_act above is the one-lag fit's)
+    second_error: str = ""              # why its fit could not be made
 
     def text(self) -> str:
         if self.skipped:
@@ -75,7 +90,9 @@ class Choice:
             text += ("; the search with the stage ended above the fit without it, in another valley "
                      f"(from tau_act {1e3 * START:g} ms): it found no lag that helps, which is not to "
                      "say there is none; --activation on fits it from the data's start")
-        kept = self.ripple.get(self.chosen)
+        if self.second or self.second_error:
+            text += "; " + self._second_text()
+        kept = self.ripple.get("two" if self.second == "on" else self.chosen)
         if kept is not None and kept > RIPPLE_MAX:
             text += (f"; the fit's force ripples {kept:.2f}x the measured above {ripple.RIPPLE_HZ:g} Hz in the "
                      "fused trains (it follows each pulse's calcium): --activation smooth holds a lag that "
@@ -92,6 +109,16 @@ class Choice:
         reached = "within" if self.ripple["on"] <= RIPPLE_MAX else "still above"
         return head + f"; tau_act held at {1e3 * self.tau_act:.3g} ms ({tried}), {reached} {RIPPLE_MAX:g}x; " \
             f"{self._against()})"
+
+    def _second_text(self) -> str:
+        if self.second_error:
+            return f"second lag: off (its fit failed: {self.second_error})"
+        r = self.ripple
+        ripples = (f", ripple {r['two']:.2f}x against {r['on']:.2f}x the measured"
+                   if r.get("two") is not None and r.get("on") is not None else "")
+        return (f"second lag: {self.second} (tau_act2 {1e3 * self.tau_act2:.3g} ms with tau_act "
+                f"{1e3 * self.tau_act_two:.3g} ms: cost "
+                f"{self.cost['two'] / self.cost['on']:.4f} of the fit with one lag{ripples}; the same rule)")
 
     def _against(self) -> str:
         """The fit with the stage against the one without: cost ratio and R2."""
@@ -142,7 +169,36 @@ def choose(trials, library: bytes, config, fit: Callable):
         return off
     choice.cost["on"], choice.r2["on"], choice.tau_act = on.cost, list(on.r2), on.parameters["tau_act"]
     choice.ripple["on"] = ripple.of_fit(trials, on)
-    return _settle(off, on, choice, supported(off, on))
+    kept = supported(off, on)
+    result = _settle(off, on, choice, kept)
+    if not kept or on.stopped or "tau_act2" in config.base:
+        return result
+    return _second(trials, library, dataclasses.replace(refine, start={}), result, choice, fit)
+
+
+def _second(trials, library: bytes, refine, one, choice: Choice, fit: Callable):
+    """The second lag, tried from the fit with one lag (`one`, the result kept): kept where it
+    lowers the cost as the first did (supported)."""
+    near = dataclasses.replace(refine, fitted=refine.fitted + SECOND, start_per_trial=list(one.per_trial),
+                               start={**{n: one.parameters[n] for n in one.fitted if n in one.parameters},
+                                      "tau_act2": START2}, baseline_forms=one.baseline_forms)
+    try:
+        two = fit(trials, library, near)
+    except ModelError as e:
+        choice.second_error = str(e)
+        return one
+    choice.cost["two"], choice.r2["two"], choice.tau_act2 = two.cost, list(two.r2), two.parameters["tau_act2"]
+    choice.tau_act_two = two.parameters["tau_act"]
+    choice.ripple["two"] = ripple.of_fit(trials, two)
+    keep = supported(one, two)
+    choice.second = "on" if keep else "off"
+    result = two if keep else one
+    result.seconds, result.model_runs = one.seconds + two.seconds, one.model_runs + two.model_runs
+    result.activation = choice
+    if keep:
+        for name in ("ding", "fatigue"):     # the choices made before the second lag
+            setattr(result, name, getattr(one, name))
+    return result
 
 
 def _label(tau: float) -> str:

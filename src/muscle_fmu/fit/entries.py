@@ -72,7 +72,7 @@ def default_bounds(name: str, start: float) -> tuple[float, float]:
     v = BY_NAME[name]
     if name == "t_0":
         return 0.0, max(T0_MAX, 2.0 * start)
-    if name == "tau_act":    # 0 is off, not a scale: the activation's own range (fit/activation.py)
+    if name in ("tau_act", "tau_act2"):    # 0 is off, not a scale: the activation's own range (fit/activation.py)
         return activation.BOUND_LO, activation.BOUND_HI
     if name == "x_opt":      # a length: within X_OPT_SPAN of the start the isometric peaks give
         return max(v.low, start - X_OPT_SPAN), min(v.high, start + X_OPT_SPAN)
