@@ -28,10 +28,11 @@ from scipy.optimize import brentq
 
 from fmu_util import open_fmu, start
 from muscle_fmu.model import equations as eq
-from muscle_fmu.model import reference
+from muscle_fmu.model import reference, reference_files
 from muscle_fmu.model.equations import ModelError
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
+from muscle_fmu.model.traces import Trace
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 
 GOLDEN = Path(__file__).parent / "data" / "spring_golden.npz"
@@ -402,7 +403,8 @@ RAT_GM = Path(os.environ.get("MUSCLE_FMU_RAT_GM_DIR", Path(__file__).resolve().p
 def test_a_recorded_rat_cycle_in_model_exchange_follows_the_batch_library(unzipped, native):
     """A real stretch-shortening trial (GMe2 PB06_2, its length 40-48 mm from the servo's
     origin, 1011 knots) with the committed GMe2 fit: CVode at rtol 1e-6 through length_host
-    within 1e-3 N of the batch library at rtol 1e-11 (measured 3.9e-4 N of a 9.7 N peak; with
+    within 1e-3 N of the batch library at rtol 1e-11 (measured 2.4e-4 N of a 9.7 N peak, 5.7e-4
+    before the host stopped CVode at the knots; with
     x_ce as the state 4.8e-3 N: the lengths are 45 mm from the origin, the stretch 1 mm)."""
     import json
     from muscle_fmu.fit import trials
@@ -421,6 +423,22 @@ def test_a_recorded_rat_cycle_in_model_exchange_follows_the_batch_library(unzipp
     on = (np.abs(me.time - k * 1e-4) < 1e-9) & (k < len(t))
     assert on.sum() == len(t) and ref.max() > 9.0
     assert np.abs(me["f"][on] - ref[k[on]]).max() <= 1e-3
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-3])
+def test_the_length_host_does_not_step_past_a_knot(unzipped, capfd, rtol):
+    """length_host stops CVode at each knot and evaluates its step's own slope there: the FMU never
+    sees x_in move by more than v_in explains (before, CVode stepped past the knots and came back,
+    and 22 of the 39 ME runs of the 13 imposed protocols warned of a length step; the ME error
+    halved with the fix: at rtol 1e-6 at most 1.36e-5 N against 2.7e-5)."""
+    from muscle_fmu.fmu.length_host import simulate_length
+    p = load_all()["imposed_ssc_triangle"]
+    ref = Trace.read_csv(reference_files.path_for("imposed_ssc_triangle"))
+    tr = simulate_length(unzipped, dict(p.settings), p.stop_time, rtol, p.length, p.v_ext)
+    assert "jumped" not in capfd.readouterr().out
+    k = np.rint(tr.time / 1e-4).astype(int)
+    on = (np.abs(tr.time - k * 1e-4) < 1e-9) & (k < len(ref.time))
+    assert np.abs(tr["f"][on] - ref["f"][k[on]]).max() <= (1e-5 if rtol == 1e-6 else 3e-3)
 
 
 def _table(rows):

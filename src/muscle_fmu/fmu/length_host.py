@@ -6,21 +6,38 @@ held x_in's reach into x and the length-dependent terms (4.6e-6 N on a 20 mm/s r
 2e4 N/m tendon; with x_ce as the state it was 4.5e-3 N). A simulator that connects a
 continuous input (Modelica tools, Simulink) sets it at every evaluation; this host does the same: x_in
 interpolated at every right-hand side, v_in its slope, the integrator stopping at every
-knot (v_in steps there; x_in only kinks, so it is not restarted). FMI 2.0 and 3.0; v_ext
-steps are time events.
+knot (v_in steps there; x_in only kinks, so it is not restarted). It stops there by CVode's stop
+time: fmpy's step (CV_NORMAL) integrates past its target and interpolates back, so without it the
+right-hand side was evaluated past a knot on the slope before it, and the FMU saw x_in move by more
+than v_in explains (its warning of a length step, on every imposed protocol and a rat's cycle).
+FMI 2.0 and 3.0; v_ext steps are time events.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
 from fmpy import read_model_description
 from fmpy.sundials import CVodeSolver
+from fmpy.sundials.libraries import sundials_cvode
+from fmpy.sundials.sundials_types import sunrealtype
 
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.reference import Length
 from muscle_fmu.model.traces import COLUMNS, Trace
 from muscle_fmu.model.variables import VALUE_REFERENCE as VR
+
+
+_SET_STOP_TIME = sundials_cvode.CVodeSetStopTime     # not wrapped by fmpy.sundials
+_SET_STOP_TIME.argtypes = [ctypes.c_void_p, sunrealtype]
+_SET_STOP_TIME.restype = ctypes.c_int
+
+
+def stop_at(solver: CVodeSolver, t: float) -> None:
+    """CVode returns at t without stepping past it (reset after each return, so set per step)."""
+    if _SET_STOP_TIME(solver.cvode_mem, t) != 0:
+        raise RuntimeError(f"CVodeSetStopTime({t!r}) failed")
 
 
 class _NoInput:
@@ -80,14 +97,18 @@ def simulate_length(unzipped: str, settings: dict, t_stop: float, rtol: float, l
     fmu = _Fmu(unzipped, {**settings, "x_in": float(path.x[0]), "v_in": 0.0}, rtol)
     f = fmu.f
 
-    def apply(t: float) -> None:
-        x, v = path.at(t)
+    step_end = [math.inf]     # the knot or event the solver's current step stops at
+
+    def apply(t: float, after: bool = True) -> None:
+        x, v = path.at(t, after)
         fmu.set("x_in", x)
         fmu.set("v_in", v)
 
     def set_time(t):
+        """The solver's evaluations: at the knot its step ends on, the slope before it (the step's
+        own segment; the slope after is set once the step is done)."""
         f.setTime(t)
-        apply(t)
+        apply(t, after=t < step_end[0])
 
     nxt = fmu.events()
     f.enterContinuousTimeMode()
@@ -103,6 +124,8 @@ def simulate_length(unzipped: str, settings: dict, t_stop: float, rtol: float, l
         t_knot = next((k for k in knots if k > t + 1e-13), math.inf)
         t_ext = pending[0][0] if pending else math.inf
         t_next = min(t_out, nxt, t_knot, t_ext)
+        step_end[0] = min(nxt, t_knot, t_ext, t_stop)
+        stop_at(solver, step_end[0])      # not past a knot or an event; the outputs interpolate
         state_event, _, t = solver.step(t, t_next)
         set_time(t)
         step_event = fmu.completed()
