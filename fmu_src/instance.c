@@ -235,11 +235,12 @@ static void apply_change(Instance *inst, unsigned vr, double value)
         double unexplained = jump - m->r[VR_v_in] * (m->time - m->t_in);
         if (fabs(unexplained) > fabs(stretch) && !inst->length_jump_warned) {
             inst->length_jump_warned = 1;   /* a step the host meant, taken as a move of the whole muscle */
-            say(inst, ST_WARNING, LOG_HOST, "x_in jumped by %.6g m in Continuous-Time Mode at t = %.17g s, more "
-                "than the series spring's stretch (%.6g m): x_ce moved with it (the state x_ce_rel is held "
-                "there), so a length step gave no release. A step belongs in Event Mode; with fmpy's input "
-                "table write it as a ramp of x_in with v_in its slope (docs/hosts.md). Said once",
-                jump, m->time, stretch);
+            say(inst, ST_WARNING, LOG_HOST, "x_in jumped by %.6g m in Continuous-Time Mode at t = %.17g s: "
+                "%.6g m beyond what v_in = %.6g m/s explains since it was set at t = %.17g s, more than the "
+                "series spring's stretch (%.6g m): x_ce moved with it (the state x_ce_rel is held there), so a "
+                "length step gave no release. A step belongs in Event Mode; with fmpy's input table write it "
+                "as a ramp of x_in with v_in its slope (docs/hosts.md). Said once",
+                jump, m->time, unexplained, m->r[VR_v_in], m->t_in, stretch);
         }
         m->r[VR_x_ce] += jump;
     }

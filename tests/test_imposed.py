@@ -479,3 +479,4 @@ def test_a_length_step_in_continuous_time_mode_is_warned_once(fmu_path):
                       output=["f"], logger=lambda *a: logs.append(a[-1]))
     said = [m.decode() for m in logs if b"jumped" in m]
     assert len(said) == 1 and "5e-04 m" in said[0].replace("0.0005", "5e-04") and "ramp of x_in" in said[0]
+    assert "5e-04 m beyond what v_in = 0 m/s explains" in said[0].replace("0.0005", "5e-04")
