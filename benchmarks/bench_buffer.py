@@ -26,36 +26,43 @@ TETANUS = {"amplitude": 6.6, "frequency": 35.0, "train_duration": 0.3, "k_l": 10
 REPEATS = 5
 
 
-def batch(native: NativeModel, params: dict) -> None:
+OFF_ON = {"buffer off": {"k_buf": 0.0}, "buffer on": BUFFER}
+
+
+def batch(native: NativeModel, params: dict, cases: dict = OFF_ON) -> None:
+    """Each case's settings over the committed fit's, on GMe2's first SSC and ISOM trials."""
     for kind in ("SSC", "ISOM"):
         tr = T.load(sorted((RATS / "GMe2" / kind).glob("*.csv"))[0], COLUMNS)
         settings, steps = T.stimulation(tr, {**params, **tr.settings, "amplitude": 6.6})
-        for label, extra in (("off", {"k_buf": 0.0}), ("on", BUFFER)):
+        for label, extra in cases.items():
             t0 = time.perf_counter()
             for _ in range(REPEATS):
                 native.run({**settings, **extra}, tr.time, steps, length=tr.length)
             ms = (time.perf_counter() - t0) / REPEATS * 1e3
-            print(f"batch {tr.name:20s} {tr.time[-1]:5.2f} s  buffer {label:3s}  {ms:7.1f} ms per run")
+            print(f"batch {tr.name:20s} {tr.time[-1]:5.2f} s  {label:20s}  {ms:7.1f} ms per run")
 
 
-def model_exchange(fmu: Path) -> None:
+ME_OFF_ON = {"buffer off": {}, "buffer on": {"k_buf": 50.0, "Ca_buf": 2.5, "tau_buf": 0.3}}
+
+
+def model_exchange(fmu: Path, cases: dict = ME_OFF_ON) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         unzipped = fmpy.extract(str(fmu), unzipdir=tmp)
-        for label, extra in (("off", {}), ("on", {"k_buf": 50.0, "Ca_buf": 2.5, "tau_buf": 0.3})):
+        for label, extra in cases.items():
             t0 = time.perf_counter()
             simulate_fmu(unzipped, {**TETANUS, **extra}, 3.0, mode="ModelExchange", relative_tolerance=1e-6)
-            print(f"ME (fmpy CVode, rtol 1e-6) 3 s of the tetanus and rest  buffer {label:3s}  "
+            print(f"ME (fmpy CVode, rtol 1e-6) 3 s of the tetanus and rest  {label:20s}  "
                   f"{time.perf_counter() - t0:6.2f} s")
 
 
-def main():
+def main(cases: dict = OFF_ON, me_cases: dict = ME_OFF_ON):
     fmu = build()
     params = json.loads((ROOT / "docs" / "identification" / "rat_gm" / "GMe2.json").read_text())["parameters"]
     if RATS.is_dir():
-        batch(NativeModel(fmu), params)
+        batch(NativeModel(fmu), params, cases)
     else:
         print(f"rat recordings not found at {RATS}: the batch runs are skipped")
-    model_exchange(fmu)
+    model_exchange(fmu, me_cases)
 
 
 if __name__ == "__main__":

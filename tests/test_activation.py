@@ -211,20 +211,21 @@ def marked_pulses(t: np.ndarray, onsets: list[float], width: float = 5e-3, volts
     return gate, [(float(t[k]), volts if gate[k] else 0.0) for k in edges]
 
 
-def _rat_like(native, folder, tau_act: float) -> list:
+def _rat_like(native, folder, tau_act: float, extra: dict | None = None, seed: int = 7) -> list:
     """A 10-pulse isometric train and a 30-pulse train with a 0.2 mm quick release (the rats'
     QR step), 5 ms gate marks at 100 Hz, 2 kHz, the rats' force noise; the muscle RAT with
     the lag tau_act, stimulated by the pulses identify reads off the marks (ideal onsets between
     samples would make data the truth cannot fit: the fit with the lag stopped at 3 % of the
-    cost without it, where it now reaches the noise)."""
-    rng = np.random.default_rng(7)
+    cost without it, where it now reaches the noise). `extra`: more of the muscle's settings."""
+    rng = np.random.default_rng(seed)
     t = np.arange(0.0, 0.65, 5e-4)
     release = np.where(t < 0.4, 0.046, np.where(t < 0.402, 0.046 - (t - 0.4) * 0.1, 0.0458))
     paths = []
     for name, length, n in (("isom", np.full(len(t), 0.045), 10), ("qr", release, 30)):
         onsets = [0.2 + j * 0.01 for j in range(n)]
         gate, steps = marked_pulses(t, onsets)
-        f = native.run({**RAT, "tau_act": tau_act, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
+        f = native.run({**RAT, "tau_act": tau_act, **(extra or {}), "amplitude": 0.0}, t, steps,
+                       length=trials.length_knots(t, length))
         path = folder / f"{name}.csv"
         np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
                    delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")

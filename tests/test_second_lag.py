@@ -15,8 +15,7 @@ from muscle_fmu.model import equations as eq, paper_scheme, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
-from test_activation import RAT, RAT_NOISE, _rat_command, marked_pulses
-from muscle_fmu.fit import trials
+from test_activation import _rat_command, _rat_like
 
 PROTOCOLS = ["second_lag_tetanus", "imposed_ssc_second_lag"]
 TWITCH = {"amplitude": 6.6, "train_duration": 1e-3}       # one pulse at t = 0; its release ends by 40 ms
@@ -113,23 +112,6 @@ def test_a_second_lag_the_core_cannot_take_is_refused(native, settings, message)
 
 # --- in a fit: --activation auto tries the second lag where it keeps the first
 
-def _rat_like(native, folder, lags: dict) -> list:
-    """test_activation's rat-like pair (a 10-pulse isometric train and a 30-pulse train with a
-    quick release, 100 Hz, 2 kHz, the rats' noise) from a muscle with the lags `lags`."""
-    rng = np.random.default_rng(11)
-    t = np.arange(0.0, 0.65, 5e-4)
-    release = np.where(t < 0.4, 0.046, np.where(t < 0.402, 0.046 - (t - 0.4) * 0.1, 0.0458))
-    paths = []
-    for name, length, n in (("isom", np.full(len(t), 0.045), 10), ("qr", release, 30)):
-        gate, steps = marked_pulses(t, [0.2 + j * 0.01 for j in range(n)])
-        f = native.run({**RAT, **lags, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
-        path = folder / f"{name}.csv"
-        np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
-                   delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
-        paths.append(path)
-    return paths
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("lags, kept", [({"tau_act": 0.012, "tau_act2": 0.006}, "on"),
                                         ({"tau_act": 0.012}, "off")], ids=["two_lags", "one_lag"])
@@ -142,7 +124,9 @@ def test_auto_keeps_the_second_lag_only_where_the_muscle_has_it(native, fmu_path
     search stops early in the lags' narrow valley (tests/test_buffer.py's xfail names the cause,
     the difference step), so the split between the lags is looser than their sum."""
     out = tmp_path / "fit.json"
-    assert _rat_command(_rat_like(native, tmp_path, lags), out, fmu_path, "--activation", "auto") == 0
+    more = {n: v for n, v in lags.items() if n != "tau_act"}
+    paths = _rat_like(native, tmp_path, lags["tau_act"], more, seed=11)   # test_activation's pair, two lags
+    assert _rat_command(paths, out, fmu_path, "--activation", "auto") == 0
     doc = json.loads(out.read_text())
     act = doc["activation"]
     assert act["chosen"] == "on" and act["second"] == kept
