@@ -140,3 +140,16 @@ def test_auto_keeps_the_second_lag_only_where_the_muscle_has_it(native, fmu_path
         assert act["cost"]["two"] >= activation.SUPPORT * act["cost"]["on"]
         assert doc["parameters"]["tau_act2"] == 0.0
         assert doc["parameters"]["tau_act"] == pytest.approx(lags["tau_act"], rel=0.1)
+
+
+@pytest.mark.parametrize("mode", ["auto", "smooth"])
+def test_a_held_second_lag_with_a_mode_that_fits_the_stage_off_first_is_refused(mode):
+    """auto and smooth fit without the stage first, where tau_act2 > 0 is refused by the core: they
+    say so before any fit, and name --activation on."""
+    from muscle_fmu.fit import identify
+    config = identify.FitConfig(fitted=["f_max"], base={"tau_act2": 0.005}, activation=mode, progress=False)
+    runs = []
+    with pytest.raises(eq.ModelError, match=rf"--set tau_act2 with --activation {mode}: .* give --activation on"):
+        (activation.choose if mode == "auto" else activation.smooth)([], b"", config, lambda *a: runs.append(a))
+    assert runs == []
+

@@ -132,8 +132,16 @@ def supported(off, on) -> bool:
 
 
 def _plain(config):
-    """The config without the stage."""
-    return dataclasses.replace(config, activation="off", fitted=[n for n in config.fitted if n not in NAMES])
+    """The config without the stage (and its second lag, which needs it)."""
+    return dataclasses.replace(config, activation="off", fitted=[n for n in config.fitted if n not in NAMES + SECOND])
+
+
+def _no_held_second_lag(config, mode: str) -> None:
+    """auto and smooth fit without the stage first, where a second lag cannot stand."""
+    if config.base.get("tau_act2", 0.0) > 0.0:
+        raise ModelError(f"--set tau_act2 with --activation {mode}: the fit without the activation stage comes "
+                         "first, and a second lag needs tau_act; give --activation on (tau_act fitted beside the "
+                         "held tau_act2), or leave tau_act2 to --activation auto")
 
 
 def _from(plain, off, config):
@@ -155,6 +163,7 @@ def _settle(off, on, choice: Choice, keep: bool):
 def choose(trials, library: bytes, config, fit: Callable):
     """The fit with the activation stage where the trials support it; `fit(trials, library,
     config)` fits one configuration (with the fatigue choice inside)."""
+    _no_held_second_lag(config, "auto")
     plain = _plain(config)
     off = fit(trials, library, plain)
     choice = Choice(cost={"off": off.cost}, r2={"off": list(off.r2)}, ripple={"off": ripple.of_fit(trials, off)})
@@ -171,7 +180,7 @@ def choose(trials, library: bytes, config, fit: Callable):
     choice.ripple["on"] = ripple.of_fit(trials, on)
     kept = supported(off, on)
     result = _settle(off, on, choice, kept)
-    if not kept or on.stopped or "tau_act2" in config.base:
+    if not kept or on.stopped:
         return result
     return _second(trials, library, dataclasses.replace(refine, start={}), result, choice, fit)
 
@@ -212,6 +221,7 @@ def smooth(trials, library: bytes, config, fit: Callable):
     lets the fit make calcium fast instead, and the ripple comes back)."""
     if "tau_act" in config.base:
         raise ModelError("--activation smooth chooses tau_act from the ripple; --set tau_act holds it: give one")
+    _no_held_second_lag(config, "smooth")
     plain = _plain(config)
     off = fit(trials, library, plain)
     choice = Choice(mode="smooth", cost={"off": off.cost}, r2={"off": list(off.r2)},
