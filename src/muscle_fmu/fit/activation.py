@@ -182,7 +182,7 @@ def choose(trials, library: bytes, config, fit: Callable):
     result = _settle(off, on, choice, kept)
     if not kept or on.stopped:
         return result
-    return _second(trials, library, dataclasses.replace(refine, start={}), result, choice, fit)
+    return _second(trials, library, refine, result, choice, fit)
 
 
 def _second(trials, library: bytes, refine, one, choice: Choice, fit: Callable):
@@ -191,23 +191,14 @@ def _second(trials, library: bytes, refine, one, choice: Choice, fit: Callable):
     near = dataclasses.replace(refine, fitted=refine.fitted + SECOND, start_per_trial=list(one.per_trial),
                                start={**{n: one.parameters[n] for n in one.fitted if n in one.parameters},
                                       "tau_act2": START2}, baseline_forms=one.baseline_forms)
-    try:
-        two = fit(trials, library, near)
-    except ModelError as e:
-        choice.second_error = str(e)
+    two = refined(fit, trials, library, near, one, choice, "activation", error="second_error")
+    if two is None:
         return one
     choice.cost["two"], choice.r2["two"], choice.tau_act2 = two.cost, list(two.r2), two.parameters["tau_act2"]
     choice.tau_act_two = two.parameters["tau_act"]
     choice.ripple["two"] = ripple.of_fit(trials, two)
-    keep = supported(one, two)
-    choice.second = "on" if keep else "off"
-    result = two if keep else one
-    result.seconds, result.model_runs = one.seconds + two.seconds, one.model_runs + two.model_runs
-    result.activation = choice
-    if keep:
-        for name in ("ding", "fatigue"):     # the choices made before the second lag
-            setattr(result, name, getattr(one, name))
-    return result
+    # the choices made before the second lag carry over
+    return settle(one, two, choice, supported(one, two), "activation", ("ding", "fatigue"), chosen="second")
 
 
 def _label(tau: float) -> str:

@@ -58,7 +58,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
         else:
             ca_lag[k] = ca[k]
         if eq.activation_on(p):
-            dca = eq.activation_rate(ca_lag[k - 1] if eq.second_lag_on(p) else ca[k - 1], act[k - 1], p)
+            dca = eq.activation_rate(ca_lag[k - 1], act[k - 1], p)
             act[k] = act[k - 1] + dt * dca
         else:
             act[k] = ca[k]
