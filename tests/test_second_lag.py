@@ -122,7 +122,10 @@ def test_auto_keeps_the_second_lag_only_where_the_muscle_has_it(native, fmu_path
     Measured with two lags: tau_act 13.1, tau_act2 5.2 ms, the lags' sum (the mean delay) within
     2 % of the truth's and their product within 6 %; the cost 37x the noise's, not at it: the
     search stops early in the lags' narrow valley (tests/test_buffer.py's xfail names the cause,
-    the difference step), so the split between the lags is looser than their sum."""
+    the difference step), so the split between the lags is looser than their sum.
+    Laid beside the rats: the one-lag muscle's 100 Hz plateau ripples as they do (median period RMS
+    above 50 Hz 5.6 and 6.2 mN; the rats' ISOM trains 5.2 and 7.5 mN), the two-lag one less (1.45
+    and 1.73 mN): a smoother muscle than either rat, where the second lag is easy to see."""
     out = tmp_path / "fit.json"
     more = {n: v for n, v in lags.items() if n != "tau_act"}
     paths = _rat_like(native, tmp_path, lags["tau_act"], more, seed=11)   # test_activation's pair, two lags
