@@ -151,7 +151,7 @@ static int emit_samples(Model *m, Sampler *s, CaPiece *pc, double t, double t1, 
     int status = 0;
     while (status == 0 && s->next < s->n && s->t[s->next] <= t1) {
         double ts = s->t[s->next], yy[NY];
-        StageValues sv = {0.0, 0.0, {0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0}, 0};
+        StageValues sv = {0.0, 0.0, {0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, 0};
         if (s->charge) {
             sv.q = model_charge_after(m, m->st.q, m->st.v_q, ts - m->st.t_q);
             sv.q_d = model_charge_after(m, m->st.q_d, m->st.v_d, ts - m->st.t_d);

@@ -1,10 +1,12 @@
 /* See fatigue.h. On a release piece, with s the time since its start,
  *     d(s) = d_inf + b e^{-a s},   b = d_0 - d_inf,
  *     sr'  = -(g d + r) sr + r,    Ca' = a_c1 d sr - k Ca - cap buf',    fc' = -(gf d + rf) fc + rf,
- *     Ca_act' = b_act (Ca_lag - Ca_act),   Ca_lag' = b_2 (Ca - Ca_lag),   buf' = kq Ca (1 - buf) - ro buf
+ *     Ca_act' = b_act (Ca_lag - Ca_act),   Ca_lag' = b_2 (Ca - Ca_lag),   buf' = kq Ca (1 - buf) - ro buf,
+ *     buf2' = kq2 Ca (1 - buf2) - ro2 buf2 (and Ca' loses cap2 buf2' too)
  * (g = k_sr a_c1, r = 1/tau_sr, k = k_rec; gf = k_fc a_c1, rf = 1/tau_fc; b_act = 1/tau_act;
  * b_2 = 1/tau_act2, and Ca_lag is Ca with the second lag off;
- * kq = k_buf/Ca_buf, ro = 1/tau_buf, cap = Ca_buf). With the buffer on, a piece without
+ * kq = k_buf/Ca_buf, ro = 1/tau_buf, cap = Ca_buf; the slow buffer's kq2, ro2 and cap2 likewise from
+ * k_buf2, Ca_buf2 and tau_buf2). With a buffer on, a piece without
  * release (d = 0) comes here too: its Ca (1 - buf) has no closed form either; with the second
  * lag on as well (its closed form would be a divided difference of three exponentials).
  * The store and the capacity decay as the exponential of an exponential, so there is no
@@ -48,6 +50,7 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
 {
     double D[PANEL_TERMS], *C = ps->c[0], *S = ps->c[1], *F = ps->c[2], *Q = ps->c[3], *U = ps->c[4];
     double *L = ps->c[5];   /* Ca_lag: calcium itself with the second lag off */
+    double *W = ps->c[6];   /* buf2, the slow buffer */
     double term = B;    /* D[n] = B (-a)^n / n! beside d_inf, made as the series needs it */
     D[0] = (p->on ? p->d_inf : 0.0) + B;
     S[0] = y->sr;
@@ -56,7 +59,9 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
     Q[0] = y->act;
     U[0] = y->buf;
     L[0] = p->b2 > 0.0 ? y->lag : y->ca;
-    double sum_s = S[0], sum_c = C[0], sum_f = F[0], sum_q = Q[0], sum_u = U[0], sum_l = L[0], hn = 1.0;
+    W[0] = y->buf2;
+    double sum_s = S[0], sum_c = C[0], sum_f = F[0], sum_q = Q[0], sum_u = U[0], sum_l = L[0], sum_w = W[0];
+    double hn = 1.0;
     int small = 0, n = 0;
     for (; n < PANEL_TERMS && small < 2; n++) {
         if (n > 0) {
@@ -69,22 +74,25 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
         /* the buffer's binding, the series of kq Ca (1 - buf), less its unbinding */
         double du = p->kq > 0.0 ? p->kq * (C[n] - product(C, U, n)) - p->ro * U[n] : 0.0;
         U[n + 1] = du / (n + 1);
-        C[n + 1] = (a_c1 * ds - p->k * C[n] - p->cap * du) / (n + 1);
+        double dw = p->kq2 > 0.0 ? p->kq2 * (C[n] - product(C, W, n)) - p->ro2 * W[n] : 0.0;
+        W[n + 1] = dw / (n + 1);
+        C[n + 1] = (a_c1 * ds - p->k * C[n] - p->cap * du - p->cap2 * dw) / (n + 1);
         F[n + 1] = p->gf > 0.0 ? (-p->gf * product(D, F, n) - p->rf * F[n] + (n == 0 ? p->rf : 0.0)) / (n + 1)
                                : 0.0;
         L[n + 1] = p->b2 > 0.0 ? p->b2 * (C[n] - L[n]) / (n + 1) : C[n + 1];
         Q[n + 1] = p->b > 0.0 ? p->b * (L[n] - Q[n]) / (n + 1) : 0.0;
         hn *= h;
         double ts = S[n + 1] * hn, tc = C[n + 1] * hn, tf = F[n + 1] * hn, tq = Q[n + 1] * hn, tu = U[n + 1] * hn;
-        double tl = L[n + 1] * hn;
+        double tl = L[n + 1] * hn, tw = W[n + 1] * hn;
         sum_s += ts;
         sum_c += tc;
         sum_f += tf;
         sum_q += tq;
         sum_u += tu;
         sum_l += tl;
+        sum_w += tw;
         small = negligible(ts, sum_s) && negligible(tc, sum_c) && negligible(tf, sum_f) && negligible(tq, sum_q)
-                    && negligible(tu, sum_u) && negligible(tl, sum_l) ? small + 1 : 0;
+                    && negligible(tu, sum_u) && negligible(tl, sum_l) && negligible(tw, sum_w) ? small + 1 : 0;
     }
     ps->n = n_panel;
     ps->s0 = s0;
@@ -97,15 +105,16 @@ static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double
     end->act = sum_q;
     end->buf = sum_u;
     end->lag = sum_l;
+    end->buf2 = sum_w;
 }
 
 /* The kept series at offset u (0 <= u <= its panel's length) into y: the series of the states
  * that move (calcium, then those whose extension is on; the others stay at their value). */
 static void series_at(const CaPiece *p, const PanelSeries *ps, double u, PieceValues *y)
 {
-    int moves[6] = {1, p->g > 0.0, p->gf > 0.0, p->b > 0.0, p->kq > 0.0, p->b2 > 0.0};
-    double sum[6];
-    for (int v = 0; v < 6; v++) {
+    int moves[7] = {1, p->g > 0.0, p->gf > 0.0, p->b > 0.0, p->kq > 0.0, p->b2 > 0.0, p->kq2 > 0.0};
+    double sum[7];
+    for (int v = 0; v < 7; v++) {
         sum[v] = ps->c[v][0];
         if (!moves[v])
             continue;
@@ -121,6 +130,7 @@ static void series_at(const CaPiece *p, const PanelSeries *ps, double u, PieceVa
     y->act = sum[3];
     y->buf = sum[4];
     y->lag = p->b2 > 0.0 ? sum[5] : sum[0];
+    y->buf2 = sum[6];
 }
 
 /* y' = -(g d_inf + r) y + r for a time u: y relaxes to r/lambda at rate lambda. */
@@ -161,15 +171,18 @@ static double base_rate(const CaPiece *p, int transient)
     return fmin(fmax(fmax(fmax(transient ? p->a : 0.0, p->k), drain), lags), 2.0 * STORE_MAX_RATE_TAU * p->a);
 }
 
-/* With the buffer on, a panel's length from the state at its start: the sum of the buffer's
- * rates bounds its two eigenvalues, k + k_buf (1 - buf) for calcium and kq Ca + ro for buf, and
- * Ca is bounded by the total calcium Ca + Ca_buf buf, which only the release raises (by at most
- * a_c1 d over the panel). The grid is still fixed: it follows from the piece's start alone. */
+/* With a buffer on, a panel's length from the state at its start: the sum of the buffers'
+ * rates bounds their eigenvalues, k + k_buf (1 - buf) + k_buf2 (1 - buf2) for calcium and
+ * kq Ca + ro for buf (kq2 Ca + ro2 for buf2), and Ca is bounded by the total calcium
+ * Ca + Ca_buf buf + Ca_buf2 buf2, which only the release raises (by at most a_c1 d over the
+ * panel). The grid is still fixed: it follows from the piece's start alone. */
 static double buffered_length(const CaPiece *p, double a_c1, double h_base, const PieceValues *y)
 {
     double grow = p->on ? a_c1 * fmax(fmax(p->d_0, p->d_inf), 0.0) * h_base : 0.0;
-    double total = fabs(y->ca) + p->cap * fabs(y->buf) + grow;
+    double total = fabs(y->ca) + p->cap * fabs(y->buf) + p->cap2 * fabs(y->buf2) + grow;
     double rate = p->k + p->kq * p->cap + p->kq * total + p->ro;
+    if (p->kq2 > 0.0)
+        rate += p->kq2 * p->cap2 + p->kq2 * total + p->ro2;
     return PANEL / fmin(fmax(rate, PANEL / h_base), 2.0 * STORE_MAX_RATE_TAU * p->a);
 }
 
@@ -195,6 +208,7 @@ static long resume(const CaPiece *p, double dt, PieceValues *y, double *s0)
     y->act = p->panel_act[k];
     y->buf = p->panel_buf[k];
     y->lag = p->panel_lag[k];
+    y->buf2 = p->panel_buf2[k];
     return n;
 }
 
@@ -212,6 +226,7 @@ static void remember(CaPiece *p, long n, double s, const PieceValues *y)
     p->panel_act[k] = y->act;
     p->panel_buf[k] = y->buf;
     p->panel_lag[k] = y->lag;
+    p->panel_buf2[k] = y->buf2;
     if (p->count < STORE_CACHE)
         p->count++;
     else
@@ -231,11 +246,12 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
 {
     if (!(p->h_base > 0.0)) {     /* the piece's constants: once */
         p->h_base = PANEL / base_rate(p, p->on);
-        p->h_settled = p->kq > 0.0 || p->b2 > 0.0 ? PANEL / base_rate(p, 0) : p->h_base;
+        p->h_settled = p->kq > 0.0 || p->b2 > 0.0 || p->kq2 > 0.0 ? PANEL / base_rate(p, 0) : p->h_base;
     }
     double b = p->on ? p->d_0 - p->d_inf : 0.0, h_base = p->h_base, h_settled = p->h_settled, s0;
-    PieceValues y = {p->ca_a, 0.0, p->sr_a, p->fc_a, 0.0, p->act_a, 0.0, p->buf_a, p->b2 > 0.0 ? p->lag_a : p->ca_a};
-    int stretched = p->kq > 0.0 || p->b2 > 0.0;   /* panels that lengthen once the transient is gone */
+    PieceValues y = {p->ca_a, 0.0, p->sr_a, p->fc_a, 0.0, p->act_a, 0.0, p->buf_a, p->b2 > 0.0 ? p->lag_a : p->ca_a,
+                     p->buf2_a};
+    int stretched = p->kq > 0.0 || p->b2 > 0.0 || p->kq2 > 0.0;   /* panels that lengthen once the transient is gone */
     int tail_closed = p->on && !(p->b > 0.0 && p->g > 0.0) && !stretched;
     long n = resume(p, dt, &y, &s0);
     for (;; n++) {
@@ -253,7 +269,7 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
             if (settled)
                 B = 0.0;
             h = settled ? h_settled : h_base;
-            if (p->kq > 0.0)
+            if (p->kq > 0.0 || p->kq2 > 0.0)
                 h = buffered_length(p, a_c1, h, &y);
         }
         PieceValues end;
@@ -282,4 +298,5 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
     out->act = y.act;
     out->buf = fmin(fmax(y.buf, 0.0), 1.0);
     out->lag = y.lag;
+    out->buf2 = fmin(fmax(y.buf2, 0.0), 1.0);
 }

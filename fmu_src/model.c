@@ -577,8 +577,8 @@ int model_start(Model *m, double t)
     P(q) = P(q_d) = P(Ca) = P(Ca_act) = P(buf) = 0.0;
     P(sr) = P(fc) = 1.0;
     P(x_ce) = x_ce;
-    /* rest: no charge, no calcium, the store full, the capacity whole, the buffer empty */
-    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0};
+    /* rest: no charge, no calcium, the store full, the capacity whole, the buffers empty */
+    m->st = (Stages){t, 0.0, 0.0, t, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0};
     m->piece_valid = 0;
     stim_start(&m->stim, m->r, t);
     return 0;
@@ -600,19 +600,20 @@ static int check_drain(Model *m, const char *name, double k, const char *what)
                 name, k, m->st.v_d, what, name, rate, limit, STORE_MAX_RATE_TAU, 1.0 / rate, name, k * limit / rate);
 }
 
-/* With the calcium buffer on, its binding rate k_buf + (k_buf/Ca_buf) (Ca + Ca_buf buf) (the
- * total calcium bounds Ca until the next release) must stay within STORE_MAX_RATE_TAU/tau,
- * where the Taylor panels are short enough (fatigue.c). */
-static int check_buffer(Model *m)
+/* With a calcium buffer on, its binding rate k_buf + (k_buf/Ca_buf) total (the total calcium
+ * Ca + Ca_buf buf + Ca_buf2 buf2 bounds Ca until the next release) must stay within
+ * STORE_MAX_RATE_TAU/tau, where the Taylor panels are short enough (fatigue.c). `which` is ""
+ * for the buffer, "2" for the slow one, with its rate k and capacity cap. */
+static int check_buffer(Model *m, const char *which, double k, double cap)
 {
-    double tau = P(R_in) * P(C), total = fabs(m->st.ca) + P(Ca_buf) * m->st.buf;
-    double rate = P(k_buf) + P(k_buf) / P(Ca_buf) * total, limit = STORE_MAX_RATE_TAU / tau;
+    double tau = P(R_in) * P(C), total = fabs(m->st.ca) + P(Ca_buf) * m->st.buf + P(Ca_buf2) * m->st.buf2;
+    double rate = k + k / cap * total, limit = STORE_MAX_RATE_TAU / tau;
     if (!(rate > limit))
         return 0;
-    return fail(m, "calcium buffer: k_buf = %g 1/s with Ca_buf = %g mol/L binds at k_buf (1 + (Ca + Ca_buf buf)/Ca_buf) "
-                "= %g 1/s at t = %g s (Ca = %g mol/L, buf = %g), above the %g 1/s (%g/tau) its solver resolves; "
-                "expected a larger Ca_buf or a smaller k_buf", P(k_buf), P(Ca_buf), rate, m->time, m->st.ca, m->st.buf,
-                limit, STORE_MAX_RATE_TAU);
+    return fail(m, "calcium buffer: k_buf%s = %g 1/s with Ca_buf%s = %g mol/L binds at k_buf%s (1 + total/Ca_buf%s) "
+                "= %g 1/s at t = %g s (the total calcium %g mol/L), above the %g 1/s (%g/tau) its solver resolves; "
+                "expected a larger Ca_buf%s or a smaller k_buf%s", which, k, which, cap, which, which, rate, m->time,
+                total, limit, STORE_MAX_RATE_TAU, which, which);
 }
 
 int model_events(Model *m)
@@ -628,7 +629,9 @@ int model_events(Model *m)
         return -1;
     if (P(k_fc) > 0.0 && check_drain(m, "k_fc", P(k_fc), "the force capacity"))
         return -1;
-    if (P(k_buf) > 0.0 && check_buffer(m))
+    if (P(k_buf) > 0.0 && check_buffer(m, "", P(k_buf), P(Ca_buf)))
+        return -1;
+    if (P(k_buf2) > 0.0 && check_buffer(m, "2", P(k_buf2), P(Ca_buf2)))
         return -1;
     return crossings;
 }

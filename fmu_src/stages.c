@@ -31,11 +31,15 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     p->act_a = c->act;
     p->buf_a = c->buf;
     p->lag_a = c->lag;
+    p->buf2_a = c->buf2;
     p->b = P(tau_act) > 0.0 ? 1.0 / P(tau_act) : 0.0;
     p->b2 = P(tau_act2) > 0.0 ? 1.0 / P(tau_act2) : 0.0;
     p->kq = P(k_buf) > 0.0 ? P(k_buf) / P(Ca_buf) : 0.0;
     p->ro = 1.0 / P(tau_buf);
     p->cap = P(Ca_buf);
+    p->kq2 = P(k_buf2) > 0.0 ? P(k_buf2) / P(Ca_buf2) : 0.0;
+    p->ro2 = 1.0 / P(tau_buf2);
+    p->cap2 = P(Ca_buf2);
     p->first = 0;
     p->count = 0;
     for (int k = 0; k < SERIES_KEPT; k++)
@@ -101,7 +105,7 @@ static void extended_release(const struct Model *m, CaPiece *p, double dt, Piece
     out->dfc = p->gf > 0.0 ? -p->gf * d * out->fc + p->rf * (1.0 - out->fc) : 0.0;
 }
 
-/* The buffer or the second lag on a piece without release: no closed form (the buffer binds
+/* A buffer or the second lag on a piece without release: no closed form (a buffer binds
  * calcium as Ca (1 - buf); two lags of calcium's decay are a second divided difference of
  * three exponentials, which cancels where their rates near each other), so the store's Taylor
  * panels carry the piece with the release set to 0. */
@@ -115,11 +119,12 @@ static void buffered_off(const struct Model *m, CaPiece *p, double dt, PieceValu
 void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out)
 {
     double dt = t - p->t_a > 0.0 ? t - p->t_a : 0.0;   /* fmax is a library call: every RHS comes here */
-    if (!p->on && (p->kq > 0.0 || p->b2 > 0.0))
+    int panels = p->kq > 0.0 || p->b2 > 0.0 || p->kq2 > 0.0;   /* on every piece */
+    if (!p->on && panels)
         buffered_off(m, p, dt, out);
     else if (!p->on)
         off_piece(p, dt, out);
-    else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0 || p->kq > 0.0 || p->b2 > 0.0))
+    else if (!(p->g > 0.0 || p->gf > 0.0 || p->b > 0.0 || panels))
         release_piece(m, p, dt, out);
     else
         extended_release(m, p, dt, out);
@@ -128,6 +133,10 @@ void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out
     } else {
         out->buf = 0.0;
     }
+    if (p->kq2 > 0.0)    /* and what the slow buffer binds */
+        out->dca -= p->cap2 * (p->kq2 * out->ca * (1.0 - out->buf2) - p->ro2 * out->buf2);
+    else
+        out->buf2 = 0.0;
     if (!(p->b2 > 0.0))   /* one lag (or none): Ca_act follows calcium itself */
         out->lag = out->ca;
     if (p->b > 0.0) {
@@ -256,6 +265,7 @@ int stages_anchor(struct Model *m, double t)
     m->st.act = x.c.act;
     m->st.buf = x.c.buf;
     m->st.lag = x.c.lag;
+    m->st.buf2 = x.c.buf2;
     return x.crossings;
 }
 
@@ -267,7 +277,7 @@ void stages_set_voltages(struct Model *m)
 
 PieceValues stages_anchor_values(const struct Model *m)
 {
-    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0, m->st.act, 0.0, m->st.buf, m->st.lag};
+    return (PieceValues){m->st.ca, 0.0, m->st.sr, m->st.fc, 0.0, m->st.act, 0.0, m->st.buf, m->st.lag, m->st.buf2};
 }
 
 double stages_next_crossing(const struct Model *m)

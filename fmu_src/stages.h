@@ -17,6 +17,7 @@ typedef struct {
     double act;                 /* calcium at the contractile sites at t_d (activation; Ca when off) */
     double buf;                 /* the calcium buffer's bound fraction at t_d (0 when it is off) */
     double lag;                 /* the activation's second lag at t_d (Ca when tau_act2 is off) */
+    double buf2;                /* the slow buffer's bound fraction at t_d (0 when it is off) */
 } Stages;
 
 #define STORE_CACHE 512  /* panel ends of a release piece remembered (fatigue.c) */
@@ -29,36 +30,38 @@ typedef struct {
     double act, dact;           /* the calcium eq. (8) reads and its rate: Ca_act, or Ca when off */
     double buf;                 /* the calcium buffer's bound fraction (0 when it is off) */
     double lag;                 /* Ca_lag, which Ca_act follows: tau_act2's lag of Ca, or Ca when off */
+    double buf2;                /* the slow buffer's bound fraction (0 when it is off) */
 } PieceValues;
 
 #define PANEL_TERMS 24   /* the Taylor series' highest order on a panel (fatigue.c) */
 #define SERIES_KEPT 4    /* panels whose series a piece keeps */
 
-/* One panel's Taylor coefficients of Ca, sr, fc, Ca_act, buf and Ca_lag (in that order), kept so that
+/* One panel's Taylor coefficients of Ca, sr, fc, Ca_act, buf, Ca_lag and buf2 (in that order), kept so that
  * evaluations inside the same panel (a host's integrator makes several) only sum them. */
 typedef struct {
     long n;            /* the panel's index on its piece (-1: none kept) */
     double s0, h;      /* its start since the piece's start, and its length */
     int terms;         /* the coefficients 0 .. terms are set */
-    double c[6][PANEL_TERMS + 1];
+    double c[7][PANEL_TERMS + 1];
 } PanelSeries;
 
 /* Calcium, the SR store, the force capacity, the activation (one or two lags) and the calcium buffer on one
  * piece of constant delayed voltage, with the release on or off throughout.
  * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
 typedef struct {
-    double t_a, ca_a, sr_a, fc_a, act_a, buf_a, lag_a, d_inf, d_0;
+    double t_a, ca_a, sr_a, fc_a, act_a, buf_a, lag_a, buf2_a, d_inf, d_0;
     double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
     double g, r;         /* the store: k_sr a_c1 (0: off) and 1/tau_sr */
     double gf, rf;       /* the force capacity: k_fc a_c1 (0: off) and 1/tau_fc */
     double b;            /* the activation: 1/tau_act (0: off) */
     double b2;           /* its second lag: 1/tau_act2 (0: off; then Ca_lag is Ca) */
     double kq, ro, cap;  /* the buffer: k_buf/Ca_buf (0: off), 1/tau_buf and Ca_buf */
+    double kq2, ro2, cap2;   /* the slow buffer: k_buf2/Ca_buf2 (0: off), 1/tau_buf2 and Ca_buf2 */
     double h_base, h_settled;   /* the panels' length without the buffer, and once the release's
                                  * transient is negligible (0 until the first evaluation) */
     int on;
-    /* fatigue or activation on a release piece, or the buffer or the second lag on any piece: the
-     * end time since t_a and Ca, sr, fc, Ca_act, buf and Ca_lag at the ends of the panels first .. first + count - 1
+    /* fatigue or activation on a release piece, or a buffer or the second lag on any piece: the
+     * end time since t_a and Ca, sr, fc, Ca_act, buf, Ca_lag and buf2 at the ends of the panels first .. first + count - 1
      * (entry n % STORE_CACHE), so an evaluation continues from the last one before it (the same
      * numbers as recomputing). The window slides forwards with the evaluations, which a host's
      * integrator makes in nearly increasing time. */
@@ -66,7 +69,7 @@ typedef struct {
     int count;
     double panel_t[STORE_CACHE];
     double panel_ca[STORE_CACHE], panel_sr[STORE_CACHE], panel_fc[STORE_CACHE], panel_act[STORE_CACHE];
-    double panel_buf[STORE_CACHE], panel_lag[STORE_CACHE];
+    double panel_buf[STORE_CACHE], panel_lag[STORE_CACHE], panel_buf2[STORE_CACHE];
     PanelSeries series[SERIES_KEPT];   /* the last panels built (a sample or a retried step */
     int next_series;                   /* goes back into an earlier one); the next to replace */
 } CaPiece;

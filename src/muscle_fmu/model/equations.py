@@ -85,17 +85,25 @@ def buffer_on(p) -> bool:
     return p["k_buf"] > 0.0
 
 
+def slow_buffer_on(p) -> bool:
+    """The second, slow calcium buffer (docs/model.md, section 10a)."""
+    return p.get("k_buf2", 0.0) > 0.0
+
+
 def state_names(p) -> list[str]:
-    """Continuous states of the reference: Ca and x_ce, then sr, fc, Ca_act, fd, buf and Ca_lag where they are on."""
+    """Continuous states of the reference: Ca and x_ce, then sr, fc, Ca_act, fd, buf, Ca_lag and buf2 where
+    they are on."""
     return (["Ca", "x_ce"] + (["sr"] if store_on(p) else []) + (["fc"] if capacity_on(p) else [])
             + (["Ca_act"] if activation_on(p) else []) + (["fd"] if depression_on(p) else [])
-            + (["buf"] if buffer_on(p) else []) + (["Ca_lag"] if second_lag_on(p) else []))
+            + (["buf"] if buffer_on(p) else []) + (["Ca_lag"] if second_lag_on(p) else [])
+            + (["buf2"] if slow_buffer_on(p) else []))
 
 
-def buffer_rate(ca: float, buf: float, p) -> float:
+def buffer_rate(ca: float, buf: float, p, which: str = "") -> float:
     """dbuf/dt = (k_buf/Ca_buf) Ca (1 - buf) - buf/tau_buf: the buffer binds free calcium while it
-    has room and gives it back with tau_buf; calcium loses Ca_buf dbuf/dt."""
-    return p["k_buf"] / p["Ca_buf"] * ca * (1.0 - buf) - buf / p["tau_buf"]
+    has room and gives it back with tau_buf; calcium loses Ca_buf dbuf/dt. which = "2": the slow
+    buffer's, the same law with k_buf2, Ca_buf2 and tau_buf2."""
+    return p["k_buf" + which] / p["Ca_buf" + which] * ca * (1.0 - buf) - buf / p["tau_buf" + which]
 
 
 def depression(fd: float, p) -> float:

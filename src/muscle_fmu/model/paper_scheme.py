@@ -38,6 +38,7 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
     fd = np.zeros(n + 1)      # the force depression (0 while it is off)
     buf = np.zeros(n + 1)     # the calcium buffer's bound fraction (0 while it is off)
     ca_lag = np.zeros(n + 1)  # Ca_lag (the second lag on), else calcium itself
+    buf2 = np.zeros(n + 1)    # the slow buffer's bound fraction (0 while it is off)
     x_ce[0] = eq.rest_x_ce(p, p["f_load"], end.at(0.0)[0] if end else 0.0)
     for k in range(1, n + 1):
         v = volts((k - 1) * dt)
@@ -52,6 +53,9 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
         if eq.buffer_on(p):     # the buffer binds what calcium loses (Euler)
             buf[k] = buf[k - 1] + dt * eq.buffer_rate(ca[k - 1], buf[k - 1], p)
             ca[k] -= p["Ca_buf"] * (buf[k] - buf[k - 1])
+        if eq.slow_buffer_on(p):     # likewise the slow buffer, from the same calcium
+            buf2[k] = buf2[k - 1] + dt * eq.buffer_rate(ca[k - 1], buf2[k - 1], p, "2")
+            ca[k] -= p["Ca_buf2"] * (buf2[k] - buf2[k - 1])
         dca = (ca[k] - ca[k - 1]) / dt
         if eq.second_lag_on(p):
             ca_lag[k] = ca_lag[k - 1] + dt * eq.second_lag_rate(ca[k - 1], ca_lag[k - 1], p)
@@ -68,7 +72,8 @@ def simulate(overrides: dict | None = None, t_stop: float = 0.6, dt_out: float =
             fce = eq.depression(fd[k - 1], p) * eq.active(act[k], x_ce[k - 1], fc[k], p)[0]
             fd[k] = fd[k - 1] + dt * eq.depression_rate(fce, speed, fd[k - 1], p)
         x_ce[k] = x_ce[k - 1] + dt * speed
-    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc, "Ca_act": act, "fd": fd, "buf": buf, "Ca_lag": ca_lag}
+    states = {"Ca": ca, "x_ce": x_ce, "sr": sr, "fc": fc, "Ca_act": act, "fd": fd, "buf": buf, "Ca_lag": ca_lag,
+              "buf2": buf2}
     return _sampled(p, volts, q, states, output_times(t_stop, dt_out), dt, end)
 
 

@@ -25,14 +25,15 @@ RTOL = 1e-12
 def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
     """y = [Ca, x_ce], then sr (store on, k_sr > 0), fc (capacity on, k_fc > 0), Ca_act
     (activation on, tau_act > 0), which eq. (8) then reads instead of Ca, fd (force
-    depression on, k_fd > 0), buf (calcium buffer on, k_buf > 0) and Ca_lag (the second
-    lag on, tau_act2 > 0), which Ca_act then follows instead of Ca. With the
-    mechanics imposed, `length` gives the end displacement and velocity at each time, or
-    `end_of(t, y)` from the state (a body's states after the muscle's: bodies/actuator.py)."""
+    depression on, k_fd > 0), buf (calcium buffer on, k_buf > 0), Ca_lag (the second
+    lag on, tau_act2 > 0), which Ca_act then follows instead of Ca, and buf2 (the slow buffer
+    on, k_buf2 > 0). With the mechanics imposed, `length` gives the end displacement and
+    velocity at each time, or `end_of(t, y)` from the state (a body's states after the muscle's: bodies/actuator.py)."""
     at = {name: k for k, name in enumerate(eq.state_names(p))}
     kr, t0, f_load = eq.k_rec(p), p["t_0"], p["f_load"]
     store, capacity, activation = eq.store_on(p), eq.capacity_on(p), eq.activation_on(p)
     depression, buffer, second = eq.depression_on(p), eq.buffer_on(p), eq.second_lag_on(p)
+    slow = eq.slow_buffer_on(p)
 
     def rhs(t, y):
         ca, x_ce = y[0], y[1]
@@ -42,6 +43,8 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
         dca = release * sr - kr * ca
         dbuf = eq.buffer_rate(ca, y[at["buf"]], p) if buffer else 0.0
         dca -= p["Ca_buf"] * dbuf if buffer else 0.0
+        dbuf2 = eq.buffer_rate(ca, y[at["buf2"]], p, "2") if slow else 0.0
+        dca -= p["Ca_buf2"] * dbuf2 if slow else 0.0
         dfc = eq.capacity_rate(release, fc, p) if capacity else 0.0
         # the calcium eq. (8) reads and its rate: Ca_act with the activation on, else Ca
         ca_l = y[at["Ca_lag"]] if second else ca      # what Ca_act follows
@@ -63,6 +66,8 @@ def rhs_factory(p, charge: Charge, length: "Length | None" = None, end_of=None):
             out.append(dbuf)
         if second:
             out.append(eq.second_lag_rate(ca, ca_l, p))
+        if slow:
+            out.append(dbuf2)
         return out
     return rhs
 
@@ -250,14 +255,14 @@ def _integrate_from_the_end(p, charge, length, pts, t_out, y, rtol, atol, method
 
 def rest_state(p, x_in: float = 0.0) -> np.ndarray:
     """The states at rest: no calcium, x_ce at equilibrium, the store full, the capacity whole,
-    no depression, the buffer empty."""
+    no depression, the buffers empty."""
     rest = {"Ca": 0.0, "x_ce": eq.rest_x_ce(p, p["f_load"], x_in), "sr": 1.0, "fc": 1.0, "Ca_act": 0.0,
-            "fd": 0.0, "buf": 0.0, "Ca_lag": 0.0}
+            "fd": 0.0, "buf": 0.0, "Ca_lag": 0.0, "buf2": 0.0}
     return np.array([rest[n] for n in eq.state_names(p)])
 
 
 ATOL = {"Ca": 1e-13, "x_ce": 1e-14, "sr": 1e-13, "fc": 1e-13, "Ca_act": 1e-13, "fd": 1e-13, "buf": 1e-13,
-        "Ca_lag": 1e-13}   # at rtol = RTOL
+        "Ca_lag": 1e-13, "buf2": 1e-13}   # at rtol = RTOL
 
 
 def tolerances(p, rtol: float = RTOL) -> list[float]:

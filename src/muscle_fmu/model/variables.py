@@ -20,6 +20,7 @@ ACTIVATION = "extension (activation; docs/model.md, section 7)"
 VISCOSITY = "extension (active viscosity floor; docs/model.md, section 8)"
 DEPRESSION = "extension (force depression after shortening; docs/model.md, section 9)"
 BUFFER = "extension (calcium buffer; docs/model.md, section 10)"
+SLOW_BUFFER = "extension (a second, slow calcium buffer; docs/model.md, section 10a)"
 PORT = "extension (imposed length; docs/model.md, section 6)"
 
 
@@ -126,6 +127,13 @@ PARAMETERS = [
        low=1e-6, high=1e6),
     _p("tau_buf", "s", 0.5, "calcium buffer: the time constant with which it gives calcium back", BUFFER,
        low=1e-4, high=1e4),
+    _p("k_buf2", "1/s", 0.0, "slow calcium buffer: a second buffer beside the first, dbuf2/dt = (k_buf2/Ca_buf2) "
+       "Ca (1 - buf2) - buf2/tau_buf2, and dCa/dt loses Ca_buf2 dbuf2/dt (0: off)", SLOW_BUFFER,
+       low=0.0, high=1e5),
+    _p("Ca_buf2", "mol/L", 100.0, "slow calcium buffer: its capacity, the calcium it holds when full", SLOW_BUFFER,
+       low=1e-6, high=1e6),
+    _p("tau_buf2", "s", 1.0, "slow calcium buffer: the time constant with which it gives calcium back",
+       SLOW_BUFFER, low=1e-4, high=1e4),
     _p("fl_w", "m", 0.0, "force-length: width of the active relation exp(-((x_ce - x_opt)/fl_w)^2) "
        "scaling f_max (0: off, the paper's model)", LENGTH, **NONNEG),
     _p("x_opt", "m", 0.0, "force-length: contractile-element shortening x_ce at which the active force "
