@@ -7,7 +7,7 @@ measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min lat
 run order). Run by hand (a few minutes on 2 cores):
 
     .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--depression auto|off] [--buffer auto]
-        [--plot PNG]
+        [--slow-buffer auto] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
 identify's: the activation stage off (default), on, or kept where the fit asks for it;
@@ -81,6 +81,7 @@ def main() -> None:
     ap.add_argument("--depression", default="off", choices=["auto", "off"],
                     help="the force depression: off (the committed figure), or fitted by identify's rule (auto)")
     ap.add_argument("--buffer", default="off", choices=["off", "on", "auto"], help="identify's --buffer")
+    ap.add_argument("--slow-buffer", default="off", choices=["off", "on", "auto"], help="identify's --slow-buffer")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
     args = ap.parse_args()
     import matplotlib
@@ -100,13 +101,15 @@ def main() -> None:
         fitted += more
         print("\n".join(notes))
     config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False,
-                                activation=args.activation, buffer=args.buffer)
+                                activation=args.activation, buffer=args.buffer, slow_buffer=args.slow_buffer)
     res = identify.identify(fit_set, fmu, config)
     print("fit R2 (twitch, tetanus, wl_01):", ", ".join(f"{r:.4f}" for r in res.r2))
     if res.activation:
         print(res.activation.text())
     if res.buffer:
         print(res.buffer.text())
+    if res.slow_buffer:
+        print(res.slow_buffer.text())
     print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted})
     native = NativeModel(fmu)
     rows, measured_works = [], {}

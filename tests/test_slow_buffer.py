@@ -106,3 +106,86 @@ def test_the_paper_scheme_carries_the_slow_buffer():
     fast = p.settings | {"k_buf2": 0.0}
     own = np.abs(paper_scheme.simulate(fast, p.stop_time)["Ca"] - reference.simulate(fast, p.stop_time)["Ca"]).max()
     assert np.abs(euler["Ca"] - ref["Ca"]).max() <= 1.05 * own
+
+
+# --- in a fit: --slow-buffer auto on rat-like isometric trials (tests/test_activation.py's
+# synthetic rat, the rats' 5 ms stimulator marks): six bursts of 3 pulses at 100 Hz, one every
+# 1/14 s, and a 10-pulse train at 100 Hz.
+
+SLOW_TRUTH = {"k_buf2": 45.0, "Ca_buf2": 340.0, "tau_buf2": 1.0}   # k_buf2 at RAT's k_rec, tau_buf2 longer
+# than the trials; the bursts' calcium (its integral about 7.5 mol.s/L) half fills it
+PERIOD, T_STOP = 1.0 / 14.0, 0.7
+
+
+def _bursts():
+    return [0.1 + c * PERIOD + j / 100.0 for c in range(6) for j in range(3)]
+
+
+def _slow_trials(native, folder, extra: dict) -> list:
+    from muscle_fmu.fit import trials
+    from test_activation import RAT, RAT_NOISE, marked_pulses
+    rng = np.random.default_rng(5)
+    folder.mkdir()
+    t = np.arange(0.0, T_STOP, 5e-4)
+    paths = []
+    for name, onsets in (("bursts", _bursts()), ("train", [0.1 + j * 0.01 for j in range(10)])):
+        gate, steps = marked_pulses(t, onsets)
+        x = np.full(len(t), 0.045)
+        f = native.run({**RAT, **extra, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, x))
+        path = folder / f"{name}.csv"
+        np.savetxt(path, np.column_stack([t, x, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
+                   delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
+        paths.append(path)
+    return paths
+
+
+def _burst_peaks(native, extra: dict) -> np.ndarray:
+    """Each burst's peak above rest on the bursts trial, without noise."""
+    from muscle_fmu.fit import trials
+    from test_activation import RAT, marked_pulses
+    t = np.arange(0.0, T_STOP, 5e-4)
+    _, steps = marked_pulses(t, _bursts())
+    f = native.run({**RAT, **extra, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, np.full(len(t), 0.045)))
+    windows = [(t >= 0.1 + c * PERIOD) & (t < 0.1 + (c + 1) * PERIOD) for c in range(6)]
+    return np.array([f[w].max() for w in windows]) - f[t < 0.1].mean()
+
+
+def test_the_synthetic_bursts_grow_as_workloopr_s_do(native):
+    """Laid beside workloopR's loops, whose bursts' peaks above rest grow by 21-38 % from the first
+    to the sixth and whose work grows on every cycle (docs/identification.md): the synthetic
+    muscle with the slow buffer grows by 35 %, burst after burst; without it by 7 %, all of it by
+    the second burst (the mechanics' summation), as the fits without it predict the loops."""
+    slow, plain = _burst_peaks(native, SLOW_TRUTH), _burst_peaks(native, {})
+    assert 0.21 <= slow[-1] / slow[0] - 1.0 <= 0.38
+    assert np.all(np.diff(slow) > 0.02 * slow[0])
+    assert plain[-1] / plain[0] - 1.0 < 0.1 and abs(plain[-1] - plain[1]) < 0.01 * plain[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("truth, kept", [(SLOW_TRUTH, "on"), ({}, "off")], ids=["slow_buffer", "none"])
+def test_auto_keeps_the_slow_buffer_only_where_the_muscle_has_it(native, fmu_path, tmp_path, truth, kept):
+    """--slow-buffer auto keeps it where the truth has one (and finds it within 10 %) and holds it
+    off where the truth has none; the JSON says which. Measured: from its start the search reaches
+    k_buf2 44.99 1/s, Ca_buf2 340 mol/L, tau_buf2 1.00 s, the cost from R2 0.959 to the noise's;
+    without one the slow buffer's fit ends at 1.015 of the cost without it (27 s for both)."""
+    import json
+
+    from muscle_fmu import cli
+    from muscle_fmu.fit import buffer
+    from test_activation import RAT, RAT_COLUMNS, RAT_FITTED
+    paths = _slow_trials(native, tmp_path / "trials", truth)
+    out = tmp_path / "fit.json"
+    held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
+    assert cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
+                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", "--slow-buffer",
+                     *held]) == 0
+    doc = json.loads(out.read_text())
+    choice = doc["slow_buffer"]
+    assert choice["chosen"] == kept and choice["label"] == "slow calcium buffer"
+    assert (set(buffer.SLOW_NAMES) <= set(doc["fitted"])) == (kept == "on")
+    if kept == "on":
+        for name, value in truth.items():
+            assert doc["parameters"][name] == pytest.approx(value, rel=0.10)
+    else:
+        assert doc["parameters"]["k_buf2"] == 0.0
+        assert not choice["error"] and choice["cost"]["on"] >= buffer.SUPPORT * choice["cost"]["off"]

@@ -142,7 +142,8 @@ def cmd_identify(args) -> int:
         fitted=fitted, per_trial=_names(args.per_trial), auto=auto,
         bounds=_bounds(args.bounds), base=base, dt=args.dt, budget=args.budget, method=args.method,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler,
-        fatigue=args.fatigue, activation=args.activation, buffer=args.buffer, progress=not args.quiet,
+        fatigue=args.fatigue, activation=args.activation, buffer=args.buffer,
+        slow_buffer=args.slow_buffer, progress=not args.quiet,
         offset_margin=args.offset_margin,
         notes=notes + search_notes, at_resolution=held, **search)
     if args.each:
@@ -608,6 +609,12 @@ def parser() -> argparse.ArgumentParser:
                         "10): off (default, the paper's model), on (fit it), auto (the default when given "
                         "alone): fit it and keep it only where it lowers the cost beyond what three more "
                         "parameters explain; the report says which and why")
+    i.add_argument("--slow-buffer", nargs="?", const="auto", default="off", choices=["off", "on", "auto"],
+                   help="a second, slow calcium buffer beside the first (k_buf2, Ca_buf2, tau_buf2: it fills "
+                        "over a trial's bursts and gives calcium back over seconds, a memory across bursts; "
+                        "docs/model.md, section 10a): off (default), on (fit it), auto (the default when "
+                        "given alone): tried on the fit every other choice made and kept by --buffer auto's "
+                        "rule; the report says which and why")
     i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
                    help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
                    "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "

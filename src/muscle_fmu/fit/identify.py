@@ -64,6 +64,7 @@ class FitConfig:
     activation: str = "off"        # the activation stage (tau_act): off | on | auto (the cost's choice) |
                                    # smooth (the lag the data's ripple asks for)
     buffer: str = "off"            # the calcium buffer (k_buf, Ca_buf, tau_buf): off | on | auto (the cost's choice)
+    slow_buffer: str = "off"       # the slow calcium buffer (k_buf2, Ca_buf2, tau_buf2): off | on | auto
     start_per_trial: list[dict[str, float]] = field(default_factory=list)   # ... with these per-trial values
     start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
                                                             # fit's optimum; shared parameters)
@@ -117,6 +118,7 @@ class FitResult:
     fatigue: mechanism.Choice | None = None   # --fatigue auto: what was chosen, and why
     activation: activation.Choice | None = None   # --activation auto: whether the stage was kept, and why
     buffer: buffer.Choice | None = None           # --buffer auto: whether the buffer was kept, and why
+    slow_buffer: buffer.Choice | None = None      # --slow-buffer auto: likewise the slow buffer
     long_trains: int = 0           # trials with a train of >= LONG_TRAIN pulses
     long: list[bool] = field(default_factory=list)   # per trial: whether its train is that long
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
@@ -205,10 +207,19 @@ def search_defaults(trials: list[Trial], given: dict) -> tuple[dict, list[str]]:
 
 
 def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
-    """One fit as the config asks: with the calcium buffer, the activation stage and the fatigue
-    mechanism the data support, with what they do not determine held (--fit auto), or plain."""
-    if config.buffer not in buffer.CHOICES:
-        raise ModelError(f"--buffer {config.buffer}: expected one of {', '.join(buffer.CHOICES)}")
+    """One fit as the config asks: with the slow buffer, the calcium buffer, the activation stage and
+    the fatigue mechanism the data support, with what they do not determine held (--fit auto), or plain."""
+    for flag, value in (("--buffer", config.buffer), ("--slow-buffer", config.slow_buffer)):
+        if value not in buffer.CHOICES:
+            raise ModelError(f"{flag} {value}: expected one of {', '.join(buffer.CHOICES)}")
+    if config.slow_buffer == "auto":     # the outer choice: tried on the fit every other choice made
+        if config.activation == "smooth":
+            raise ModelError("--slow-buffer auto refines the fit without the slow buffer by a local search, and "
+                             "--activation smooth holds a lag chosen without it: give --slow-buffer on, or "
+                             "--activation auto")
+        return buffer.choose(trials, library, config, fit_any, buffer.SLOW)
+    if config.slow_buffer == "on":
+        config = buffer.with_buffer(dataclasses.replace(config, slow_buffer="off"), buffer.SLOW)
     if config.buffer == "auto":
         if config.activation == "smooth":
             raise ModelError("--buffer auto refines the fit without the buffer by a local search, and --activation "
@@ -311,6 +322,9 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
     for name, value in buffer.starts(trials, params, library, movable).items():   # from the scales' start
+        lo, hi = config.bounds.get(name, (-math.inf, math.inf))
+        params[name] = min(max(value, lo), hi)
+    for name, value in buffer.slow_starts(trials, params, library, movable).items():   # with the buffer's
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)
     if trials and all(tr.length is not None for tr in trials):

@@ -53,6 +53,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "fatigue": dataclasses.asdict(res.fatigue) if res.fatigue else None,
         "activation": dataclasses.asdict(res.activation) if res.activation else None,
         "buffer": dataclasses.asdict(res.buffer) if res.buffer else None,
+        "slow_buffer": dataclasses.asdict(res.slow_buffer) if res.slow_buffer else None,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
         "weighting": res.weighting,
@@ -108,6 +109,8 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         lines.append(res.activation.text())
     if res.buffer:
         lines.append(res.buffer.text())
+    if res.slow_buffer:
+        lines.append(res.slow_buffer.text())
     if res.held:
         lines.append("held by --fit auto (the data do not determine them): "
                      + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))
