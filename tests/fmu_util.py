@@ -125,3 +125,20 @@ def rebuilt_with_fmpy(fmu, tmp_path):
     finally:
         os.environ["PATH"] = env_path
     return unzipped
+
+
+def model_exchange_on_reference(unzipped, name: str, rtol: float):
+    """Protocol `name` through fmpy's CVode in Model Exchange at `rtol`, and its reference: the
+    run's columns at the reference's times (every one of which the run must have), and the reference."""
+    import numpy as np
+
+    from muscle_fmu.fmu.run import simulate_fmu
+    from muscle_fmu.model import reference_files
+    from muscle_fmu.model.protocols import load_all
+    from muscle_fmu.model.traces import Trace
+    p = load_all()[name]
+    ref = Trace.read_csv(reference_files.path_for(name))
+    tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode="ModelExchange", relative_tolerance=rtol)
+    on_grid = np.isin(np.round(tr["time"], 9), np.round(ref.time, 9))
+    assert on_grid.sum() == len(ref.time)
+    return {c: np.asarray(tr[c])[on_grid] for c in tr.data}, ref

@@ -211,6 +211,17 @@ def marked_pulses(t: np.ndarray, onsets: list[float], width: float = 5e-3, volts
     return gate, [(float(t[k]), volts if gate[k] else 0.0) for k in edges]
 
 
+def rat_trial(native, path, t, length, onsets, settings: dict, rng):
+    """One synthetic rat trial at `path`: RAT with `settings` at the imposed length (an array on t)
+    stimulated by the pulses read off 5 ms marks at `onsets`, with the rats' force noise, in the
+    rats' columns."""
+    gate, steps = marked_pulses(t, onsets)
+    f = native.run({**RAT, **settings, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, length))
+    np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
+               delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
+    return path
+
+
 def _rat_like(native, folder, tau_act: float, extra: dict | None = None, seed: int = 7) -> list:
     """A 10-pulse isometric train and a 30-pulse train with a 0.2 mm quick release (the rats'
     QR step), 5 ms gate marks at 100 Hz, 2 kHz, the rats' force noise; the muscle RAT with
@@ -223,13 +234,8 @@ def _rat_like(native, folder, tau_act: float, extra: dict | None = None, seed: i
     paths = []
     for name, length, n in (("isom", np.full(len(t), 0.045), 10), ("qr", release, 30)):
         onsets = [0.2 + j * 0.01 for j in range(n)]
-        gate, steps = marked_pulses(t, onsets)
-        f = native.run({**RAT, "tau_act": tau_act, **(extra or {}), "amplitude": 0.0}, t, steps,
-                       length=trials.length_knots(t, length))
-        path = folder / f"{name}.csv"
-        np.savetxt(path, np.column_stack([t, length, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
-                   delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
-        paths.append(path)
+        paths.append(rat_trial(native, folder / f"{name}.csv", t, length, onsets,
+                               {"tau_act": tau_act, **(extra or {})}, rng))
     return paths
 
 

@@ -16,12 +16,12 @@ from scipy.linalg import expm
 
 from muscle_fmu import cli
 from muscle_fmu.fit import buffer, identify, trials
-from muscle_fmu.fmu.run import simulate_fmu
+from fmu_util import model_exchange_on_reference
 from muscle_fmu.model import equations as eq, paper_scheme, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
-from test_activation import RAT, RAT_COLUMNS, RAT_NOISE, marked_pulses
+from test_activation import RAT, RAT_COLUMNS, RAT_NOISE, marked_pulses, rat_trial
 from test_fit_starts import COLUMNS
 
 TWITCH = {"amplitude": 6.6, "train_duration": 1e-3}       # one pulse at t = 0
@@ -150,15 +150,11 @@ def _rat_trials(native, folder: Path, extra: dict) -> list[Path]:
     rng = np.random.default_rng(11)
     folder.mkdir()
     paths = []
+    t = np.arange(0.0, 0.65, 5e-4)
     for length in LENGTHS:
         for n in (4, 10):
-            t, gate, steps = _train(n)
-            x = np.full(len(t), length)
-            f = native.run({**RAT, **extra, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, x))
-            path = folder / f"isom_{n}_{len(paths)}.csv"
-            np.savetxt(path, np.column_stack([t, x, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
-                       delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
-            paths.append(path)
+            paths.append(rat_trial(native, folder / f"isom_{n}_{len(paths)}.csv", t, np.full(len(t), length),
+                                   [0.2 + j * 0.01 for j in range(n)], extra, rng))
     return paths
 
 
@@ -247,15 +243,11 @@ def test_buffer_auto_refuses_a_lag_held_without_it():
         identify.fit_any([], b"", identify.FitConfig(buffer="auto", activation="smooth"))
 
 
-def test_model_exchange_buf_is_exact_whatever_the_host_tolerance(unzipped, protos):
+def test_model_exchange_buf_is_exact_whatever_the_host_tolerance(unzipped):
     """buf is a stage, not a host state: at rtol 1e-3 it is still the reference's on every sample
     (the core keeps the piece from the last event, so CVode's evaluations through the rest after
     the train continue from the panels the last one reached; measured buf within 1.8e-10, Ca
     within 2.4e-9 mol/L)."""
-    p = protos["buffer_tetanus"]
-    ref = Trace.read_csv(reference_files.path_for("buffer_tetanus"))
-    tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode="ModelExchange", relative_tolerance=1e-3)
-    on_grid = np.isin(np.round(tr["time"], 9), np.round(ref.time, 9))
-    assert on_grid.sum() == len(ref.time)
-    assert np.abs(tr["buf"][on_grid] - ref["buf"]).max() <= 1e-9
-    assert np.abs(tr["Ca"][on_grid] - ref["Ca"]).max() <= 1e-8
+    run, ref = model_exchange_on_reference(unzipped, "buffer_tetanus", 1e-3)
+    assert np.abs(run["buf"] - ref["buf"]).max() <= 1e-9
+    assert np.abs(run["Ca"] - ref["Ca"]).max() <= 1e-8

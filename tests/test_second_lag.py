@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from muscle_fmu.fit import activation
-from muscle_fmu.fmu.run import simulate_fmu
+from fmu_util import model_exchange_on_reference
 from muscle_fmu.model import equations as eq, paper_scheme, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
@@ -81,12 +81,8 @@ def test_a_held_release_takes_both_lags_to_calcium_s_equilibrium(native):
 
 def test_model_exchange_ca_act_is_exact_whatever_the_host_tolerance(unzipped):
     """Ca_lag and Ca_act are stages, not host states: at rtol 1e-3 Ca_act is the reference's."""
-    p = load_all()["second_lag_tetanus"]
-    ref = Trace.read_csv(reference_files.path_for("second_lag_tetanus"))
-    tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode="ModelExchange", relative_tolerance=1e-3)
-    on_grid = np.isin(np.round(tr["time"], 9), np.round(ref.time, 9))
-    assert on_grid.sum() == len(ref.time)
-    assert np.abs(tr["Ca_act"][on_grid] - ref["Ca_act"]).max() <= 5e-9
+    run, ref = model_exchange_on_reference(unzipped, "second_lag_tetanus", 1e-3)
+    assert np.abs(run["Ca_act"] - ref["Ca_act"]).max() <= 5e-9
 
 
 def test_the_paper_scheme_carries_the_second_lag():

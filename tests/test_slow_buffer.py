@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from muscle_fmu.fmu.run import simulate_fmu
+from fmu_util import model_exchange_on_reference
 from muscle_fmu.model import equations as eq, paper_scheme, reference, reference_files
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
@@ -87,12 +87,8 @@ def test_a_slow_buffer_too_fast_for_the_solver_is_refused(native):
 
 def test_model_exchange_calcium_is_exact_whatever_the_host_tolerance(unzipped):
     """buf2 is a stage, not a host state: at rtol 1e-3 calcium is still the reference's."""
-    p = load_all()["slow_buffer_tetanus"]
-    ref = Trace.read_csv(reference_files.path_for("slow_buffer_tetanus"))
-    tr = simulate_fmu(unzipped, p.settings, p.stop_time, mode="ModelExchange", relative_tolerance=1e-3)
-    on_grid = np.isin(np.round(tr["time"], 9), np.round(ref.time, 9))
-    assert on_grid.sum() == len(ref.time)
-    assert np.abs(tr["Ca"][on_grid] - ref["Ca"]).max() <= 5e-9
+    run, ref = model_exchange_on_reference(unzipped, "slow_buffer_tetanus", 1e-3)
+    assert np.abs(run["Ca"] - ref["Ca"]).max() <= 5e-9
 
 
 def test_the_paper_scheme_carries_the_slow_buffer():
@@ -122,21 +118,12 @@ def _bursts():
 
 
 def _slow_trials(native, folder, extra: dict) -> list:
-    from muscle_fmu.fit import trials
-    from test_activation import RAT, RAT_NOISE, marked_pulses
+    from test_activation import rat_trial
     rng = np.random.default_rng(5)
     folder.mkdir()
     t = np.arange(0.0, T_STOP, 5e-4)
-    paths = []
-    for name, onsets in (("bursts", _bursts()), ("train", [0.1 + j * 0.01 for j in range(10)])):
-        gate, steps = marked_pulses(t, onsets)
-        x = np.full(len(t), 0.045)
-        f = native.run({**RAT, **extra, "amplitude": 0.0}, t, steps, length=trials.length_knots(t, x))
-        path = folder / f"{name}.csv"
-        np.savetxt(path, np.column_stack([t, x, 8.0 * gate, f + rng.normal(0.0, RAT_NOISE, len(t))]),
-                   delimiter=",", header="Time [s],Lmtc [m],STIM [ ],fGM [N]", comments="")
-        paths.append(path)
-    return paths
+    return [rat_trial(native, folder / f"{name}.csv", t, np.full(len(t), 0.045), onsets, extra, rng)
+            for name, onsets in (("bursts", _bursts()), ("train", [0.1 + j * 0.01 for j in range(10)]))]
 
 
 def _burst_peaks(native, extra: dict) -> np.ndarray:
