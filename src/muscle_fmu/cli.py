@@ -38,6 +38,13 @@ def _names(text: str | None) -> list[str]:
     return [n.strip() for n in (text or "").split(",") if n.strip()]
 
 
+def _off_on_auto(parser, flag: str, help: str, extra: tuple[str, ...] = ()) -> None:
+    """An optional stage's choice: off (the default, the paper's model), on, or auto (also when the
+    flag is given alone); `extra` adds a stage's own further choices."""
+    parser.add_argument(flag, nargs="?", const="auto", default="off", choices=["off", "on", "auto", *extra],
+                        help=help)
+
+
 def _bounds(pairs: list[str]) -> dict[str, tuple[float, float]]:
     out = {}
     for pair in pairs:
@@ -595,26 +602,23 @@ def parser() -> argparse.ArgumentParser:
                    help="how the trials of a joint fit count: each by its own force range (default), "
                    "by its noise level, or unweighted (summed squared error in N^2; the default where every "
                    "trial's length is imposed)")
-    i.add_argument("--activation", nargs="?", const="auto", default="off", choices=["off", "on", "auto", "smooth"],
-                   help="the activation stage (tau_act: eq. (8) reads calcium lagged by it; docs/model.md, "
-                        "section 7): off (default, the paper's model), on (fit tau_act), auto (the default "
-                        "when given alone): fit it and keep it only where it lowers the cost beyond what one "
-                        "more parameter explains, then its second lag (tau_act2, two lags in series) by the "
-                        "same rule; or smooth: where the fit without it makes a fused train's "
-                        "force ripple more than 2x the measured above 50 Hz, hold the shortest lag of 10, 14, "
-                        "20 ms that brings it within; the report says which, why, and at what cost")
-    i.add_argument("--buffer", nargs="?", const="auto", default="off", choices=["off", "on", "auto"],
-                   help="the calcium buffer (k_buf, Ca_buf, tau_buf: it binds calcium while it has room and "
-                        "gives it back slowly, so relaxation lengthens with the train; docs/model.md, section "
-                        "10): off (default, the paper's model), on (fit it), auto (the default when given "
-                        "alone): fit it and keep it only where it lowers the cost beyond what three more "
-                        "parameters explain; the report says which and why")
-    i.add_argument("--slow-buffer", nargs="?", const="auto", default="off", choices=["off", "on", "auto"],
-                   help="a second, slow calcium buffer beside the first (k_buf2, Ca_buf2, tau_buf2: it fills "
-                        "over a trial's bursts and gives calcium back over seconds, a memory across bursts; "
-                        "docs/model.md, section 10a): off (default), on (fit it), auto (the default when "
-                        "given alone): tried on the fit every other choice made and kept by --buffer auto's "
-                        "rule; the report says which and why")
+    _off_on_auto(i, "--activation", extra=("smooth",), help=(
+        "the activation stage (tau_act: eq. (8) reads calcium lagged by it; docs/model.md, section 7): "
+        "off (default, the paper's model), on (fit tau_act), auto (the default when given alone): fit it "
+        "and keep it only where it lowers the cost beyond what one more parameter explains, then its "
+        "second lag (tau_act2, two lags in series) by the same rule; or smooth: where the fit without it "
+        "makes a fused train's force ripple more than 2x the measured above 50 Hz, hold the shortest lag "
+        "of 10, 14, 20 ms that brings it within; the report says which, why, and at what cost"))
+    _off_on_auto(i, "--buffer", help=(
+        "the calcium buffer (k_buf, Ca_buf, tau_buf: it binds calcium while it has room and gives it "
+        "back slowly, so relaxation lengthens with the train; docs/model.md, section 10): off (default, "
+        "the paper's model), on (fit it), auto (the default when given alone): fit it and keep it only "
+        "where it lowers the cost beyond what three more parameters explain; the report says which and why"))
+    _off_on_auto(i, "--slow-buffer", help=(
+        "a second, slow calcium buffer beside the first (k_buf2, Ca_buf2, tau_buf2: it fills over a "
+        "trial's bursts and gives calcium back over seconds, a memory across bursts; docs/model.md, "
+        "section 10a): off (default), on (fit it), auto (the default when given alone): tried on the fit "
+        "every other choice made and kept by --buffer auto's rule; the report says which and why"))
     i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
                    help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
                    "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "
