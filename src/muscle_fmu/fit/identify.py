@@ -213,17 +213,12 @@ def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult
         if value not in buffer.CHOICES:
             raise ModelError(f"{flag} {value}: expected one of {', '.join(buffer.CHOICES)}")
     if config.slow_buffer == "auto":     # the outer choice: tried on the fit every other choice made
-        if config.activation == "smooth":
-            raise ModelError("--slow-buffer auto refines the fit without the slow buffer by a local search, and "
-                             "--activation smooth holds a lag chosen without it: give --slow-buffer on, or "
-                             "--activation auto")
+        _refuse_smooth(config, "--slow-buffer", "the slow buffer")
         return buffer.choose(trials, library, config, fit_any, buffer.SLOW)
     if config.slow_buffer == "on":
         config = buffer.with_buffer(dataclasses.replace(config, slow_buffer="off"), buffer.SLOW)
     if config.buffer == "auto":
-        if config.activation == "smooth":
-            raise ModelError("--buffer auto refines the fit without the buffer by a local search, and --activation "
-                             "smooth holds a lag chosen without it: give --buffer on, or --activation auto")
+        _refuse_smooth(config, "--buffer", "the buffer")
         return buffer.choose(trials, library, config, fit_any)
     if config.buffer == "on":
         config = buffer.with_buffer(config)
@@ -236,6 +231,14 @@ def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult
     if config.activation == "on" and "tau_act" not in config.fitted:
         config = dataclasses.replace(config, fitted=config.fitted + activation.NAMES)
     return _fit_fatigue(trials, library, config)
+
+
+def _refuse_smooth(config: FitConfig, flag: str, what: str) -> None:
+    """A buffer's auto choice refines the fit without it; a lag held by --activation smooth was
+    chosen without it, so the two do not combine."""
+    if config.activation == "smooth":
+        raise ModelError(f"{flag} auto refines the fit without {what} by a local search, and --activation "
+                         f"smooth holds a lag chosen without it: give {flag} on, or --activation auto")
 
 
 def _fit_fatigue(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
@@ -321,12 +324,10 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
-    for name, value in buffer.starts(trials, params, library, movable).items():   # from the scales' start
-        lo, hi = config.bounds.get(name, (-math.inf, math.inf))
-        params[name] = min(max(value, lo), hi)
-    for name, value in buffer.slow_starts(trials, params, library, movable).items():   # with the buffer's
-        lo, hi = config.bounds.get(name, (-math.inf, math.inf))
-        params[name] = min(max(value, lo), hi)
+    for start in (buffer.starts, buffer.slow_starts):   # from the scales' start; the slow one with the buffer's
+        for name, value in start(trials, params, library, movable).items():
+            lo, hi = config.bounds.get(name, (-math.inf, math.inf))
+            params[name] = min(max(value, lo), hi)
     if trials and all(tr.length is not None for tr in trials):
         params["mechanics"] = 1.0    # every run is at an imposed length (trials.stimulation): so is the fit
     return repair.consistent(params, movable, notes), notes
