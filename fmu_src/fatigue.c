@@ -186,51 +186,91 @@ static double buffered_length(const CaPiece *p, double a_c1, double h_base, cons
     return PANEL / fmin(fmax(rate, PANEL / h_base), 2.0 * STORE_MAX_RATE_TAU * p->a);
 }
 
+static void keep_end(PanelEnd *e, double s, const PieceValues *y)
+{
+    *e = (PanelEnd){s, y->ca, y->sr, y->fc, y->act, y->buf, y->lag, y->buf2};
+}
+
+static double take_end(const PanelEnd *e, PieceValues *y)
+{
+    y->ca = e->ca;
+    y->sr = e->sr;
+    y->fc = e->fc;
+    y->act = e->act;
+    y->buf = e->buf;
+    y->lag = e->lag;
+    y->buf2 = e->buf2;
+    return e->t;
+}
+
+/* The number of the first `count` entries of ends[] (entry k at (first + k) % size) whose time is at
+ * or before dt: the times increase along the entries. */
+static int ends_before(const PanelEnd *ends, long first, int count, int size, double dt)
+{
+    int lo = 0, hi = count;
+    while (lo < hi) {
+        int mid = (lo + hi + 1) / 2;
+        if (ends[(first + mid - 1) % size].t <= dt) lo = mid; else hi = mid - 1;
+    }
+    return lo;
+}
+
 /* Resume at the latest panel end at or before dt that the piece remembers (its window of the
- * last STORE_CACHE panel ends reached): the panel's index, with its time in *s0; 0 and 0 when
- * dt is before the window (then the walk starts from the piece's start). */
+ * last STORE_CACHE panel ends reached, else its marks over the whole piece): the index of the
+ * panel that starts there, with its time in *s0; 0 and 0 when dt is before both (then the walk
+ * starts from the piece's start). Every resumed value is the one the walk made: the same numbers. */
 static long resume(const CaPiece *p, double dt, PieceValues *y, double *s0)
 {
-    long lo = 0, hi = p->count;    /* the number of window entries ending at or before dt */
-    while (lo < hi) {
-        long mid = (lo + hi + 1) / 2;
-        if (p->panel_t[(p->first + mid - 1) % STORE_CACHE] <= dt) lo = mid; else hi = mid - 1;
-    }
+    int lo = ends_before(p->ends, p->first, p->count, STORE_CACHE, dt);
     *s0 = 0.0;
-    if (lo == 0)
+    if (lo > 0) {
+        long n = p->first + lo;    /* panels 0 .. n-1 are behind: resume at panel n */
+        *s0 = take_end(&p->ends[(n - 1) % STORE_CACHE], y);
+        return n;
+    }
+    int k = ends_before(p->marks, 0, p->mark_count, PIECE_MARKS, dt);
+    if (k == 0)
         return 0;
-    long n = p->first + lo;        /* panels 0 .. n-1 are behind: resume at panel n */
-    int k = (int)((n - 1) % STORE_CACHE);
-    *s0 = p->panel_t[k];
-    y->ca = p->panel_ca[k];
-    y->sr = p->panel_sr[k];
-    y->fc = p->panel_fc[k];
-    y->act = p->panel_act[k];
-    y->buf = p->panel_buf[k];
-    y->lag = p->panel_lag[k];
-    y->buf2 = p->panel_buf2[k];
-    return n;
+    *s0 = take_end(&p->marks[k - 1], y);
+    return p->mark_next[k - 1];
+}
+
+/* Panel n has ended at time s with the values y, the furthest the piece has reached: a mark
+ * where n + 1 is a multiple of the stride; once the marks are full, every other one goes and
+ * the stride doubles (the marks then cover the piece at twice the spacing). */
+static void mark(CaPiece *p, long n, double s, const PieceValues *y)
+{
+    if ((n + 1) % p->mark_stride != 0)
+        return;
+    if (p->mark_count == PIECE_MARKS) {
+        int kept = 0;
+        for (int k = 0; k < PIECE_MARKS; k++)
+            if (p->mark_next[k] % (2 * p->mark_stride) == 0) {
+                p->mark_next[kept] = p->mark_next[k];
+                p->marks[kept++] = p->marks[k];
+            }
+        p->mark_count = kept;
+        p->mark_stride *= 2;
+        if ((n + 1) % p->mark_stride != 0)
+            return;
+    }
+    p->mark_next[p->mark_count] = n + 1;
+    keep_end(&p->marks[p->mark_count++], s, y);
 }
 
 /* Panel n has ended at time s (since the piece's start) with the values y: the window grows,
- * or slides forwards once full, when n is the panel just after it. */
+ * or slides forwards once full, when n is the panel just after it (then the piece has not been
+ * this far before, and the marks may take it too). */
 static void remember(CaPiece *p, long n, double s, const PieceValues *y)
 {
     if (n != p->first + p->count)
         return;
-    int k = (int)(n % STORE_CACHE);
-    p->panel_t[k] = s;
-    p->panel_ca[k] = y->ca;
-    p->panel_sr[k] = y->sr;
-    p->panel_fc[k] = y->fc;
-    p->panel_act[k] = y->act;
-    p->panel_buf[k] = y->buf;
-    p->panel_lag[k] = y->lag;
-    p->panel_buf2[k] = y->buf2;
+    keep_end(&p->ends[n % STORE_CACHE], s, y);
     if (p->count < STORE_CACHE)
         p->count++;
     else
         p->first++;
+    mark(p, n, s, y);
 }
 
 /* The kept series of panel n, or NULL. */

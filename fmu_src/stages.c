@@ -42,6 +42,8 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     p->cap2 = P(Ca_buf2);
     p->first = 0;
     p->count = 0;
+    p->mark_count = 0;
+    p->mark_stride = 1;
     for (int k = 0; k < SERIES_KEPT; k++)
         p->series[k].n = -1;
     p->next_series = 0;

@@ -20,7 +20,8 @@ typedef struct {
     double buf2;                /* the slow buffer's bound fraction at t_d (0 when it is off) */
 } Stages;
 
-#define STORE_CACHE 512  /* panel ends of a release piece remembered (fatigue.c) */
+#define STORE_CACHE 512  /* the latest panel ends of a piece remembered (fatigue.c) */
+#define PIECE_MARKS 256  /* panel ends kept over a whole piece, at a stride that doubles (fatigue.c) */
 
 /* The stages' values at one time of a piece. */
 typedef struct {
@@ -32,6 +33,11 @@ typedef struct {
     double lag;                 /* Ca_lag, which Ca_act follows: tau_act2's lag of Ca, or Ca when off */
     double buf2;                /* the slow buffer's bound fraction (0 when it is off) */
 } PieceValues;
+
+/* A panel's end on a piece: its time since the piece's start and the stages' values there. */
+typedef struct {
+    double t, ca, sr, fc, act, buf, lag, buf2;
+} PanelEnd;
 
 #define PANEL_TERMS 24   /* the Taylor series' highest order on a panel (fatigue.c) */
 #define SERIES_KEPT 4    /* panels whose series a piece keeps */
@@ -67,9 +73,15 @@ typedef struct {
      * integrator makes in nearly increasing time. */
     long first;
     int count;
-    double panel_t[STORE_CACHE];
-    double panel_ca[STORE_CACHE], panel_sr[STORE_CACHE], panel_fc[STORE_CACHE], panel_act[STORE_CACHE];
-    double panel_buf[STORE_CACHE], panel_lag[STORE_CACHE], panel_buf2[STORE_CACHE];
+    PanelEnd ends[STORE_CACHE];
+    /* Marks: the ends of every mark_stride-th panel since the piece's start (panel mark_next[k] - 1
+     * ends at marks[k]), so an evaluation before the window (a rejected step, a host's Jacobian, the
+     * samples after a long step) walks at most mark_stride panels, not the piece from its start. Once
+     * PIECE_MARKS are kept, every other one is dropped and the stride doubles. */
+    long mark_next[PIECE_MARKS];
+    PanelEnd marks[PIECE_MARKS];
+    long mark_stride;
+    int mark_count;
     PanelSeries series[SERIES_KEPT];   /* the last panels built (a sample or a retried step */
     int next_series;                   /* goes back into an earlier one); the next to replace */
 } CaPiece;

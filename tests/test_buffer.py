@@ -16,11 +16,12 @@ from scipy.linalg import expm
 
 from muscle_fmu import cli
 from muscle_fmu.fit import buffer, identify, trials
-from fmu_util import model_exchange_on_reference
+from fmu_util import model_exchange_on_reference, open_fmu3, start3
 from muscle_fmu.model import equations as eq, paper_scheme, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
+from muscle_fmu.model.variables import VALUE_REFERENCE as VR
 from test_activation import RAT, RAT_COLUMNS, RAT_NOISE, marked_pulses, rat_trial
 from test_fit_starts import COLUMNS
 
@@ -111,6 +112,38 @@ def test_a_buffer_too_fast_for_the_solver_is_refused(native):
     with pytest.raises(eq.ModelError, match=r"calcium buffer: k_buf = 100000 1/s with Ca_buf = 0.01 mol/L.*"
                                             r"expected a larger Ca_buf or a smaller k_buf"):
         native.run({"amplitude": 6.6, "frequency": 35.0, "k_buf": 1e5, "Ca_buf": 0.01}, [0.3])
+
+
+def test_an_evaluation_far_back_is_the_walks_number(unzipped3):
+    """A stiff buffer (k_buf 5e4 1/s, Ca_buf 1.4 mol/L, tau_buf 1 ms: panels of about 2.5 us) on
+    the twitch's relaxation, 30-70 ms (its release at t_0, 20 ms), one piece of some 16,000 panels: calcium and buf at 401
+    times evaluated in Model Exchange forwards, then backwards (from 1.3 ms back on, before the
+    window of the last 512 panel ends: the piece's marks) and in a shuffled order are the same
+    numbers, bit for bit: a resumed panel starts from the values the walk made there."""
+    settings = {**TWITCH, "k_buf": 5e4, "Ca_buf": 1.4, "tau_buf": 1e-3}
+    cs = open_fmu3(unzipped3, "CS", name="cs")
+    start3(cs, settings)
+    for k in range(30):
+        cs.doStep(k * 1e-3, 1e-3)
+    me = open_fmu3(unzipped3, "ME", name="me")
+    start3(me, settings)
+    me.updateDiscreteStates()
+    me.enterContinuousTimeMode()
+    me.setFMUState(me.deserializeFMUState(cs.serializeFMUState(cs.getFMUState())))
+    times = 0.03 + np.arange(401) * 1e-4
+    vrs = [VR["Ca"], VR["buf"]]
+
+    def at(order):
+        values = {}
+        for k in order:
+            me.setTime(float(times[k]))
+            values[k] = me.getFloat64(vrs)
+        return np.array([values[k] for k in range(len(times))])
+
+    forwards = at(range(len(times)))
+    assert forwards[0, 1] > 0.5 and forwards[-1, 0] < 0.5 * forwards[0, 0]    # bound, and decaying
+    assert np.array_equal(at(range(len(times) - 1, -1, -1)), forwards)
+    assert np.array_equal(at(np.random.default_rng(3).permutation(len(times))), forwards)
 
 
 # --- in a fit: rat-like isometric trains (tests/test_activation.py's synthetic rat), 4 and 10
