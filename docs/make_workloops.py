@@ -7,7 +7,7 @@ measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min lat
 run order). Run by hand (a few minutes on 2 cores):
 
     .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--depression auto|off] [--buffer auto]
-        [--slow-buffer auto] [--plot PNG]
+        [--slow-buffer auto] [--fit-trials twitch,tetanus,wl_01_4pulse] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
 identify's: the activation stage off (default), on, or kept where the fit asks for it;
@@ -37,6 +37,7 @@ GEAR = 2.0
 BASE = {"amplitude": 6.6, "a_mc2": 0.0}
 LOOPS = ["wl_01_4pulse", "wl_02_2pulse", "wl_03_6pulse", "wl_04_4pulse", "workloop"]
 CYCLE_HZ = 28.0
+FITTED_TRIALS = ["twitch", "tetanus", "wl_01_4pulse"]
 
 
 def load(name: str):
@@ -82,6 +83,8 @@ def main() -> None:
                     help="the force depression: off (the committed figure), or fitted by identify's rule (auto)")
     ap.add_argument("--buffer", default="off", choices=["off", "on", "auto"], help="identify's --buffer")
     ap.add_argument("--slow-buffer", default="off", choices=["off", "on", "auto"], help="identify's --slow-buffer")
+    ap.add_argument("--fit-trials", default=",".join(FITTED_TRIALS),
+                    help=f"the recordings fitted, comma-separated (default {','.join(FITTED_TRIALS)})")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
     args = ap.parse_args()
     import matplotlib
@@ -94,7 +97,11 @@ def main() -> None:
     from muscle_fmu.fmu.build import build
     from muscle_fmu.fmu.native import NativeModel
     fmu = build()
-    fit_set = [load("twitch"), load("tetanus"), load("wl_01_4pulse")]
+    names = [n for n in args.fit_trials.split(",") if n]
+    unknown = [n for n in names if not (DATA / f"{n}.csv").exists()]
+    if unknown or not names:
+        ap.error(f"--fit-trials {args.fit_trials}: expected recordings of {DATA} (e.g. {','.join(FITTED_TRIALS)})")
+    fit_set = [load(n) for n in names]
     fitted = list(identify.DEFAULT_FITTED) + ["f_pe", "l_pe"]     # the loops are mostly passive force
     if args.depression == "auto":       # wl_01 is stimulated in each of its shortening phases
         more, notes = depression.choose(fit_set, BASE)
@@ -103,7 +110,7 @@ def main() -> None:
     config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False,
                                 activation=args.activation, buffer=args.buffer, slow_buffer=args.slow_buffer)
     res = identify.identify(fit_set, fmu, config)
-    print("fit R2 (twitch, tetanus, wl_01):", ", ".join(f"{r:.4f}" for r in res.r2))
+    print(f"fit R2 ({', '.join(names)}):", ", ".join(f"{r:.4f}" for r in res.r2))
     if res.activation:
         print(res.activation.text())
     if res.buffer:
