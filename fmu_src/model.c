@@ -89,10 +89,18 @@ static inline double depression(const Model *m, double fd)
     return P(k_fd) > 0.0 ? 1.0 / (1.0 + larger(fd, 0.0)) : 1.0;
 }
 
-/* The contractile force fc FL(x_ce) f_ce(Ca; Ca_th(x_ce)) and its slopes (model.h: Active),
- * before the depression fd, and the depression's factor d. */
-static inline void active(const Model *m, double ca, double fc, double x_ce, double fd, Active *a)
+/* What the capacity multiplies f_ce by: 1 - g_fc (1 - fc); fc itself at g_fc = 1 (fatigue,
+ * section 5 of docs/model.md), above 1 for a negative g_fc (a potentiation, section 5a). */
+static inline double capacity_factor(const Model *m, double fc)
 {
+    return P(g_fc) == 1.0 ? fc : 1.0 - P(g_fc) * (1.0 - fc);
+}
+
+/* The contractile force w FL(x_ce) f_ce(Ca; Ca_th(x_ce)), w = capacity_factor(fc), and its slopes
+ * (model.h: Active), before the depression fd, and the depression's factor d. */
+static inline void active(const Model *m, double ca, double fc_state, double x_ce, double fd, Active *a)
+{
+    double fc = capacity_factor(m, fc_state);
     double fl = 1.0, dfl = 0.0, th = P(Ca_th), dth = 0.0, slope;
     if (P(fl_w) > 0.0) {
         double z = (x_ce - P(x_opt)) / P(fl_w);
@@ -237,8 +245,8 @@ static inline void spring_rates(const Model *m, const PieceValues *c, const Acti
 {
     double s = ks + P(k_l);
     *gw = P(a_ms) * a->by_ca * c->dact / (s * s);
-    if (P(k_fc) > 0.0)   /* k_s also moves with the capacity: d f_ce/dt = fc f' dCa_act/dt + f dfc/dt */
-        *gw += P(a_ms) * a->fresh * c->dfc / (s * s);
+    if (P(k_fc) > 0.0)   /* k_s also moves with the capacity: d f_ce/dt = w f' dCa_act/dt + f g_fc dfc/dt */
+        *gw += P(a_ms) * a->fresh * P(g_fc) * c->dfc / (s * s);
     *beta = ks / s;
     if (length_on(m))
         *beta += (P(k_l) * x_ce + P(f_load)) * P(a_ms) * a->by_x / (s * s);

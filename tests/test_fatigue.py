@@ -51,9 +51,9 @@ def test_fmu_without_the_extension_is_the_fmu_before_it(unzipped, protos, mode):
 def test_reference_without_the_extension_is_the_committed_trace(protos, ref_traces):
     """The committed traces predate the extension (and have no sr column); the activation
     stage's own protocols, which have the store on too, are tests/test_activation.py's and
-    tests/test_second_lag.py's."""
+    tests/test_second_lag.py's, and the potentiation's (the capacity on) tests/test_potentiation.py's."""
     for name, p in protos.items():
-        if name in FATIGUE_PROTOCOLS or name.startswith(("activation", "second_lag")):
+        if name in FATIGUE_PROTOCOLS or name.startswith(("activation", "second_lag", "potentiation")):
             continue
         committed = Trace.read_csv(reference_files.path_for(name))
         assert "sr" not in committed.data and np.all(ref_traces[name]["sr"] == 1.0)

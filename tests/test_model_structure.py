@@ -95,6 +95,8 @@ def test_initial_dependencies_are_declared(unzipped):
                 new = 0.0                                      # t_0 = 0: the delayed side starts at once
             if name == "mechanics":
                 new = 1.0 - start_value                        # the other mechanics
+            if name == "g_fc":
+                new = 0.99                                     # its range ends at 1, its default
             fmu.setReal([VR[name]], [new])
             got = {n for n, a, b in zip(initial, base, values()) if a != b}
             declared = {n for n in initial if name in structure.initial(n)}

@@ -191,9 +191,16 @@ def threshold(x_ce: float, p) -> tuple[float, float]:
     return th, p["a_cl"] * th
 
 
+def capacity_factor(fc: float, p) -> float:
+    """What the capacity multiplies f_ce by: 1 - g_fc (1 - fc); fc itself at g_fc = 1 (fatigue,
+    section 5), above 1 for a negative g_fc (a potentiation, section 5a)."""
+    return fc if p["g_fc"] == 1.0 else 1.0 - p["g_fc"] * (1.0 - fc)
+
+
 def active(ca: float, x_ce: float, fc: float, p) -> tuple[float, float, float, float]:
-    """The contractile force fc FL(x_ce) f_ce(Ca; Ca_th(x_ce)), its slopes by Ca and x_ce, and
-    FL f_ce at unit capacity (the capacity's rate term)."""
+    """The contractile force w FL(x_ce) f_ce(Ca; Ca_th(x_ce)), w = capacity_factor(fc), its slopes
+    by Ca and x_ce, and FL f_ce at unit capacity (the capacity's rate term, times g_fc dfc/dt)."""
+    fc = capacity_factor(fc, p)
     fl, dfl = length_factor(x_ce, p)
     th, dth = threshold(x_ce, p)
     base, slope = f_ce(ca, p, th), df_ce_dCa(ca, p, th)

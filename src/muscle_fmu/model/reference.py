@@ -90,7 +90,7 @@ def ce_speed(ca, x_ce, dca, p, f_load, fc=1.0, dfc=0.0, end=None, fd=0.0):
     net = eq.net_force(x_ce, fa, f, x, p, fpe)
     dks = p["a_ms"] * by_ca * dca                      # the paper's, exactly, with fc = 1
     if dfc:
-        dks += p["a_ms"] * fresh * dfc
+        dks += p["a_ms"] * fresh * p["g_fc"] * dfc
     s = ks + p["k_l"]
     w = p["k_l"] * x_ce + f_load
     g = w * dks / (s * s)                              # dx/dt = beta*v_ce + g
