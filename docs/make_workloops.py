@@ -7,7 +7,7 @@ measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min lat
 run order). Run by hand (a few minutes on 2 cores):
 
     .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--depression auto|off] [--buffer auto]
-        [--slow-buffer auto] [--fit-trials twitch,tetanus,wl_01_4pulse] [--plot PNG]
+        [--slow-buffer auto] [--potentiation auto] [--fit-trials twitch,tetanus,wl_01_4pulse] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
 identify's: the activation stage off (default), on, or kept where the fit asks for it;
@@ -83,6 +83,7 @@ def main() -> None:
                     help="the force depression: off (the committed figure), or fitted by identify's rule (auto)")
     ap.add_argument("--buffer", default="off", choices=["off", "on", "auto"], help="identify's --buffer")
     ap.add_argument("--slow-buffer", default="off", choices=["off", "on", "auto"], help="identify's --slow-buffer")
+    ap.add_argument("--potentiation", default="off", choices=["off", "on", "auto"], help="identify's --potentiation")
     ap.add_argument("--fit-trials", default=",".join(FITTED_TRIALS),
                     help=f"the recordings fitted, comma-separated (default {','.join(FITTED_TRIALS)})")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
@@ -108,7 +109,8 @@ def main() -> None:
         fitted += more
         print("\n".join(notes))
     config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False,
-                                activation=args.activation, buffer=args.buffer, slow_buffer=args.slow_buffer)
+                                activation=args.activation, buffer=args.buffer, slow_buffer=args.slow_buffer,
+                                potentiation=args.potentiation)
     res = identify.identify(fit_set, fmu, config)
     print(f"fit R2 ({', '.join(names)}):", ", ".join(f"{r:.4f}" for r in res.r2))
     if res.activation:
@@ -117,6 +119,8 @@ def main() -> None:
         print(res.buffer.text())
     if res.slow_buffer:
         print(res.slow_buffer.text())
+    if res.potentiation:
+        print(res.potentiation.text())
     print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted})
     native = NativeModel(fmu)
     rows, measured_works = [], {}

@@ -96,3 +96,66 @@ def test_the_paper_scheme_carries_the_gain():
     own = np.abs(paper_scheme.simulate(plain, p.stop_time)["f"] - own_ref).max() / np.max(own_ref)
     assert err <= 1.2 * own
     assert err <= 0.015
+
+
+@pytest.mark.parametrize("settings, message", [
+    ({"potentiation": "on", "fatigue": "capacity"}, r"cannot be fitted beside --fatigue capacity"),
+    ({"potentiation": "auto", "fatigue": "capacity"}, r"cannot be fitted beside --fatigue capacity"),
+    ({"potentiation": "on", "fatigue": "auto"}, r"--potentiation on with --fatigue auto: .*--potentiation auto"),
+    ({"potentiation": "maybe"}, r"--potentiation maybe: expected one of off, on, auto"),
+    ({"potentiation": "auto", "activation": "smooth"}, r"--potentiation auto refines .*--activation smooth"),
+])
+def test_the_fit_refuses_what_does_not_combine(settings, message):
+    """The potentiation takes the capacity's state: a clear error before any run, naming both."""
+    from muscle_fmu.fit import identify
+    with pytest.raises(eq.ModelError, match=message):
+        identify.fit_any([], b"", identify.FitConfig(**settings))
+
+
+# --- in a fit: tests/test_slow_buffer.py's synthetic rat bursts (six bursts of 3 pulses at 100 Hz,
+# one every 1/14 s, and a 10-pulse train), with a potentiation in the truth or none.
+
+POT_TRUTH = {"k_fc": 0.002, "tau_fc": 1.0, "g_fc": -1.0}
+
+
+def test_the_synthetic_bursts_grow_as_workloopr_s_do(native):
+    """Laid beside workloopR's loops, whose bursts' peaks above rest grow by 21-38 % from the first
+    to the sixth (docs/identification.md): with the potentiation the synthetic muscle grows by
+    36 %, every burst above the last (measured 1.195, 1.276, 1.321, 1.347, 1.362 of the first);
+    without it by 7.5 %, all of it by the second burst."""
+    from test_slow_buffer import _burst_peaks
+    pot, plain = _burst_peaks(native, POT_TRUTH), _burst_peaks(native, {})
+    assert 0.21 <= pot[-1] / pot[0] - 1.0 <= 0.38
+    assert np.all(np.diff(pot) > 0.01 * pot[0])
+    assert plain[-1] / plain[0] - 1.0 < 0.1 and abs(plain[-1] - plain[1]) < 0.01 * plain[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("truth, kept", [(POT_TRUTH, "on"), ({}, "off")], ids=["potentiation", "none"])
+def test_auto_keeps_the_potentiation_only_where_the_muscle_has_it(native, fmu_path, tmp_path, truth, kept):
+    """--potentiation auto keeps it where the truth has one and finds it within 10 %, and holds it
+    off where the truth has none; the JSON says which. Measured: from its start the search reaches
+    k_fc 0.001999 L/mol, tau_fc 0.9997 s, g_fc -0.9998 (the cost from R2 0.987 to the noise's, 14 s);
+    without one the potentiation's fit ends at 0.997 of the cost without it, g_fc -0.0006."""
+    import json
+
+    from muscle_fmu import cli
+    from muscle_fmu.fit import buffer, potentiation
+    from test_activation import RAT, RAT_COLUMNS, RAT_FITTED
+    from test_slow_buffer import _slow_trials
+    paths = _slow_trials(native, tmp_path / "trials", truth)
+    out = tmp_path / "fit.json"
+    held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
+    assert cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
+                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", "--potentiation",
+                     *held]) == 0
+    doc = json.loads(out.read_text())
+    choice = doc["potentiation"]
+    assert choice["chosen"] == kept and choice["label"] == "potentiation"
+    assert (set(potentiation.NAMES) <= set(doc["fitted"])) == (kept == "on")
+    if kept == "on":
+        for name, value in truth.items():
+            assert doc["parameters"][name] == pytest.approx(value, rel=0.10)
+    else:
+        assert doc["parameters"]["k_fc"] == 0.0
+        assert not choice["error"] and choice["cost"]["on"] >= buffer.SUPPORT * choice["cost"]["off"]

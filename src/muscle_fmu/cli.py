@@ -150,7 +150,7 @@ def cmd_identify(args) -> int:
         bounds=_bounds(args.bounds), base=base, dt=args.dt, budget=args.budget, method=args.method,
         rtol=args.rtol, workers=args.workers, scheduler=args.scheduler,
         fatigue=args.fatigue, activation=args.activation, buffer=args.buffer,
-        slow_buffer=args.slow_buffer, progress=not args.quiet,
+        slow_buffer=args.slow_buffer, potentiation=args.potentiation, progress=not args.quiet,
         offset_margin=args.offset_margin,
         notes=notes + search_notes, at_resolution=held, **search)
     if args.each:
@@ -619,6 +619,11 @@ def parser() -> argparse.ArgumentParser:
         "trial's bursts and gives calcium back over seconds, a memory across bursts; docs/model.md, "
         "section 10a): off (default), on (fit it), auto (the default when given alone): tried on the fit "
         "every other choice made and kept by --buffer auto's rule; the report says which and why"))
+    _off_on_auto(i, "--potentiation", help=(
+        "the force capacity as a potentiation (k_fc, tau_fc and a negative gain g_fc: the force grows with "
+        "the release, up to 1 - g_fc, and the growth decays with tau_fc; docs/model.md, section 5a): off "
+        "(default), on (fit it), auto (the default when given alone): tried on the fit every other choice "
+        "made and kept by --buffer auto's rule; not beside the capacity's fatigue; the report says which and why"))
     i.add_argument("--fatigue", nargs="?", const="auto", choices=["auto", "store", "capacity"],
                    help="fit a fatigue mechanism too: the SR store (k_sr, tau_sr; docs/model.md, section 4), "
                    "which fades the release, or the force capacity (k_fc, tau_fc; section 5), which lowers "

@@ -71,13 +71,16 @@ def slow_starts(trials, params: dict, library: bytes, names) -> dict[str, float]
 
 @dataclasses.dataclass(frozen=True)
 class Stage:
-    """One buffer as a fit's choice: its parameters, FitConfig's and FitResult's field, its name in
-    the report, its start, and the results of the fit without it that the fit with it carries."""
+    """One stage as a fit's choice (a buffer, or fit/potentiation.py's): its parameters, FitConfig's
+    and FitResult's field, its name in the report, its start, the results of the fit without it
+    that the fit with it carries (the choices made inside it, held in the fit with it), and why
+    the fit without it leaves no room for it ('' where it does)."""
     names: tuple[str, ...]
     field: str
     label: str
     start: Callable
     carried: tuple[str, ...]
+    conflict: Callable | None = None
 
 
 FAST = Stage(tuple(NAMES), "buffer", "calcium buffer", starts, ("ding", "fatigue", "activation"))
@@ -119,17 +122,19 @@ def with_buffer(config, stage: Stage = FAST):
 
 
 def _held(plain, off, stage: Stage) -> dict:
-    """The stages the fit without the buffer chose, held in the fit with it: the activation (and
-    its second lag), the fatigue mechanism and, for the slow buffer, the buffer."""
+    """The stages the fit without this one chose, held in the fit with it: the activation (and
+    its second lag), the fatigue mechanism and the buffers chosen inside it (the buffer for the
+    slow buffer; both for the potentiation)."""
     act = off.activation
     kept_lag = act is not None and act.chosen == "on"
     held = {"activation": "on" if kept_lag or plain.activation == "on" else "off"}
     fitted = list(plain.fitted)
     if act is not None and act.second == "on" and "tau_act2" not in fitted:
         fitted.append("tau_act2")
-    if stage is SLOW:
-        kept = off.buffer is not None and off.buffer.chosen == "on"
-        held["buffer"] = "on" if kept or plain.buffer == "on" else "off"
+    for inner in ("buffer", "slow_buffer"):
+        if inner in stage.carried:
+            kept = getattr(off, inner) is not None and getattr(off, inner).chosen == "on"
+            held[inner] = "on" if kept or getattr(plain, inner) == "on" else "off"
     if plain.fatigue == "auto" and off.fatigue is not None:     # the mechanism the fit without it chose
         held["fatigue"] = None if off.fatigue.chosen == "none" else off.fatigue.chosen
     return {**held, "fitted": fitted}
@@ -141,8 +146,9 @@ def choose(trials, library: bytes, config, fit: Callable, stage: Stage = FAST):
     plain = dataclasses.replace(config, **{stage.field: "off"}, fitted=[n for n in config.fitted if n not in stage.names])
     off = fit(trials, library, plain)
     choice = Choice(cost={"off": off.cost}, r2={"off": list(off.r2)}, label=stage.label, names=stage.names)
-    if off.stopped:
-        choice.skipped = f"not tried: {off.stopped}"
+    why = f"not tried: {off.stopped}" if off.stopped else (stage.conflict(off) if stage.conflict else "")
+    if why:
+        choice.skipped = why
         setattr(off, stage.field, choice)
         return off
     optimum = {n: off.parameters[n] for n in off.fitted if n in off.parameters}

@@ -76,6 +76,8 @@ def default_bounds(name: str, start: float) -> tuple[float, float]:
         return activation.BOUND_LO, activation.BOUND_HI
     if name == "x_opt":      # a length: within X_OPT_SPAN of the start the isometric peaks give
         return max(v.low, start - X_OPT_SPAN), min(v.high, start + X_OPT_SPAN)
+    if name == "g_fc" and start < 0.0:   # a potentiation (fit/potentiation.py) stays one: 0 is none, above is fatigue
+        return max(v.low, start - 10.0 * max(abs(start), 1.0)), 0.0
     if name == "alpha":      # log(alpha) = -k_rec: bound the recovery rate to k_rec/20 .. 709 1/s
         return 1e-300, math.exp(math.log(start) / LOG_SPAN_RATE)
     if start > 0.0 and (v.low >= 0.0 or name == "amplitude"):   # |amplitude| is what acts

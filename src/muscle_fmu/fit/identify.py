@@ -27,8 +27,8 @@ import numpy as np
 from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
-from muscle_fmu.fit import (activation, baseline, buffer, depression, ding, lengths, mechanism, repair, responses, scales,
-                            search, trust, watch)
+from muscle_fmu.fit import (activation, baseline, buffer, depression, ding, lengths, mechanism, potentiation, repair,
+                            responses, scales, search, trust, watch)
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
@@ -65,6 +65,7 @@ class FitConfig:
                                    # smooth (the lag the data's ripple asks for)
     buffer: str = "off"            # the calcium buffer (k_buf, Ca_buf, tau_buf): off | on | auto (the cost's choice)
     slow_buffer: str = "off"       # the slow calcium buffer (k_buf2, Ca_buf2, tau_buf2): off | on | auto
+    potentiation: str = "off"      # the capacity as a potentiation (k_fc, tau_fc, g_fc): off | on | auto
     start_per_trial: list[dict[str, float]] = field(default_factory=list)   # ... with these per-trial values
     start: dict[str, float] = field(default_factory=dict)   # one more local search from here (another
                                                             # fit's optimum; shared parameters)
@@ -119,6 +120,7 @@ class FitResult:
     activation: activation.Choice | None = None   # --activation auto: whether the stage was kept, and why
     buffer: buffer.Choice | None = None           # --buffer auto: whether the buffer was kept, and why
     slow_buffer: buffer.Choice | None = None      # --slow-buffer auto: likewise the slow buffer
+    potentiation: buffer.Choice | None = None     # --potentiation auto: likewise the potentiation
     long_trains: int = 0           # trials with a train of >= LONG_TRAIN pulses
     long: list[bool] = field(default_factory=list)   # per trial: whether its train is that long
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
@@ -209,9 +211,17 @@ def search_defaults(trials: list[Trial], given: dict) -> tuple[dict, list[str]]:
 def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult:
     """One fit as the config asks: with the slow buffer, the calcium buffer, the activation stage and
     the fatigue mechanism the data support, with what they do not determine held (--fit auto), or plain."""
-    for flag, value in (("--buffer", config.buffer), ("--slow-buffer", config.slow_buffer)):
+    for flag, value in (("--buffer", config.buffer), ("--slow-buffer", config.slow_buffer),
+                        ("--potentiation", config.potentiation)):
         if value not in buffer.CHOICES:
             raise ModelError(f"{flag} {value}: expected one of {', '.join(buffer.CHOICES)}")
+    if config.potentiation != "off":
+        potentiation.refuse(config)
+    if config.potentiation == "auto":    # the outermost choice: tried on the fit every other choice made
+        _refuse_smooth(config, "--potentiation", "the potentiation")
+        return buffer.choose(trials, library, config, fit_any, potentiation.STAGE)
+    if config.potentiation == "on":
+        config = buffer.with_buffer(dataclasses.replace(config, potentiation="off"), potentiation.STAGE)
     if config.slow_buffer == "auto":     # the outer choice: tried on the fit every other choice made
         _refuse_smooth(config, "--slow-buffer", "the slow buffer")
         return buffer.choose(trials, library, config, fit_any, buffer.SLOW)
@@ -324,7 +334,7 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
-    for start in (buffer.starts, buffer.slow_starts):   # from the scales' start; the slow one with the buffer's
+    for start in (buffer.starts, buffer.slow_starts, potentiation.starts):   # from the scales' start; the slow one with the buffer's
         for name, value in start(trials, params, library, movable).items():
             lo, hi = config.bounds.get(name, (-math.inf, math.inf))
             params[name] = min(max(value, lo), hi)

@@ -54,6 +54,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "activation": dataclasses.asdict(res.activation) if res.activation else None,
         "buffer": dataclasses.asdict(res.buffer) if res.buffer else None,
         "slow_buffer": dataclasses.asdict(res.slow_buffer) if res.slow_buffer else None,
+        "potentiation": dataclasses.asdict(res.potentiation) if res.potentiation else None,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
         "weighting": res.weighting,
@@ -111,6 +112,8 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         lines.append(res.buffer.text())
     if res.slow_buffer:
         lines.append(res.slow_buffer.text())
+    if res.potentiation:
+        lines.append(res.potentiation.text())
     if res.held:
         lines.append("held by --fit auto (the data do not determine them): "
                      + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))

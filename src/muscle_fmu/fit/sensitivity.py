@@ -57,7 +57,8 @@ def _perturbed(p, name, sign):
 
 def _one(native, proto, name):
     p = proto.params()
-    if p[name] == 0.0 or (name == "tau_sr" and p["k_sr"] == 0.0):   # no scale, or no store to refill
+    # no scale, no store to refill, or no capacity for the gain to act on (g_fc's range also ends at 1)
+    if p[name] == 0.0 or (name == "tau_sr" and p["k_sr"] == 0.0) or (name == "g_fc" and p["k_fc"] == 0.0):
         return None
     up, down = (_trace(native, proto, {name: _perturbed(p, name, s)}) for s in (1, -1))
     return float(np.sqrt(np.mean(((up - down) / (2 * DELTA)) ** 2)) / p["f_max"])
@@ -67,7 +68,7 @@ def format_table(ranked, names) -> str:
     lines = [f"normalised sensitivity of f (RMS of df/dln p / f_max) over {', '.join(names)}:"]
     for name, s in ranked:
         label = "alpha (as k_rec)" if name == "alpha" else name
-        undefined = "not defined (fatigue extension off)" if name == "tau_sr" else "not defined (value 0)"
+        undefined = "not defined (fatigue extension off)" if name in ("tau_sr", "g_fc") else "not defined (value 0)"
         lines.append(f"  {label:16s} {undefined if s is None else f'{s:.3g}'}")
     return "\n".join(lines)
 
