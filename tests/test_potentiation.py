@@ -137,25 +137,7 @@ def test_auto_keeps_the_potentiation_only_where_the_muscle_has_it(native, fmu_pa
     off where the truth has none; the JSON says which. Measured: from its start the search reaches
     k_fc 0.001999 L/mol, tau_fc 0.9997 s, g_fc -0.9998 (the cost from R2 0.987 to the noise's, 14 s);
     without one the potentiation's fit ends at 0.997 of the cost without it, g_fc -0.0006."""
-    import json
-
-    from muscle_fmu import cli
-    from muscle_fmu.fit import buffer, potentiation
-    from test_activation import RAT, RAT_COLUMNS, RAT_FITTED
-    from test_slow_buffer import _slow_trials
-    paths = _slow_trials(native, tmp_path / "trials", truth)
-    out = tmp_path / "fit.json"
-    held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
-    assert cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
-                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", "--potentiation",
-                     *held]) == 0
-    doc = json.loads(out.read_text())
-    choice = doc["potentiation"]
-    assert choice["chosen"] == kept and choice["label"] == "potentiation"
-    assert (set(potentiation.NAMES) <= set(doc["fitted"])) == (kept == "on")
-    if kept == "on":
-        for name, value in truth.items():
-            assert doc["parameters"][name] == pytest.approx(value, rel=0.10)
-    else:
-        assert doc["parameters"]["k_fc"] == 0.0
-        assert not choice["error"] and choice["cost"]["on"] >= buffer.SUPPORT * choice["cost"]["off"]
+    from muscle_fmu.fit import potentiation
+    from test_slow_buffer import check_stage, fit_bursts
+    doc = fit_bursts(native, fmu_path, tmp_path, truth, "--potentiation")
+    check_stage(doc, "potentiation", "potentiation", potentiation.NAMES, truth, kept, "k_fc")

@@ -148,6 +148,36 @@ def test_the_synthetic_bursts_grow_as_workloopr_s_do(native):
     assert plain[-1] / plain[0] - 1.0 < 0.1 and abs(plain[-1] - plain[1]) < 0.01 * plain[1]
 
 
+def fit_bursts(native, fmu_path, tmp_path, truth: dict, flag: str) -> dict:
+    """identify's JSON for the bursts and the train made with `truth`, fitted with `flag` (a stage's
+    auto choice) and everything but RAT_FITTED held at the truth."""
+    import json
+
+    from muscle_fmu import cli
+    from test_activation import RAT, RAT_COLUMNS, RAT_FITTED
+    paths = _slow_trials(native, tmp_path / "trials", truth)
+    out = tmp_path / "fit.json"
+    held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
+    assert cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
+                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", flag, *held]) == 0
+    return json.loads(out.read_text())
+
+
+def check_stage(doc: dict, field: str, label: str, names, truth: dict, kept: str, off: str) -> None:
+    """The stage's choice as the truth asks: kept and found within 10 %, or held off (`off` at 0)
+    with its fit no better than the rule allows."""
+    from muscle_fmu.fit import buffer
+    choice = doc[field]
+    assert choice["chosen"] == kept and choice["label"] == label
+    assert (set(names) <= set(doc["fitted"])) == (kept == "on")
+    if kept == "on":
+        for name, value in truth.items():
+            assert doc["parameters"][name] == pytest.approx(value, rel=0.10)
+    else:
+        assert doc["parameters"][off] == 0.0
+        assert not choice["error"] and choice["cost"]["on"] >= buffer.SUPPORT * choice["cost"]["off"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("truth, kept", [(SLOW_TRUTH, "on"), ({}, "off")], ids=["slow_buffer", "none"])
 def test_auto_keeps_the_slow_buffer_only_where_the_muscle_has_it(native, fmu_path, tmp_path, truth, kept):
@@ -155,24 +185,6 @@ def test_auto_keeps_the_slow_buffer_only_where_the_muscle_has_it(native, fmu_pat
     off where the truth has none; the JSON says which. Measured: from its start the search reaches
     k_buf2 44.99 1/s, Ca_buf2 340 mol/L, tau_buf2 1.00 s, the cost from R2 0.959 to the noise's;
     without one the slow buffer's fit ends at 1.015 of the cost without it (27 s for both)."""
-    import json
-
-    from muscle_fmu import cli
     from muscle_fmu.fit import buffer
-    from test_activation import RAT, RAT_COLUMNS, RAT_FITTED
-    paths = _slow_trials(native, tmp_path / "trials", truth)
-    out = tmp_path / "fit.json"
-    held = [a for n, v in RAT.items() if n not in RAT_FITTED and n != "mechanics" for a in ("--set", f"{n}={v}")]
-    assert cli.main(["identify", *map(str, paths), "--columns", RAT_COLUMNS, "--fit", ",".join(RAT_FITTED),
-                     "--fmu", str(fmu_path), "--out", str(out), "--workers", "1", "--quiet", "--slow-buffer",
-                     *held]) == 0
-    doc = json.loads(out.read_text())
-    choice = doc["slow_buffer"]
-    assert choice["chosen"] == kept and choice["label"] == "slow calcium buffer"
-    assert (set(buffer.SLOW_NAMES) <= set(doc["fitted"])) == (kept == "on")
-    if kept == "on":
-        for name, value in truth.items():
-            assert doc["parameters"][name] == pytest.approx(value, rel=0.10)
-    else:
-        assert doc["parameters"]["k_buf2"] == 0.0
-        assert not choice["error"] and choice["cost"]["on"] >= buffer.SUPPORT * choice["cost"]["off"]
+    doc = fit_bursts(native, fmu_path, tmp_path, truth, "--slow-buffer")
+    check_stage(doc, "slow_buffer", "slow calcium buffer", buffer.SLOW_NAMES, truth, kept, "k_buf2")
