@@ -7,7 +7,8 @@ measured and predicted; wl_04 repeats wl_01 (the muscle's own repeat, 20 min lat
 run order). Run by hand (a few minutes on 2 cores):
 
     .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--depression auto|off] [--buffer auto]
-        [--slow-buffer auto] [--potentiation auto] [--fit-trials twitch,tetanus,wl_01_4pulse] [--plot PNG]
+        [--slow-buffer auto] [--potentiation auto] [--fit-trials twitch,tetanus,wl_01_4pulse]
+        [--refit-loop wl_01_4pulse] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
 identify's: the activation stage off (default), on, or kept where the fit asks for it;
@@ -75,6 +76,19 @@ def work(f: np.ndarray, L: np.ndarray, bounds) -> np.ndarray:
     return np.array([-np.trapezoid(f[a:b + 1], L[a:b + 1]) for a, b in bounds])
 
 
+REFIT = ["f_max", "alpha"]      # --refit-loop: the activation's scale and calcium's removal
+
+
+def refit_loop(joint, loop, fmu, potentiation: str):
+    """The joint fit's mechanics and stages held, REFIT (and the potentiation, by its choice)
+    fitted on one loop: the isometric pair sets the rest, the loop its own activation."""
+    from muscle_fmu.fit import identify
+    held = {k: v for k, v in joint.parameters.items() if k not in REFIT}
+    config = identify.FitConfig(fitted=list(REFIT), base={**held, **BASE}, ding=False, progress=False,
+                                potentiation=potentiation)
+    return identify.identify([loop], fmu, config)
+
+
 def main() -> None:
     import argparse
     ap = argparse.ArgumentParser(description="workloopR's loops predicted from a fit of twitch, tetanus and wl_01")
@@ -86,6 +100,9 @@ def main() -> None:
     ap.add_argument("--potentiation", default="off", choices=["off", "on", "auto"], help="identify's --potentiation")
     ap.add_argument("--fit-trials", default=",".join(FITTED_TRIALS),
                     help=f"the recordings fitted, comma-separated (default {','.join(FITTED_TRIALS)})")
+    ap.add_argument("--refit-loop", metavar="RECORDING",
+                    help="after the joint fit, fit f_max and alpha again on this loop alone with every other "
+                    "parameter held, the --potentiation choice made there instead of in the joint fit")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
     args = ap.parse_args()
     import matplotlib
@@ -99,6 +116,8 @@ def main() -> None:
     from muscle_fmu.fmu.native import NativeModel
     fmu = build()
     names = [n for n in args.fit_trials.split(",") if n]
+    if args.refit_loop and not (DATA / f"{args.refit_loop}.csv").exists():
+        ap.error(f"--refit-loop {args.refit_loop}: expected a recording of {DATA} (e.g. wl_01_4pulse)")
     unknown = [n for n in names if not (DATA / f"{n}.csv").exists()]
     if unknown or not names:
         ap.error(f"--fit-trials {args.fit_trials}: expected recordings of {DATA} (e.g. {','.join(FITTED_TRIALS)})")
@@ -108,11 +127,15 @@ def main() -> None:
         more, notes = depression.choose(fit_set, BASE)
         fitted += more
         print("\n".join(notes))
+    joint_potentiation = "off" if args.refit_loop else args.potentiation
     config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False,
                                 activation=args.activation, buffer=args.buffer, slow_buffer=args.slow_buffer,
-                                potentiation=args.potentiation)
+                                potentiation=joint_potentiation)
     res = identify.identify(fit_set, fmu, config)
     print(f"fit R2 ({', '.join(names)}):", ", ".join(f"{r:.4f}" for r in res.r2))
+    if args.refit_loop:
+        res = refit_loop(res, load(args.refit_loop), fmu, args.potentiation)
+        print(f"refit on {args.refit_loop} ({', '.join(REFIT)} with the rest held): R2 {res.r2[0]:.4f}")
     if res.activation:
         print(res.activation.text())
     if res.buffer:
