@@ -244,8 +244,8 @@ def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult
 
 
 def _refuse_smooth(config: FitConfig, flag: str, what: str) -> None:
-    """A buffer's auto choice refines the fit without it; a lag held by --activation smooth was
-    chosen without it, so the two do not combine."""
+    """A stage's auto choice (a buffer's, the potentiation's) refines the fit without it; a lag held
+    by --activation smooth was chosen without it, so the two do not combine."""
     if config.activation == "smooth":
         raise ModelError(f"{flag} auto refines the fit without {what} by a local search, and --activation "
                          f"smooth holds a lag chosen without it: give {flag} on, or --activation auto")
