@@ -8,14 +8,18 @@ run order). Run by hand (a few minutes on 2 cores):
 
     .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--depression auto|off] [--buffer auto]
         [--slow-buffer auto] [--potentiation auto] [--fit-trials twitch,tetanus,wl_01_4pulse]
-        [--refit-loop wl_01_4pulse] [--plot PNG]
+        [--refit-loop wl_01_4pulse] [--fatigue auto|store|capacity|off] [--fit-more a_mc2]
+        [--per-trial amplitude] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
 identify's: the activation stage off (default), on, or kept where the fit asks for it;
 --depression auto fits the force depression by identify's rule (fit/depression.py: wl_01 is
 stimulated in each of its shortening phases); off (default, the committed figure) holds it
 off. Measured with auto: tau_fd goes to its 1 ms bound (no depression the loops can see) and
-the net work per cycle moves by at most 0.02 mJ (docs/identification.md).
+the net work per cycle moves by at most 0.02 mJ (docs/identification.md). --fatigue is
+identify's (auto by default); --fit-more fits names the script otherwise holds (a_mc2);
+--per-trial fits names per recording (identify's default for amplitude where only a gate is
+recorded), and every loop is then predicted with the first fitted loop's values.
 
 Units as workloopR's vignettes use them: the files are as recorded through a lever of gear
 ratio 2, so the force is doubled and the position halved (fix_GR(GR = 2)). The position is
@@ -79,14 +83,30 @@ def work(f: np.ndarray, L: np.ndarray, bounds) -> np.ndarray:
 REFIT = ["f_max", "alpha"]      # --refit-loop: the activation's scale and calcium's removal
 
 
-def refit_loop(joint, loop, fmu, potentiation: str):
+def refit_loop(joint, loop, fmu, potentiation: str, base: dict[str, float]):
     """The joint fit's mechanics and stages held, REFIT (and the potentiation, by its choice)
     fitted on one loop: the isometric pair sets the rest, the loop its own activation."""
     from muscle_fmu.fit import identify
     held = {k: v for k, v in joint.parameters.items() if k not in REFIT}
-    config = identify.FitConfig(fitted=list(REFIT), base={**held, **BASE}, ding=False, progress=False,
+    config = identify.FitConfig(fitted=list(REFIT), base={**held, **base}, ding=False, progress=False,
                                 potentiation=potentiation)
     return identify.identify([loop], fmu, config)
+
+
+def first_loop(names: list[str]) -> int | None:
+    """Where the first loop is among the fitted recordings (None: no loop)."""
+    return next((k for k, n in enumerate(names) if n in LOOPS), None)
+
+
+def loop_values(res, names: list[str], per_trial: list[str]) -> dict[str, float]:
+    """The per-trial values every loop is predicted with: the first fitted loop's (the loops
+    are one session, the isometric pair another)."""
+    if not per_trial:
+        return {}
+    k = first_loop(names)
+    print(f"per trial ({names[k]}'s values predict the loops):", "; ".join(
+        f"{n} " + ", ".join(f"{p} {v[p]:.4g}" for p in per_trial) for n, v in zip(names, res.per_trial)))
+    return {p: float(res.per_trial[k][p]) for p in per_trial}
 
 
 def main() -> None:
@@ -97,12 +117,19 @@ def main() -> None:
                     help="the force depression: off (the committed figure), or fitted by identify's rule (auto)")
     ap.add_argument("--buffer", default="off", choices=["off", "on", "auto"], help="identify's --buffer")
     ap.add_argument("--slow-buffer", default="off", choices=["off", "on", "auto"], help="identify's --slow-buffer")
+    ap.add_argument("--fatigue", default="auto", choices=["auto", "store", "capacity", "off"],
+                    help="identify's --fatigue (off: no fatigue mechanism)")
     ap.add_argument("--potentiation", default="off", choices=["off", "on", "auto"], help="identify's --potentiation")
     ap.add_argument("--fit-trials", default=",".join(FITTED_TRIALS),
                     help=f"the recordings fitted, comma-separated (default {','.join(FITTED_TRIALS)})")
     ap.add_argument("--refit-loop", metavar="RECORDING",
                     help="after the joint fit, fit f_max and alpha again on this loop alone with every other "
                     "parameter held, the --potentiation choice made there instead of in the joint fit")
+    ap.add_argument("--fit-more", default="",
+                    help="more parameters fitted, comma-separated (e.g. a_mc2, held at 0 otherwise)")
+    ap.add_argument("--per-trial", default="",
+                    help="identify's --per-trial (e.g. amplitude: not recorded); every loop is predicted "
+                    "with the values of the first loop fitted, the session the loops were recorded in")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
     args = ap.parse_args()
     import matplotlib
@@ -121,6 +148,10 @@ def main() -> None:
     unknown = [n for n in names if not (DATA / f"{n}.csv").exists()]
     if unknown or not names:
         ap.error(f"--fit-trials {args.fit_trials}: expected recordings of {DATA} (e.g. {','.join(FITTED_TRIALS)})")
+    per_trial = [n for n in args.per_trial.split(",") if n]
+    if per_trial and first_loop(names) is None:
+        ap.error(f"--per-trial {args.per_trial}: expected a loop among --fit-trials {args.fit_trials} "
+                 f"(its values predict the loops)")
     fit_set = [load(n) for n in names]
     fitted = list(identify.DEFAULT_FITTED) + ["f_pe", "l_pe"]     # the loops are mostly passive force
     if args.depression == "auto":       # wl_01 is stimulated in each of its shortening phases
@@ -128,13 +159,16 @@ def main() -> None:
         fitted += more
         print("\n".join(notes))
     joint_potentiation = "off" if args.refit_loop else args.potentiation
-    config = identify.FitConfig(fitted=fitted, base=BASE, fatigue="auto", ding=False, progress=False,
+    fitted += [n for n in args.fit_more.split(",") if n and n not in fitted]
+    base = {k: v for k, v in BASE.items() if k not in per_trial and k not in fitted}   # what is fitted wins
+    config = identify.FitConfig(fitted=fitted, per_trial=per_trial, base=base,
+                                fatigue=None if args.fatigue == "off" else args.fatigue, ding=False, progress=False,
                                 activation=args.activation, buffer=args.buffer, slow_buffer=args.slow_buffer,
                                 potentiation=joint_potentiation)
     res = identify.identify(fit_set, fmu, config)
     print(f"fit R2 ({', '.join(names)}):", ", ".join(f"{r:.4f}" for r in res.r2))
     if args.refit_loop:
-        res = refit_loop(res, load(args.refit_loop), fmu, args.potentiation)
+        res = refit_loop(res, load(args.refit_loop), fmu, args.potentiation, base)
         print(f"refit on {args.refit_loop} ({', '.join(REFIT)} with the rest held): R2 {res.r2[0]:.4f}")
     if res.activation:
         print(res.activation.text())
@@ -144,13 +178,14 @@ def main() -> None:
         print(res.slow_buffer.text())
     if res.potentiation:
         print(res.potentiation.text())
-    print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted})
+    print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted if n in res.parameters})
+    session = loop_values(res, names, per_trial)
     native = NativeModel(fmu)
     rows, measured_works = [], {}
     fig, axes = plt.subplots(1, len(LOOPS), figsize=(3.0 * len(LOOPS), 3.2), squeeze=False)
     for ax, name in zip(axes[0], LOOPS):
         tr = load(name)
-        settings, steps = stimulation(tr, {**res.parameters, **BASE, **tr.settings})
+        settings, steps = stimulation(tr, {**res.parameters, **base, **tr.settings, **session})
         model = native.run(settings, tr.time, steps, length=tr.length)
         s = first_stimulus(tr, settings)
         model = model + (rest_level(tr.time, tr.data["f"], s)[0] - model[tr.time < s].mean())
