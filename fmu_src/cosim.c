@@ -293,9 +293,9 @@ int cosim_step(Model *m, double t_end, Sampler *sampler)
             t_b = t_c;
         if (budget-- <= 0)          /* every piece counts, so no pattern of pieces can spin */
             return COSIM_BUDGET;
-        CaPiece pc;
+        CaPiece pc;   /* its memory is the model's: small on the host's stack */
         PieceValues at = stages_anchor_values(m);
-        ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, &at);
+        ca_piece_start(m, &pc, m->time, m->st.q_d, m->st.v_d, &at, &m->step_memory);
         double t_r;
         if (integrate_piece(m, &pc, t_b, &budget, &t_r, sampler))
             return -1;

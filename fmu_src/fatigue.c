@@ -43,7 +43,7 @@ static int negligible(double term, double sum)
  * values y, where b e^{-a s0} = B (d_inf and B are 0 on a piece without release): the
  * coefficients, up to the order at which two successive terms of all five are below 2^-60 of
  * their sums over the whole panel of length h; and those sums, the values at its end, in *end.
- * The series is kept in *ps (one of p->series): an evaluation inside the same panel sums it
+ * The series is kept in *ps (one of the piece memory's series): an evaluation inside the same panel sums it
  * again at its offset instead of building it anew. */
 static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double s0, double B, double h,
                   const PieceValues *y, PieceValues *end)
@@ -221,65 +221,78 @@ static int ends_before(const PanelEnd *ends, long first, int count, int size, do
  * starts from the piece's start). Every resumed value is the one the walk made: the same numbers. */
 static long resume(const CaPiece *p, double dt, PieceValues *y, double *s0)
 {
-    int lo = ends_before(p->ends, p->first, p->count, STORE_CACHE, dt);
+    const PieceMemory *w = p->mem;
     *s0 = 0.0;
+    if (!w)
+        return 0;
+    int lo = ends_before(w->ends, w->first, w->count, STORE_CACHE, dt);
     if (lo > 0) {
-        long n = p->first + lo;    /* panels 0 .. n-1 are behind: resume at panel n */
-        *s0 = take_end(&p->ends[(n - 1) % STORE_CACHE], y);
+        long n = w->first + lo;    /* panels 0 .. n-1 are behind: resume at panel n */
+        *s0 = take_end(&w->ends[(n - 1) % STORE_CACHE], y);
         return n;
     }
-    int k = ends_before(p->marks, 0, p->mark_count, PIECE_MARKS, dt);
+    int k = ends_before(w->marks, 0, w->mark_count, PIECE_MARKS, dt);
     if (k == 0)
         return 0;
-    *s0 = take_end(&p->marks[k - 1], y);
-    return p->mark_next[k - 1];
+    *s0 = take_end(&w->marks[k - 1], y);
+    return w->mark_next[k - 1];
 }
 
 /* Panel n has ended at time s with the values y, the furthest the piece has reached: a mark
  * where n + 1 is a multiple of the stride; once the marks are full, every other one goes and
  * the stride doubles (the marks then cover the piece at twice the spacing). */
-static void mark(CaPiece *p, long n, double s, const PieceValues *y)
+static void mark(PieceMemory *w, long n, double s, const PieceValues *y)
 {
-    if ((n + 1) % p->mark_stride != 0)
+    if ((n + 1) % w->mark_stride != 0)
         return;
-    if (p->mark_count == PIECE_MARKS) {
+    if (w->mark_count == PIECE_MARKS) {
         int kept = 0;
         for (int k = 0; k < PIECE_MARKS; k++)
-            if (p->mark_next[k] % (2 * p->mark_stride) == 0) {
-                p->mark_next[kept] = p->mark_next[k];
-                p->marks[kept++] = p->marks[k];
+            if (w->mark_next[k] % (2 * w->mark_stride) == 0) {
+                w->mark_next[kept] = w->mark_next[k];
+                w->marks[kept++] = w->marks[k];
             }
-        p->mark_count = kept;
-        p->mark_stride *= 2;
-        if ((n + 1) % p->mark_stride != 0)
+        w->mark_count = kept;
+        w->mark_stride *= 2;
+        if ((n + 1) % w->mark_stride != 0)
             return;
     }
-    p->mark_next[p->mark_count] = n + 1;
-    keep_end(&p->marks[p->mark_count++], s, y);
+    w->mark_next[w->mark_count] = n + 1;
+    keep_end(&w->marks[w->mark_count++], s, y);
 }
 
 /* Panel n has ended at time s (since the piece's start) with the values y: the window grows,
  * or slides forwards once full, when n is the panel just after it (then the piece has not been
  * this far before, and the marks may take it too). */
-static void remember(CaPiece *p, long n, double s, const PieceValues *y)
+static void remember(PieceMemory *w, long n, double s, const PieceValues *y)
 {
-    if (n != p->first + p->count)
+    if (!w || n != w->first + w->count)
         return;
-    keep_end(&p->ends[n % STORE_CACHE], s, y);
-    if (p->count < STORE_CACHE)
-        p->count++;
+    keep_end(&w->ends[n % STORE_CACHE], s, y);
+    if (w->count < STORE_CACHE)
+        w->count++;
     else
-        p->first++;
-    mark(p, n, s, y);
+        w->first++;
+    mark(w, n, s, y);
 }
 
 /* The kept series of panel n, or NULL. */
-static PanelSeries *kept(CaPiece *p, long n)
+static PanelSeries *kept(PieceMemory *w, long n)
 {
-    for (int k = 0; k < SERIES_KEPT; k++)
-        if (p->series[k].n == n)
-            return &p->series[k];
+    for (int k = 0; w && k < SERIES_KEPT; k++)
+        if (w->series[k].n == n)
+            return &w->series[k];
     return NULL;
+}
+
+/* Where panel n's series is built: the memory's oldest kept one, or *own without a memory. */
+static PanelSeries *to_build(PieceMemory *w, PanelSeries *own)
+{
+    if (!w)
+        return own;
+    PanelSeries *ps = &w->series[w->next_series];
+    w->next_series = (w->next_series + 1) % SERIES_KEPT;
+    return ps;
 }
 
 void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
@@ -294,6 +307,7 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
     int stretched = p->kq > 0.0 || p->b2 > 0.0 || p->kq2 > 0.0;   /* panels that lengthen once the transient is gone */
     int tail_closed = p->on && !(p->b > 0.0 && p->g > 0.0) && !stretched;
     long n = resume(p, dt, &y, &s0);
+    PanelSeries own;   /* a panel's series when the piece remembers nothing */
     for (;; n++) {
         if (s0 >= dt)
             break;
@@ -313,11 +327,10 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
                 h = buffered_length(p, a_c1, h, &y);
         }
         PieceValues end;
-        PanelSeries *ps = kept(p, n);
+        PanelSeries *ps = kept(p->mem, n);
         int built = ps == NULL;
         if (built) {
-            ps = &p->series[p->next_series];
-            p->next_series = (p->next_series + 1) % SERIES_KEPT;
+            ps = to_build(p->mem, &own);
             panel(p, ps, a_c1, n, s0, B, h, &y, &end);
         }
         if (dt - s0 < ps->h) {            /* dt is inside this panel */
@@ -330,7 +343,7 @@ void fatigue_release(CaPiece *p, double a_c1, double dt, PieceValues *out)
         /* without the buffer or the second lag the grid is n h_base exactly, as every evaluation
          * computes it; with them it still follows from the piece's start alone */
         s0 = stretched ? s0 + h : (n + 1) * h_base;
-        remember(p, n, s0, &y);
+        remember(p->mem, n, s0, &y);
     }
     out->ca = y.ca;
     out->sr = fmin(fmax(y.sr, 0.0), 1.0);

@@ -35,6 +35,8 @@ typedef struct Model {
     int piece_valid;
     Stages piece_anchor;
     CaPiece piece;
+    PieceMemory piece_memory;   /* what it remembers of its panels */
+    PieceMemory step_memory;    /* ... and the co-simulation step's current piece (cosim.c) */
     Stimulus stim;        /* last: its delay ring is most of the struct */
 } Model;
 

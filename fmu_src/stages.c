@@ -20,7 +20,8 @@ double decay_convolution(double k, double a, double t)
     return exp(-a * t) * expm1(x * t) / x;
 }
 
-void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d, const PieceValues *c)
+void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d, const PieceValues *c,
+                    PieceMemory *mem)
 {
     double q_inf = P(C) * v_d;
     double sign = q_d > 0.0 ? 1.0 : q_d < 0.0 ? -1.0 : (q_inf >= 0.0 ? 1.0 : -1.0);
@@ -40,13 +41,16 @@ void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, dou
     p->kq2 = P(k_buf2) > 0.0 ? P(k_buf2) / P(Ca_buf2) : 0.0;
     p->ro2 = 1.0 / P(tau_buf2);
     p->cap2 = P(Ca_buf2);
-    p->first = 0;
-    p->count = 0;
-    p->mark_count = 0;
-    p->mark_stride = 1;
-    for (int k = 0; k < SERIES_KEPT; k++)
-        p->series[k].n = -1;
-    p->next_series = 0;
+    p->mem = mem;
+    if (mem) {
+        mem->first = 0;
+        mem->count = 0;
+        mem->mark_count = 0;
+        mem->mark_stride = 1;
+        for (int k = 0; k < SERIES_KEPT; k++)
+            mem->series[k].n = -1;
+        mem->next_series = 0;
+    }
     p->h_base = p->h_settled = 0.0;
     p->g = P(k_sr) * P(a_c1);
     p->r = 1.0 / P(tau_sr);
@@ -198,10 +202,11 @@ static CaPiece *anchor_piece(struct Model *m)
 {
     if (!(m->piece_valid && memcmp(&m->piece_anchor, &m->st, sizeof m->st) == 0)) {
         PieceValues at = stages_anchor_values(m);
-        ca_piece_start(m, &m->piece, m->st.t_d, m->st.q_d, m->st.v_d, &at);
+        ca_piece_start(m, &m->piece, m->st.t_d, m->st.q_d, m->st.v_d, &at, &m->piece_memory);
         m->piece_anchor = m->st;
         m->piece_valid = 1;
     }
+    m->piece.mem = &m->piece_memory;   /* a state copied in (FMU state) points at its own copy's */
     return &m->piece;
 }
 
@@ -215,7 +220,7 @@ static void advance(struct Model *m, double v_d, double t_b, double *t_a, StageV
         if (from_anchor)
             p = anchor_piece(m);
         else
-            ca_piece_start(m, p, *t_a, x->q_d, v_d, &x->c);
+            ca_piece_start(m, p, *t_a, x->q_d, v_d, &x->c, NULL);   /* evaluated once */
         double tc = model_threshold_time(m, x->q_d, v_d, INFINITY);
         /* tc finite: near DBL_MAX, t_b + slack rounds to inf, and "no crossing" must stay one */
         int cross = isfinite(tc) && *t_a + tc <= t_b + slack;

@@ -51,21 +51,8 @@ typedef struct {
     double c[7][PANEL_TERMS + 1];
 } PanelSeries;
 
-/* Calcium, the SR store, the force capacity, the activation (one or two lags) and the calcium buffer on one
- * piece of constant delayed voltage, with the release on or off throughout.
- * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
-typedef struct {
-    double t_a, ca_a, sr_a, fc_a, act_a, buf_a, lag_a, buf2_a, d_inf, d_0;
-    double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
-    double g, r;         /* the store: k_sr a_c1 (0: off) and 1/tau_sr */
-    double gf, rf;       /* the force capacity: k_fc a_c1 (0: off) and 1/tau_fc */
-    double b;            /* the activation: 1/tau_act (0: off) */
-    double b2;           /* its second lag: 1/tau_act2 (0: off; then Ca_lag is Ca) */
-    double kq, ro, cap;  /* the buffer: k_buf/Ca_buf (0: off), 1/tau_buf and Ca_buf */
-    double kq2, ro2, cap2;   /* the slow buffer: k_buf2/Ca_buf2 (0: off), 1/tau_buf2 and Ca_buf2 */
-    double h_base, h_settled;   /* the panels' length without the buffer, and once the release's
-                                 * transient is negligible (0 until the first evaluation) */
-    int on;
+/* What a piece remembers of its walk over the panels (fatigue.c). */
+typedef struct PieceMemory {
     /* fatigue or activation on a release piece, or a buffer or the second lag on any piece: the
      * end time since t_a and Ca, sr, fc, Ca_act, buf, Ca_lag and buf2 at the ends of the panels first .. first + count - 1
      * (entry n % STORE_CACHE), so an evaluation continues from the last one before it (the same
@@ -84,6 +71,28 @@ typedef struct {
     int mark_count;
     PanelSeries series[SERIES_KEPT];   /* the last panels built (a sample or a retried step */
     int next_series;                   /* goes back into an earlier one); the next to replace */
+} PieceMemory;
+
+/* Calcium, the SR store, the force capacity, the activation (one or two lags) and the calcium buffer on one
+ * piece of constant delayed voltage, with the release on or off throughout.
+ * d = |q_d| - q_th = d_inf + (d_0 - d_inf) exp(-(t - t_a)/tau) while on. */
+typedef struct {
+    double t_a, ca_a, sr_a, fc_a, act_a, buf_a, lag_a, buf2_a, d_inf, d_0;
+    double k, a;         /* k_rec = -ln(alpha) and 1/tau, computed once per piece */
+    double g, r;         /* the store: k_sr a_c1 (0: off) and 1/tau_sr */
+    double gf, rf;       /* the force capacity: k_fc a_c1 (0: off) and 1/tau_fc */
+    double b;            /* the activation: 1/tau_act (0: off) */
+    double b2;           /* its second lag: 1/tau_act2 (0: off; then Ca_lag is Ca) */
+    double kq, ro, cap;  /* the buffer: k_buf/Ca_buf (0: off), 1/tau_buf and Ca_buf */
+    double kq2, ro2, cap2;   /* the slow buffer: k_buf2/Ca_buf2 (0: off), 1/tau_buf2 and Ca_buf2 */
+    double h_base, h_settled;   /* the panels' length without the buffer, and once the release's
+                                 * transient is negligible (0 until the first evaluation) */
+    int on;
+    /* What the walk over the panels remembers (fatigue.c), or NULL: a piece evaluated once (one
+     * after a crossing inside a call) remembers nothing, with the same numbers. Not on the
+     * piece itself, so that a piece is small on the stack: the memory of the pieces a host
+     * returns to is the model's (a host's thread may have a small stack). */
+    struct PieceMemory *mem;
 } CaPiece;
 
 
@@ -95,9 +104,10 @@ typedef struct {
 
 struct Model;
 
-/* A piece from time t, delayed charge q_d and delayed voltage v_d, with the values c at t. */
+/* A piece from time t, delayed charge q_d and delayed voltage v_d, with the values c at t; it
+ * remembers its walk in mem (emptied here), or nothing with mem NULL. */
 MUSCLE_INTERNAL void ca_piece_start(const struct Model *m, CaPiece *p, double t, double q_d, double v_d,
-                                    const PieceValues *c);
+                                    const PieceValues *c, PieceMemory *mem);
 /* The values at time t of the piece; may extend the piece's panel cache. */
 MUSCLE_INTERNAL void ca_piece_eval(const struct Model *m, CaPiece *p, double t, PieceValues *out);
 /* The integral of e^{-k (t - s)} e^{-a s} over s in [0, t], without overflow or cancellation. */
