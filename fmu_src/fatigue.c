@@ -43,8 +43,8 @@ static int negligible(double term, double sum)
  * values y, where b e^{-a s0} = B (d_inf and B are 0 on a piece without release): the
  * coefficients, up to the order at which two successive terms of all five are below 2^-60 of
  * their sums over the whole panel of length h; and those sums, the values at its end, in *end.
- * The series is kept in *ps (one of the piece memory's series): an evaluation inside the same panel sums it
- * again at its offset instead of building it anew. */
+ * The series is kept in *ps (one of the piece memory's series): an evaluation inside the same
+ * panel sums it again at its offset instead of building it anew. */
 static void panel(CaPiece *p, PanelSeries *ps, double a_c1, long n_panel, double s0, double B, double h,
                   const PieceValues *y, PieceValues *end)
 {
@@ -279,7 +279,9 @@ static void remember(PieceMemory *w, long n, double s, const PieceValues *y)
 /* The kept series of panel n, or NULL. */
 static PanelSeries *kept(PieceMemory *w, long n)
 {
-    for (int k = 0; w && k < SERIES_KEPT; k++)
+    if (!w)
+        return NULL;
+    for (int k = 0; k < SERIES_KEPT; k++)
         if (w->series[k].n == n)
             return &w->series[k];
     return NULL;
