@@ -9,7 +9,7 @@ run order). Run by hand (a few minutes on 2 cores):
     .venv/bin/python docs/make_workloops.py [--activation auto|smooth] [--depression auto|off] [--buffer auto]
         [--slow-buffer auto] [--potentiation auto] [--fit-trials twitch,tetanus,wl_01_4pulse]
         [--refit-loop wl_01_4pulse] [--fatigue auto|store|capacity|off] [--fit-more a_mc2]
-        [--per-trial amplitude] [--work-weight 1] [--start LOG] [--plot PNG]
+        [--per-trial amplitude] [--work-weight 1] [--start LOG] [--warm-start LOG] [--plot PNG]
 
 Prints the table and writes docs/identification/workloops.png (or PNG). --activation is
 identify's: the activation stage off (default), on, or kept where the fit asks for it;
@@ -21,7 +21,9 @@ identify's (auto by default); --fit-more fits names the script otherwise holds (
 --per-trial fits names per recording (identify's default for amplitude where only a gate is
 recorded), and every loop is then predicted with the first fitted loop's values;
 --work-weight is identify's (each fitted loop's net work per stimulated cycle fitted too);
---start LOG runs one local search from the fit printed to LOG, its names fitted.
+--start LOG runs one local search from the fit printed to LOG, its names fitted; --warm-start
+LOG is identify's: the recipe's own fit and that search, the one the significance rule prefers
+kept (fit/warm.py).
 
 Units as workloopR's vignettes use them: the files are as recorded through a lever of gear
 ratio 2, so the force is doubled and the position halved (fix_GR(GR = 2)). The position is
@@ -159,13 +161,16 @@ def main() -> None:
                     help="one local search from the fit this script printed to LOG, every parameter of its "
                     "'parameters:' line fitted and nothing else chosen (the extension options are not used: "
                     "the start's names are the form)")
+    ap.add_argument("--warm-start", type=Path, metavar="LOG",
+                    help="identify's --warm-start from the fit this script printed to LOG: the recipe's own fit, "
+                    "one local search from LOG's in LOG's form, the one the significance rule prefers kept")
     ap.add_argument("--plot", default=str(ROOT / "docs" / "identification" / "workloops.png"), help="the figure")
     args = ap.parse_args()
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from muscle_fmu.fit import depression, identify
+    from muscle_fmu.fit import depression, identify, warm
     from muscle_fmu.fit.trials import pulse_onsets
     from muscle_fmu.fmu.build import build
     from muscle_fmu.fmu.native import NativeModel
@@ -177,6 +182,8 @@ def main() -> None:
     if unknown or not names:
         ap.error(f"--fit-trials {args.fit_trials}: expected recordings of {DATA} (e.g. {','.join(FITTED_TRIALS)})")
     per_trial = [n for n in args.per_trial.split(",") if n]
+    if args.warm_start and (args.start or args.refit_loop):
+        ap.error("--warm-start: expected without --start and --refit-loop")
     if args.start and (args.refit_loop or per_trial or args.fit_more):
         ap.error("--start: expected without --refit-loop, --per-trial and --fit-more (the start's names are fitted)")
     if per_trial and first_loop(names) is None:
@@ -195,6 +202,9 @@ def main() -> None:
                                 fatigue=None if args.fatigue == "off" else args.fatigue, ding=False, progress=False,
                                 activation=args.activation, buffer=args.buffer, slow_buffer=args.slow_buffer,
                                 potentiation=joint_potentiation, work_weight=args.work_weight)
+    if args.warm_start:
+        values = start_values(args.warm_start)
+        config.warm = warm.Start(str(args.warm_start), values, list(values))
     if args.start:
         start = start_values(args.start)
         base = {k: v for k, v in BASE.items() if k not in start}
@@ -214,7 +224,10 @@ def main() -> None:
         print(res.slow_buffer.text())
     if res.potentiation:
         print(res.potentiation.text())
-    print("parameters:", {n: float(f"{res.parameters[n]:.4g}") for n in res.fitted if n in res.parameters})
+    if res.warm:
+        print(res.warm.text())
+    print(f"cost: {res.cost:.6g} (the fit's summed squared residual, force and work)")
+    print("parameters:", {n: float(f"{res.parameters[n]:.6g}") for n in res.fitted if n in res.parameters})
     session = loop_values(res, names, per_trial)
     native = NativeModel(fmu)
     rows, measured_works = [], {}

@@ -124,12 +124,15 @@ def cmd_validate(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    from muscle_fmu.fit import report as fit_report, identify, trials
+    from muscle_fmu.fit import report as fit_report, identify, trials, warm
     from muscle_fmu.fmu.build import build
 
     outs = fit_report.check_outputs(args.out or [])
     if args.group_by and not args.each:
         raise ModelError("--group-by goes with --each: one fit per group, in --out-dir")
+    if args.each and args.warm_start:
+        raise ModelError("--warm-start goes with a joint fit: --each fits every recording on its own")
+    start = warm.read(args.warm_start) if args.warm_start else None     # before the trials: fail fast
     if args.each and (outs or args.plot):
         raise ModelError("--each writes one FIT.json per recording into --out-dir; --out and --plot "
                          "are for a joint fit")
@@ -152,6 +155,7 @@ def cmd_identify(args) -> int:
         fatigue=args.fatigue, activation=args.activation, buffer=args.buffer,
         slow_buffer=args.slow_buffer, potentiation=args.potentiation, progress=not args.quiet,
         offset_margin=args.offset_margin, work_weight=args.work_weight,
+        warm=start,
         notes=notes + search_notes, at_resolution=held, **search)
     if args.each:
         return _identify_each(loaded, args.fmu or build(), config, Path(args.out_dir), args.group_by)
@@ -606,6 +610,10 @@ def parser() -> argparse.ArgumentParser:
                    help="also fit the net work of each stimulated cycle of a trial whose imposed length "
                    "cycles (work loops), at this weight: 1 weighs a cycle's work error as a force error of "
                    "that size along the whole cycle (fit/work.py; default 0: the force alone)")
+    i.add_argument("--warm-start", metavar="FIT.json", help="another fit of this muscle (identify --out, e.g. of "
+                   "more of its recordings): after the command's own fit, one local search from that fit's "
+                   "optimum in that fit's form (its fitted names); the fit the significance rule prefers is "
+                   "kept and the report says which and why (fit/warm.py)")
     _off_on_auto(i, "--activation", extra=("smooth",), help=(
         "the activation stage (tau_act: eq. (8) reads calcium lagged by it; docs/model.md, section 7): "
         "off (default, the paper's model), on (fit tau_act), auto (the default when given alone): fit it "

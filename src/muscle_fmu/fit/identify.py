@@ -28,7 +28,7 @@ from muscle_fmu import parallel
 from muscle_fmu.fit.entries import PARAMETER_NAMES, check_names, make_entry, threshold_voltage
 from muscle_fmu.fit.initial import FATIGUE, MECHANISMS, add_fatigue, dead_time_from_lag, fit_electrical
 from muscle_fmu.fit import (activation, baseline, buffer, depression, ding, lengths, mechanism, potentiation, repair,
-                            responses, scales, search, trust, watch, work)
+                            responses, scales, search, trust, warm, watch, work)
 from muscle_fmu.fit.baseline import Baseline
 from muscle_fmu.fit.problem import Problem, fit_tolerance, held_note, score, trial_weights
 from muscle_fmu.fit.trials import Trial, pulse_onsets
@@ -83,6 +83,7 @@ class FitConfig:
                                                          # sample; trials with no passive motion)
     retry: dict = field(default_factory=dict)   # the search to fit again with where this one fails
                                                 # (search_defaults: the general one, where it chose IMPOSED's)
+    warm: warm.Start | None = None   # --warm-start: one more search from another fit's optimum, in its form
 
 
 @dataclass
@@ -128,6 +129,7 @@ class FitResult:
     tiring: list[str] = field(default_factory=list)   # of those, the ones that end below a fit without fatigue
     stopped: str = ""              # why the fit ended before its searches did (the budget), "" if it did not
     settings: dict[str, float] = field(default_factory=dict)   # the inputs --set gave every run (amplitude)
+    warm: warm.Choice | None = None   # --warm-start: which start was kept, and why
 
 
 def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitResult:
@@ -136,6 +138,8 @@ def identify(trials: list[Trial], fmu, config: FitConfig | None = None) -> FitRe
     if config.deadline is None:
         config = dataclasses.replace(config, deadline=watch.deadline(config.budget))
     watch.start(config.progress, config.budget)
+    if config.warm is not None:
+        return warm.choose(trials, parallel.library_bytes(fmu), config, fit_retrying, fit)
     return fit_retrying(trials, parallel.library_bytes(fmu), config)
 
 

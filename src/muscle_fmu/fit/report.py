@@ -55,6 +55,7 @@ def as_json(res: FitResult, trials: list[Trial]) -> dict:
         "buffer": dataclasses.asdict(res.buffer) if res.buffer else None,
         "slow_buffer": dataclasses.asdict(res.slow_buffer) if res.slow_buffer else None,
         "potentiation": dataclasses.asdict(res.potentiation) if res.potentiation else None,
+        "warm_start": dataclasses.asdict(res.warm) if res.warm else None,
         "seconds": res.seconds,
         "fit_rtol": res.fit_rtol,
         "weighting": res.weighting,
@@ -114,6 +115,8 @@ def table(res: FitResult, trials: list[Trial]) -> str:
         lines.append(res.slow_buffer.text())
     if res.potentiation:
         lines.append(res.potentiation.text())
+    if res.warm:
+        lines.append(res.warm.text())
     if res.held:
         lines.append("held by --fit auto (the data do not determine them): "
                      + ", ".join(f"{n} = {v:.6g} {BY_NAME[n].unit}" for n, v in res.held.items()))
