@@ -29,8 +29,8 @@ RATS = Path(os.environ.get("MUSCLE_FMU_RAT_GM_DIR", Path(__file__).resolve().par
 def start_only(group, library, **config) -> identify.FitResult:
     """The bare command's fit of `group` (with `config`'s FitConfig fields) with its budget
     spent before the search."""
-    config = identify.FitConfig(base={"amplitude": 6.6}, screen=0, starts=1, ding=False, workers=1,
-                                progress=False, deadline=0.0, **config)
+    config = identify.FitConfig(**{"base": {"amplitude": 6.6}, **config}, screen=0, starts=1, ding=False,
+                                workers=1, progress=False, deadline=0.0)
     return identify.fit(group, library, config)
 
 
@@ -220,3 +220,30 @@ def test_the_twitch_tetanus_pair_is_taken_at_one_length():
     assert scales._short_train_pair(at[:1] + at[2:], [4, 46, 26], stims[:3]) == ([0], [1, 2])
     free = [Trial(f"{n}.csv", t, {"f": np.zeros(len(t))}) for n in range(3)]
     assert scales._short_train_pair(free, [4, 10, 46], stims[:3]) == ([0], [2, 1])
+
+
+WORKLOOPR = Path(os.environ.get("MUSCLE_FMU_WORKLOOPR_DIR", Path(__file__).resolve().parents[2] / "shared" / "data"
+                                / "workloopR"))
+
+
+@pytest.mark.skipif(not WORKLOOPR.is_dir(), reason=f"no workloopR recordings at {WORKLOOPR}")
+@pytest.mark.parametrize("stage", ["buffer", "potentiation"])
+def test_a_start_is_repaired_before_a_stage_runs_the_model_for_its_own_start(stage, fmu_path):
+    """workloopR's twitch and tetanus as docs/make_workloops.py fits them (gear ratio 2, the lever's
+    length imposed, f_pe and l_pe fitted): the scales' start makes the viscosity non-positive at rest
+    (a_mc1 41,510 s/m against c_0 6150 N.s/m), which the repair mends; the buffer's and the
+    potentiation's starts run the model, and once ran it before the repair and refused the trials."""
+    from muscle_fmu.fit import buffer, potentiation
+    group = []
+    for name in ("twitch", "tetanus"):
+        tr = trials.load(WORKLOOPR / f"{name}.csv", {"time": "time_s", "f": "force_N", "stim": "stim",
+                                                      "L": "position_m"})
+        tr.data["f"], tr.data["L"] = 2.0 * tr.data["f"], tr.data["L"] / 2.0
+        tr.length = trials.length_knots(tr.time, tr.data["L"])
+        group.append(tr)
+    names = {"buffer": buffer.NAMES, "potentiation": potentiation.NAMES}[stage]
+    fitted = list(identify.DEFAULT_FITTED) + ["f_pe", "l_pe"] + names
+    res = start_only(group, parallel.library_bytes(fmu_path), fitted=fitted, base={"amplitude": 6.6, "a_mc2": 0.0})
+    assert math.isfinite(res.cost)
+    assert any("start repaired: a_mc1" in w for w in res.verdict.warnings), res.verdict.warnings
+    assert res.parameters["c_0"] > abs(res.parameters["a_mc1"] * eq.f_ce(0.0, res.parameters))

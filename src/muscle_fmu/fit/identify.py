@@ -340,6 +340,8 @@ def _start_values(trials: list[Trial], library: bytes, config: FitConfig, per_tr
     for name, value in estimates.items():
         lo, hi = config.bounds.get(name, (-math.inf, math.inf))
         params[name] = min(max(value, lo), hi)      # the user's bounds win over the data's estimate
+    if any(n in movable for n in (*buffer.NAMES, *buffer.SLOW_NAMES, *potentiation.NAMES)):
+        params = repair.consistent(params, movable, notes)     # their starts run the model: a start it can run
     for start in (buffer.starts, buffer.slow_starts, potentiation.starts):   # from the scales' start; the slow one with the buffer's
         for name, value in start(trials, params, library, movable).items():
             lo, hi = config.bounds.get(name, (-math.inf, math.inf))
