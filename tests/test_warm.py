@@ -68,8 +68,8 @@ def test_warm_start_and_each_do_not_combine(tmp_path, capsys):
     assert "--warm-start goes with a joint fit" in capsys.readouterr().err
 
 
-def _fit(args, out, fmu_path):
-    assert cli.main(["identify", *map(str, args), "--set", "t_0=0.0215", "--starts", "1", "--dt", "1e-3",
+def _fit(args, out, fmu_path, starts=1):
+    assert cli.main(["identify", *map(str, args), "--set", "t_0=0.0215", "--starts", str(starts), "--dt", "1e-3",
                      "--no-baseline", "--quiet", "--fmu", str(fmu_path), "--out", str(out)]) == 0
     return json.loads(out.read_text())
 
@@ -104,3 +104,18 @@ def test_a_start_whose_extra_numbers_do_not_pay_is_not_kept(fmu_path, tmp_path):
     gain, variance = w["cost"]["own"] - w["cost"]["warm"], w["cost"]["warm"] / (samples - 3)
     assert gain < 13.82 * variance or w["cost"]["warm"] >= 0.99 * w["cost"]["own"], (gain, variance)
     assert min(t["r2"] for t in got["trials"]) > 0.99
+
+
+def test_starts_zero_runs_the_warm_search_alone(fmu_path, tmp_path):
+    """--starts 0 with --warm-start: one local search from the start, no own fit; it ends where the
+    warm search beside the own fit ends (the same optimum within 0.1 %), in fewer model runs."""
+    fast, long_ = _trains(tmp_path, STORE, 11)[::-1]
+    _fit([fast, "--fit", "f_max", "--fatigue", "store"], tmp_path / "start.json", fmu_path)
+    both = _fit([long_, fast, "--fit", "f_max", "--warm-start", tmp_path / "start.json"], tmp_path / "both.json",
+                fmu_path)
+    alone = _fit([long_, fast, "--fit", "f_max", "--warm-start", tmp_path / "start.json"], tmp_path / "alone.json",
+                 fmu_path, starts=0)
+    assert alone["warm_start"]["alone"] and alone["warm_start"]["chosen"] == "warm"
+    assert alone["search"]["local"] == 1 and alone["model_runs"] < both["model_runs"]
+    for name in ("f_max", "k_sr", "tau_sr"):
+        assert alone["parameters"][name] == pytest.approx(both["parameters"][name], rel=1e-3), name

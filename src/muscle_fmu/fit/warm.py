@@ -1,6 +1,7 @@
 """A warm start from another fit (`identify --warm-start FIT.json`): the command's own fit, and
 one local search from the other fit's optimum with the other fit's form (its fitted names);
-the result is the one the significance rule prefers.
+the result is the one the significance rule prefers. With `--starts 0` the warm search runs
+alone: a refit from a previous fit, in the time of one local search.
 
 Why: a fit of one set of trials can end in a basin a fit of another set of the same muscle
 reaches and it does not. On workloopR the three loops fitted with their work (--work-weight 1)
@@ -46,8 +47,12 @@ class Choice:
     count: dict[str, int] = dataclasses.field(default_factory=dict)   # fitted numbers of each form
     margin: float = 0.0                           # residual variances the larger form had to gain
     error: str = ""                               # why the warm fit could not be made
+    alone: bool = False                           # --starts 0: the warm search alone, no own fit
 
     def text(self) -> str:
+        if self.alone:
+            return (f"warm start: the search from {self.source} alone (--starts 0: no own fit to compare), "
+                    f"cost {self.cost['warm']:.6g} with {self.count['warm']} numbers")
         if self.error:
             return f"warm start from {self.source}: not used (its fit failed: {self.error}); the own fit kept"
         which = {"own": "the command's own fit", "warm": f"the search from {self.source}"}[self.chosen]
@@ -103,19 +108,25 @@ def prefer(own, warm) -> tuple[str, float]:
     return (large if wins else small), need
 
 
-def config_for(config, start: Start, own):
-    """The warm search: the start's form, one local search from its values (the own fit's per-trial
-    values and baseline forms for the same trials), no stage chosen again."""
+def config_for(config, start: Start, own=None):
+    """The warm search: the start's form, one local search from its values (with an own fit, its
+    per-trial values and baseline forms for the same trials), no stage chosen again."""
     base = {k: v for k, v in config.base.items() if k not in start.names}
     return dataclasses.replace(config, warm=None, fitted=list(start.names), base=base, start=dict(start.values),
-                               start_per_trial=list(own.per_trial), starts=0, screen=0, retry={}, auto=False,
-                               fatigue=None, activation="off", buffer="off", slow_buffer="off",
-                               potentiation="off", baseline_forms=list(own.baseline_forms) or None)
+                               start_per_trial=list(own.per_trial) if own else [], starts=0, screen=0, retry={},
+                               auto=False, fatigue=None, activation="off", buffer="off", slow_buffer="off",
+                               potentiation="off",
+                               baseline_forms=(list(own.baseline_forms) or None) if own else config.baseline_forms)
 
 
 def choose(trials, library: bytes, config, own_fit, plain_fit):
-    """The own fit (own_fit: the command's recipe) and the warm search (plain_fit), the preferred kept."""
+    """The own fit (own_fit: the command's recipe) and the warm search (plain_fit), the preferred kept;
+    with config.starts 0 the warm search alone (a refit from a previous fit)."""
     start = config.warm
+    if config.starts == 0:
+        warm = plain_fit(trials, library, config_for(config, start))
+        warm.warm = Choice(start.source, "warm", {"warm": warm.cost}, {"warm": len(warm.fitted)}, alone=True)
+        return warm
     own = own_fit(trials, library, dataclasses.replace(config, warm=None))
     if own.stopped:
         own.warm = Choice(start.source, "own", error="the budget ended in the own fit")
