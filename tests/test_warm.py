@@ -40,11 +40,11 @@ def test_a_larger_form_wins_only_by_the_margin():
 
 
 @pytest.mark.parametrize("content, message", [
-    (None, "no such file"),
-    ("not json", "expected a FIT.json"),
+    (None, "no such parameter file"),
+    ("not json", "expected a JSON object"),
     ('{"parameters": {"f_max": 1.0}}', "expected a FIT.json"),
     ('{"parameters": {"f_maxx": 1.0}, "fitted": ["f_maxx"]}', "unknown parameter 'f_maxx'"),
-    ('{"parameters": {"f_max": NaN}, "fitted": ["f_max"]}', "expected a finite number"),
+    ('{"parameters": {"f_max": NaN}, "fitted": ["f_max"]}', "is not a finite number"),
     ('{"parameters": {"f_max": 1.0}, "fitted": ["amplitude[a]"]}', "none fitted"),
     ('{"parameters": {"f_max": 1.0}, "fitted": ["c_0"]}', "no value for c_0"),
 ])
@@ -119,3 +119,8 @@ def test_starts_zero_runs_the_warm_search_alone(fmu_path, tmp_path):
     assert alone["search"]["local"] == 1 and alone["model_runs"] < both["model_runs"]
     for name in ("f_max", "k_sr", "tau_sr"):
         assert alone["parameters"][name] == pytest.approx(both["parameters"][name], rel=1e-3), name
+
+
+def test_a_start_without_fitted_names_is_refused_by_its_type(tmp_path):
+    with pytest.raises(warm.ModelError, match=r"--warm-start .*fit\.ssv: expected a FIT\.json"):
+        warm.read(tmp_path / "fit.ssv")

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 
 from scipy.stats import chi2
 
+from muscle_fmu.fit import param_files
 from muscle_fmu.fit.significance import residual_variance
 from muscle_fmu.model.equations import ModelError
-from muscle_fmu.model.variables import BY_NAME
 
 SUPPORT = 0.99      # the larger form must bring the cost below this fraction of the smaller's
 
@@ -65,29 +64,23 @@ class Choice:
 
 
 def read(path: str | Path) -> Start:
-    """A FIT.json's parameters and its shared fitted names, checked by name."""
+    """A FIT.json's parameters (checked as every parameter file is) and its shared fitted names."""
     path = Path(path)
-    if not path.exists():
-        raise ModelError(f"--warm-start {path}: no such file; expected a FIT.json written by identify --out")
+    if path.suffix != ".json":
+        raise ModelError(f"--warm-start {path}: expected a FIT.json written by identify --out (its fitted names)")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        values, fitted = doc["parameters"], doc["fitted"]
-    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as e:
-        raise ModelError(f"--warm-start {path}: expected a FIT.json with \"parameters\" and \"fitted\" "
-                         f"(identify --out): {e}") from None
-    if not isinstance(values, dict) or not isinstance(fitted, list):
-        raise ModelError(f"--warm-start {path}: expected \"parameters\" an object and \"fitted\" a list")
-    for n, v in values.items():
-        if n not in BY_NAME:
-            raise ModelError(f"--warm-start {path}: unknown parameter '{n}'")
-        if not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ModelError(f"--warm-start {path}: parameter '{n}' = {v!r}; expected a finite number")
-    names = [str(n) for n in fitted if "[" not in str(n)]      # per-trial labels belong to its trials
-    missing = [n for n in names if n not in values]
+        values = param_files.read(path)
+        fitted = json.loads(path.read_text(encoding="utf-8"))["fitted"]
+    except ModelError as e:
+        raise ModelError(f"--warm-start {e}") from None
+    except (KeyError, TypeError) as e:
+        raise ModelError(f"--warm-start {path}: expected a FIT.json with \"fitted\" (identify --out): {e}") from None
+    names = [str(n) for n in fitted if "[" not in str(n)] if isinstance(fitted, list) else []   # per-trial
+    missing = [n for n in names if n not in values]                                             # labels: its trials'
     if not names or missing:
         raise ModelError(f"--warm-start {path}: expected shared fitted names with values; "
                          + (f"no value for {', '.join(missing)}" if missing else "none fitted"))
-    return Start(str(path), {n: float(v) for n, v in values.items()}, names)
+    return Start(str(path), values, names)
 
 
 def margin(extra: int) -> float:
