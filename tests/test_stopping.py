@@ -157,3 +157,41 @@ def test_workers_end_by_themselves_when_their_parent_is_killed(tmp_path):
     while session_members(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert session_members(proc.pid) == [], "workers outlived their killed parent by 5 s"
+
+
+BIG_RESULTS = """
+import os, signal, sys, threading
+import numpy as np
+from muscle_fmu import parallel, stopping
+def big(shared, item):
+    return np.full(400_000, float(item))     # 3.2 MB: sent through the result pipe in many pieces
+with stopping.handled():
+    try:
+        with parallel.Pool(None, 2) as pool:
+            threading.Timer(float(sys.argv[1]), os.kill, (os.getpid(), signal.SIGTERM)).start()
+            while True:
+                pool.map(big, range(8))
+    except stopping.Stopped as e:
+        print("stopped", file=sys.stderr)
+        sys.exit(e.status)
+"""
+
+
+@pytest.mark.parametrize("delay", [0.4, 0.6, 0.8, 1.0, 1.2])
+def test_a_pool_stopped_while_its_workers_send_large_results_exits(delay, tmp_path):
+    """A worker terminated in the middle of sending a result larger than a pipe's buffer (a
+    force trace) left half a message in the result pipe, and the executor's manager thread,
+    which the interpreter joins at exit, waited for the rest for ever: before Pool._terminate
+    closed the pipe's last write end, 24 of 30 such runs hung (random stop times, 0.3-1.3 s)."""
+    script = tmp_path / "big.py"
+    script.write_text(BIG_RESULTS)
+    proc = subprocess.Popen([sys.executable, str(script), str(delay)], start_new_session=True,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _, err = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise AssertionError(f"the pool stopped at {delay} s did not exit within 20 s")
+    assert proc.returncode == 128 + signal.SIGTERM, err[-2000:]
+    assert "stopped" in err

@@ -144,6 +144,7 @@ class Pool:
 
     def _terminate(self):
         processes = list((getattr(self._executor, "_processes", None) or {}).values())
+        results = getattr(self._executor, "_result_queue", None)
         self._executor.shutdown(wait=False, cancel_futures=True)
         for p in processes:
             p.terminate()
@@ -152,6 +153,14 @@ class Pool:
             if p.is_alive():
                 p.kill()
                 p.join(TERMINATE_WAIT)
+        # A worker ended while it sent a result (one larger than a pipe's buffer, as a force
+        # trace is) leaves half a message in the result pipe: the executor's manager thread
+        # would wait for the rest for ever, and the interpreter, which joins that thread at
+        # exit, with it. With the workers gone, this process holds the pipe's last write end:
+        # closing it ends the wait (EOF; the executor counts itself broken and winds down).
+        writer = getattr(results, "_writer", None)
+        if writer is not None:
+            writer.close()
 
     def __enter__(self):
         return self
