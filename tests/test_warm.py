@@ -124,3 +124,17 @@ def test_starts_zero_runs_the_warm_search_alone(fmu_path, tmp_path):
 def test_a_start_without_fitted_names_is_refused_by_its_type(tmp_path):
     with pytest.raises(warm.ModelError, match=r"--warm-start .*fit\.ssv: expected a FIT\.json"):
         warm.read(tmp_path / "fit.ssv")
+
+
+def test_the_warm_search_adds_the_names_the_command_fits_and_the_start_lacks():
+    """A start fitted f_max and c_0; the command fits f_max and dCa_fc: the warm search fits all
+    three, dCa_fc from the command's base value, and the start's values win where both have one."""
+    from muscle_fmu.fit import identify
+    start = warm.Start("prev.json", {"f_max": 1.5, "c_0": 2.0, "k_s0": 900.0}, ["f_max", "c_0"])
+    config = identify.FitConfig(fitted=["f_max", "dCa_fc"], base={"dCa_fc": 0.1, "f_max": 9.0, "a_ms": 1.0})
+    cfg = warm.config_for(config, start)
+    assert cfg.fitted == ["f_max", "c_0", "dCa_fc"]
+    assert cfg.start == {"f_max": 1.5, "c_0": 2.0, "k_s0": 900.0, "dCa_fc": 0.1}
+    assert cfg.base == {"a_ms": 1.0}
+    same = warm.config_for(identify.FitConfig(fitted=["c_0"]), start)     # nothing to add
+    assert same.fitted == ["f_max", "c_0"]

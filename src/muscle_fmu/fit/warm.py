@@ -1,5 +1,6 @@
 """A warm start from another fit (`identify --warm-start FIT.json`): the command's own fit, and
-one local search from the other fit's optimum with the other fit's form (its fitted names);
+one local search from the other fit's optimum with the other fit's form (its fitted names, and
+any the command names to fit that it lacks);
 the result is the one the significance rule prefers. With `--starts 0` the warm search runs
 alone: a refit from a previous fit, in the time of one local search.
 
@@ -101,11 +102,20 @@ def prefer(own, warm) -> tuple[str, float]:
     return (large if wins else small), need
 
 
+def names_for(config, start: Start) -> list[str]:
+    """The warm search's fitted names: the start's, and those the command names to fit that the
+    start did not (at the start's value, or the command's base or the table's default)."""
+    return list(start.names) + [n for n in config.fitted if n not in start.names]
+
+
 def config_for(config, start: Start, own=None):
-    """The warm search: the start's form, one local search from its values (with an own fit, its
-    per-trial values and baseline forms for the same trials), no stage chosen again."""
-    base = {k: v for k, v in config.base.items() if k not in start.names}
-    return dataclasses.replace(config, warm=None, fitted=list(start.names), base=base, start=dict(start.values),
+    """The warm search: the start's form with the command's fitted names added, one local search
+    from its values (with an own fit, its per-trial values and baseline forms for the same trials),
+    no stage chosen again."""
+    names = names_for(config, start)
+    values = {**{k: v for k, v in config.base.items() if k in names}, **start.values}
+    base = {k: v for k, v in config.base.items() if k not in names}
+    return dataclasses.replace(config, warm=None, fitted=names, base=base, start=values,
                                start_per_trial=list(own.per_trial) if own else [], starts=0, screen=0, retry={},
                                auto=False, fatigue=None, activation="off", buffer="off", slow_buffer="off",
                                potentiation="off",
