@@ -97,7 +97,8 @@ static inline double capacity_factor(const Model *m, double fc)
 }
 
 /* The contractile force w FL(x_ce) f_ce(Ca; Ca_th(x_ce)), w = capacity_factor(fc), and its slopes
- * (model.h: Active), before the depression fd, and the depression's factor d. */
+ * (model.h: Active), before the depression fd, and the depression's factor d. With dCa_fc > 0 the
+ * capacity acts only on the calcium above th + dCa_fc: FL (f_ce(Ca; th) + (w - 1) f_ce(Ca; th + dCa_fc)). */
 static inline void active(const Model *m, double ca, double fc_state, double x_ce, double fd, Active *a)
 {
     double fc = capacity_factor(m, fc_state);
@@ -112,11 +113,20 @@ static inline void active(const Model *m, double ca, double fc_state, double x_c
         dth = P(a_cl) * th;
     }
     double base = f_ce_at(m, ca, th, &slope);
+    a->d = depression(m, fd);
+    if (P(dCa_fc) > 0.0) {   /* the capacity on the calcium above th + dCa_fc only (section 5b) */
+        double slope_hi, hi = f_ce_at(m, ca, th + P(dCa_fc), &slope_hi);
+        double f = base + (fc - 1.0) * hi, df = slope + (fc - 1.0) * slope_hi;
+        a->fresh = fl * hi;                        /* what the capacity's rate multiplies */
+        a->f = fl * f;
+        a->by_ca = fl * df;
+        a->by_x = dfl * f - fl * df * dth;
+        return;
+    }
     a->fresh = fl * base;
     a->f = fc * a->fresh;
     a->by_ca = fc * fl * slope;
     a->by_x = fc * (dfl * base - fl * slope * dth);
-    a->d = depression(m, fd);
 }
 
 double model_depression_rate(const Model *m, double f_ce, double dx_ce, double fd)

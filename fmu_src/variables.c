@@ -28,6 +28,7 @@ static const VarInfo TABLE[NUM_VARS] = {
     {"k_fc", "L/mol", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},
     {"tau_fc", "s", CAUS_PARAMETER, VAR_FIXED, 10.0, 0.001, 100000.0, 0, 0, 1.0},
     {"g_fc", "1", CAUS_PARAMETER, VAR_FIXED, 1.0, -1000.0, 1.0, 0, 0, 1.0},
+    {"dCa_fc", "mol/L", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 10.0, 0, 0, 1.0},
     {"tau_act", "s", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 10.0, 0, 0, 1.0},
     {"tau_act2", "s", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 10.0, 0, 0, 1.0},
     {"a_mc3", "s/m", CAUS_PARAMETER, VAR_FIXED, 0.0, 0.0, 1000000.0, 0, 0, 1.0},

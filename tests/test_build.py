@@ -136,7 +136,7 @@ def test_documentation_holds_equations_and_table(fmu_path):
     parsed.feed(page)
     assert ("d<i>Ca</i>/d<i>t</i> = <i>a</i><sub>c1</sub> (<i>q</i>′ − <i>q</i><sub>th</sub>) ζ<sub>q</sub> − "
             "<i>k</i><sub>rec</sub> <i>Ca</i>") in page                  # eq. (4), typeset
-    assert page.count("<table class='equations'>") == 16 and "<pre>" not in page   # sections 1-10 (7a: the second lag, 10a: the slow buffer)
+    assert page.count("<table class='equations'>") == 17 and "<pre>" not in page   # sections 1-10 (5b: the second threshold, 7a: the second lag, 10a: the slow buffer)
     assert "<h2>1. Electrical stage (eqs. 1-2)</h2>" in page and "![" not in page and "](" not in page
     assert parsed.rows == len(VARIABLES) + 1                     # the header and one per variable
     assert parsed.images and all(f"documentation/{src}" in z.namelist() for src in parsed.images)

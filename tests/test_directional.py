@@ -51,7 +51,7 @@ CASES = [("tetanus", 0.05, {}), ("tetanus", 0.25, {}), ("tetanus", 0.45, {}), ("
          ("second_lag_tetanus", 0.1, {}), ("imposed_ssc_second_lag", 0.25, {**VISCOUS, "x_in": -1e-4}),
          # the slow buffer: its binding enters dCa/dt too (with the fast one, and alone at the imposed length)
          ("slow_buffer_tetanus", 0.1, {}), ("imposed_ssc_slow_buffer", 0.25, {**VISCOUS, "x_in": -1e-4}),
-         ("potentiation_staircase", 0.35, {}), ("imposed_ssc_potentiation", 0.25, {**VISCOUS, "x_in": -1e-4})]
+         ("potentiation_staircase", 0.35, {}), ("potentiation_above", 0.35, {}), ("imposed_ssc_potentiation", 0.25, {**VISCOUS, "x_in": -1e-4})]
 
 
 def me_at(unzipped3, name, t, extra=None):

@@ -57,7 +57,7 @@ START = [["setupExperiment", [0.0]], ["enterInit", []]]   # most sequences get p
 # activation (two lags), the SR store, the force depression and both calcium buffers on
 IMPOSED = [["setReal", [VALUE_REFERENCE[n], v]] for n, v in
            (("mechanics", 1.0), ("k_s0", 1e3), ("fl_w", 3e-3), ("a_cl", 100.0), ("f_pe", 0.2), ("x_in", 1e-3),
-            ("tau_act", 0.01), ("tau_act2", 0.004), ("k_fd", 500.0), ("k_fc", 0.01), ("g_fc", -0.5))]
+            ("tau_act", 0.01), ("tau_act2", 0.004), ("k_fd", 500.0), ("k_fc", 0.01), ("g_fc", -0.5), ("dCa_fc", 0.05))]
 EXTENDED = [["setReal", [VALUE_REFERENCE[n], v]] for n, v in (("tau_act", 0.005), ("tau_act2", 0.003), ("k_sr", 0.05),
                                                                ("k_fd", 200.0),
                                                                ("k_buf", 50.0), ("Ca_buf", 2.5), ("tau_buf", 0.3),

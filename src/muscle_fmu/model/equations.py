@@ -199,11 +199,18 @@ def capacity_factor(fc: float, p) -> float:
 
 def active(ca: float, x_ce: float, fc: float, p) -> tuple[float, float, float, float]:
     """The contractile force w FL(x_ce) f_ce(Ca; Ca_th(x_ce)), w = capacity_factor(fc), its slopes
-    by Ca and x_ce, and FL f_ce at unit capacity (the capacity's rate term, times g_fc dfc/dt)."""
+    by Ca and x_ce, and FL f_ce at unit capacity (the capacity's rate term, times g_fc dfc/dt).
+    With dCa_fc > 0 the capacity acts on the calcium above Ca_th + dCa_fc only: FL (f_ce(Ca; Ca_th)
+    + (w - 1) f_ce(Ca; Ca_th + dCa_fc)), and the rate term's factor is FL f_ce(Ca; Ca_th + dCa_fc)."""
     fc = capacity_factor(fc, p)
     fl, dfl = length_factor(x_ce, p)
     th, dth = threshold(x_ce, p)
     base, slope = f_ce(ca, p, th), df_ce_dCa(ca, p, th)
+    if p["dCa_fc"] > 0.0:       # the capacity on the calcium above th + dCa_fc only (section 5b)
+        th_hi = th + p["dCa_fc"]
+        hi, slope_hi = f_ce(ca, p, th_hi), df_ce_dCa(ca, p, th_hi)
+        f, df = base + (fc - 1.0) * hi, slope + (fc - 1.0) * slope_hi
+        return fl * f, fl * df, dfl * f - (fl * df * dth if dth else 0.0), fl * hi
     by_x = fc * (dfl * base - (fl * slope * dth if dth else 0.0))
     return fc * fl * base, fc * fl * slope, by_x, fl * base
 

@@ -110,6 +110,9 @@ PARAMETERS = [
     _p("g_fc", "1", 1.0, "the capacity's gain on the force: f_ce is multiplied by 1 - g_fc (1 - fc); 1: by fc, "
        "fatigue (the default); negative: a potentiation that grows with the release, up to 1 - g_fc "
        "(section 5a)", CAPACITY, low=-1e3, high=1.0),
+    _p("dCa_fc", "mol/L", 0.0, "the capacity acts on the calcium above Ca_th + dCa_fc only: f_ce = f(Ca; Ca_th) "
+       "+ (w - 1) f(Ca; Ca_th + dCa_fc), w = 1 - g_fc (1 - fc) (0: on all of it, w f(Ca; Ca_th); section 5b)",
+       CAPACITY, low=0.0, high=10.0),
     _p("tau_act", "s", 0.0, "activation: time constant of the calcium at the contractile sites, "
        "dCa_act/dt = (Ca - Ca_act)/tau_act, which eq. (8) reads (0: off, the paper's model; "
        "else at least 1e-4 s)", ACTIVATION, low=0.0, high=10.0),
