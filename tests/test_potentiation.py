@@ -84,16 +84,22 @@ def test_a_gain_above_one_is_refused(native):
         native.run({"amplitude": 6.6, "k_fc": 0.01, "g_fc": 1.5}, [0.1])
 
 
+def scheme_errors(name: str, plain: dict) -> tuple[float, float]:
+    """Euler's largest force error relative to the peak on protocol `name` against its reference
+    trace, and on the same protocol with `plain` set against the reference solver's own run."""
+    p = load_all()[name]
+    ref = Trace.read_csv(reference_files.path_for(name))
+    err = np.abs(paper_scheme.simulate(p.settings, p.stop_time)["f"] - ref["f"]).max() / ref["f"].max()
+    settings = p.settings | plain
+    own_ref = reference.simulate(settings, p.stop_time)["f"]
+    return err, np.abs(paper_scheme.simulate(settings, p.stop_time)["f"] - own_ref).max() / np.max(own_ref)
+
+
 def test_the_paper_scheme_carries_the_gain():
     """Euler at dt = 1e-5 s on the staircase, against the reference: its error relative to the peak
     no more than 1.2x its own without the capacity on the same twitches (measured 1.41 % and 1.29 %:
     the scheme's error here is the twitches' on the grid with a_ms = 500 1/m)."""
-    p = load_all()["potentiation_staircase"]
-    ref = Trace.read_csv(reference_files.path_for("potentiation_staircase"))
-    err = np.abs(paper_scheme.simulate(p.settings, p.stop_time)["f"] - ref["f"]).max() / ref["f"].max()
-    plain = p.settings | {"k_fc": 0.0}
-    own_ref = reference.simulate(plain, p.stop_time)["f"]
-    own = np.abs(paper_scheme.simulate(plain, p.stop_time)["f"] - own_ref).max() / np.max(own_ref)
+    err, own = scheme_errors("potentiation_staircase", {"k_fc": 0.0})
     assert err <= 1.2 * own
     assert err <= 0.015
 

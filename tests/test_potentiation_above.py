@@ -10,10 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from muscle_fmu.model import equations as eq, paper_scheme, reference, reference_files
+from muscle_fmu.model import equations as eq, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
+from test_potentiation import scheme_errors
 
 NAME = "potentiation_above"
 T = np.arange(1, 15_001) * 1e-4
@@ -103,12 +104,7 @@ def test_the_reference_splits_the_force_as_the_form_says():
 def test_the_paper_scheme_carries_it():
     """Euler at dt = 1e-5 s against the reference: within 1.2x the scheme's own error on the same
     twitches with dCa_fc = 0 (the staircase's test, whose error is the twitches' on the grid)."""
-    p = load_all()[NAME]
-    ref = Trace.read_csv(reference_files.path_for(NAME))
-    err = np.abs(paper_scheme.simulate(p.settings, p.stop_time)["f"] - ref["f"]).max() / ref["f"].max()
-    whole = p.settings | {"dCa_fc": 0.0}
-    own_ref = reference.simulate(whole, p.stop_time)["f"]
-    own = np.abs(paper_scheme.simulate(whole, p.stop_time)["f"] - own_ref).max() / np.max(own_ref)
+    err, own = scheme_errors(NAME, {"dCa_fc": 0.0})
     assert err <= 1.2 * own
     assert err <= 0.015
 
