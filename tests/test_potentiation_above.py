@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from muscle_fmu.model import equations as eq, reference_files
+from muscle_fmu.model import equations as eq, reference, reference_files
 from muscle_fmu.model.params import resolve
 from muscle_fmu.model.protocols import load_all
 from muscle_fmu.model.traces import Trace
@@ -113,3 +113,31 @@ def test_a_negative_offset_is_refused(native):
     """Below 0 the second threshold would sit under the first: refused, naming dCa_fc."""
     with pytest.raises(eq.ModelError, match=r"dCa_fc"):
         native.run({"amplitude": 6.6, "k_fc": 0.01, "g_fc": -1.0, "dCa_fc": -0.1}, [0.1])
+
+
+def test_the_fit_takes_the_offset_into_the_potentiation_stage():
+    """Named with --potentiation, dCa_fc is one of the stage's numbers: held (at its base value) in the
+    fit without the potentiation, where it would act on nothing, and counted in its choice."""
+    from muscle_fmu.fit import identify, potentiation
+    named = identify.FitConfig(fitted=["f_max", "dCa_fc"], potentiation="auto")
+    assert potentiation.stage_for(named).names == ("k_fc", "tau_fc", "g_fc", "dCa_fc")
+    assert potentiation.stage_for(identify.FitConfig(fitted=["f_max"])).names == ("k_fc", "tau_fc", "g_fc")
+
+
+@pytest.mark.parametrize("extra, refused", [([], True), (["--potentiation", "on"], False),
+                                            (["--set", "k_fc=0.01", "--set", "g_fc=-1"], False)])
+def test_the_offset_without_a_capacity_is_refused(tmp_path, capsys, extra, refused):
+    """dCa_fc fitted where nothing turns the capacity on: an error naming dCa_fc and what would do,
+    exit 2, no output; with the potentiation or a capacity set it passes that check."""
+    from muscle_fmu import cli
+    trial = tmp_path / "t.csv"
+    tr = reference.simulate({"train_duration": 0.001}, 0.2, dt_out=1e-3)
+    np.savetxt(trial, np.column_stack([tr.time, tr["f"]]), delimiter=",", header="time,f", comments="")
+    trial.with_suffix(".json").write_text('{"amplitude": 6.6, "train_duration": 0.001}')
+    out = tmp_path / "fit.json"
+    code = cli.main(["identify", str(trial), "--fit", "f_max,dCa_fc", "--starts", "1", "--screen", "0",
+                     "--workers", "1", "--budget", "3", "--no-baseline", "--out", str(out), *extra])
+    err = capsys.readouterr().err
+    assert ("dCa_fc: the capacity's second threshold acts only where the force capacity does" in err) == refused
+    assert code == (2 if refused else 0), err[-2000:]
+    assert out.exists() != refused

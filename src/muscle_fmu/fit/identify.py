@@ -221,13 +221,14 @@ def fit_any(trials: list[Trial], library: bytes, config: FitConfig) -> FitResult
                         ("--potentiation", config.potentiation)):
         if value not in buffer.CHOICES:
             raise ModelError(f"{flag} {value}: expected one of {', '.join(buffer.CHOICES)}")
+    potentiation.refuse_offset(config)
     if config.potentiation != "off":
         potentiation.refuse(config)
     if config.potentiation == "auto":    # the outermost choice: tried on the fit every other choice made
         _refuse_smooth(config, "--potentiation", "the potentiation")
-        return buffer.choose(trials, library, config, fit_any, potentiation.STAGE)
+        return buffer.choose(trials, library, config, fit_any, potentiation.stage_for(config))
     if config.potentiation == "on":
-        config = buffer.with_buffer(dataclasses.replace(config, potentiation="off"), potentiation.STAGE)
+        config = buffer.with_buffer(dataclasses.replace(config, potentiation="off"), potentiation.stage_for(config))
     if config.slow_buffer == "auto":     # the outer choice: tried on the fit every other choice made
         _refuse_smooth(config, "--slow-buffer", "the slow buffer")
         return buffer.choose(trials, library, config, fit_any, buffer.SLOW)

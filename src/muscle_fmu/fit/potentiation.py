@@ -13,9 +13,14 @@ would be the capacity's fatigue, which --fatigue capacity fits (measured: with t
 fit of workloopR's loops with both buffers took it to 1, fatigue, and called that kept).
 
 The state is the capacity's, so a fit with the capacity's fatigue cannot have it too.
+
+The second threshold dCa_fc (docs/model.md, section 5b), where the command names it, is part of
+this stage: fitted with k_fc, tau_fc and g_fc (from 0: the capacity on all of f_ce), held at its
+base value in the fit without them, where the capacity is off and it would act on nothing.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -75,3 +80,20 @@ def conflict(off) -> str:
 
 STAGE = Stage(tuple(NAMES), "potentiation", "potentiation", starts,
               ("ding", "fatigue", "activation", "buffer", "slow_buffer"), conflict)
+
+
+OFFSET = "dCa_fc"    # the second threshold: the potentiation's where the command fits it
+
+
+def stage_for(config) -> Stage:
+    """The potentiation's stage, with dCa_fc in it where the command fits dCa_fc."""
+    return dataclasses.replace(STAGE, names=STAGE.names + (OFFSET,)) if OFFSET in config.fitted else STAGE
+
+
+def refuse_offset(config) -> None:
+    """dCa_fc acts only where the capacity does: refused where nothing fits or sets it."""
+    if OFFSET in config.fitted and config.potentiation == "off" and "k_fc" not in config.fitted \
+            and not config.base.get("k_fc", 0.0) > 0.0:
+        raise ModelError("dCa_fc: the capacity's second threshold acts only where the force capacity does "
+                         "(k_fc > 0); expected --potentiation on or auto, k_fc among the fitted names, or "
+                         "--set k_fc=... above 0")
