@@ -1,8 +1,8 @@
 """A warm start from another fit (`identify --warm-start FIT.json`): the command's own fit, and
 one local search from the other fit's optimum with the other fit's form (its fitted names, and
-any the command names to fit that it lacks);
-the result is the one the significance rule prefers. With `--starts 0` the warm search runs
-alone: a refit from a previous fit, in the time of one local search.
+any the command names to fit that it lacks); the result is the one the significance rule
+prefers. With `--starts 0` the warm search runs alone: a refit from a previous fit, in the time
+of one local search.
 
 Why: a fit of one set of trials can end in a basin a fit of another set of the same muscle
 reaches and it does not. On workloopR the three loops fitted with their work (--work-weight 1)
@@ -76,8 +76,9 @@ def read(path: str | Path) -> Start:
         raise ModelError(f"--warm-start {e}") from None
     except (KeyError, TypeError) as e:
         raise ModelError(f"--warm-start {path}: expected a FIT.json with \"fitted\" (identify --out): {e}") from None
-    names = [str(n) for n in fitted if "[" not in str(n)] if isinstance(fitted, list) else []   # per-trial
-    missing = [n for n in names if n not in values]                                             # labels: its trials'
+    # the shared names only: per-trial labels (amplitude[trial]) belong to the start's own trials
+    names = [str(n) for n in fitted if "[" not in str(n)] if isinstance(fitted, list) else []
+    missing = [n for n in names if n not in values]
     if not names or missing:
         raise ModelError(f"--warm-start {path}: expected shared fitted names with values; "
                          + (f"no value for {', '.join(missing)}" if missing else "none fitted"))
