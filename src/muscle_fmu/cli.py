@@ -612,7 +612,7 @@ def parser() -> argparse.ArgumentParser:
                    "that size along the whole cycle (fit/work.py; default 0: the force alone)")
     i.add_argument("--warm-start", metavar="FIT.json", help="another fit of this muscle (identify --out, e.g. of "
                    "more of its recordings): after the command's own fit, one local search from that fit's "
-                   "optimum in that fit's form (its fitted names); the fit the significance rule prefers is "
+                   "optimum in that fit's form (its fitted names, and those this command fits that it lacks); the fit the significance rule prefers is "
                    "kept and the report says which and why (fit/warm.py); with --starts 0 that search alone")
     _off_on_auto(i, "--activation", extra=("smooth",), help=(
         "the activation stage (tau_act: eq. (8) reads calcium lagged by it; docs/model.md, section 7): "
